@@ -1,0 +1,1 @@
+"""Subcommands of `magbench`, one module each."""

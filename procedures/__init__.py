@@ -1,0 +1,1 @@
+"""Procedure and bench files, the run engine, and the SQLite session store."""

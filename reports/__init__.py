@@ -1,0 +1,1 @@
+"""Calibration certificates: PDF for people, JSON for machines, firmware coefficients."""
