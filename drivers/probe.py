@@ -1,0 +1,283 @@
+"""The probe driver: a serial line (device path or any pyserial URL) carrying the frames
+a `ProbeProfile` describes. A reader thread parses chunks into `Sample`s, counts
+checksum errors and lost frames, and reopens a line that went silent or away.
+
+Faults found by the reader thread are raised in the caller's thread by `check()` and
+`collect()`; samples already received stay in `samples` (or in the exception's
+`samples`), never dropped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+import serial
+
+from drivers.errors import (
+    ProbeDisconnected,
+    ProbeError,
+    ProbeNak,
+    ProbeNoReply,
+    ProbeSilent,
+)
+from drivers.framing import ParsedData, ParseResult, StreamParser, ascii_frame
+from drivers.profiles import ProbeProfile
+from drivers.types import ProbeIdentity, ProbeStats, Sample
+
+SEQ_MOD = 1 << 32
+
+
+class Probe:
+    """An inclinometer probe on a serial line, described by a profile."""
+
+    def __init__(self, profile: ProbeProfile, port: str | None = None) -> None:
+        self.profile = profile
+        self.port = port or profile.port
+        self.samples: queue.Queue[Sample] = queue.Queue()
+        self.callbacks: list[Callable[[Sample], None]] = []
+        self.stats = ProbeStats()
+        self.rate_hz = profile.rate_hz
+        self._ser: serial.SerialBase | None = None
+        self._parser = StreamParser(binary=profile.framing == "binary",
+                                    max_line=profile.max_line)
+        self._replies: queue.Queue[str] = queue.Queue()
+        self._fault: ProbeError | None = None
+        self._fault_lock = threading.Lock()
+        self._write_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._running = False
+        self._streaming = False
+        self._last_rx = time.monotonic()
+        self._line_up = False
+        idx = {name: i for i, name in enumerate(profile.fields)}
+        self._order = [idx[k] for k in ("mx", "my", "mz", "ax", "ay", "az", "temp_c")]
+
+    # --- connection ----------------------------------------------------------------
+    def _open_port(self) -> serial.SerialBase:
+        p = self.profile
+        return serial.serial_for_url(self.port, baudrate=p.baud, bytesize=p.bytesize,
+                                     parity=p.parity, stopbits=p.stopbits, timeout=0.02,
+                                     write_timeout=p.timeout_s, exclusive=True)
+
+    def open(self) -> Probe:
+        """Open the line and start the reader thread."""
+        try:
+            self._ser = self._open_port()
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise ProbeDisconnected(f"probe: cannot open {self.port} ({exc})") from None
+        self._line_up = True
+        self._running = True
+        self._last_rx = time.monotonic()
+        self._thread = threading.Thread(target=self._reader, name="probe-reader", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the reader thread and close the line (samples stay in `samples`)."""
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2)
+            self._thread = None
+        self._close_port()
+
+    def _close_port(self) -> None:
+        ser, self._ser = self._ser, None
+        self._line_up = False
+        if ser is not None:
+            with contextlib.suppress(Exception):
+                ser.close()
+
+    def __enter__(self) -> Probe:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- commands ------------------------------------------------------------------
+    def _send(self, body: str) -> None:
+        ser = self._ser
+        if ser is None:
+            raise ProbeDisconnected(f"probe: line {self.port} is not open")
+        try:
+            with self._write_lock:
+                ser.write(ascii_frame(body))
+        except (serial.SerialException, OSError) as exc:
+            raise ProbeDisconnected(f"probe: cannot write to {self.port} ({exc})") from None
+
+    def command(self, body: str, expect: str) -> str:
+        """Send `$body*HH` and return the reply starting with `expect`, or raise."""
+        self.check()
+        while True:   # forget replies nobody waited for
+            try:
+                self._replies.get_nowait()
+            except queue.Empty:
+                break
+        self._send(body)
+        deadline = time.monotonic() + self.profile.timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise ProbeNoReply(f"probe: no reply to ${body} within "
+                                   f"{self.profile.timeout_s:g} s on {self.port}")
+            try:
+                reply = self._replies.get(timeout=min(left, 0.05))
+            except queue.Empty:
+                self.check()
+                continue
+            if reply.startswith("NAK"):
+                reason = reply.partition(",")[2]
+                raise ProbeNak(f"probe: ${body} rejected: {reason or 'no reason given'}",
+                               reason)
+            if reply.startswith(expect):
+                return reply
+
+    def identify(self) -> ProbeIdentity:
+        """Ask the probe who it is ($CMD,ID)."""
+        reply = self.command("CMD,ID", "ID,")
+        parts = reply.split(",")
+        if len(parts) != 4:
+            raise ProbeNak(f"probe: malformed ID reply {reply!r}", "malformed reply")
+        return ProbeIdentity(model=parts[1], serial=parts[2], firmware=parts[3])
+
+    def set_rate(self, hz: int) -> None:
+        """Set the data rate, frames per second (1 to 1000)."""
+        if not (isinstance(hz, int) and 1 <= hz <= 1000):
+            raise ProbeNak(f"probe: rate {hz!r} outside 1..1000 Hz", "rate out of range")
+        self.command(f"CMD,RATE,{hz}", f"ACK,RATE,{hz}")
+        self.rate_hz = hz
+
+    def start(self) -> None:
+        """Start the data stream."""
+        self.command("CMD,START", "ACK,START")
+        self._last_rx = time.monotonic()
+        self._streaming = True
+
+    def stop(self) -> None:
+        """Stop the data stream."""
+        self._streaming = False
+        self.command("CMD,STOP", "ACK,STOP")
+
+    # --- faults --------------------------------------------------------------------
+    def _set_fault(self, fault: ProbeError) -> None:
+        with self._fault_lock:
+            if self._fault is None:
+                self._fault = fault
+
+    def check(self) -> None:
+        """Raise (once) the fault the reader thread noticed, if any."""
+        with self._fault_lock:
+            fault, self._fault = self._fault, None
+        if fault is not None:
+            raise fault
+
+    def collect(self, n: int | None = None, duration: float | None = None,
+                timeout: float | None = None) -> list[Sample]:
+        """Take `n` samples, or all that arrive within `duration` s; raise on a fault with
+        the samples taken so far in the exception's `samples`."""
+        if n is None and duration is None:
+            raise ValueError("collect: give n or duration")
+        out: list[Sample] = []
+        t0 = time.monotonic()
+        stop_at = t0 + duration if duration is not None else None
+        limit = t0 + (timeout if timeout is not None else
+                      (duration or 0) + max(1.0, 2 * self.profile.silence_timeout_s)
+                      + (n or 0) / max(self.rate_hz, 1))
+        while True:
+            now = time.monotonic()
+            if (n is not None and len(out) >= n) or (stop_at is not None and now >= stop_at):
+                return out
+            try:
+                self.check()
+            except ProbeError as exc:
+                exc.samples = out + exc.samples
+                raise
+            if now > limit:
+                raise ProbeSilent(f"probe: only {len(out)} samples in {now - t0:.2f} s",
+                                  out)
+            wait = 0.05 if stop_at is None else max(0.0, min(0.05, stop_at - now))
+            try:
+                out.append(self.samples.get(timeout=wait))
+            except queue.Empty:
+                pass
+
+    # --- the reader thread -----------------------------------------------------------
+    def _reader(self) -> None:
+        while self._running:
+            ser = self._ser
+            if ser is None:
+                self._reconnect()
+                continue
+            try:
+                waiting = ser.in_waiting
+                chunk = ser.read(waiting if waiting > 0 else 1)
+            except (serial.SerialException, OSError, TypeError) as exc:
+                self._lost_line(ProbeDisconnected(f"probe: line {self.port} lost ({exc})"))
+                continue
+            now = time.monotonic()
+            if chunk:
+                self._last_rx = now
+                self.stats.bytes_read += len(chunk)
+                self._handle(self._parser.feed(chunk), time.time())
+                if len(chunk) < 256:
+                    time.sleep(0.002)   # let a few frames gather: fewer, bigger reads
+            elif self._streaming and now - self._last_rx > self.profile.silence_timeout_s:
+                self._lost_line(ProbeSilent(
+                    f"probe: no data on {self.port} for {now - self._last_rx:.2f} s "
+                    f"(limit {self.profile.silence_timeout_s:g} s)"))
+
+    def _handle(self, res: ParseResult, host_time: float) -> None:
+        st = self.stats
+        st.checksum_errors += res.checksum_errors
+        st.garbage_bytes += res.garbage_bytes
+        for msg in res.messages:
+            self._replies.put(msg)
+        if not res.data:
+            return
+        pmag, pacc = self.profile.mag_factor, self.profile.acc_factor
+        o = self._order
+        put = self.samples.put
+        for d in res.data:
+            self._count_seq(d)
+            v = d.values
+            s = Sample(host_time, d.seq, d.t_ms,
+                       (v[o[0]] * pmag, v[o[1]] * pmag, v[o[2]] * pmag),
+                       (v[o[3]] * pacc, v[o[4]] * pacc, v[o[5]] * pacc), v[o[6]])
+            put(s)
+            for cb in self.callbacks:
+                cb(s)
+        st.frames += len(res.data)
+
+    def _count_seq(self, d: ParsedData) -> None:
+        st = self.stats
+        if st.last_seq is not None:
+            gap = (d.seq - st.last_seq - 1) % SEQ_MOD
+            if gap < SEQ_MOD // 2:           # a jump backwards is a probe restart, not loss
+                st.lost_frames += gap
+        st.last_seq = d.seq
+
+    def _lost_line(self, fault: ProbeError) -> None:
+        self._set_fault(fault)
+        self._close_port()
+        self._parser.reset()
+
+    def _reconnect(self) -> None:
+        """Reopen the line every reconnect interval; restart the stream if it was on."""
+        time.sleep(self.profile.reconnect_interval_s)
+        if not self._running:
+            return
+        try:
+            ser = self._open_port()
+        except (serial.SerialException, OSError, ValueError):
+            return
+        self._ser = ser
+        self._line_up = True
+        self._last_rx = time.monotonic()
+        self.stats.reconnects += 1
+        if self._streaming:
+            with contextlib.suppress(ProbeError):
+                self._send(f"CMD,RATE,{self.rate_hz}")
+                self._send("CMD,START")

@@ -1,0 +1,154 @@
+"""A real pymodbus server in front of a `TurntableSimulator`: TCP on loopback, or RTU
+over a pseudo-terminal pair, on its own asyncio loop in a background thread."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+from typing import Any
+
+from pymodbus.constants import ExcCodes
+from pymodbus.exceptions import NoSuchIdException
+from pymodbus.framer import FramerType
+from pymodbus.server import ModbusSerialServer, ModbusTcpServer
+from pymodbus.simulator import DataType, SimData, SimDevice
+
+from drivers.sim.pty_pair import NullModem
+from drivers.sim.turntable_sim import TurntableSimulator
+
+READ_INPUT, READ_HOLDING = 4, 3
+
+
+class ModbusTurntableServer:
+    """Serve a turntable simulator over Modbus TCP (`transport='tcp'`) or RTU on a pty."""
+
+    def __init__(self, sim: TurntableSimulator, transport: str = "tcp",
+                 host: str = "127.0.0.1", port: int = 0, baud: int = 115200) -> None:
+        if transport not in ("tcp", "rtu"):
+            raise ValueError(f"transport must be 'tcp' or 'rtu', got {transport!r}")
+        self.sim = sim
+        self.transport = transport
+        self.host = host
+        self.port = port
+        self.baud = baud
+        self.serial_path = ""            # the client's end of the pty pair (rtu)
+        self._modem: NullModem | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._server: Any = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        # pymodbus logs every silent request and deprecation; the simulator's faults are
+        # deliberate, so keep its log quiet.
+        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+
+    # --- pymodbus glue -------------------------------------------------------------
+    def _device(self) -> SimDevice:
+        prof = self.sim.profile
+        n_hr = max(prof.holding.values()) + 2
+        n_ir = max(prof.inputs.values()) + 2
+        bits = [SimData(0, values=False, datatype=DataType.BITS)]
+        return SimDevice(
+            id=prof.device_id,
+            simdata=(bits, list(bits),
+                     [SimData(0, count=n_hr, values=0, datatype=DataType.REGISTERS)],
+                     [SimData(0, count=n_ir, values=0, datatype=DataType.REGISTERS)]),
+            action=self._action,
+        )
+
+    async def _action(self, func_code: int, start: int, address: int, count: int,
+                      registers: list[int], set_values: list[int] | list[bool] | None
+                      ) -> ExcCodes | None:
+        sim = self.sim
+        if "silence" in sim.faults:
+            raise NoSuchIdException("silent")   # with ignore_missing_devices: no answer
+        if "modbus_exception" in sim.faults:
+            return ExcCodes.DEVICE_FAILURE
+        if func_code == READ_INPUT:
+            image = sim.input_registers()
+            registers[: len(image)] = image
+        elif func_code == READ_HOLDING:
+            registers[: len(sim.hr)] = sim.hr
+        elif set_values is not None:
+            stored = sim.write_holding(address, [int(v) for v in set_values])
+            set_values[:] = stored  # type: ignore[assignment]
+        return None
+
+    async def _serve(self) -> None:
+        device = self._device()
+        try:
+            if self.transport == "tcp":
+                self._server = ModbusTcpServer(device, address=(self.host, self.port),
+                                               ignore_missing_devices=True)
+            else:
+                self._server = ModbusSerialServer(device, framer=FramerType.RTU,
+                                                  port=self._modem_path(), baudrate=self.baud,
+                                                  ignore_missing_devices=True)
+            await self._server.serve_forever(background=True)
+            if self.transport == "tcp":
+                self.port = self._server.transport.sockets[0].getsockname()[1]
+        except BaseException as exc:  # reported to start()'s caller
+            self._error = exc
+        finally:
+            self._ready.set()
+
+    def _modem_path(self) -> str:
+        assert self._modem is not None
+        return self._modem.path_a
+
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        asyncio.set_event_loop(loop)
+        loop.create_task(self._serve())
+        try:
+            loop.run_forever()
+        finally:
+            loop.run_until_complete(loop.shutdown_asyncgens())
+            loop.close()
+
+    # --- life cycle ----------------------------------------------------------------
+    def start(self) -> ModbusTurntableServer:
+        """Start serving; returns once the server listens (port known for TCP)."""
+        if self.transport == "rtu":
+            self._modem = NullModem()
+            self.serial_path = self._modem.path_b
+        self._thread = threading.Thread(target=self._run, name="modbus-sim", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(10) or self._error:
+            self.stop()
+            raise RuntimeError(f"simulated turntable did not start: {self._error}")
+        return self
+
+    def stop(self) -> None:
+        """Shut the server, its loop and thread (and the pty pair) down."""
+        loop, thread = self._loop, self._thread
+        if loop is not None and thread is not None and thread.is_alive():
+            async def _shutdown() -> None:
+                if self._server is not None:
+                    await self._server.shutdown()
+                await asyncio.sleep(0.05)   # let closed transports finish their callbacks
+                tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+                for t in tasks:
+                    t.cancel()
+                await asyncio.gather(*tasks, return_exceptions=True)
+                asyncio.get_running_loop().stop()
+
+            asyncio.run_coroutine_threadsafe(_shutdown(), loop)
+            thread.join(timeout=5)
+        self._thread = None
+        if self._modem is not None:
+            self._modem.close()
+            self._modem = None
+
+    @property
+    def address(self) -> str:
+        """Where a client connects: 'host:port' (tcp) or the pty path (rtu)."""
+        return f"{self.host}:{self.port}" if self.transport == "tcp" else self.serial_path
+
+    def __enter__(self) -> ModbusTurntableServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

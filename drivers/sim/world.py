@@ -1,0 +1,50 @@
+"""The one simulated world both simulators share: a clock and the turntable's actual
+attitude, so the probe sees exactly where the turntable is."""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Protocol
+
+
+class AttitudeProvider(Protocol):
+    """Anything that knows the actual attitude at a world time (the turntable simulator)."""
+
+    def actual_at(self, t: float) -> tuple[float, float, float]: ...
+
+
+class World:
+    """Shared clock (seconds, optionally faster than real time) and actual attitude."""
+
+    def __init__(self, time_scale: float = 1.0,
+                 attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        if not time_scale > 0:
+            raise ValueError("time_scale must be > 0")
+        self.time_scale = time_scale
+        self._t0 = time.monotonic()
+        self._static = attitude_deg
+        self._provider: AttitudeProvider | None = None
+        self.lock = threading.RLock()
+
+    def now(self) -> float:
+        """World time in seconds since the world was made."""
+        return (time.monotonic() - self._t0) * self.time_scale
+
+    def real_delay(self, world_seconds: float) -> float:
+        """Real seconds that pass while `world_seconds` of world time pass."""
+        return world_seconds / self.time_scale
+
+    def attach(self, provider: AttitudeProvider) -> None:
+        """Let a turntable simulator own the attitude from now on."""
+        self._provider = provider
+
+    def set_attitude(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
+        """Fix the attitude when no turntable is attached (a probe on a bench stand)."""
+        self._static = (alpha_deg, theta_deg, phi_deg)
+
+    def attitude(self, t: float | None = None) -> tuple[float, float, float]:
+        """Actual attitude (alpha, theta, phi) in degrees at world time `t` (default now)."""
+        if self._provider is None:
+            return self._static
+        return self._provider.actual_at(self.now() if t is None else t)
