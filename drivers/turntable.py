@@ -49,6 +49,7 @@ class Turntable:
         self._hb_changed = 0.0
         self._in_span = _span(profile.inputs)
         self.on_status: Callable[[TurntableStatus], None] | None = None
+        self._target: tuple[float, float, float] | None = None
 
     # --- connection ----------------------------------------------------------------
     def connect(self) -> Turntable:
@@ -223,29 +224,32 @@ class Turntable:
                     f"turntable: {ax.name}={value!r} deg outside the profile's limits "
                     f"{ax.min_deg:g}..{ax.max_deg:g} deg ({self.profile.path})")
 
-    def move_to(self, alpha_deg: float, theta_deg: float, phi_deg: float,
-                timeout: float | None = None) -> Attitude:
-        """Move to a target and return the actual attitude once in position, or raise."""
+    def start_move(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
+        """Check limits, write the target and command the move; returns without waiting."""
         self.check_target(alpha_deg, theta_deg, phi_deg)
         p = self.profile
         target = (float(alpha_deg), float(theta_deg), float(phi_deg))
-        words: list[int] = []
-        for key, value in zip(("target_alpha", "target_theta", "target_phi"), target,
-                              strict=True):
-            words_at = self._angle_words(value)
-            if words and p.holding[key] != p.holding["target_alpha"] + len(words):
-                words = []   # not contiguous: fall back to one write per axis
-                break
-            words += words_at
+        keys = ("target_alpha", "target_theta", "target_phi")
         with self._guard():
-            if len(words) == 6:
-                self._write(p.holding["target_alpha"], words, "write target")
-            else:
-                for key, value in zip(("target_alpha", "target_theta", "target_phi"), target,
-                                      strict=True):
+            if [p.holding[k] for k in keys] == [p.holding[keys[0]] + 2 * i for i in range(3)]:
+                words = [w for v in target for w in self._angle_words(v)]
+                self._write(p.holding[keys[0]], words, "write target")
+            else:   # not contiguous: one write per axis
+                for key, value in zip(keys, target, strict=True):
                     self._write(p.holding[key], self._angle_words(value), f"write {key}")
             self._command("move")
-            return self._wait(target, timeout or p.move_timeout_s, "move")
+        self._target = target
+
+    def wait_in_position(self, timeout: float | None = None) -> Attitude:
+        """Wait for the move started by start_move() to end in position, or raise."""
+        with self._guard():
+            return self._wait(self._target, timeout or self.profile.move_timeout_s, "move")
+
+    def move_to(self, alpha_deg: float, theta_deg: float, phi_deg: float,
+                timeout: float | None = None) -> Attitude:
+        """Move to a target and return the actual attitude once in position, or raise."""
+        self.start_move(alpha_deg, theta_deg, phi_deg)
+        return self.wait_in_position(timeout)
 
     def home(self, timeout: float | None = None) -> Attitude:
         """Home every axis and wait until the controller reports homed and at rest."""
@@ -283,6 +287,7 @@ class Turntable:
 
     def _wait(self, target: tuple[float, float, float] | None, timeout: float,
               what: str) -> Attitude:
+        """Poll until in position at `target` (None: homed), raising on any fault."""
         p = self.profile
         t0 = time.monotonic()
         deadline = t0 + timeout
