@@ -1,0 +1,19 @@
+"""Errors raised by the calibration core."""
+
+from __future__ import annotations
+
+
+class CalibrationError(Exception):
+    """Base class of every error the calibration core raises on purpose."""
+
+
+class CalibrationInputError(CalibrationError):
+    """A user mistake (bad readings file, impossible request); one-line message."""
+
+
+class NotIdentifiableError(CalibrationInputError):
+    """The attitude set cannot separate the parameters asked for."""
+
+    def __init__(self, message: str, parameters: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.parameters = parameters
