@@ -1,0 +1,433 @@
+"""The fitter: ``raw = K v3 + o`` per triad from readings at known attitudes.
+
+Stage 1 is closed-form linear least squares for K and o at given bench quantities (the
+model is linear in K and o). Readings at one attitude share ``v3``, so the least-squares
+problem over readings equals the one over per-attitude means weighted by the count; the
+residual variance still comes from every reading. Stage 2, when bench quantities are free
+(the dip, the bench's azimuth zero alpha0), is nonlinear least squares over K, o and those
+quantities with an analytic Jacobian, started from stage 1. The total field T is never
+free: a common scale of the field is absorbed by the three sensitivities.
+
+The robust option (``"soft_l1"`` or ``"huber"``) refits on per-reading residuals with that
+loss and names the readings it down-weighted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from calibration.error_model import AXES, TriadParams, physical_jacobian
+from calibration.errors import CalibrationInputError, NotIdentifiableError
+from calibration.kinematics import dcm
+from calibration.readings import Readings
+from calibration.reference import FieldReference
+from calibration.result import (
+    BenchQuantity,
+    CalibrationResult,
+    DownWeighted,
+    ResidualStats,
+    TriadResult,
+)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+FREE_CHOICES = ("dip", "alpha0")
+ROBUST_CHOICES = ("soft_l1", "huber")
+DOWNWEIGHT_BELOW = 0.5  # a reading is named when its robust weight falls below this
+RANK_RTOL = 1e-9  # relative singular value below which a direction is not identifiable
+F_SCALE_SIGMAS = 3.0  # robust loss scale in units of the (MAD) noise estimate
+# d/da Cz(a) = Cz(a) @ _S
+_S = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+
+def _k_names(triad: str) -> list[str]:
+    names = []
+    for i in range(3):
+        for j in range(3):
+            kind = "sensitivity" if i == j else "misalignment"
+            names.append(f"{triad} {kind} {AXES[i] if i == j else AXES[i] + AXES[j]}")
+    return names + [f"{triad} offset {a}" for a in AXES]
+
+
+@dataclass
+class _Triad:
+    """One triad's least-squares problem."""
+
+    name: str
+    raw: FloatArray  # (N, 3)
+    idx: IntArray  # (N,) attitude index 0..m-1
+    counts: FloatArray  # (m,)
+    means: FloatArray  # (m, 3)
+    angles: FloatArray  # (m, 3) alpha, theta, phi rad
+    ref: FieldReference
+    bench: tuple[str, ...]  # free bench quantities, in parameter order
+    dip0: float
+    alpha00: float
+
+    @property
+    def p(self) -> int:
+        return 12 + len(self.bench)
+
+    def bench_values(self, x: FloatArray) -> tuple[float, float]:
+        dip, a0 = self.dip0, self.alpha00
+        for k, name in enumerate(self.bench):
+            if name == "dip":
+                dip = float(x[12 + k])
+            else:
+                a0 = float(x[12 + k])
+        return dip, a0
+
+    def vectors(self, dip: float, alpha0: float) -> tuple[FloatArray, list[FloatArray]]:
+        """v3 per attitude (m, 3) and its derivative per free bench quantity."""
+        a, t, p = self.angles.T
+        C = dcm(a + alpha0, t, p)
+        if self.name == "accelerometer":
+            return C @ self.ref.gravity_vector(), []
+        T = self.ref.total_nt
+        t0 = T * np.array([math.cos(dip), 0.0, math.sin(dip)])
+        V = C @ t0
+        d: list[FloatArray] = []
+        for name in self.bench:
+            if name == "dip":
+                d.append(C @ (T * np.array([-math.sin(dip), 0.0, math.cos(dip)])))
+            else:
+                d.append(C @ (_S @ t0))
+        return V, d
+
+    def linear(self, dip: float, alpha0: float) -> tuple[FloatArray, FloatArray, float]:
+        """Closed-form K, o at given bench quantities and the weighted SS of the means."""
+        V, _ = self.vectors(dip, alpha0)
+        w = np.sqrt(self.counts)[:, None]
+        A = np.hstack([V, np.ones((V.shape[0], 1))]) * w
+        X, *_ = np.linalg.lstsq(A, self.means * w, rcond=None)
+        K, o = X[:3].T, X[3]
+        r = (self.means - V @ K.T - o) * w
+        return K, o, float(np.sum(r**2))
+
+    def x_of(self, K: FloatArray, o: FloatArray, dip: float, alpha0: float) -> FloatArray:
+        b = [dip if n == "dip" else alpha0 for n in self.bench]
+        return np.concatenate([K.ravel(), o, np.array(b, dtype=float)])
+
+    def unpack(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return x[:9].reshape(3, 3), x[9:12]
+
+    def _jac(self, V: FloatArray, dV: list[FloatArray], K: FloatArray, w: FloatArray) -> FloatArray:
+        n = V.shape[0]
+        J = np.zeros((n, 3, self.p))
+        for i in range(3):
+            J[:, i, 3 * i : 3 * i + 3] = -w[:, None] * V
+            J[:, i, 9 + i] = -w
+        for k, d in enumerate(dV):
+            J[:, :, 12 + k] = -w[:, None] * (d @ K.T)
+        return J.reshape(3 * n, self.p)
+
+    # Means form (equivalent for Gaussian least squares), weights sqrt(count).
+    def res_means(self, x: FloatArray) -> FloatArray:
+        K, o = self.unpack(x)
+        V, _ = self.vectors(*self.bench_values(x))
+        w = np.sqrt(self.counts)[:, None]
+        return ((self.means - V @ K.T - o) * w).ravel()
+
+    def jac_means(self, x: FloatArray) -> FloatArray:
+        K, _ = self.unpack(x)
+        V, dV = self.vectors(*self.bench_values(x))
+        return self._jac(V, dV, K, np.sqrt(self.counts))
+
+    # Per-reading form, for robust losses and statistics.
+    def res_readings(self, x: FloatArray) -> FloatArray:
+        K, o = self.unpack(x)
+        V, _ = self.vectors(*self.bench_values(x))
+        return (self.raw - V[self.idx] @ K.T - o).ravel()
+
+    def jac_readings(self, x: FloatArray) -> FloatArray:
+        K, _ = self.unpack(x)
+        V, dV = self.vectors(*self.bench_values(x))
+        return self._jac(V[self.idx], [d[self.idx] for d in dV], K, np.ones(self.idx.size))
+
+    def param_names(self) -> list[str]:
+        return _k_names(self.name) + list(self.bench)
+
+
+def _make_triad(
+    name: str,
+    raw: FloatArray,
+    readings: Readings,
+    ref: FieldReference,
+    bench: tuple[str, ...],
+    alpha0: float,
+) -> _Triad:
+    _, angles, idx = readings.attitudes()
+    m = angles.shape[0]
+    counts = np.bincount(idx, minlength=m).astype(float)
+    means = np.zeros((m, 3))
+    np.add.at(means, idx, raw)
+    means /= counts[:, None]
+    return _Triad(name, raw, idx, counts, means, angles, ref, bench, ref.dip, alpha0)
+
+
+def _design_hints(angles: FloatArray, names: Sequence[str]) -> list[str]:
+    """Kinds of attitudes that would separate what could not be told apart."""
+    deg = np.round(np.degrees(angles), 6)
+    a, t, p = deg[:, 0] % 360, deg[:, 1], deg[:, 2] % 360
+    keys = {(x, y, z) for x, y, z in zip(a, t, p, strict=True)}
+    tilted = sorted({y for y in t if 5.0 < y < 175.0})
+    theta_rev = any(
+        (x, round(180.0 - y, 6), round((z + 180.0) % 360, 6)) in keys for x, y, z in keys
+    )
+    alpha_rev = any((round((x + 180.0) % 360, 6), y, z) in keys for x, y, z in keys)
+    phis_per_theta = min(len({z for y2, z in zip(t, p, strict=True) if y2 == y}) for y in set(t))
+    hints = []
+    if len(tilted) < 2:
+        hints.append(
+            "attitudes at two or more zenith angles between 0 and 180 deg (e.g. 30, 90, 150)"
+        )
+    if not theta_rev:
+        hints.append("reversal pairs (theta, phi) and (180-theta, phi+180)")
+    if not alpha_rev and any("alpha0" in n or "dip" in n for n in names):
+        hints.append("azimuth reversal pairs (alpha and alpha+180)")
+    if phis_per_theta < 3:
+        hints.append("three or more toolfaces (phi) at each zenith angle")
+    if not hints:
+        hints.append("more attitudes spread over zenith angle, toolface and azimuth")
+    return hints
+
+
+def _group_names(names: Sequence[str]) -> str:
+    """'magnetometer (sensitivity z, offset z), dip' from full parameter names."""
+    groups: dict[str, list[str]] = {}
+    for n in names:
+        head, _, rest = n.partition(" ")
+        if rest and head in ("magnetometer", "accelerometer"):
+            groups.setdefault(head, []).append(rest)
+        else:
+            groups.setdefault(n, [])
+    return ", ".join(f"{k} ({', '.join(v)})" if v else k for k, v in groups.items())
+
+
+def _check(tri: _Triad, source: str) -> None:
+    """Refuse when the attitudes cannot separate the parameters asked for."""
+    m = tri.angles.shape[0]
+    need = tri.p // 3 + 1
+    if m < need:
+        what = f"{tri.name} K and o" + (f" with {', '.join(tri.bench)} free" if tri.bench else "")
+        raise CalibrationInputError(
+            f"{source}: too few attitudes: {m} found, at least {need} needed to fit {what}"
+        )
+    # Jacobian at a nominal triad (K = I): its null space names what moves together.
+    x0 = tri.x_of(np.eye(3), np.zeros(3), tri.dip0, tri.alpha00)
+    J = tri.jac_means(x0)
+    norms = np.linalg.norm(J, axis=0)
+    names = tri.param_names()
+    dead = [names[k] for k in np.flatnonzero(norms == 0)]
+    Js = J / np.where(norms == 0, 1.0, norms)
+    _, s, vt = np.linalg.svd(Js, full_matrices=False)
+    bad = np.flatnonzero(s < RANK_RTOL * s[0])
+    involved: list[str] = list(dead)
+    for k in bad:
+        v = np.abs(vt[k])
+        for j in np.flatnonzero(v > 0.15 * v.max()):
+            if names[j] not in involved:
+                involved.append(names[j])
+    if involved:
+        hints = _design_hints(tri.angles, involved)
+        raise NotIdentifiableError(
+            f"{source}: the {m} attitudes cannot tell apart {_group_names(involved)}; "
+            f"add {'; '.join(hints)}",
+            tuple(involved),
+        )
+
+
+def _robust_weights(r: FloatArray, f: float, loss: str) -> FloatArray:
+    z = (r / f) ** 2
+    if loss == "soft_l1":
+        return np.asarray(1.0 / np.sqrt(1.0 + z))
+    return np.asarray(np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0))))
+
+
+@dataclass
+class _Solution:
+    x: FloatArray
+    cov: FloatArray  # of x
+    resid: FloatArray  # (N, 3) per reading
+    sigma: float
+    dof: int
+    weights: FloatArray | None  # (N, 3) robust weights
+    nfev: int
+
+
+def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
+    # Stage 1: closed form; a coarse scan of alpha0 (when free) picks the basin.
+    dip, a0 = tri.dip0, tri.alpha00
+    if "alpha0" in tri.bench:
+        grid = tri.alpha00 + np.radians(np.arange(0.0, 360.0, 15.0))
+        a0 = float(min(grid, key=lambda g: tri.linear(dip, float(g))[2]))
+    K, o, _ = tri.linear(dip, a0)
+    x = tri.x_of(K, o, dip, a0)
+    nfev = 1
+    # Stage 2: nonlinear in the bench quantities.
+    if tri.bench:
+        sol = least_squares(tri.res_means, x, jac=tri.jac_means, method="lm", x_scale="jac")
+        x, nfev = sol.x, int(sol.nfev)
+    resid = tri.res_readings(x).reshape(-1, 3)
+    weights = None
+    if robust is not None:
+        if f_scale is None:
+            mad = float(np.median(np.abs(resid - np.median(resid, axis=0))))
+            f_scale = F_SCALE_SIGMAS * 1.4826 * max(mad, 1e-12)
+        sol = least_squares(
+            tri.res_readings,
+            x,
+            jac=tri.jac_readings,
+            loss=robust,
+            f_scale=f_scale,
+            method="trf",
+            x_scale="jac",
+        )
+        x, nfev = sol.x, nfev + int(sol.nfev)
+        resid = tri.res_readings(x).reshape(-1, 3)
+        weights = _robust_weights(resid, f_scale, robust)
+    n_obs = resid.size
+    dof = n_obs - tri.p
+    if weights is None:
+        J = tri.jac_means(x)
+        H = J.T @ J
+        ss = float(np.sum(resid**2))
+    else:
+        J = tri.jac_readings(x)
+        w = weights.ravel()
+        H = J.T @ (J * w[:, None])
+        ss = float(np.sum(w * resid.ravel() ** 2))
+        dof = max(int(round(float(w.sum()))) - tri.p, 1)
+    sigma2 = ss / max(dof, 1)
+    cov = np.asarray(sigma2 * np.linalg.pinv(H), dtype=np.float64)
+    return _Solution(x, cov, resid, math.sqrt(sigma2), dof, weights, nfev)
+
+
+def _triad_result(tri: _Triad, sol: _Solution) -> TriadResult:
+    K, o = tri.unpack(sol.x)
+    params = TriadParams.from_matrix(K, o)
+    G = np.zeros((12, 12))
+    G[:9, :9] = physical_jacobian(K)
+    G[9:, 9:] = np.eye(3)
+    cov = G @ sol.cov[:12, :12] @ G.T
+    r = sol.resid
+    stats = ResidualStats(
+        n_readings=int(r.shape[0]),
+        n_attitudes=int(tri.angles.shape[0]),
+        dof=int(sol.dof),
+        sigma=float(sol.sigma),
+        rms=(
+            float(np.sqrt(np.mean(r[:, 0] ** 2))),
+            float(np.sqrt(np.mean(r[:, 1] ** 2))),
+            float(np.sqrt(np.mean(r[:, 2] ** 2))),
+        ),
+        max_abs=float(np.abs(r).max()),
+        extra={"rms_norm": float(np.sqrt(np.mean(np.sum(r**2, axis=1)))), "nfev": sol.nfev},
+    )
+    return TriadResult(tri.name, params, cov, stats)
+
+
+def _parse_free(free: Iterable[str] | str | None) -> tuple[str, ...]:
+    if free is None:
+        return ()
+    items = [f.strip() for f in (free.split(",") if isinstance(free, str) else free)]
+    out: list[str] = []
+    for f in items:
+        if not f:
+            continue
+        if f in ("total_field", "total_nt", "T"):
+            raise CalibrationInputError(
+                "free: the total field cannot be left free: its scale is absorbed by the "
+                "sensitivities (give it with the reference)"
+            )
+        if f not in FREE_CHOICES:
+            raise CalibrationInputError(
+                f"free: unknown bench quantity {f!r}; expected any of {', '.join(FREE_CHOICES)}"
+            )
+        if f not in out:
+            out.append(f)
+    return tuple(sorted(out, key=FREE_CHOICES.index))
+
+
+def fit(
+    readings: Readings,
+    reference: FieldReference,
+    free: Iterable[str] | str | None = ("dip", "alpha0"),
+    robust: str | None = None,
+    *,
+    alpha0_deg: float = 0.0,
+    fit_accelerometer: bool | None = None,
+    f_scale: float | None = None,
+    source: str = "readings",
+) -> CalibrationResult:
+    """Fit K, o of the magnetometer (and accelerometer when present) and the free bench
+    quantities; refuses attitude sets that cannot separate them.
+
+    ``alpha0_deg`` is the bench's azimuth zero (magnetic azimuth of commanded alpha 0):
+    the starting value when free, the value used when not. ``f_scale`` is the robust
+    loss scale in raw units (default: 3 noise sigmas from the median absolute deviation).
+    """
+    bench = _parse_free(free)
+    if robust is not None and robust not in ROBUST_CHOICES:
+        raise CalibrationInputError(
+            f"robust: unknown loss {robust!r}; expected one of {', '.join(ROBUST_CHOICES)}"
+        )
+    if len(readings) == 0:
+        raise CalibrationInputError(f"{source}: no readings")
+    a0 = math.radians(alpha0_deg)
+    do_acc = readings.acc is not None if fit_accelerometer is None else fit_accelerometer
+    if do_acc and readings.acc is None:
+        raise CalibrationInputError(f"{source}: no accelerometer readings (ax, ay, az)")
+    mag = _make_triad("magnetometer", readings.mag, readings, reference, bench, a0)
+    tris = [mag]
+    if do_acc:
+        assert readings.acc is not None
+        tris.append(_make_triad("accelerometer", readings.acc, readings, reference, (), 0.0))
+    for tri in tris:
+        _check(tri, source)
+    results: dict[str, TriadResult] = {}
+    down: list[DownWeighted] = []
+    mag_sol: _Solution | None = None
+    for tri in tris:
+        sol = _solve(tri, robust, f_scale)
+        if tri is mag:
+            mag_sol = sol
+        results[tri.name] = _triad_result(tri, sol)
+        if sol.weights is not None:
+            wmin = sol.weights.min(axis=1)
+            assert readings.attitude_id is not None and readings.row is not None
+            for k in np.flatnonzero(wmin < DOWNWEIGHT_BELOW):
+                down.append(
+                    DownWeighted(
+                        tri.name, int(readings.attitude_id[k]), int(readings.row[k]), float(wmin[k])
+                    )
+                )
+    assert mag_sol is not None
+    quantities: dict[str, BenchQuantity] = {}
+    dip, alpha0 = mag.bench_values(mag_sol.x)
+    sig = np.sqrt(np.clip(np.diag(mag_sol.cov), 0.0, None))
+    for name, value in (("dip", dip), ("alpha0", alpha0)):
+        is_free = name in bench
+        s = float(sig[12 + bench.index(name)]) if is_free else 0.0
+        if name == "alpha0":
+            value = math.remainder(value, 2 * math.pi)
+        quantities[name] = BenchQuantity(value, s, "rad", is_free)
+    quantities["total_field"] = BenchQuantity(reference.total_nt, 0.0, "nT", False)
+    return CalibrationResult(
+        magnetometer=results["magnetometer"],
+        accelerometer=results.get("accelerometer"),
+        bench=quantities,
+        reference=reference,
+        free=bench,
+        robust=robust,
+        downweighted=tuple(down),
+        created_utc=datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+    )
