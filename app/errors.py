@@ -10,3 +10,7 @@ class UserError(Exception):
 
 # Each package's base error class is added here as the package grows one.
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError,)
+
+from drivers.errors import DriverError  # noqa: E402 - appended per package
+
+USER_ERRORS += (DriverError,)

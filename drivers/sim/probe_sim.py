@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from drivers.framing import StreamParser, ascii_frame, binary_frame
 from drivers.profiles import ProbeProfile
@@ -26,7 +27,9 @@ from drivers.sim.pty_pair import open_pty
 from drivers.sim.world import World
 
 Vec3 = tuple[float, float, float]
-Source = Callable[[float, float, float, float], tuple[Vec3, Vec3, float]]
+# source(alpha_deg, theta_deg, phi_deg, t_s) -> (mag3 nT, acc3 m/s^2, temp_c); mag3 and acc3
+# may be any indexable of three floats (a tuple, a numpy array).
+Source = Callable[[float, float, float, float], tuple[Any, Any, float]]
 PROBE_FAULTS = ("garbage", "bad_checksum", "drop", "silence", "unplug")
 
 # Decimal places per field in ASCII frames: 0.1 nT, 1e-5 m/s^2, 0.01 degC.

@@ -1,0 +1,138 @@
+"""`magbench sim`: start the simulated turntable (Modbus) and probe (pty) and print where
+they listen, until Ctrl+C. The probe's readings come from `calibration.synthetic` with the
+truth given by `--unit-truth` (docs/simulators.md describes the file)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.errors import UserError
+from calibration.errors import CalibrationInputError
+from calibration.reference import FieldReference
+from calibration.synthetic import Drift, Noise, ProbeTruth, SyntheticProbe
+from drivers.profiles import load_probe_profile, load_turntable_profile, reference_profile
+from drivers.sim import TurntableSimConfig, start_simulated_bench
+
+
+def register(subparsers: Any) -> None:
+    """Add the `sim` subcommand."""
+    p = subparsers.add_parser(
+        "sim", help="run the turntable and probe simulators until Ctrl+C",
+        description="Start the simulated turntable (Modbus TCP or RTU) and probe (a pty) "
+                    "and print where they listen.")
+    p.add_argument("--unit-truth", metavar="FILE", type=Path,
+                   help="JSON truth of the simulated probe (default: an ideal probe)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--port", type=int, default=None,
+                   help="Modbus TCP port (default: the profile's, 5020; 0: any free port)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
+    p.add_argument("--transport", choices=("tcp", "rtu"), default="tcp",
+                   help="Modbus over TCP, or RTU over a pty pair (default tcp)")
+    p.add_argument("--turntable-profile", metavar="FILE", type=Path,
+                   help="turntable profile (default: the reference turntable-tcp.toml)")
+    p.add_argument("--probe-profile", metavar="FILE", type=Path,
+                   help="probe profile (default: the reference probe-ascii.toml)")
+    p.add_argument("--speed-scale", type=float, default=1.0,
+                   help="multiply the table's speeds and accelerations (default 1)")
+    p.set_defaults(func=run)
+
+
+def load_truth(path: Path, seed: int) -> SyntheticProbe:
+    """A SyntheticProbe from a truth JSON file (per triad matrix K and offset o, noise)."""
+    where = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UserError(f"{where}: cannot read ({exc.strerror})") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{where}: line {exc.lineno}: not JSON ({exc.msg})") from None
+    try:
+        truth = ProbeTruth.from_dict(doc, where)
+    except CalibrationInputError as exc:
+        raise UserError(str(exc)) from None
+    noise = Noise(**_numbers(doc.get("noise", {}), where, "noise",
+                             {"mag_nt", "acc_ms2", "temp_c"}, vector=False))
+    drift = None
+    if "drift" in doc:
+        drift = Drift(**_numbers(doc["drift"], where, "drift",
+                                 {"temp0_c", "ramp_c_per_s", "mag_offset_per_c",
+                                  "mag_scale_per_c", "acc_offset_per_c", "acc_scale_per_c"},
+                                 vector=True))
+    ref = _numbers(doc.get("field", {}), where, "field", {"total_nt", "dip_deg"}, vector=False)
+    reference = FieldReference(ref.get("total_nt", 50000.0), ref.get("dip_deg", 65.0))
+    alpha0 = doc.get("alpha0_deg", 0.0)
+    if not isinstance(alpha0, int | float) or isinstance(alpha0, bool):
+        raise UserError(f"{where}: alpha0_deg: expected a number, got {alpha0!r}")
+    return SyntheticProbe(truth, noise=noise, drift=drift, rng=np.random.default_rng(seed),
+                          reference=reference, alpha0_deg=float(alpha0))
+
+
+def _numbers(d: Any, where: str, name: str, keys: set[str], vector: bool) -> dict[str, Any]:
+    if not isinstance(d, dict):
+        raise UserError(f"{where}: {name}: expected an object")
+    out: dict[str, Any] = {}
+    for key, value in d.items():
+        if key not in keys:
+            raise UserError(f"{where}: {name}.{key}: unknown field; expected one of "
+                            + ", ".join(sorted(keys)))
+        is_num = isinstance(value, int | float) and not isinstance(value, bool)
+        is_vec = (vector and isinstance(value, list) and len(value) == 3
+                  and all(isinstance(v, int | float) and not isinstance(v, bool)
+                          for v in value))
+        if not (is_num or is_vec):
+            want = "a number or a list of 3 numbers" if vector else "a number"
+            raise UserError(f"{where}: {name}.{key}: expected {want}, got {value!r}")
+        if is_num and key in ("mag_nt", "acc_ms2", "temp_c") and value < 0:
+            raise UserError(f"{where}: {name}.{key}: expected a number >= 0, got {value!r}")
+        out[key] = value
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start both simulators, print their addresses, serve until Ctrl+C or SIGTERM."""
+    tprof = load_turntable_profile(args.turntable_profile
+                                   or reference_profile("turntable-tcp"))
+    pprof = load_probe_profile(args.probe_profile or reference_profile("probe-ascii"))
+    synthetic = load_truth(args.unit_truth, args.seed) if args.unit_truth else \
+        SyntheticProbe(ProbeTruth.ideal(), rng=np.random.default_rng(args.seed))
+    if not args.speed_scale > 0:
+        raise UserError(f"--speed-scale: expected a number > 0, got {args.speed_scale}")
+    port = tprof.port if args.port is None else args.port
+    if not 0 <= port <= 65535:
+        raise UserError(f"--port: expected 0..65535, got {port}")
+    try:
+        bench = start_simulated_bench(
+            synthetic.sample, seed=args.seed, turntable_profile=tprof, probe_profile=pprof,
+            transport=args.transport, host=args.host, port=port,
+            config=TurntableSimConfig(speed_scale=args.speed_scale))
+    except RuntimeError as exc:
+        raise UserError(f"cannot start the simulated turntable on {args.host}:{port} "
+                        f"({exc})") from None
+    done = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    try:
+        tp = bench.turntable_profile
+        kind = "Modbus TCP" if args.transport == "tcp" else "Modbus RTU"
+        print(f"turntable: {kind} {bench.modbus_address} device id {tp.device_id}")
+        print(f"probe: {bench.probe_path} ({pprof.framing}, {pprof.baud} baud)")
+        print("Ctrl+C to stop", flush=True)
+        try:
+            while not done.wait(0.2):
+                pass
+        except KeyboardInterrupt:
+            pass
+    finally:
+        bench.stop()
+        signal.signal(signal.SIGTERM, previous)
+    print("simulators stopped", file=sys.stderr)
+    return 0
