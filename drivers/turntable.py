@@ -100,6 +100,8 @@ class Turntable:
                                  f"{self.profile.timeout_s:g} s ({_short(exc)})") from None
             except OSError as exc:
                 raise NoResponse(f"turntable: line error on {what} ({exc})") from None
+        if rr is None:   # sent with no_response_expected
+            return None
         if rr.isError():
             code = int(getattr(rr, "exception_code", 0) or 0)
             raise ModbusExceptionError(
@@ -281,7 +283,7 @@ class Turntable:
         except (TurntableError, KeyboardInterrupt) as exc:
             # A silent controller gets its stop without waiting for an answer, so the
             # caller hears of the failure within the profile's timeout.
-            with contextlib.suppress(TurntableError, AttributeError):
+            with contextlib.suppress(TurntableError):
                 self.stop(wait=not isinstance(exc, NoResponse))
             raise
 

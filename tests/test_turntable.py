@@ -20,6 +20,7 @@ from drivers.errors import (
     NoResponse,
     NotHomed,
     TargetOutOfLimits,
+    TurntableFault,
 )
 from drivers.profiles import load_turntable_profile, reference_profile
 from drivers.sim import TurntableSimConfig, start_simulated_bench
@@ -40,6 +41,18 @@ def table(bench):
     t = Turntable(bench.turntable_profile).connect()
     yield t
     t.close()
+
+
+def _stop_reached_server(bench, since: float) -> bool:
+    """Whether a stop command reached the server after `since` (it may lag the raise by
+    the server's own processing, so wait a moment)."""
+    prof = bench.turntable_profile
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
+        if (prof.commands["stop"],) in bench.server.writes(prof.holding["command"], since):
+            return True
+        time.sleep(0.02)
+    return False
 
 
 def _stops_after(bench, t_inject: float) -> list[str]:
@@ -162,16 +175,67 @@ def test_frozen_heartbeat_during_move(bench, table):
 
 def test_silent_controller_during_move(bench, table):
     prof = bench.turntable_profile
+    since = time.monotonic()
     exc, _ = _move_in_background_and_inject(bench, table, "silence", NoResponse,
                                             2 * prof.timeout_s)
     assert "no answer" in str(exc)
+    # the controller did not answer, but it was told to stop all the same
+    assert _stop_reached_server(bench, since)
 
 
 def test_modbus_exception_during_move(bench, table):
+    prof = bench.turntable_profile
+    since = time.monotonic()
     exc, _ = _move_in_background_and_inject(bench, table, "modbus_exception",
-                                            ModbusExceptionError,
-                                            2 * bench.turntable_profile.timeout_s)
+                                            ModbusExceptionError, 2 * prof.timeout_s)
     assert exc.exception_code == 4 and "device failure" in str(exc)
+    assert _stop_reached_server(bench, since)
+
+
+def test_controller_rejecting_a_target_raises_turntable_fault(tmp_path: Path):
+    """The controller's own range check (fault code 1) when its limits are narrower than
+    the driver's profile says: a TurntableFault with the code, and stop is sent."""
+    text = reference_profile("turntable-tcp").read_text()
+    narrow = tmp_path / "narrow.toml"
+    narrow.write_text(text.replace("max_deg = 180.0", "max_deg = 120.0"))
+    with start_simulated_bench(config=FAST, turntable_profile=narrow) as b:
+        wide = dataclasses.replace(load_turntable_profile(reference_profile("turntable-tcp")),
+                                   port=b.server.port)
+        with Turntable(wide) as t:
+            t.home()
+            with pytest.raises(TurntableFault, match="rejected the target") as err:
+                t.move_to(10, 150, 10)
+            assert err.value.fault_code == 1
+            assert b.turntable.log.names()[-2:] == ["move", "stop"]
+            t.reset()
+            t.move_to(10, 110, 10)
+
+
+def test_set_speed_writes_the_speed_register_and_checks_the_axes(bench, table):
+    table.set_speed(7.5)
+    prof = bench.turntable_profile
+    a = prof.holding["speed"]
+    assert struct.unpack(">f", struct.pack(">HH", *bench.turntable.hr[a:a + 2]))[0] == 7.5
+    with pytest.raises(TargetOutOfLimits, match="speed 31 deg/s outside 0..30"):
+        table.set_speed(31)
+
+
+def test_simulators_shut_down_every_thread_and_descriptor():
+    import os
+    import threading
+
+    def fds() -> int:
+        return len(os.listdir("/proc/self/fd"))
+
+    before_threads = {t.name for t in threading.enumerate()}
+    before_fds = fds()
+    for transport in ("tcp", "rtu"):
+        with start_simulated_bench(config=FAST, transport=transport) as b, \
+                Turntable(b.turntable_profile) as t:
+            t.home()
+    time.sleep(0.1)
+    assert {t.name for t in threading.enumerate()} == before_threads
+    assert fds() == before_fds
 
 
 def test_nothing_listening_raises_no_response():

@@ -4,13 +4,16 @@ over a pseudo-terminal pair, on its own asyncio loop in a background thread."""
 from __future__ import annotations
 
 import asyncio
+import collections
 import logging
 import threading
+import time
 from typing import Any
 
 from pymodbus.constants import ExcCodes
 from pymodbus.exceptions import NoSuchIdException
 from pymodbus.framer import FramerType
+from pymodbus.pdu import ModbusPDU
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
@@ -39,6 +42,11 @@ class ModbusTurntableServer:
         self._thread: threading.Thread | None = None
         self._ready = threading.Event()
         self._error: BaseException | None = None
+        # Every request that reached the server, answered or not: (monotonic time,
+        # function code, address, registers written), so tests can see e.g. a stop sent
+        # to a controller that had gone silent.
+        self.received: collections.deque[tuple[float, int, int, tuple[int, ...]]] = \
+            collections.deque(maxlen=10000)
         # pymodbus logs every silent request and deprecation; the simulator's faults are
         # deliberate, so keep its log quiet.
         logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
@@ -75,16 +83,30 @@ class ModbusTurntableServer:
             set_values[:] = stored  # type: ignore[assignment]
         return None
 
+    def _trace(self, sending: bool, pdu: ModbusPDU) -> ModbusPDU:
+        if not sending:
+            regs = tuple(getattr(pdu, "registers", ()) or ())
+            self.received.append((time.monotonic(), pdu.function_code,
+                                  int(getattr(pdu, "address", 0)), regs))
+        return pdu
+
+    def writes(self, address: int, since: float = 0.0) -> list[tuple[int, ...]]:
+        """Registers written starting at `address` after monotonic time `since`."""
+        return [regs for t, fc, addr, regs in list(self.received)
+                if t >= since and fc in (6, 16) and addr == address]
+
     async def _serve(self) -> None:
         device = self._device()
         try:
             if self.transport == "tcp":
                 self._server = ModbusTcpServer(device, address=(self.host, self.port),
-                                               ignore_missing_devices=True)
+                                               ignore_missing_devices=True,
+                                               trace_pdu=self._trace)
             else:
                 self._server = ModbusSerialServer(device, framer=FramerType.RTU,
                                                   port=self._modem_path(), baudrate=self.baud,
-                                                  ignore_missing_devices=True)
+                                                  ignore_missing_devices=True,
+                                                  trace_pdu=self._trace)
             await self._server.serve_forever(background=True)
             if self.transport == "tcp":
                 self.port = self._server.transport.sockets[0].getsockname()[1]
