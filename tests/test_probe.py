@@ -168,3 +168,53 @@ def test_opening_a_missing_port_is_a_clear_error():
     prof = load_probe_profile(reference_profile("probe-ascii"))
     with pytest.raises(ProbeDisconnected, match="cannot open /nonexistent/tty"):
         Probe(prof, port="/nonexistent/tty").open()
+
+
+def test_probe_over_a_pyserial_url(tmp_path):
+    """Any pyserial URL works as the port: here a probe behind a TCP serial server."""
+    import socket
+
+    def xor_frame(body: bytes) -> bytes:
+        x = 0
+        for b in body:
+            x ^= b
+        return b"$" + body + b"*" + f"{x:02X}".encode() + b"\r\n"
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    port = srv.getsockname()[1]
+    seen: list[bytes] = []
+
+    def device() -> None:
+        conn, _ = srv.accept()
+        with conn:
+            buf = b""
+            while b"\r\n" not in buf:
+                buf += conn.recv(100)
+            seen.append(buf)
+            conn.sendall(xor_frame(b"ACK,START") + xor_frame(b"MAG,9,90,1,2,3,4,5,6,7")
+                         + xor_frame(b"MAG,10,100,1,2,3,4,5,6,7"))
+            time.sleep(0.5)
+
+    th = threading.Thread(target=device)
+    th.start()
+    prof = load_probe_profile(reference_profile("probe-ascii"))
+    with Probe(prof, port=f"socket://127.0.0.1:{port}") as probe:
+        probe.start()
+        got = probe.collect(n=2)
+    th.join()
+    srv.close()
+    assert seen == [xor_frame(b"CMD,START")]
+    assert [s.seq for s in got] == [9, 10] and got[1].mag == (1.0, 2.0, 3.0)
+
+
+def test_world_faster_than_real_time_speeds_up_the_probe_clock():
+    prof = dataclasses.replace(load_probe_profile(reference_profile("probe-ascii")),
+                               baud=921600)   # 400 frames per real second need the line
+    with start_simulated_bench(time_scale=4.0, probe_profile=prof) as b, \
+            Probe(b.probe_profile) as probe:
+        probe.start()
+        got = probe.collect(n=200)
+    host = got[-1].host_time - got[0].host_time
+    probe_s = (got[-1].t_ms - got[0].t_ms) / 1000.0
+    assert probe_s == pytest.approx(199 / 100)           # 100 Hz on the probe's clock
+    assert probe_s / host == pytest.approx(4.0, rel=0.25)

@@ -181,6 +181,9 @@ def test_silent_controller_during_move(bench, table):
     assert "no answer" in str(exc)
     # the controller did not answer, but it was told to stop all the same
     assert _stop_reached_server(bench, since)
+    # and once it answers again the same driver carries on
+    bench.turntable.clear("silence")
+    assert table.status().homed
 
 
 def test_modbus_exception_during_move(bench, table):
