@@ -32,7 +32,7 @@ def _simulator(framing: str, baud: int, out: mp.Queue, stop: mp.Event) -> None: 
 
     prof = dataclasses.replace(load_probe_profile(reference_profile(f"probe-{framing}")),
                                baud=baud)
-    with ProbeSimulator(prof, ideal_source()) as sim:
+    with ProbeSimulator(ideal_source(), prof) as sim:
         out.put(sim.path)
         stop.wait()
         out.put((sim.frames_sent, sim.frames_overrun, sim.bytes_sent))

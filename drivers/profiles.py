@@ -129,6 +129,20 @@ class _Reader:
         self.path = path
         self.lines = text.splitlines()
         self.data = data
+        self.known: set[tuple[str, str]] = set()   # (section, key) the loader asked for
+
+    def check_unknown(self) -> None:
+        """Refuse fields no loader reads: a typo must not silently fall back to a default."""
+        def walk(node: Mapping[str, Any], section: str) -> None:
+            for key, value in node.items():
+                if isinstance(value, Mapping):
+                    walk(value, f"{section}.{key}" if section else key)
+                elif (section, key) not in self.known:
+                    sec_keys = sorted(k for s_, k in self.known if s_ == section)
+                    hint = ("expected one of " + ", ".join(sec_keys)) if sec_keys \
+                        else "unknown section"
+                    raise self.fail(section, key, f"unknown field; {hint}")
+        walk(self.data, "")
 
     def _line(self, section: str, key: str) -> int | None:
         header = re.compile(r"^\s*\[\s*" + re.escape(section) + r"\s*\]")
@@ -161,6 +175,7 @@ class _Reader:
         return node
 
     def get(self, section: str, key: str, kind: type, default: Any = ..., **rule: Any) -> Any:
+        self.known.add((section, key))
         tab = self.table(section, required=default is ...)
         if key not in tab:
             if default is ...:
@@ -291,6 +306,11 @@ def load_turntable_profile(path: str | Path) -> TurntableProfile:
         move_timeout_s=r.get("timing", "move_timeout_s", float, positive=True),
         home_timeout_s=r.get("timing", "home_timeout_s", float, positive=True),
     )
+    # A profile may carry both the TCP and the serial settings; only one set is used.
+    r.known |= {("transport", k) for k in ("host", "port", "serial_port", "baud")}
+    if encoding == "float32":
+        r.known.add(("encoding", "scale"))
+    r.check_unknown()
     for key in ("target_alpha", "target_theta", "target_phi", "speed"):
         if profile.holding[key] + 1 == profile.holding["command"]:
             raise r.fail("holding", key, "a two-register value overlaps the command register")
@@ -311,7 +331,7 @@ def load_probe_profile(path: str | Path) -> ProbeProfile:
     if sorted(fields) != sorted(PROBE_FIELDS):
         raise r.fail("framing", "fields",
                      "expected each of " + ", ".join(PROBE_FIELDS) + " exactly once")
-    return ProbeProfile(
+    profile = ProbeProfile(
         path=r.path,
         name=r.get("device", "name", str, default=Path(r.path).stem),
         port=r.get("serial", "port", str),
@@ -330,3 +350,5 @@ def load_probe_profile(path: str | Path) -> ProbeProfile:
         reconnect_interval_s=r.get("timing", "reconnect_interval_s", float, positive=True),
         max_line=r.get("framing", "max_line", int, default=256, min=32, max=4096),
     )
+    r.check_unknown()
+    return profile

@@ -176,15 +176,18 @@ class Turntable:
                 f"(limit {self.profile.heartbeat_timeout_s:g} s): controller not updating")
 
     def check_heartbeat(self) -> None:
-        """Raise HeartbeatFrozen if the heartbeat does not move within the profile's limit."""
-        deadline = time.monotonic() + self.profile.heartbeat_timeout_s
+        """Watch the heartbeat for up to the profile's limit; raise HeartbeatFrozen if it
+        does not move."""
+        p = self.profile
+        t0 = time.monotonic()
         first = self.status().heartbeat
-        while time.monotonic() < deadline:
-            time.sleep(self.profile.poll_interval_s)
+        while time.monotonic() - t0 <= p.heartbeat_timeout_s:
+            time.sleep(p.poll_interval_s)
             if self.status().heartbeat != first:
                 return
-        self._hb_changed = min(self._hb_changed, deadline - self.profile.heartbeat_timeout_s)
-        self.status()
+        raise HeartbeatFrozen(
+            f"turntable: heartbeat stuck at {first} for {time.monotonic() - t0:.2f} s "
+            f"(limit {p.heartbeat_timeout_s:g} s): controller not updating")
 
     def raise_for_fault(self, st: TurntableStatus) -> None:
         """Turn a status word's fault into its exception."""
@@ -244,6 +247,8 @@ class Turntable:
 
     def wait_in_position(self, timeout: float | None = None) -> Attitude:
         """Wait for the move started by start_move() to end in position, or raise."""
+        if self._target is None:
+            raise MoveTimeout("turntable: no move to wait for (call start_move() first)")
         with self._guard():
             return self._wait(self._target, timeout or self.profile.move_timeout_s, "move")
 

@@ -107,3 +107,15 @@ def test_probe_fields_must_name_each_value_once(tmp_path):
 def test_every_reference_profile_is_shipped():
     for name in REFERENCE_PROFILES:
         assert reference_profile(name).is_file()
+
+
+def test_a_misspelt_field_is_refused_not_ignored(tmp_path):
+    path = _edit(tmp_path, "probe-ascii", "parity = \"N\"", "parrity = \"E\"")
+    line = _line_of(path, "parrity")
+    with pytest.raises(ProfileError) as err:
+        load_probe_profile(path)
+    assert str(err.value) == (f"{path}: line {line}: serial.parrity: unknown field; "
+                              "expected one of baud, bytesize, parity, port, stopbits")
+    path = _edit(tmp_path, "turntable-tcp", "[motion]", "[motoin]")
+    with pytest.raises(ProfileError, match=r"\[motion\]: missing section"):
+        load_turntable_profile(path)

@@ -29,7 +29,7 @@ def start_sim(*extra: str) -> tuple[subprocess.Popen[str], dict[str, str]]:
     assert proc.stdout is not None
     for line in proc.stdout:
         if line.startswith("turntable:"):
-            info["modbus"] = re.search(r"(\S+:\d+)", line).group(1)   # type: ignore[union-attr]
+            info["modbus"] = line.split()[3]
         elif line.startswith("probe:"):
             info["probe"] = line.split()[1]
         elif line.startswith("Ctrl+C"):
@@ -151,3 +151,22 @@ def test_bad_profile_is_one_line_exit_2(tmp_path: Path):
     line = 1 + next(i for i, t in enumerate(text.splitlines()) if t.startswith("retries = -3"))
     assert out.stderr.strip() == (f"magbench: error: {path}: line {line}: timing.retries: "
                                   "expected an integer 0..10, got -3")
+
+
+def test_sim_over_rtu_prints_a_pty_the_rtu_driver_can_use():
+    import dataclasses
+
+    from drivers.profiles import load_turntable_profile
+    from drivers.turntable import Turntable
+
+    proc, info = start_sim("--transport", "rtu", "--speed-scale", "20")
+    try:
+        assert info["modbus"].startswith("/dev/pts/")
+        prof = dataclasses.replace(load_turntable_profile(reference_profile("turntable-rtu")),
+                                   serial_port=info["modbus"])
+        with Turntable(prof) as t:
+            t.home()
+            att = t.move_to(45.0, 30.0, 0.0)
+        assert att.theta_deg == pytest.approx(30.0, abs=0.01)
+    finally:
+        stop_sim(proc)

@@ -269,3 +269,12 @@ def test_int32_scaled_low_word_first_profile(tmp_path: Path):
         counts = struct.unpack(">i", struct.pack(">HH", hi, lo))[0]
         assert abs(counts - 123456) <= 10    # millidegrees, within the 0.01 deg tolerance
         assert abs(t.attitude().theta_deg - 78.9) <= 0.01
+
+
+def test_check_heartbeat_passes_on_a_live_controller_and_raises_on_a_frozen_one(bench, table):
+    table.check_heartbeat()
+    bench.turntable.inject("frozen_heartbeat")
+    t0 = time.monotonic()
+    with pytest.raises(HeartbeatFrozen, match="heartbeat stuck"):
+        table.check_heartbeat()
+    assert time.monotonic() - t0 <= 2 * bench.turntable_profile.heartbeat_timeout_s

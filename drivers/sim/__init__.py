@@ -89,7 +89,7 @@ def start_simulated_bench(source: Source | None = None, *, seed: int = 0,
     table = TurntableSimulator(tprof, world, config)
     server = ModbusTurntableServer(table, transport=transport or tprof.transport,
                                    host=host, port=port, baud=tprof.baud or 115200).start()
-    probe = ProbeSimulator(pprof, source or ideal_source(), world, identity=identity,
+    probe = ProbeSimulator(source or ideal_source(), pprof, world, identity=identity,
                            seed=seed)
     try:
         probe.start()

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from drivers.framing import StreamParser, ascii_frame, binary_frame
-from drivers.profiles import ProbeProfile
+from drivers.profiles import ProbeProfile, load_probe_profile, reference_profile
 from drivers.sim.pty_pair import open_pty
 from drivers.sim.world import World
 
@@ -71,11 +71,14 @@ def ideal_source(total_nt: float = 50000.0, dip_deg: float = 65.0,
 class ProbeSimulator:
     """The probe end of a pty, reachable at a stable link path that survives a replug."""
 
-    def __init__(self, profile: ProbeProfile, source: Source, world: World | None = None,
-                 identity: ProbeIdentityData | None = None, seed: int = 0,
-                 link_dir: str | None = None) -> None:
+    def __init__(self, source: Source | None = None, profile: ProbeProfile | None = None,
+                 world: World | None = None, identity: ProbeIdentityData | None = None,
+                 seed: int = 0, link_dir: str | None = None) -> None:
+        if profile is None:
+            profile = load_probe_profile(reference_profile("probe-ascii"))
         self.profile = profile
-        self.source = source
+        self.source = source or ideal_source()
+        self.error: BaseException | None = None   # what stopped the stream, if anything
         self.world = world or World()
         self.identity = identity or ProbeIdentityData()
         self.rng = random.Random(seed)
@@ -190,11 +193,18 @@ class ProbeSimulator:
                 continue
             if self._wake_r in ready:
                 os.read(self._wake_r, 64)
-            if master >= 0 and master in ready:
-                self._read_commands(master)
-            if self._streaming:
-                self._emit_due()
-            self._flush()
+            with self._lock:   # an unplug from another thread closes fds under this lock
+                if master != self._master:
+                    continue
+                if master >= 0 and master in ready:
+                    self._read_commands(master)
+                if self._streaming:
+                    try:
+                        self._emit_due()
+                    except Exception as exc:  # a broken source stops the stream, visibly
+                        self.error = exc
+                        self._streaming = False
+                self._flush()
 
     def _read_commands(self, master: int) -> None:
         try:

@@ -10,10 +10,19 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-from drivers.profiles import AxisLimits, TurntableProfile
+from drivers.profiles import (
+    AxisLimits,
+    TurntableProfile,
+    load_turntable_profile,
+    reference_profile,
+)
 from drivers.registers import decode_angle, encode_angle
 from drivers.sim.world import World
+
+if TYPE_CHECKING:
+    from drivers.sim.modbus_server import ModbusTurntableServer
 
 FAULTS = ("estop", "following_error", "limit", "frozen_heartbeat", "silence",
           "modbus_exception")
@@ -99,8 +108,10 @@ class CommandLog:
 class TurntableSimulator:
     """Controller logic behind a profile's register map, advanced by the world clock."""
 
-    def __init__(self, profile: TurntableProfile, world: World | None = None,
+    def __init__(self, profile: TurntableProfile | None = None, world: World | None = None,
                  config: TurntableSimConfig | None = None) -> None:
+        if profile is None:
+            profile = load_turntable_profile(reference_profile("turntable-tcp"))
         self.profile = profile
         self.world = world or World()
         self.config = config or TurntableSimConfig()
@@ -125,6 +136,14 @@ class TurntableSimulator:
             self._put(self.hr, profile.holding[key], value)
         self._put(self.hr, profile.holding["speed"], profile.speed_deg_s)
         self.world.attach(self)
+
+    def serve(self, transport: str = "tcp", host: str = "127.0.0.1", port: int = 0
+              ) -> ModbusTurntableServer:
+        """Put this controller behind a started pymodbus server (TCP, or RTU on a pty)."""
+        from drivers.sim.modbus_server import ModbusTurntableServer
+
+        return ModbusTurntableServer(self, transport, host, port,
+                                     baud=self.profile.baud or 115200).start()
 
     @property
     def moving(self) -> bool:
