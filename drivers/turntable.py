@@ -8,6 +8,7 @@ always sends stop first. Limits are checked before anything is sent.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -36,6 +37,10 @@ from drivers.registers import bit, decode_angle, encode_angle
 from drivers.types import Attitude, TurntableStatus
 
 AXES = ("alpha", "theta", "phi")
+
+# pymodbus logs every timeout at ERROR; the driver raises its own exception for those, so
+# keep pymodbus quiet unless the application configures logging itself.
+logging.getLogger("pymodbus").addHandler(logging.NullHandler())
 
 
 class Turntable:
@@ -219,6 +224,21 @@ class Turntable:
         if not 0 < deg_s <= top:
             raise TargetOutOfLimits(f"turntable: speed {deg_s} deg/s outside 0..{top:g}")
         self._write(self.profile.holding["speed"], self._angle_words(deg_s), "set speed")
+
+    @property
+    def speed_deg_s(self) -> float:
+        """The controller's speed limit for every axis, deg/s (read back from it)."""
+        p = self.profile
+        client = self._client
+        if client is None:
+            raise NoResponse("turntable: not connected (call connect() first)")
+        rr = self._call("read speed", client.read_holding_registers, p.holding["speed"],
+                        count=2)
+        return decode_angle(list(rr.registers), p.angle_encoding, p.word_order, p.angle_scale)
+
+    @speed_deg_s.setter
+    def speed_deg_s(self, value: float) -> None:
+        self.set_speed(value)
 
     def check_target(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
         """Raise TargetOutOfLimits if a target lies outside the profile's limits."""

@@ -151,17 +151,25 @@ def test_no_reply_and_nak(bench, probe):
         probe.set_rate(5000)
 
 
-def test_probe_fault_during_a_move_stops_the_turntable(bench, probe):
-    """The guard a run engine uses: any driver fault inside it sends the table stop."""
+@pytest.mark.parametrize("fault, exc_type", [("unplug", ProbeDisconnected),
+                                             ("silence", ProbeSilent)])
+def test_probe_fault_during_a_move_stops_the_turntable(bench, probe, fault, exc_type):
+    """The guard a run engine uses: a probe fault while the table moves sends stop, the
+    error comes within twice the silence timeout, and the samples taken are kept."""
     with Turntable(bench.turntable_profile) as t:
         t.home()
         probe.start()
-        with pytest.raises(ProbeDisconnected), stop_on_fault(t):
+        with pytest.raises(exc_type) as err, stop_on_fault(t):
             bench.turntable.log.entries.clear()
             t.start_move(180, 100, 180)
-            bench.probe.inject("unplug")
+            time.sleep(0.2)
+            t0 = time.monotonic()
+            bench.probe.inject(fault)
             probe.collect(duration=5)
+        assert time.monotonic() - t0 <= 2 * bench.probe_profile.silence_timeout_s
         assert bench.turntable.log.names()[-2:] == ["move", "stop"]
+        kept = err.value.samples
+        assert kept and len(kept) + probe.samples.qsize() == probe.stats.frames
 
 
 def test_opening_a_missing_port_is_a_clear_error():

@@ -106,6 +106,7 @@ def test_sim_probe_emits_the_truth_files_model(tmp_path: Path):
              "magnetometer": {"matrix": K.tolist(), "offset": [100.0, -200.0, 50.0]},
              "accelerometer": {"matrix": np.eye(3).tolist(), "offset": [0.0, 0.0, 0.1]},
              "noise": {"mag_nt": 0.0, "acc_ms2": 0.0},
+             "drift": {"temp0_c": 20.0, "ramp_c_per_s": 2.0},
              "field": {"total_nt": 48000.0, "dip_deg": 60.0}}
     path = tmp_path / "truth.json"
     path.write_text(json.dumps(truth))
@@ -114,9 +115,13 @@ def test_sim_probe_emits_the_truth_files_model(tmp_path: Path):
         prof = load_probe_profile(reference_profile("probe-ascii"))
         with Probe(prof, port=info["probe"]) as probe:
             probe.start()
-            s = probe.collect(n=5)[-1]
+            got = probe.collect(n=40)
+            s = got[-1]
     finally:
         stop_sim(proc)
+    # the temperature ramps at 2 degC/s on the probe's clock (0.01 degC resolution)
+    slope = (got[-1].temp_c - got[0].temp_c) / ((got[-1].t_ms - got[0].t_ms) / 1000.0)
+    assert slope == pytest.approx(2.0, abs=0.1)
     # table at its power-up attitude; the field magnitude after undoing K, o is T
     v = np.linalg.solve(K, np.array(s.mag) - [100.0, -200.0, 50.0])
     assert np.linalg.norm(v) == pytest.approx(48000.0, abs=0.5)

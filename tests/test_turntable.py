@@ -216,6 +216,10 @@ def test_controller_rejecting_a_target_raises_turntable_fault(tmp_path: Path):
 
 def test_set_speed_writes_the_speed_register_and_checks_the_axes(bench, table):
     table.set_speed(7.5)
+    assert table.speed_deg_s == 7.5
+    table.speed_deg_s = 12.0
+    assert table.speed_deg_s == 12.0
+    table.set_speed(7.5)
     prof = bench.turntable_profile
     a = prof.holding["speed"]
     assert struct.unpack(">f", struct.pack(">HH", *bench.turntable.hr[a:a + 2]))[0] == 7.5

@@ -47,9 +47,9 @@ class ModbusTurntableServer:
         # to a controller that had gone silent.
         self.received: collections.deque[tuple[float, int, int, tuple[int, ...]]] = \
             collections.deque(maxlen=10000)
-        # pymodbus logs every silent request and deprecation; the simulator's faults are
-        # deliberate, so keep its log quiet.
-        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+        # pymodbus logs the simulator's deliberate faults; keep them off stderr unless the
+        # application configures logging itself.
+        logging.getLogger("pymodbus").addHandler(logging.NullHandler())
 
     # --- pymodbus glue -------------------------------------------------------------
     def _device(self) -> SimDevice:
