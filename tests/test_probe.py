@@ -61,10 +61,12 @@ def test_bad_checksums_are_counted_and_skipped(bench, probe):
     bench.probe.inject("bad_checksum", 0.2)
     probe.start()
     got = probe.collect(n=300)
-    bench.probe.inject("bad_checksum", 0.0)
-    assert probe.stats.checksum_errors > 20
-    # every bad frame is a missing seq: checksum errors show up as lost frames
-    assert probe.stats.lost_frames >= probe.stats.checksum_errors - 1
+    bench.probe.clear("bad_checksum")
+    probe.collect(n=20)
+    probe.stop()        # the ACK comes after every frame sent: the counts are final
+    assert bench.probe.frames_corrupted > 20
+    assert probe.stats.checksum_errors == bench.probe.frames_corrupted
+    assert probe.stats.lost_frames == bench.probe.frames_corrupted   # each is a seq gap
     assert all(math.hypot(*s.mag) == pytest.approx(50000.0, abs=1) for s in got)
 
 
@@ -85,11 +87,11 @@ def test_dropped_frames_are_counted_exactly(bench, probe):
     bench.probe.inject("drop", 0.1)
     probe.collect(n=300)
     bench.probe.clear("drop")
-    probe.collect(n=20)
-    first, last = probe.stats.last_seq - probe.stats.frames - probe.stats.lost_frames + 1, \
-        probe.stats.last_seq
-    assert probe.stats.lost_frames > 10
-    assert probe.stats.frames + probe.stats.lost_frames == last - first + 1
+    probe.collect(n=20)   # a frame after the last drop reveals its gap
+    probe.stop()
+    assert bench.probe.frames_dropped > 10
+    assert probe.stats.lost_frames == bench.probe.frames_dropped
+    assert probe.stats.checksum_errors == 0
 
 
 def _fault_during_collect(bench, probe, fault, exc_type):

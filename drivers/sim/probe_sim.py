@@ -86,6 +86,8 @@ class ProbeSimulator:
         self.faults: dict[str, float] = {}
         self.frames_sent = 0
         self.frames_overrun = 0
+        self.frames_dropped = 0      # by the injected "drop" fault
+        self.frames_corrupted = 0    # by the injected "bad_checksum" fault
         self.bytes_sent = 0
         self.commands: list[str] = []
         self._own_dir = link_dir is None
@@ -277,6 +279,7 @@ class ProbeSimulator:
             if "silence" in faults:
                 continue
             if "drop" in faults and self.rng.random() < faults["drop"]:
+                self.frames_dropped += 1
                 continue
             mag, acc, temp = self.source(*self.world.attitude(t), t)
             named = {"mx": mag[0] * mag_k, "my": mag[1] * mag_k, "mz": mag[2] * mag_k,
@@ -290,8 +293,10 @@ class ProbeSimulator:
             else:
                 frame = binary_frame(seq, t_ms, [named[f] for f in p.fields])
             if "bad_checksum" in faults and self.rng.random() < faults["bad_checksum"]:
-                frame = frame[:-4] + bytes([frame[-4] ^ 0x01]) + frame[-3:] \
-                    if p.framing == "ascii" else frame[:-1] + bytes([frame[-1] ^ 0xFF])
+                # flip one bit of the seq field: a digit stays a digit (ASCII), and the
+                # checksum or CRC no longer matches
+                frame = frame[:5] + bytes([frame[5] ^ 0x01]) + frame[6:]
+                self.frames_corrupted += 1
             if "garbage" in faults and self.rng.random() < faults["garbage"]:
                 frame = bytes(self.rng.getrandbits(8) for _ in range(self.rng.randint(1, 40))) \
                     + frame
