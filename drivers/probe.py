@@ -39,6 +39,9 @@ class Probe:
         self.port = port or profile.port
         self.samples: queue.Queue[Sample] = queue.Queue()
         self.callbacks: list[Callable[[Sample], None]] = []
+        # Called from the reader thread when it notices a fault (the same exception that
+        # check() will raise), so a consumer reading `samples` directly hears at once.
+        self.fault_callbacks: list[Callable[[ProbeError], None]] = []
         self.stats = ProbeStats()
         self.rate_hz = profile.rate_hz
         self._ser: serial.SerialBase | None = None
@@ -166,6 +169,9 @@ class Probe:
         with self._fault_lock:
             if self._fault is None:
                 self._fault = fault
+        for cb in self.fault_callbacks:
+            with contextlib.suppress(Exception):   # a consumer's bug must not kill the reader
+                cb(fault)
 
     def check(self) -> None:
         """Raise (once) the fault the reader thread noticed, if any."""

@@ -133,7 +133,10 @@ def test_silent_probe_raises_and_reconnects(bench, probe):
 
 
 def test_unplugged_probe_raises_and_reconnects_after_replug(bench, probe):
+    heard: list[Exception] = []
+    probe.fault_callbacks.append(heard.append)
     exc = _fault_during_collect(bench, probe, "unplug", ProbeDisconnected)
+    assert heard and heard[0] is exc      # a queue reader hears of it at the same moment
     assert "lost" in str(exc)
     bench.probe.clear("unplug")
     more = probe.collect(n=20, timeout=3)
