@@ -125,11 +125,11 @@ class TurntableSimulator:
         self.homed = False
         self._homing = False
         self._moving = False
+        self._no_wobble = False     # a halt or stop ramp ends without overshoot
         self.fault_code = 0
         self._estop_pressed = False
         self._stall_armed = False
         self._frozen_inputs: list[int] | None = None
-        self._hb_offset = 0
         self.hr = [0] * (max(profile.holding.values()) + 2)
         for key, value in zip(("target_alpha", "target_theta", "target_phi"),
                               self.config.start_deg, strict=True):
@@ -175,7 +175,7 @@ class TurntableSimulator:
                 self._put(regs, p.inputs[key], value)
             regs[p.inputs["status"]] = self._status_word(now)
             regs[p.inputs["fault_code"]] = self.fault_code
-            hb = int(now / self.config.heartbeat_period_s) + self._hb_offset
+            hb = int(now / self.config.heartbeat_period_s)
             regs[p.inputs["heartbeat"]] = hb & 0xFFFF
             return regs
 
@@ -204,15 +204,13 @@ class TurntableSimulator:
             out = []
             for i, ax in enumerate(self._axes):
                 pos = ax.pos_vel(t)[0]
-                if self._arrival is not None and t >= self._arrival and not self._homing_or_stop:
+                if self._arrival is not None and t >= self._arrival and not self._no_wobble:
                     dt = t - self._arrival
                     phase = 2 * math.pi * self.config.wobble_hz * dt
                     pos += (self.config.wobble_deg * math.exp(-dt / self.config.wobble_tau_s)
                             * math.sin(phase + i))
                 out.append(pos % 360.0 if ax.limits.wraps else pos)
             return (out[0], out[1], out[2])
-
-    _homing_or_stop = False
 
     def _in_motion(self, t: float) -> bool:
         return any(t < ax.t0 + ax.duration() for ax in self._axes)
@@ -244,11 +242,11 @@ class TurntableSimulator:
             ax.p0, ax.t0, ax.dist, ax.v0 = pos, t, 0.0, 0.0
         self._moving = False
         self._homing = False
-        self._homing_or_stop = True
+        self._no_wobble = True
         self._arrival = None
 
     def _start(self, targets: list[float], speed: float, now: float) -> None:
-        self._homing_or_stop = False
+        self._no_wobble = False
         for ax, target in zip(self._axes, targets, strict=True):
             pos = ax.pos_vel(now)[0]
             if ax.limits.wraps:
@@ -269,7 +267,7 @@ class TurntableSimulator:
             pos, vel = ax.pos_vel(now)
             ax.p0, ax.t0, ax.dist, ax.v0 = pos, now, 0.0, vel
         self._homing = False
-        self._homing_or_stop = True
+        self._no_wobble = True
         self._arrival = None
         self._moving = any(ax.v0 for ax in self._axes)
 
