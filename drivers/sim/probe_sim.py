@@ -16,6 +16,7 @@ import shutil
 import tempfile
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,6 +94,8 @@ class ProbeSimulator:
         self._own_dir = link_dir is None
         self._dir = Path(link_dir or tempfile.mkdtemp(prefix="magbench-probe-"))
         self.path = str(self._dir / "probe")
+        if self._own_dir:   # removed by stop(), or at exit if nobody called it
+            self._cleanup = weakref.finalize(self, shutil.rmtree, str(self._dir), True)
         self._lock = threading.Lock()
         self._master = -1
         self._slave = -1
@@ -129,7 +132,7 @@ class ProbeSimulator:
             with contextlib.suppress(OSError):
                 os.close(fd)
         if self._own_dir:
-            shutil.rmtree(self._dir, ignore_errors=True)
+            self._cleanup()
 
     def __enter__(self) -> ProbeSimulator:
         return self.start()
