@@ -3,10 +3,12 @@ rather than a bug (traceback)."""
 
 from __future__ import annotations
 
+from calibration.errors import CalibrationError
+
 
 class UserError(Exception):
     """A mistake in what the user asked for, with a one-line message."""
 
 
 # Each package's base error class is added here as the package grows one.
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError,)
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError, CalibrationError)

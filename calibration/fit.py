@@ -212,8 +212,9 @@ def _group_names(names: Sequence[str]) -> str:
     return ", ".join(f"{k} ({', '.join(v)})" if v else k for k, v in groups.items())
 
 
-def _check(tri: _Triad, source: str) -> None:
-    """Refuse when the attitudes cannot separate the parameters asked for."""
+def _check(tri: _Triad, source: str) -> float:
+    """Refuse when the attitudes cannot separate the parameters asked for; else return the
+    condition number of the column-scaled Jacobian."""
     m = tri.angles.shape[0]
     need = tri.p // 3 + 1
     if m < need:
@@ -243,6 +244,7 @@ def _check(tri: _Triad, source: str) -> None:
             f"add {'; '.join(hints)}",
             tuple(involved),
         )
+    return float(s[0] / s[-1])
 
 
 def _robust_weights(r: FloatArray, f: float, loss: str) -> FloatArray:
@@ -311,7 +313,7 @@ def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
     return _Solution(x, cov, resid, math.sqrt(sigma2), dof, weights, nfev)
 
 
-def _triad_result(tri: _Triad, sol: _Solution) -> TriadResult:
+def _triad_result(tri: _Triad, sol: _Solution, condition: float) -> TriadResult:
     K, o = tri.unpack(sol.x)
     params = TriadParams.from_matrix(K, o)
     G = np.zeros((12, 12))
@@ -330,12 +332,17 @@ def _triad_result(tri: _Triad, sol: _Solution) -> TriadResult:
             float(np.sqrt(np.mean(r[:, 2] ** 2))),
         ),
         max_abs=float(np.abs(r).max()),
-        extra={"rms_norm": float(np.sqrt(np.mean(np.sum(r**2, axis=1)))), "nfev": sol.nfev},
+        extra={
+            "rms_norm": float(np.sqrt(np.mean(np.sum(r**2, axis=1)))),
+            "nfev": sol.nfev,
+            "condition": condition,
+        },
     )
     return TriadResult(tri.name, params, cov, stats)
 
 
-def _parse_free(free: Iterable[str] | str | None) -> tuple[str, ...]:
+def parse_free(free: Iterable[str] | str | None) -> tuple[str, ...]:
+    """Validated free bench quantities from names or a comma-separated string."""
     if free is None:
         return ()
     items = [f.strip() for f in (free.split(",") if isinstance(free, str) else free)]
@@ -375,7 +382,7 @@ def fit(
     the starting value when free, the value used when not. ``f_scale`` is the robust
     loss scale in raw units (default: 3 noise sigmas from the median absolute deviation).
     """
-    bench = _parse_free(free)
+    bench = parse_free(free)
     if robust is not None and robust not in ROBUST_CHOICES:
         raise CalibrationInputError(
             f"robust: unknown loss {robust!r}; expected one of {', '.join(ROBUST_CHOICES)}"
@@ -391,16 +398,15 @@ def fit(
     if do_acc:
         assert readings.acc is not None
         tris.append(_make_triad("accelerometer", readings.acc, readings, reference, (), 0.0))
-    for tri in tris:
-        _check(tri, source)
+    conditions = [_check(tri, source) for tri in tris]
     results: dict[str, TriadResult] = {}
     down: list[DownWeighted] = []
     mag_sol: _Solution | None = None
-    for tri in tris:
+    for tri, condition in zip(tris, conditions, strict=True):
         sol = _solve(tri, robust, f_scale)
         if tri is mag:
             mag_sol = sol
-        results[tri.name] = _triad_result(tri, sol)
+        results[tri.name] = _triad_result(tri, sol, condition)
         if sol.weights is not None:
             wmin = sol.weights.min(axis=1)
             assert readings.attitude_id is not None and readings.row is not None

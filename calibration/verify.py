@@ -5,7 +5,9 @@ The probe's attitude comes from its readings only: zenith angle and toolface fro
 accelerometer, then azimuth by seed eq. 5 from the magnetometer. Errors are against the
 commanded attitude; the azimuth reference is ``commanded alpha + alpha0`` with the
 result's alpha0 (the bench's azimuth zero belongs to the bench, not the probe, so the same
-reference serves before and after correction). "Before" uses the raw readings as they
+reference serves before and after correction). Likewise the dip error is against the
+result's dip (estimated when free, else the given one) and the |T| error against the
+reference's total field. "Before" uses the raw readings as they
 are (they are nominally in nT and m/s^2). Azimuth and toolface are undefined with the
 tool axis vertical: attitudes with a commanded zenith angle within ``VERTICAL_DEG`` of 0
 or 180 deg get NaN for both.
@@ -166,7 +168,7 @@ def verify(
     acc_mean = None if readings.acc is None else mean(readings.acc)
     a, t, p = angles.T
     alpha0 = result.alpha0
-    dip_ref = ref.dip
+    dip_ref = result.dip  # the bench's own dip: estimated when free, else the given one
     mt = result.magnetometer
     acc_t = result.accelerometer
 

@@ -1,0 +1,81 @@
+"""Fitting from files, for scripts and notebooks as well as `magbench fit`.
+
+from app.fitting import fit_file
+result = fit_file("readings.csv", total_nt=50_000, dip_deg=65, out="result.json")
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from pathlib import Path
+
+from calibration.errors import CalibrationInputError
+from calibration.fit import ROBUST_CHOICES, fit, parse_free
+from calibration.readings import Readings
+from calibration.readings_csv import parse_readings_csv
+from calibration.reference import STANDARD_GRAVITY, FieldReference
+from calibration.result import CalibrationResult
+
+
+def load_readings(path: str | Path) -> Readings:
+    """Readings from a CSV file (docs/readings-csv.md)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise CalibrationInputError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise CalibrationInputError(f"{p}: not a text file ({exc.reason})") from None
+    return parse_readings_csv(text, source=str(p))
+
+
+def save_result(result: CalibrationResult, path: str | Path) -> None:
+    """Write RESULT.json (docs/result-json.md)."""
+    p = Path(path)
+    try:
+        p.write_text(result.to_json() + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise CalibrationInputError(f"{p}: cannot write ({exc.strerror or exc})") from None
+
+
+def load_result(path: str | Path) -> CalibrationResult:
+    """Read RESULT.json."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CalibrationInputError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    return CalibrationResult.from_json(text, where=str(p))
+
+
+def fit_file(
+    readings_csv: str | Path,
+    total_nt: float,
+    dip_deg: float,
+    free: Iterable[str] | str | None = ("dip", "alpha0"),
+    robust: str | None = None,
+    gravity: float = STANDARD_GRAVITY,
+    alpha0_deg: float = 0.0,
+    out: str | Path | None = None,
+) -> CalibrationResult:
+    """Fit the readings in a CSV file; write the result to ``out`` when given."""
+    for name, v in (("total_nt", total_nt), ("dip_deg", dip_deg), ("gravity", gravity)):
+        if not math.isfinite(v):
+            raise CalibrationInputError(f"{name}: expected a finite number, got {v}")
+    reference = FieldReference(float(total_nt), float(dip_deg), float(gravity))
+    free = parse_free(free)  # option mistakes before the file's
+    if robust is not None and robust not in ROBUST_CHOICES:
+        raise CalibrationInputError(f"robust: unknown loss {robust!r}")
+    readings = load_readings(readings_csv)
+    result = fit(
+        readings,
+        reference,
+        free=free,
+        robust=robust,
+        alpha0_deg=alpha0_deg,
+        source=str(readings_csv),
+    )
+    if out is not None:
+        save_result(result, out)
+    return result

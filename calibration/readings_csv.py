@@ -1,0 +1,131 @@
+"""The readings CSV format (docs/readings-csv.md), parsed from and written to text.
+
+Required columns ``alpha_deg,theta_deg,phi_deg,mx,my,mz``; optional ``ax,ay,az`` (all three
+or none) and ``temp_c``; other columns are ignored. One row per reading; rows with the same
+commanded angles belong to one attitude. Lines that are blank or start with ``#`` are
+skipped. Every error names the source, the line (1-based, as an editor shows it) and the
+column.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+
+import numpy as np
+
+from calibration.errors import CalibrationInputError
+from calibration.readings import Readings
+
+REQUIRED = ("alpha_deg", "theta_deg", "phi_deg", "mx", "my", "mz")
+ACC = ("ax", "ay", "az")
+OPTIONAL = (*ACC, "temp_c")
+
+
+def _number(text: str, source: str, line: int, column: str) -> float:
+    s = text.strip()
+    try:
+        v = float(s)
+    except ValueError:
+        shown = repr(s) if s else "an empty field"
+        raise CalibrationInputError(
+            f"{source}: line {line}, column {column}: expected a number, got {shown}"
+        ) from None
+    if not math.isfinite(v):
+        raise CalibrationInputError(
+            f"{source}: line {line}, column {column}: expected a finite number, got {s!r}"
+        )
+    return v
+
+
+def parse_readings_csv(text: str, source: str = "readings.csv") -> Readings:
+    """Readings from CSV text; ``source`` names the file in error messages."""
+    reader = csv.reader(io.StringIO(text))
+    header: list[str] | None = None
+    header_line = 0
+    rows: list[list[float]] = []
+    lines: list[int] = []
+    cols: dict[str, int] = {}
+    wanted: list[str] = []
+    for fields in reader:
+        line = reader.line_num
+        if not fields or all(not f.strip() for f in fields) or fields[0].lstrip().startswith("#"):
+            continue
+        if header is None:
+            header = [f.strip() for f in fields]
+            header_line = line
+            for k, name in enumerate(header):
+                if name in cols:
+                    raise CalibrationInputError(
+                        f"{source}: line {line}: column {name!r} appears twice"
+                    )
+                cols[name] = k
+            missing = [c for c in REQUIRED if c not in cols]
+            if missing:
+                raise CalibrationInputError(
+                    f"{source}: line {line}: missing column {', '.join(map(repr, missing))} "
+                    f"(required: {','.join(REQUIRED)})"
+                )
+            have_acc = [c for c in ACC if c in cols]
+            if have_acc and len(have_acc) < 3:
+                lack = [c for c in ACC if c not in cols]
+                raise CalibrationInputError(
+                    f"{source}: line {line}: missing column {', '.join(map(repr, lack))} "
+                    "(ax, ay, az go together)"
+                )
+            wanted = list(REQUIRED) + (list(ACC) if have_acc else [])
+            wanted += ["temp_c"] if "temp_c" in cols else []
+            continue
+        if len(fields) != len(header):
+            raise CalibrationInputError(
+                f"{source}: line {line}: {len(fields)} fields, expected {len(header)} "
+                f"as in the header (line {header_line})"
+            )
+        values = [_number(fields[cols[c]], source, line, c) for c in wanted]
+        if not 0.0 <= values[1] <= 180.0:
+            raise CalibrationInputError(
+                f"{source}: line {line}, column theta_deg: {fields[cols['theta_deg']].strip()} "
+                "is outside 0 to 180"
+            )
+        rows.append(values)
+        lines.append(line)
+    if header is None:
+        raise CalibrationInputError(
+            f"{source}: no header row; expected columns {','.join(REQUIRED)}"
+        )
+    if not rows:
+        raise CalibrationInputError(f"{source}: no readings after the header (line {header_line})")
+    a = np.array(rows)
+    k = 6
+    acc = None
+    if "ax" in wanted:
+        acc, k = a[:, 6:9], 9
+    temp = a[:, k] if "temp_c" in wanted else None
+    return Readings.from_degrees(
+        a[:, 0], a[:, 1], a[:, 2], a[:, 3:6], acc=acc, temp_c=temp, row=np.array(lines)
+    )
+
+
+def format_readings_csv(readings: Readings) -> str:
+    """CSV text of ``readings`` (angles in degrees), full float precision."""
+    cols = list(REQUIRED)
+    # Commanded angles were degrees to begin with: undo the float noise of rad -> deg.
+    parts: list[np.ndarray] = [
+        np.round(np.degrees(readings.alpha), 9)[:, None],
+        np.round(np.degrees(readings.theta), 9)[:, None],
+        np.round(np.degrees(readings.phi), 9)[:, None],
+        readings.mag,
+    ]
+    if readings.acc is not None:
+        cols += list(ACC)
+        parts.append(readings.acc)
+    if readings.temp_c is not None:
+        cols.append("temp_c")
+        parts.append(readings.temp_c[:, None])
+    data = np.hstack(parts)
+    out = io.StringIO()
+    out.write(",".join(cols) + "\n")
+    for row in data:
+        out.write(",".join(repr(float(v)) for v in row) + "\n")
+    return out.getvalue()
