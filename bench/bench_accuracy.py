@@ -48,7 +48,7 @@ def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x**2)))
 
 
-def one_probe(rng: np.random.Generator, noise_nt: float) -> tuple[float, float]:
+def one_probe(rng: np.random.Generator, noise_nt: float) -> tuple[float, float, float]:
     truth = random_truth(rng)
     alpha0_deg = float(rng.uniform(-20.0, 20.0))
     # The bench's dip is known only roughly: the reference given to the fit is 0.3 deg off.
@@ -80,13 +80,24 @@ def one_probe(rng: np.random.Generator, noise_nt: float) -> tuple[float, float]:
             res.alpha0,
         )
     )
+    # For comparison only: the fitted K, o referenced to the TRUE alpha0 instead.
+    ours_true0 = rms(
+        az_errors(
+            held,
+            res.magnetometer.matrix,
+            res.magnetometer.offset,
+            res.accelerometer.matrix,
+            res.accelerometer.offset,
+            np.radians(alpha0_deg),
+        )
+    )
     assert cal.acc is not None
     Me, oe = ellipsoid_fit(cal.mag, ref.total_nt)
     Mae, oae = ellipsoid_fit(cal.acc, ref.gravity)
     e_cal = az_errors(cal, Me, oe, Mae, oae, 0.0)
     a0e = float(np.angle(np.mean(np.exp(1j * e_cal))))
     ell = rms(az_errors(held, Me, oe, Mae, oae, a0e))
-    return ours / floor, ell / floor
+    return ours / floor, ell / floor, ours_true0 / floor
 
 
 def main() -> int:
@@ -98,7 +109,7 @@ def main() -> int:
     )
     print(
         f"{'noise nT':>9} {'fit median':>11} {'fit worst':>10} {'ellipsoid median':>17} "
-        f"{'ellipsoid worst':>16}"
+        f"{'ellipsoid worst':>16} {'fit@true-alpha0 med/worst':>26}"
     )
     ok = True
     for noise in NOISE_NT:
@@ -107,9 +118,14 @@ def main() -> int:
         ok &= bool(med <= 1.02 and worst <= 1.05)
         print(
             f"{noise:9.0f} {med:11.4f} {worst:10.4f} {np.median(ratios[:, 1]):17.3f} "
-            f"{ratios[:, 1].max():16.3f}"
+            f"{ratios[:, 1].max():16.3f} "
+            f"{np.median(ratios[:, 2]):>15.4f} / {ratios[:, 2].max():.4f}"
         )
     print(f"target (median <= 1.02, worst <= 1.05): {'met' if ok else 'MISSED'}")
+    print(
+        "last column: the fitted K, o against the TRUE alpha0 (not what a bench can do; "
+        "shows what the alpha0 estimate adds)"
+    )
     return 0
 
 

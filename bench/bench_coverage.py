@@ -78,7 +78,34 @@ def main() -> int:
     for name, c, s in zip(names, inside.mean(axis=0), z.std(axis=0), strict=True):
         print(f"  {name:28s} {100 * c:6.1f} %   z std {s:.3f}")
     print(f"target: {'met' if 0.93 <= cov <= 0.97 else 'MISSED'}")
+    robust_coverage(max(n // 3, 50), rng)
     return 0
+
+
+def robust_coverage(n: int, rng: np.random.Generator) -> None:
+    """The same with 10 gross outliers (2000 nT) per probe and the robust fits."""
+    for loss in ("soft_l1", "huber"):
+        inside = []
+        for _ in range(n):
+            truth = random_truth(rng)
+            alpha0_deg = float(rng.uniform(-20, 20))
+            probe = SyntheticProbe(
+                truth, Noise(20.0, 0.002), rng=rng, reference=TRUE_FIELD, alpha0_deg=alpha0_deg
+            )
+            r = probe.readings(standard_36(), 20)
+            mag = r.mag.copy()
+            mag[rng.choice(len(r), 10, replace=False)] += rng.normal(0.0, 2000.0, (10, 3))
+            r = type(r)(r.alpha, r.theta, r.phi, mag, r.acc, r.temp_c, r.attitude_id)
+            res = fit(r, TRUE_FIELD, free=("dip", "alpha0"), robust=loss)
+            t = res.magnetometer
+            est = np.append(t.params.vector(), res.bench["alpha0"].value)
+            true = np.append(truth.mag.params.vector(), np.radians(alpha0_deg))
+            sig = np.append(t.sigma, res.bench["alpha0"].sigma)
+            inside.append(np.abs(est - true) <= 2 * sig)
+        print(
+            f"robust {loss}, 10 outliers per probe, {n} probes x 13 magnetometer parameters: "
+            f"k=2 coverage {100 * np.mean(inside):.2f} %"
+        )
 
 
 if __name__ == "__main__":

@@ -254,6 +254,14 @@ def _robust_weights(r: FloatArray, f: float, loss: str) -> FloatArray:
     return np.asarray(np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0))))
 
 
+def _psi_slope(r: FloatArray, f: float, loss: str) -> FloatArray:
+    """d(w r)/dr of the robust loss."""
+    z = (r / f) ** 2
+    if loss == "soft_l1":
+        return np.asarray((1.0 + z) ** -1.5)
+    return np.asarray(np.where(z <= 1.0, 1.0, 0.0))
+
+
 @dataclass
 class _Solution:
     x: FloatArray
@@ -303,18 +311,28 @@ def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
         H = J.T @ J
         ss = float(np.sum(resid**2))
     else:
+        # Huber's M-estimator covariance: sum(psi^2)/(n-p) / mean(psi')^2 * inv(J^T J),
+        # psi = w r the influence of each residual, psi' its slope.
+        assert robust is not None and f_scale is not None
         J = tri.jac_readings(x)
-        w = weights.ravel()
-        H = J.T @ (J * w[:, None])
-        ss = float(np.sum(w * resid.ravel() ** 2))
-        dof = max(int(round(float(w.sum()))) - tri.p, 1)
+        H = J.T @ J
+        r = resid.ravel()
+        psi = weights.ravel() * r
+        slope = _psi_slope(r, f_scale, robust)
+        ss = float(np.sum(psi**2)) / float(np.mean(slope)) ** 2
     sigma2 = ss / max(dof, 1)
     cov = np.asarray(sigma2 * np.linalg.pinv(H), dtype=np.float64)
     return _Solution(x, cov, resid, math.sqrt(sigma2), dof, weights, nfev)
 
 
-def _triad_result(tri: _Triad, sol: _Solution, condition: float) -> TriadResult:
+def _triad_result(tri: _Triad, sol: _Solution, condition: float, source: str) -> TriadResult:
     K, o = tri.unpack(sol.x)
+    flipped = [AXES[i] for i in range(3) if K[i, i] <= 0]
+    if flipped:
+        raise CalibrationInputError(
+            f"{source}: {tri.name} axis {', '.join(flipped)} reads against its case axis "
+            "(sign or wiring swapped?); the model needs each sensor axis within 90 deg of it"
+        )
     params = TriadParams.from_matrix(K, o)
     G = np.zeros((12, 12))
     G[:9, :9] = physical_jacobian(K)
@@ -406,7 +424,7 @@ def fit(
         sol = _solve(tri, robust, f_scale)
         if tri is mag:
             mag_sol = sol
-        results[tri.name] = _triad_result(tri, sol, condition)
+        results[tri.name] = _triad_result(tri, sol, condition, source)
         if sol.weights is not None:
             wmin = sol.weights.min(axis=1)
             assert readings.attitude_id is not None and readings.row is not None

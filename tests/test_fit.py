@@ -162,3 +162,28 @@ def test_verification_before_and_after_at_held_out_attitudes():
     assert v.n_readings.tolist() == [3] * 36
     d = v.to_dict()
     assert len(d["attitudes"]) == 36 and d["units"]["azimuth"] == "deg"
+
+
+def test_an_inverted_axis_is_named():
+    _, probe = probe_for(9, Noise(5.0, 0.001))
+    r = probe.readings(standard_36(), 2)
+    mag = r.mag.copy()
+    mag[:, 1] *= -1.0
+    r = type(r)(r.alpha, r.theta, r.phi, mag, r.acc, r.temp_c, r.attitude_id)
+    with pytest.raises(CalibrationInputError, match="r.csv: magnetometer axis y reads against"):
+        fit(r, TRUE, source="r.csv")
+
+
+def test_robust_uncertainty_stays_honest_with_outliers():
+    z = []
+    rng = np.random.default_rng(12)
+    for _ in range(25):
+        truth = random_truth(rng)
+        probe = SyntheticProbe(truth, Noise(20.0, 0.002), rng=rng, reference=TRUE)
+        r = probe.readings(standard_36(), 10)
+        mag = r.mag.copy()
+        mag[rng.choice(len(r), 8, replace=False)] += rng.normal(0.0, 2000.0, (8, 3))
+        r = type(r)(r.alpha, r.theta, r.phi, mag, r.acc, r.temp_c, r.attitude_id)
+        t = fit(r, TRUE, robust="huber").magnetometer
+        z.append((t.params.vector() - truth.mag.params.vector()) / t.sigma)
+    assert 0.8 < np.std(z) < 1.2

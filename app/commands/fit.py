@@ -92,7 +92,9 @@ def summary(result: CalibrationResult, source: str, verification: dict[str, Any]
                 )
             else:
                 u = "" if e.unit == "1" else e.unit
-                lines.append(f"  {label:18s} {e.value:12.6g} {u:5s} U(k=2) {e.expanded:.3g} {u}")
+                lines.append(
+                    f"  {label:18s} {e.value:12.6g} {u:5s} U(k=2) {e.expanded:.3g} {u}".rstrip()
+                )
         M = t.matrix
         lines.append("  correction M: " + "; ".join(" ".join(f"{v:.6f}" for v in row) for row in M))
     if verification is not None:
