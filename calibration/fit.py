@@ -112,6 +112,21 @@ class _Triad:
         r = (self.means - V @ K.T - o) * w
         return K, o, float(np.sum(r**2))
 
+    def linear_scan(self, dip: float, alpha0s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """`linear` at many alpha0 at once: K (g, 3, 3) and weighted SS (g,)."""
+        a, t, p = self.angles.T
+        B = dcm(a, t, p)  # v3 = B Cz(alpha0) T0
+        T = self.ref.total_nt
+        h, z = T * math.cos(dip), T * math.sin(dip)
+        U = np.stack([h * np.cos(alpha0s), -h * np.sin(alpha0s), np.full(alpha0s.shape, z)], 1)
+        V = np.einsum("aij,gj->gai", B, U)
+        w = np.sqrt(self.counts)[None, :, None]
+        A = np.concatenate([V, np.ones(V.shape[:2] + (1,))], axis=2) * w
+        Y = self.means[None] * w
+        X = np.linalg.solve(np.swapaxes(A, 1, 2) @ A, np.swapaxes(A, 1, 2) @ Y)
+        r = Y - A @ X
+        return np.swapaxes(X[:, :3, :], 1, 2), np.sum(r**2, axis=(1, 2))
+
     def x_of(self, K: FloatArray, o: FloatArray, dip: float, alpha0: float) -> FloatArray:
         b = [dip if n == "dip" else alpha0 for n in self.bench]
         return np.concatenate([K.ravel(), o, np.array(b, dtype=float)])
@@ -167,8 +182,7 @@ def _make_triad(
     _, angles, idx = readings.attitudes()
     m = angles.shape[0]
     counts = np.bincount(idx, minlength=m).astype(float)
-    means = np.zeros((m, 3))
-    np.add.at(means, idx, raw)
+    means = np.stack([np.bincount(idx, raw[:, k], minlength=m) for k in range(3)], axis=1)
     means /= counts[:, None]
     return _Triad(name, raw, idx, counts, means, angles, ref, bench, ref.dip, alpha0)
 
@@ -212,9 +226,14 @@ def _group_names(names: Sequence[str]) -> str:
     return ", ".join(f"{k} ({', '.join(v)})" if v else k for k, v in groups.items())
 
 
-def _check(tri: _Triad, source: str) -> float:
+def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
     """Refuse when the attitudes cannot separate the parameters asked for; else return the
-    condition number of the column-scaled Jacobian."""
+    condition number of the column-scaled Jacobian.
+
+    Before the fit (``x`` None) at a nominal triad (K = I) and the given bench quantities;
+    after it at the solution, since the geometry depends on the fitted dip and alpha0 (e.g.
+    a horizontal field along the turntable's tilt axis never moves out of one plane).
+    """
     m = tri.angles.shape[0]
     need = tri.p // 3 + 1
     if m < need:
@@ -222,13 +241,28 @@ def _check(tri: _Triad, source: str) -> float:
         raise CalibrationInputError(
             f"{source}: too few attitudes: {m} found, at least {need} needed to fit {what}"
         )
-    # Jacobian at a nominal triad (K = I): its null space names what moves together.
-    x0 = tri.x_of(np.eye(3), np.zeros(3), tri.dip0, tri.alpha00)
-    J = tri.jac_means(x0)
+    if x is None:
+        x = tri.x_of(np.eye(3), np.zeros(3), tri.dip0, tri.alpha00)
+        at = ""
+    else:
+        dip, a0 = tri.bench_values(x)
+        at = (
+            f" at the fitted dip {math.degrees(dip):.2f} deg and alpha0 "
+            f"{math.degrees(math.remainder(a0, 2 * math.pi)):.2f} deg"
+            if tri.name == "magnetometer"
+            else ""
+        )
+    J = tri.jac_means(x)
     norms = np.linalg.norm(J, axis=0)
     names = tri.param_names()
-    dead = [names[k] for k in np.flatnonzero(norms == 0)]
-    Js = J / np.where(norms == 0, 1.0, norms)
+    # A column at rounding level (e.g. a field component that is zero at every attitude)
+    # is a parameter the readings never see; scaling it up would hide that.
+    dead_mask = norms <= 1e-9 * norms.max()
+    dead = [names[k] for k in np.flatnonzero(dead_mask)]
+    J = J[:, ~dead_mask]
+    names = [n for n, d in zip(names, dead_mask, strict=True) if not d]
+    norms = norms[~dead_mask]
+    Js = J / norms
     _, s, vt = np.linalg.svd(Js, full_matrices=False)
     bad = np.flatnonzero(s < RANK_RTOL * s[0])
     involved: list[str] = list(dead)
@@ -239,8 +273,10 @@ def _check(tri: _Triad, source: str) -> float:
                 involved.append(names[j])
     if involved:
         hints = _design_hints(tri.angles, involved)
+        if at:
+            hints.insert(0, "attitudes at more azimuths (alpha), so the field moves in 3D")
         raise NotIdentifiableError(
-            f"{source}: the {m} attitudes cannot tell apart {_group_names(involved)}; "
+            f"{source}: the {m} attitudes{at} cannot tell apart {_group_names(involved)}; "
             f"add {'; '.join(hints)}",
             tuple(involved),
         )
@@ -276,16 +312,36 @@ class _Solution:
 def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
     # Stage 1: closed form; a coarse scan of alpha0 (when free) picks the basin.
     dip, a0 = tri.dip0, tri.alpha00
+    starts = [a0]
     if "alpha0" in tri.bench:
+        # (K, alpha0, dip) and (-K, alpha0 + 180, -dip) predict the same readings: keep to
+        # the branch where the sensor axes point along their case axes (diagonal of K > 0).
+        # Start from the two best such points of a 15 deg scan of alpha0 (near an
+        # ill-posed geometry, e.g. a horizontal field, the nearest basin can be wrong).
         grid = tri.alpha00 + np.radians(np.arange(0.0, 360.0, 15.0))
-        a0 = float(min(grid, key=lambda g: tri.linear(dip, float(g))[2]))
-    K, o, _ = tri.linear(dip, a0)
-    x = tri.x_of(K, o, dip, a0)
-    nfev = 1
-    # Stage 2: nonlinear in the bench quantities.
-    if tri.bench:
-        sol = least_squares(tri.res_means, x, jac=tri.jac_means, method="lm", x_scale="jac")
-        x, nfev = sol.x, int(sol.nfev)
+        Ks, ss_grid = tri.linear_scan(dip, grid)
+        upright = np.all(np.diagonal(Ks, axis1=1, axis2=2) > 0, axis=1)
+        order = np.argsort(np.where(upright, ss_grid, np.inf) if upright.any() else ss_grid)
+        starts = [float(grid[k]) for k in order[:2]]
+    best: tuple[float, FloatArray] | None = None
+    nfev = 0
+    for start in starts:
+        K, o, ss = tri.linear(dip, start)
+        x = tri.x_of(K, o, dip, start)
+        nfev += 1
+        # Stage 2: nonlinear in the bench quantities.
+        if tri.bench:
+            sol = least_squares(tri.res_means, x, jac=tri.jac_means, method="lm", x_scale="jac")
+            x, nfev, ss = sol.x, nfev + int(sol.nfev), 2.0 * float(sol.cost)
+            if "alpha0" in tri.bench and "dip" in tri.bench and np.trace(x[:9].reshape(3, 3)) < 0:
+                d, a = tri.bench_values(x)
+                x = tri.x_of(-x[:9].reshape(3, 3), x[9:12], -d, a + math.pi)
+        upright = bool(np.all(np.diag(x[:9].reshape(3, 3)) > 0))
+        score = ss if upright else math.inf
+        if best is None or score < best[0]:
+            best = (score, x)
+    assert best is not None
+    x = best[1]
     resid = tri.res_readings(x).reshape(-1, 3)
     weights = None
     if robust is not None:
@@ -422,6 +478,8 @@ def fit(
     mag_sol: _Solution | None = None
     for tri, condition in zip(tris, conditions, strict=True):
         sol = _solve(tri, robust, f_scale)
+        if tri.bench:
+            condition = _check(tri, source, sol.x)
         if tri is mag:
             mag_sol = sol
         results[tri.name] = _triad_result(tri, sol, condition, source)

@@ -20,20 +20,29 @@ def probe_for(seed, noise=None, alpha0_deg=0.0, field=TRUE):
     return truth, SyntheticProbe(truth, noise, rng=rng, reference=field, alpha0_deg=alpha0_deg)
 
 
-@settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.floats(-40.0, 40.0), st.floats(-2.0, 2.0))
-def test_noiseless_truth_is_recovered_exactly(seed, alpha0_deg, dip_error_deg):
-    truth, probe = probe_for(seed, alpha0_deg=alpha0_deg)
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.floats(-180.0, 180.0),
+    st.floats(15.0, 80.0),
+    st.booleans(),
+    st.floats(-3.0, 3.0),
+)
+def test_noiseless_truth_is_recovered_exactly(seed, alpha0_deg, dip_deg, south, dip_error_deg):
+    # Northern and southern hemispheres; the equator is a case of its own (below).
+    dip_deg = -dip_deg if south else dip_deg
+    field = FieldReference(TRUE.total_nt, dip_deg)
+    truth, probe = probe_for(seed, alpha0_deg=alpha0_deg, field=field)
     readings = probe.readings(standard_36(), 2)
-    given_ref = FieldReference(TRUE.total_nt, TRUE.dip_deg + dip_error_deg)
+    given_ref = FieldReference(TRUE.total_nt, dip_deg + dip_error_deg)
     res = fit(readings, given_ref, free=("dip", "alpha0"))
     np.testing.assert_allclose(res.magnetometer.params.K, truth.mag.matrix, atol=1e-9)
     np.testing.assert_allclose(res.magnetometer.offset, truth.mag.offset, atol=1e-6)
     assert res.accelerometer is not None
     np.testing.assert_allclose(res.accelerometer.matrix @ truth.acc.matrix, np.eye(3), atol=1e-9)
     np.testing.assert_allclose(res.accelerometer.offset, truth.acc.offset, atol=1e-9)
-    assert abs(np.degrees(res.dip) - TRUE.dip_deg) < 1e-8
-    assert abs(np.degrees(res.alpha0) - alpha0_deg) < 1e-8
+    assert abs(np.degrees(res.dip) - dip_deg) < 1e-8
+    assert abs((np.degrees(res.alpha0) - alpha0_deg + 180.0) % 360.0 - 180.0) < 1e-8
     assert res.bench["dip"].free and res.bench["alpha0"].free
     assert not res.bench["total_field"].free
 
@@ -187,3 +196,19 @@ def test_robust_uncertainty_stays_honest_with_outliers():
         t = fit(r, TRUE, robust="huber").magnetometer
         z.append((t.params.vector() - truth.mag.params.vector()) / t.sigma)
     assert 0.8 < np.std(z) < 1.2
+
+
+def test_equatorial_field_along_the_tilt_axis_is_refused_after_the_fit():
+    # Dip 0 and the bench zero 90 deg from north: with alpha 0/180 the field lies along the
+    # turntable's tilt axis at every attitude and never gets a Z3 component.
+    field = FieldReference(TRUE.total_nt, 0.0)
+    _, probe = probe_for(10, alpha0_deg=90.0, field=field)
+    with pytest.raises(NotIdentifiableError) as info:
+        fit(probe.readings(standard_36(), 2), field)
+    assert "magnetometer sensitivity z" in info.value.parameters
+    assert "at the fitted dip 0.00 deg and alpha0 90.00 deg" in str(info.value)
+    assert "more azimuths" in str(info.value)
+    # Close to it (alpha0 84 deg) the fit still finds the truth.
+    truth, probe = probe_for(10, alpha0_deg=84.0, field=field)
+    res = fit(probe.readings(standard_36(), 2), field)
+    np.testing.assert_allclose(res.magnetometer.params.K, truth.mag.matrix, atol=1e-9)
