@@ -182,8 +182,8 @@ def _make_triad(
     _, angles, idx = readings.attitudes()
     m = angles.shape[0]
     counts = np.bincount(idx, minlength=m).astype(float)
-    means = np.stack([np.bincount(idx, raw[:, k], minlength=m) for k in range(3)], axis=1)
-    means /= counts[:, None]
+    sums = [np.bincount(idx, raw[:, k], minlength=m).astype(float) for k in range(3)]
+    means = np.stack(sums, axis=1) / counts[:, None]
     return _Triad(name, raw, idx, counts, means, angles, ref, bench, ref.dip, alpha0)
 
 
