@@ -3,14 +3,13 @@ rather than a bug (traceback)."""
 
 from __future__ import annotations
 
+from calibration.errors import CalibrationError
+from drivers.errors import DriverError
+
 
 class UserError(Exception):
     """A mistake in what the user asked for, with a one-line message."""
 
 
 # Each package's base error class is added here as the package grows one.
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError,)
-
-from drivers.errors import DriverError  # noqa: E402 - appended per package
-
-USER_ERRORS += (DriverError,)
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError, CalibrationError, DriverError)
