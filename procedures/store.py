@@ -1,0 +1,719 @@
+"""The SQLite session store: one file, WAL, versioned schema, append-only.
+
+Every table is append-only (triggers refuse UPDATE and DELETE), so nothing recorded is
+ever changed: an attitude is complete when a row in `attempt_done` says so, a session's
+state is read from its event stream, and a refit is a new row in `fits`.
+
+Readings are committed in small transactions as they arrive (one per batch the recorder
+drains from the probe), so a kill -9 keeps every reading already received; the attitude
+in progress has no `attempt_done` row and is re-acquired on resume, its partial readings
+kept but excluded from the fit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import platformdirs
+
+from procedures.errors import StoreError, UnknownSessionError
+
+SCHEMA_VERSION = 1
+DIGEST_FORMAT = "magbench-raw-v1"
+
+_APPEND_ONLY = ("sessions", "plan", "attempts", "attempt_done", "readings", "events", "fits")
+
+_V1 = """
+CREATE TABLE sessions (
+    id INTEGER PRIMARY KEY,
+    uid TEXT NOT NULL UNIQUE,
+    created_at TEXT NOT NULL,
+    operator TEXT NOT NULL,
+    unit_serial TEXT NOT NULL,
+    probe_model TEXT NOT NULL,
+    probe_serial TEXT NOT NULL,
+    probe_firmware TEXT NOT NULL,
+    bench_id TEXT NOT NULL,
+    bench_json TEXT NOT NULL,
+    procedure_name TEXT NOT NULL,
+    procedure_text TEXT NOT NULL,
+    procedure_sha256 TEXT NOT NULL,
+    simulated INTEGER NOT NULL,
+    sim_json TEXT,
+    software_version TEXT NOT NULL
+);
+CREATE TABLE plan (
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    idx INTEGER NOT NULL,
+    key TEXT NOT NULL,
+    role TEXT NOT NULL CHECK (role IN ('fit', 'verify')),
+    alpha_deg REAL NOT NULL,
+    theta_deg REAL NOT NULL,
+    phi_deg REAL NOT NULL,
+    PRIMARY KEY (session_id, idx)
+);
+CREATE TABLE attempts (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    plan_idx INTEGER NOT NULL,
+    started_at REAL NOT NULL,
+    FOREIGN KEY (session_id, plan_idx) REFERENCES plan(session_id, idx)
+);
+CREATE TABLE attempt_done (
+    attempt_id INTEGER PRIMARY KEY REFERENCES attempts(id),
+    done_at REAL NOT NULL,
+    actual_alpha_deg REAL NOT NULL,
+    actual_theta_deg REAL NOT NULL,
+    actual_phi_deg REAL NOT NULL,
+    settle_json TEXT NOT NULL,
+    first_reading_id INTEGER NOT NULL,
+    last_reading_id INTEGER NOT NULL,
+    n_readings INTEGER NOT NULL
+);
+CREATE TABLE readings (
+    id INTEGER PRIMARY KEY,
+    attempt_id INTEGER NOT NULL REFERENCES attempts(id),
+    phase TEXT NOT NULL,
+    host_time REAL NOT NULL,
+    seq INTEGER NOT NULL,
+    t_ms INTEGER NOT NULL,
+    mx REAL NOT NULL, my REAL NOT NULL, mz REAL NOT NULL,
+    ax REAL NOT NULL, ay REAL NOT NULL, az REAL NOT NULL,
+    temp_c REAL NOT NULL
+);
+CREATE INDEX readings_attempt ON readings(attempt_id, phase);
+CREATE TABLE events (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    host_time REAL NOT NULL,
+    kind TEXT NOT NULL,
+    attempt_id INTEGER REFERENCES attempts(id),
+    data_json TEXT NOT NULL
+);
+CREATE INDEX events_session ON events(session_id, id);
+CREATE TABLE fits (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    revision INTEGER NOT NULL,
+    created_at TEXT NOT NULL,
+    options_json TEXT NOT NULL,
+    result_json TEXT NOT NULL,
+    verification_json TEXT,
+    passed INTEGER,
+    summary_json TEXT NOT NULL,
+    UNIQUE (session_id, revision)
+);
+""" + "".join(
+    f"""
+CREATE TRIGGER {t}_no_update BEFORE UPDATE ON {t}
+BEGIN SELECT RAISE(ABORT, 'append-only table {t}: rows are never changed'); END;
+CREATE TRIGGER {t}_no_delete BEFORE DELETE ON {t}
+BEGIN SELECT RAISE(ABORT, 'append-only table {t}: rows are never deleted'); END;
+"""
+    for t in _APPEND_ONLY
+)
+
+# (version, description, SQL); a new schema version appends here and never edits a row.
+MIGRATIONS: list[tuple[int, str, str]] = [(1, "initial schema", _V1)]
+
+
+def default_db_path() -> Path:
+    """The store used when a command gets no --db: one file in the user's data directory."""
+    return Path(platformdirs.user_data_dir("magbench")) / "sessions.sqlite"
+
+
+def _now_iso() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+@dataclass(frozen=True)
+class PlanEntry:
+    """One planned attitude of a session, in run order (angles in degrees)."""
+
+    idx: int
+    key: str
+    role: str
+    alpha_deg: float
+    theta_deg: float
+    phi_deg: float
+
+
+@dataclass(frozen=True)
+class ReadingRow:
+    """One raw probe reading as stored."""
+
+    host_time: float
+    seq: int
+    t_ms: int
+    mag: tuple[float, float, float]
+    acc: tuple[float, float, float]
+    temp_c: float
+
+
+@dataclass(frozen=True)
+class AttemptDone:
+    """The record that completes one attempt at an attitude."""
+
+    attempt_id: int
+    plan_idx: int
+    actual: tuple[float, float, float]
+    settle: dict[str, Any]
+    first_reading_id: int
+    last_reading_id: int
+    n_readings: int
+
+
+@dataclass(frozen=True)
+class FitRevision:
+    """One stored fit of a session (revisions count up from 1, never overwritten)."""
+
+    revision: int
+    created_at: str
+    options: dict[str, Any]
+    result_json: str
+    verification_json: str | None
+    passed: bool | None
+    summary: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class SessionInfo:
+    """A session's identity and metadata (the row in `sessions`)."""
+
+    id: int
+    uid: str
+    created_at: str
+    operator: str
+    unit_serial: str
+    probe_model: str
+    probe_serial: str
+    probe_firmware: str
+    bench_id: str
+    bench: dict[str, Any]
+    procedure_name: str
+    procedure_text: str
+    procedure_sha256: str
+    simulated: bool
+    sim: dict[str, Any] | None
+    software_version: str
+
+
+@dataclass(frozen=True)
+class SessionSummary:
+    """What `magbench sessions` lists for one session."""
+
+    info: SessionInfo
+    status: str
+    n_planned: int
+    n_done: int
+    n_readings: int
+    last_fit_revision: int | None
+    last_fit_passed: bool | None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class SessionStore:
+    """An SQLite session store in one file (WAL); safe to share between threads."""
+
+    def __init__(self, path: str | Path, timeout: float = 5.0, create: bool = True) -> None:
+        self.path = Path(path)
+        self.timeout = timeout
+        self._lock = threading.RLock()
+        if not create and not self.path.exists():
+            raise StoreError(f"session store {self.path} does not exist")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"session store {self.path}: cannot create its folder: {exc}") from exc
+        with self._errors():
+            self._db = sqlite3.connect(
+                str(self.path), timeout=timeout, check_same_thread=False, isolation_level=None
+            )
+            self._db.execute("PRAGMA foreign_keys = ON")
+            self._migrate()
+            mode = self._db.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                raise StoreError(f"session store {self.path}: cannot switch to WAL (got {mode})")
+            # WAL + NORMAL: a committed transaction survives a killed process.
+            self._db.execute("PRAGMA synchronous = NORMAL")
+
+    # -- plumbing ---------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _errors(self) -> Iterator[None]:
+        """Turn SQLite's exceptions into one clear StoreError naming the file."""
+        try:
+            yield
+        except StoreError:
+            raise
+        except sqlite3.OperationalError as exc:
+            msg = str(exc)
+            if "locked" in msg or "busy" in msg:
+                raise StoreError(
+                    f"session store {self.path} is locked by another process "
+                    f"(waited {self.timeout:g} s); close the other magbench and retry"
+                ) from exc
+            if "unable to open" in msg:
+                raise StoreError(f"session store {self.path}: cannot open the file") from exc
+            raise StoreError(f"session store {self.path}: {msg}") from exc
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(
+                f"session store {self.path} is corrupted or not a magbench database ({exc})"
+            ) from exc
+
+    @contextlib.contextmanager
+    def _tx(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction, taken with the write lock up front (BEGIN IMMEDIATE)."""
+        with self._lock, self._errors():
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+
+    def _query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+        with self._lock, self._errors():
+            return list(self._db.execute(sql, params).fetchall())
+
+    def _migrate(self) -> None:
+        db = self._db
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if tables and "schema_migrations" not in tables:
+            raise StoreError(
+                f"session store {self.path} is an SQLite file but not a magbench session store"
+            )
+        if "schema_migrations" not in tables:
+            current = 0
+        else:
+            row = db.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations")
+            current = int(row.fetchone()[0])
+        latest = MIGRATIONS[-1][0]
+        if current > latest:
+            raise StoreError(
+                f"session store {self.path} has schema version {current}; this magbench "
+                f"knows up to {latest}: upgrade magbench"
+            )
+        if current == latest:
+            return
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            db.execute(
+                "CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY KEY, "
+                "description TEXT NOT NULL, applied_at TEXT NOT NULL)"
+            )
+            for version, description, sql in MIGRATIONS:
+                if version <= current:
+                    continue
+                for stmt in _split_sql(sql):
+                    db.execute(stmt)
+                db.execute(
+                    "INSERT INTO schema_migrations VALUES (?, ?, ?)",
+                    (version, description, _now_iso()),
+                )
+            db.execute(f"PRAGMA user_version = {latest}")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+        db.execute("COMMIT")
+
+    def schema_version(self) -> int:
+        """The schema version of the open file."""
+        return int(self._query("SELECT MAX(version) FROM schema_migrations")[0][0])
+
+    def close(self) -> None:
+        """Close the connection (committed data is already on disk)."""
+        with self._lock:
+            self._db.close()
+
+    def __enter__(self) -> SessionStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- writing ----------------------------------------------------------------------
+    def create_session(
+        self,
+        *,
+        operator: str,
+        unit_serial: str,
+        probe_model: str,
+        probe_serial: str,
+        probe_firmware: str,
+        bench_id: str,
+        bench: dict[str, Any],
+        procedure_name: str,
+        procedure_text: str,
+        plan: Sequence[tuple[str, str, float, float, float]],
+        simulated: bool = False,
+        sim: dict[str, Any] | None = None,
+        software_version: str = "",
+    ) -> int:
+        """Record a new session with its plan (key, role, alpha, theta, phi in degrees)."""
+        sha = hashlib.sha256(procedure_text.encode("utf-8")).hexdigest()
+        with self._tx() as db:
+            cur = db.execute(
+                "INSERT INTO sessions (uid, created_at, operator, unit_serial, probe_model, "
+                "probe_serial, probe_firmware, bench_id, bench_json, procedure_name, "
+                "procedure_text, procedure_sha256, simulated, sim_json, software_version) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    uuid.uuid4().hex,
+                    _now_iso(),
+                    operator,
+                    unit_serial,
+                    probe_model,
+                    probe_serial,
+                    probe_firmware,
+                    bench_id,
+                    json.dumps(bench, sort_keys=True),
+                    procedure_name,
+                    procedure_text,
+                    sha,
+                    int(simulated),
+                    None if sim is None else json.dumps(sim, sort_keys=True),
+                    software_version,
+                ),
+            )
+            sid = int(cur.lastrowid or 0)
+            db.executemany(
+                "INSERT INTO plan VALUES (?,?,?,?,?,?,?)",
+                [(sid, i, k, r, float(a), float(t), float(p)) for i, (k, r, a, t, p) in
+                 enumerate(plan)],
+            )
+        return sid
+
+    def add_event(
+        self, session_id: int, kind: str, data: dict[str, Any] | None = None,
+        attempt_id: int | None = None,
+    ) -> int:
+        """Append an event (start, stop, pause, resume, fault, ...) to a session."""
+        with self._tx() as db:
+            cur = db.execute(
+                "INSERT INTO events (session_id, host_time, kind, attempt_id, data_json) "
+                "VALUES (?,?,?,?,?)",
+                (session_id, time.time(), kind, attempt_id, json.dumps(data or {}, sort_keys=True)),
+            )
+            return int(cur.lastrowid or 0)
+
+    def start_attempt(self, session_id: int, plan_idx: int) -> int:
+        """Open a new attempt at a planned attitude; returns its id."""
+        with self._tx() as db:
+            cur = db.execute(
+                "INSERT INTO attempts (session_id, plan_idx, started_at) VALUES (?,?,?)",
+                (session_id, plan_idx, time.time()),
+            )
+            return int(cur.lastrowid or 0)
+
+    def add_readings(
+        self, attempt_id: int, rows: Iterable[tuple[str, ReadingRow]]
+    ) -> list[int]:
+        """Store (phase, reading) pairs of one attempt in one transaction; returns their ids."""
+        ids: list[int] = []
+        with self._tx() as db:
+            for phase, r in rows:
+                cur = db.execute(
+                    "INSERT INTO readings (attempt_id, phase, host_time, seq, t_ms, "
+                    "mx, my, mz, ax, ay, az, temp_c) VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                    (attempt_id, phase, float(r.host_time), int(r.seq), int(r.t_ms),
+                     *map(float, r.mag), *map(float, r.acc), float(r.temp_c)),
+                )
+                ids.append(int(cur.lastrowid or 0))
+        return ids
+
+    def finish_attempt(
+        self,
+        attempt_id: int,
+        actual: tuple[float, float, float],
+        settle: dict[str, Any],
+        first_reading_id: int,
+        last_reading_id: int,
+    ) -> None:
+        """Mark an attempt complete: its acquisition readings are ids first..last."""
+        with self._tx() as db:
+            (n,) = db.execute(
+                "SELECT COUNT(*) FROM readings WHERE attempt_id=? AND phase='acquire' "
+                "AND id BETWEEN ? AND ?",
+                (attempt_id, first_reading_id, last_reading_id),
+            ).fetchone()
+            db.execute(
+                "INSERT INTO attempt_done VALUES (?,?,?,?,?,?,?,?,?)",
+                (attempt_id, time.time(), *map(float, actual), json.dumps(settle, sort_keys=True),
+                 first_reading_id, last_reading_id, int(n)),
+            )
+
+    def add_fit(
+        self,
+        session_id: int,
+        options: dict[str, Any],
+        result_json: str,
+        verification_json: str | None,
+        passed: bool | None,
+        summary: dict[str, Any],
+    ) -> int:
+        """Store a fit as the session's next revision; returns the revision number."""
+        with self._tx() as db:
+            (rev,) = db.execute(
+                "SELECT COALESCE(MAX(revision), 0) + 1 FROM fits WHERE session_id=?",
+                (session_id,),
+            ).fetchone()
+            db.execute(
+                "INSERT INTO fits (session_id, revision, created_at, options_json, result_json, "
+                "verification_json, passed, summary_json) VALUES (?,?,?,?,?,?,?,?)",
+                (session_id, rev, _now_iso(), json.dumps(options, sort_keys=True), result_json,
+                 verification_json, None if passed is None else int(passed),
+                 json.dumps(summary, sort_keys=True)),
+            )
+        return int(rev)
+
+    # -- reading ----------------------------------------------------------------------
+    def resolve(self, ref: str | int) -> int:
+        """A session's id from its id or uid (or a unique uid prefix of at least 6)."""
+        text = str(ref).strip()
+        if text.isdigit():
+            rows = self._query("SELECT id FROM sessions WHERE id=?", (int(text),))
+        elif len(text) >= 6:
+            rows = self._query("SELECT id FROM sessions WHERE uid LIKE ?", (text + "%",))
+        else:
+            rows = []
+        if len(rows) != 1:
+            raise UnknownSessionError(f"no session {text!r} in {self.path}")
+        return int(rows[0][0])
+
+    def session(self, session_id: int) -> SessionInfo:
+        """The metadata of one session."""
+        rows = self._query(
+            "SELECT id, uid, created_at, operator, unit_serial, probe_model, probe_serial, "
+            "probe_firmware, bench_id, bench_json, procedure_name, procedure_text, "
+            "procedure_sha256, simulated, sim_json, software_version FROM sessions WHERE id=?",
+            (session_id,),
+        )
+        if not rows:
+            raise UnknownSessionError(f"no session {session_id} in {self.path}")
+        r = rows[0]
+        return SessionInfo(
+            id=r[0], uid=r[1], created_at=r[2], operator=r[3], unit_serial=r[4],
+            probe_model=r[5], probe_serial=r[6], probe_firmware=r[7], bench_id=r[8],
+            bench=json.loads(r[9]), procedure_name=r[10], procedure_text=r[11],
+            procedure_sha256=r[12], simulated=bool(r[13]),
+            sim=None if r[14] is None else json.loads(r[14]), software_version=r[15],
+        )
+
+    def session_ids(self) -> list[int]:
+        """Every session id, oldest first."""
+        return [int(r[0]) for r in self._query("SELECT id FROM sessions ORDER BY id")]
+
+    def plan(self, session_id: int) -> list[PlanEntry]:
+        """A session's planned attitudes in run order."""
+        return [
+            PlanEntry(*r)
+            for r in self._query(
+                "SELECT idx, key, role, alpha_deg, theta_deg, phi_deg FROM plan "
+                "WHERE session_id=? ORDER BY idx",
+                (session_id,),
+            )
+        ]
+
+    def done(self, session_id: int) -> dict[int, AttemptDone]:
+        """The completing attempt of each finished plan entry, by plan index."""
+        out: dict[int, AttemptDone] = {}
+        for r in self._query(
+            "SELECT d.attempt_id, a.plan_idx, d.actual_alpha_deg, d.actual_theta_deg, "
+            "d.actual_phi_deg, d.settle_json, d.first_reading_id, d.last_reading_id, "
+            "d.n_readings FROM attempt_done d JOIN attempts a ON a.id = d.attempt_id "
+            "WHERE a.session_id=? ORDER BY d.attempt_id",
+            (session_id,),
+        ):
+            # The engine never re-acquires a finished entry; keep the first if it ever did.
+            out.setdefault(int(r[1]), AttemptDone(
+                attempt_id=r[0], plan_idx=r[1], actual=(r[2], r[3], r[4]),
+                settle=json.loads(r[5]), first_reading_id=r[6], last_reading_id=r[7],
+                n_readings=r[8],
+            ))
+        return out
+
+    def attempts(self, session_id: int) -> list[tuple[int, int, bool]]:
+        """Every attempt of a session: (attempt id, plan index, complete)."""
+        return [
+            (int(r[0]), int(r[1]), bool(r[2]))
+            for r in self._query(
+                "SELECT a.id, a.plan_idx, d.attempt_id IS NOT NULL FROM attempts a "
+                "LEFT JOIN attempt_done d ON d.attempt_id = a.id WHERE a.session_id=? "
+                "ORDER BY a.id",
+                (session_id,),
+            )
+        ]
+
+    def next_plan_index(self, session_id: int) -> int | None:
+        """The first plan entry not fully recorded, or None when all are."""
+        done = self.done(session_id)
+        for entry in self.plan(session_id):
+            if entry.idx not in done:
+                return entry.idx
+        return None
+
+    def acquisition(self, session_id: int) -> list[tuple[PlanEntry, AttemptDone, list[ReadingRow]]]:
+        """The readings the fit uses: each complete attitude's acquisition readings."""
+        plan = {p.idx: p for p in self.plan(session_id)}
+        out = []
+        for idx, d in sorted(self.done(session_id).items()):
+            rows = self._query(
+                "SELECT host_time, seq, t_ms, mx, my, mz, ax, ay, az, temp_c FROM readings "
+                "WHERE attempt_id=? AND phase='acquire' AND id BETWEEN ? AND ? ORDER BY id",
+                (d.attempt_id, d.first_reading_id, d.last_reading_id),
+            )
+            readings = [
+                ReadingRow(r[0], r[1], r[2], (r[3], r[4], r[5]), (r[6], r[7], r[8]), r[9])
+                for r in rows
+            ]
+            out.append((plan[idx], d, readings))
+        return out
+
+    def count_readings(self, session_id: int) -> int:
+        """How many raw readings a session holds, of every phase and attempt."""
+        return int(self._query(
+            "SELECT COUNT(*) FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+            "WHERE a.session_id=?",
+            (session_id,),
+        )[0][0])
+
+    def readings_fingerprint(self, session_id: int) -> dict[int, str]:
+        """Each stored reading's id mapped to a hash of its content (for crash checks)."""
+        out: dict[int, str] = {}
+        for row in self._query(
+            "SELECT r.* FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+            "WHERE a.session_id=? ORDER BY r.id",
+            (session_id,),
+        ):
+            out[int(row[0])] = hashlib.sha256(repr(tuple(row)).encode()).hexdigest()[:16]
+        return out
+
+    def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]:
+        """A session's events in order: (host time, kind, attempt id, data)."""
+        return [
+            (r[0], r[1], r[2], json.loads(r[3]))
+            for r in self._query(
+                "SELECT host_time, kind, attempt_id, data_json FROM events WHERE session_id=? "
+                "ORDER BY id",
+                (session_id,),
+            )
+        ]
+
+    def fits(self, session_id: int) -> list[FitRevision]:
+        """Every fit revision of a session, oldest first."""
+        return [
+            FitRevision(
+                revision=r[0], created_at=r[1], options=json.loads(r[2]), result_json=r[3],
+                verification_json=r[4], passed=None if r[5] is None else bool(r[5]),
+                summary=json.loads(r[6]),
+            )
+            for r in self._query(
+                "SELECT revision, created_at, options_json, result_json, verification_json, "
+                "passed, summary_json FROM fits WHERE session_id=? ORDER BY revision",
+                (session_id,),
+            )
+        ]
+
+    def status(self, session_id: int) -> str:
+        """A session's state, read from its events and records.
+
+        `complete` (all attitudes recorded and fitted), `acquired` (all recorded, no fit),
+        `running`/`interrupted` (a run segment with no stop record: still running, or
+        killed), `aborted`, `failed` (stopped on a fault), `new`.
+        """
+        events = self.events(session_id)
+        done = self.next_plan_index(session_id) is None
+        if done and self.fits(session_id):
+            return "complete"
+        last_start = max((i for i, e in enumerate(events) if e[1] == "start"), default=None)
+        if last_start is None:
+            return "acquired" if done else "new"
+        stops = [e for e in events[last_start:] if e[1] == "stop"]
+        if not stops:
+            return "interrupted"
+        status = str(stops[-1][3].get("status", "stopped"))
+        if done:
+            return "acquired"
+        return status
+
+    def summary(self, session_id: int) -> SessionSummary:
+        """A one-line view of a session for listings."""
+        fits = self.fits(session_id)
+        return SessionSummary(
+            info=self.session(session_id),
+            status=self.status(session_id),
+            n_planned=len(self.plan(session_id)),
+            n_done=len(self.done(session_id)),
+            n_readings=self.count_readings(session_id),
+            last_fit_revision=fits[-1].revision if fits else None,
+            last_fit_passed=fits[-1].passed if fits else None,
+        )
+
+    # -- digest -----------------------------------------------------------------------
+    def raw_lines(self, session_id: int) -> Iterator[str]:
+        """The canonical serialisation of a session's raw data, one record per line.
+
+        Floats are written with repr() (shortest text that round-trips the stored
+        float64), fields joined by '|'. Covers the session's identity, the plan, every
+        attempt (complete or not) and every reading; not events or fits.
+        """
+        s = self.session(session_id)
+        bench_sha = hashlib.sha256(json.dumps(s.bench, sort_keys=True).encode()).hexdigest()
+        yield DIGEST_FORMAT
+        yield "|".join(("session", s.uid, s.unit_serial, s.probe_model, s.probe_serial,
+                        s.probe_firmware, s.procedure_sha256, bench_sha))
+        for p in self.plan(session_id):
+            yield "|".join(("plan", str(p.idx), p.key, p.role, repr(p.alpha_deg),
+                            repr(p.theta_deg), repr(p.phi_deg)))
+        for r in self._query(
+            "SELECT a.id, a.plan_idx, a.started_at, d.actual_alpha_deg, d.actual_theta_deg, "
+            "d.actual_phi_deg, d.first_reading_id, d.last_reading_id, d.n_readings "
+            "FROM attempts a LEFT JOIN attempt_done d ON d.attempt_id = a.id "
+            "WHERE a.session_id=? ORDER BY a.id",
+            (session_id,),
+        ):
+            yield "|".join(["attempt", *(repr(v) for v in r)])
+        with self._lock, self._errors():
+            cur = self._db.execute(
+                "SELECT r.* FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+                "WHERE a.session_id=? ORDER BY r.id",
+                (session_id,),
+            )
+            rows = cur.fetchall()
+        for row in rows:
+            yield "|".join(["reading", *(repr(v) for v in row)])
+
+    def raw_digest(self, session_id: int) -> str:
+        """SHA-256 (hex) of the canonical serialisation of a session's raw data."""
+        h = hashlib.sha256()
+        for line in self.raw_lines(session_id):
+            h.update(line.encode("utf-8"))
+            h.update(b"\n")
+        return h.hexdigest()
+
+
+def _split_sql(script: str) -> list[str]:
+    """Split a migration script into statements (triggers keep their inner ';')."""
+    out: list[str] = []
+    buf = ""
+    for line in script.splitlines(keepends=True):
+        buf += line
+        if sqlite3.complete_statement(buf):
+            if buf.strip():
+                out.append(buf.strip())
+            buf = ""
+    if buf.strip():
+        out.append(buf.strip())
+    return out
