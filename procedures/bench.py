@@ -1,0 +1,255 @@
+"""Bench files: which bench, where, what local field, which devices, what tolerances.
+
+    [bench]      id, lab
+    [location]   latitude_deg, longitude_deg, height_m
+    [field]      source = "measured" (total_nt, dip_deg) | "igrf" | "wmm" (date); gravity_ms2
+    [turntable]  profile (drivers profile name or file), speed_deg_s, accel_deg_s2, ...
+    [probe]      profile, port, ...
+    [tolerances.default], [tolerances."<probe model>"]
+                 azimuth_deg, zenith_deg, toolface_deg, total_field_nt, dip_deg
+
+A model field records the model, its version and the evaluation date with the session,
+so a certificate can state the reference's traceability.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from dataclasses import asdict, dataclass
+from dataclasses import field as dc_field
+from pathlib import Path
+from typing import Any
+
+from procedures.files import TomlDoc
+
+
+@dataclass(frozen=True)
+class Location:
+    """Bench location (geodetic)."""
+
+    latitude_deg: float
+    longitude_deg: float
+    height_m: float
+
+
+@dataclass(frozen=True)
+class LocalField:
+    """The reference field at the bench: measured, or from a named geomagnetic model."""
+
+    source: str
+    total_nt: float
+    dip_deg: float
+    declination_deg: float | None = None
+    model: str | None = None
+    model_version: str | None = None
+    date: str | None = None
+    gravity_ms2: float = 9.80665
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Acceptance limits for one probe model (max abs error on the held-out attitudes)."""
+
+    azimuth_deg: float = 0.3
+    zenith_deg: float = 0.1
+    toolface_deg: float = 0.1
+    total_field_nt: float = 300.0
+    dip_deg: float = 0.25
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Turntable axis kinematics for move-time estimates (same for every axis)."""
+
+    speed_deg_s: float = 20.0
+    accel_deg_s2: float = 40.0
+    overhead_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class Bench:
+    """A validated bench description."""
+
+    id: str
+    lab: str
+    location: Location
+    field: LocalField
+    kinematics: Kinematics
+    turntable: dict[str, Any]
+    probe: dict[str, Any]
+    tolerances: dict[str, Tolerance] = dc_field(default_factory=dict)
+    source: str = ""
+
+    def tolerance_for(self, probe_model: str) -> Tolerance:
+        """The tolerances for a probe model (its own table, else `default`)."""
+        return self.tolerances.get(probe_model) or self.tolerances.get("default") or Tolerance()
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain dict, as stored with a session."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Bench:
+        """The inverse of to_dict (for a stored session's bench)."""
+        return cls(
+            id=d["id"], lab=d["lab"], location=Location(**d["location"]),
+            field=LocalField(**d["field"]), kinematics=Kinematics(**d["kinematics"]),
+            turntable=dict(d["turntable"]), probe=dict(d["probe"]),
+            tolerances={k: Tolerance(**v) for k, v in d["tolerances"].items()},
+            source=d.get("source", ""),
+        )
+
+
+def model_field(source: str, loc: Location, date: dt.date) -> LocalField:
+    """T, dip and declination from IGRF (ppigrf) or WMM (pygeomag) at the bench."""
+    if source == "igrf":
+        import ppigrf
+
+        be, bn, bu = ppigrf.igrf(loc.longitude_deg, loc.latitude_deg, loc.height_m / 1000.0,
+                                 dt.datetime(date.year, date.month, date.day))
+        e, n, u = float(be.ravel()[0]), float(bn.ravel()[0]), float(bu.ravel()[0])
+        h = math.hypot(e, n)
+        return LocalField(
+            "igrf", math.sqrt(h * h + u * u), math.degrees(math.atan2(-u, h)),
+            math.degrees(math.atan2(e, n)), "IGRF-14", f"ppigrf {_version('ppigrf')}",
+            date.isoformat(),
+        )
+    from pygeomag import GeoMag
+
+    gm = GeoMag()
+    year = date.year + (date.timetuple().tm_yday - 1) / (366 if _leap(date.year) else 365)
+    r = gm.calculate(glat=loc.latitude_deg, glon=loc.longitude_deg, alt=loc.height_m / 1000.0,
+                     time=year)
+    return LocalField("wmm", float(r.f), float(r.i), float(r.d), str(gm.model),
+                      f"pygeomag {_version('pygeomag')}, released {gm.release_date}",
+                      date.isoformat())
+
+
+def _leap(y: int) -> bool:
+    return y % 4 == 0 and (y % 100 != 0 or y % 400 == 0)
+
+
+def _version(dist: str) -> str:
+    from importlib.metadata import version
+
+    try:
+        return version(dist)
+    except Exception:  # a vendored copy without metadata
+        return "unknown"
+
+
+_TOL_KEYS = {"azimuth_deg", "zenith_deg", "toolface_deg", "total_field_nt", "dip_deg"}
+
+
+def parse_bench(text: str, source: str | Path) -> Bench:
+    """Validate bench text; every error names the file and the key's line."""
+    doc = TomlDoc.load(source, text)
+    doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances"})
+    doc.known(("bench",), {"id", "lab"})
+    bench_id = doc.string(("bench", "id"))
+    lab = doc.string(("bench", "lab"))
+    doc.known(("location",), {"latitude_deg", "longitude_deg", "height_m"})
+    loc = Location(
+        doc.number(("location", "latitude_deg"), min=-90, max=90, what="a latitude in degrees"),
+        doc.number(("location", "longitude_deg"), min=-180, max=180,
+                   what="a longitude in degrees"),
+        doc.number(("location", "height_m"), 0.0, min=-500, max=10000, what="a height in m"),
+    )
+    doc.known(("field",), {"source", "total_nt", "dip_deg", "declination_deg", "date",
+                           "gravity_ms2"})
+    src = doc.string(("field", "source"), choices=("measured", "igrf", "wmm"))
+    gravity = doc.number(("field", "gravity_ms2"), 9.80665, min=9.7, max=9.9,
+                         what="gravity in m/s^2")
+    if src == "measured":
+        lf = LocalField(
+            "measured",
+            doc.number(("field", "total_nt"), min=10_000, max=80_000, what="|T| in nT"),
+            doc.number(("field", "dip_deg"), min=-90, max=90, what="a dip in degrees"),
+            doc.number(("field", "declination_deg"), 0.0, min=-180, max=180,
+                       what="a declination in degrees")
+            if doc.has(("field", "declination_deg")) else None,
+            gravity_ms2=gravity,
+        )
+    else:
+        for k in ("total_nt", "dip_deg"):
+            doc.check(("field", k), not doc.has(("field", k)),
+                      f"not used with source = {src!r} (the model gives it); remove it or "
+                      f"use source = \"measured\"")
+        raw = doc.node(("field", "date")) if doc.has(("field", "date")) else None
+        if raw is None:
+            date = dt.date.today()
+        elif isinstance(raw, dt.date) and not isinstance(raw, dt.datetime):
+            date = raw
+        else:
+            raise doc.error(("field", "date"), f"expected a date like 2026-12-13, got {raw!r}")
+        lo, hi = (1900, 2030) if src == "igrf" else (2010, 2030)
+        doc.check(("field", "date"), lo <= date.year < hi,
+                  f"{src.upper()} covers {lo} to {hi}, got {date.isoformat()}")
+        m = model_field(src, loc, date)
+        lf = LocalField(m.source, m.total_nt, m.dip_deg, m.declination_deg, m.model,
+                        m.model_version, m.date, gravity)
+
+    tt = doc.table(("turntable",), required=False)
+    kin = Kinematics(
+        doc.number(("turntable", "speed_deg_s"), 20.0, positive=True),
+        doc.number(("turntable", "accel_deg_s2"), 40.0, positive=True),
+        doc.number(("turntable", "overhead_s"), 0.2, min=0, max=60, what="seconds"),
+    )
+    if "profile" in tt:
+        doc.string(("turntable", "profile"))
+    probe = doc.table(("probe",), required=False)
+    if "profile" in probe:
+        doc.string(("probe", "profile"))
+
+    tolerances: dict[str, Tolerance] = {}
+    for model in doc.table(("tolerances",), required=False):
+        p = ("tolerances", model)
+        doc.table(p)
+        doc.known(p, _TOL_KEYS)
+        d = Tolerance()
+        tolerances[model] = Tolerance(**{
+            k: doc.number((*p, k), getattr(d, k), positive=True) for k in sorted(_TOL_KEYS)
+        })
+    return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source))
+
+
+def load_bench(path: str | Path) -> Bench:
+    """Read and validate a bench file."""
+    doc = TomlDoc.load(path)
+    return parse_bench(doc.text, path)
+
+
+SIM_BENCH_TOML = """\
+# The built-in simulated bench used by `magbench run --sim` without --bench.
+[bench]
+id = "SIM-1"
+lab = "magbench simulated laboratory"
+
+[location]
+latitude_deg = 55.75
+longitude_deg = 37.62
+height_m = 150
+
+[field]
+source = "measured"
+total_nt = 50000.0
+dip_deg = 70.0
+
+[turntable]
+speed_deg_s = 180.0   # a fast simulated table keeps simulated runs short
+accel_deg_s2 = 720.0
+overhead_s = 0.05
+
+[tolerances.default]
+azimuth_deg = 0.3
+zenith_deg = 0.1
+toolface_deg = 0.1
+total_field_nt = 300
+dip_deg = 0.25
+"""
+
+
+def sim_bench() -> Bench:
+    """The built-in simulated bench."""
+    return parse_bench(SIM_BENCH_TOML, "<built-in simulated bench>")
