@@ -237,9 +237,11 @@ total_nt = 50000.0
 dip_deg = 70.0
 
 [turntable]
-speed_deg_s = 180.0   # a fast simulated table keeps simulated runs short
-accel_deg_s2 = 720.0
-overhead_s = 0.05
+# The simulated table runs 6x its reference profile (20 deg/s, 60 deg/s^2): 120 deg/s,
+# 2160 deg/s^2, so simulated runs stay short.
+speed_deg_s = 120.0
+accel_deg_s2 = 2160.0
+overhead_s = 0.1
 
 [tolerances.default]
 azimuth_deg = 0.3

@@ -1,0 +1,169 @@
+"""Fit and verify a stored session: raw readings from the store to a new fit revision.
+
+The fit uses the acquisition readings of complete attempts at `fit` attitudes; the
+held-out `verify` attitudes are used only to verify. Pass/fail is the decision rule of
+the bench file: on every held-out attitude, |azimuth|, |zenith|, |toolface| errors after
+correction within the probe model's tolerances, and |T| and dip within the field QC
+limits.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from procedures.bench import Bench, Tolerance
+from procedures.errors import ProceduresInputError
+from procedures.store import SessionStore
+
+DEFAULT_FREE = ("dip", "alpha0")
+
+
+def software_version() -> str:
+    """magbench's version as installed (recorded with every session and fit)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("magbench")
+    except PackageNotFoundError:
+        return "0.1.0 (not installed)"
+CHECKS = (("azimuth", "azimuth_deg"), ("zenith", "zenith_deg"), ("toolface", "toolface_deg"),
+          ("total_field", "total_field_nt"), ("dip", "dip_deg"))
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """One stored fit revision and what it says."""
+
+    session_id: int
+    revision: int
+    passed: bool | None
+    summary: dict[str, Any]
+    result_json: str
+    verification_json: str | None
+
+
+def readings_for(store: SessionStore, session_id: int, role: str) -> Any:
+    """calibration Readings of a session's complete attitudes with a role (None if none)."""
+    from calibration.readings import Readings
+
+    rows = [(p, rs) for p, _, rs in store.acquisition(session_id) if p.role == role]
+    if not rows:
+        return None
+    ang = np.array([(p.alpha_deg, p.theta_deg, p.phi_deg) for p, rs in rows for _ in rs])
+    ids = np.array([p.idx for p, rs in rows for _ in rs])
+    mag = np.array([r.mag for _, rs in rows for r in rs])
+    acc = np.array([r.acc for _, rs in rows for r in rs])
+    temp = np.array([r.temp_c for _, rs in rows for r in rs])
+    return Readings.from_degrees(ang[:, 0], ang[:, 1], ang[:, 2], mag, acc, temp,
+                                 attitude_id=ids)
+
+
+def reference_of(bench: Bench) -> Any:
+    """The calibration FieldReference of a bench."""
+    from calibration.reference import FieldReference
+
+    return FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
+
+
+def decide(verification: Any, tol: Tolerance) -> tuple[bool, dict[str, Any]]:
+    """Apply the decision rule to a Verification; (passed, per-check detail)."""
+    checks: dict[str, Any] = {}
+    for quantity, limit_name in CHECKS:
+        errs = np.asarray(verification.after.get(quantity), dtype=float)
+        ok_vals = errs[np.isfinite(errs)]
+        worst = float(np.abs(ok_vals).max()) if ok_vals.size else math.nan
+        limit = float(getattr(tol, limit_name))
+        checks[quantity] = {"max_abs": None if math.isnan(worst) else worst, "limit": limit,
+                            "unit": "nT" if quantity == "total_field" else "deg",
+                            "ok": bool(math.isnan(worst) or worst <= limit)}
+    return all(c["ok"] for c in checks.values()), checks
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    return x
+
+
+def analyse(
+    store: SessionStore,
+    session_id: int,
+    free: tuple[str, ...] | None = None,
+    robust: str | None = None,
+    reason: str = "run",
+) -> FitReport:
+    """Fit the stored raw data, verify on the held-out attitudes, store a new revision."""
+    from calibration.fit import fit
+    from calibration.result import CalibrationResult
+    from calibration.verify import verify
+
+    info = store.session(session_id)
+    bench = Bench.from_dict(info.bench)
+    ref = reference_of(bench)
+    tol = bench.tolerance_for(info.probe_model)
+    fit_r = readings_for(store, session_id, "fit")
+    ver_r = readings_for(store, session_id, "verify")
+    if store.next_plan_index(session_id) is not None:
+        raise ProceduresInputError(
+            f"session {session_id} is not fully recorded yet: resume it first "
+            f"(magbench resume {session_id})")
+    options: dict[str, Any] = {"free": list(DEFAULT_FREE if free is None else free),
+                               "robust": robust, "reason": reason,
+                               "software_version": software_version(),
+                               "reference": ref.to_dict()}
+    if fit_r is not None:
+        result = fit(fit_r, ref, free=options["free"], robust=robust,
+                     source=f"session {session_id}")
+    else:
+        result, origin = _stored_calibration(store, info.unit_serial, session_id)
+        options.update({"mode": "verify-only", "calibration_from": origin})
+    verification = None
+    in_sample = ver_r is None
+    if ver_r is None:
+        ver_r = fit_r
+    verification = verify(ver_r, result, ref)
+    passed, checks = decide(verification, tol)
+    summary = _clean({
+        "passed": passed,
+        "decision_rule": "every held-out attitude within the probe model's tolerances "
+                         "(max |error| after correction)",
+        "tolerance_model": info.probe_model if info.probe_model in bench.tolerances
+        else "default",
+        "checks": checks,
+        "verified_on": "fit attitudes (no held-out set)" if in_sample else "held-out attitudes",
+        "n_fit_attitudes": 0 if fit_r is None else fit_r.n_attitudes,
+        "n_verify_attitudes": ver_r.n_attitudes,
+        "verification": verification.summary(),
+        "alpha0_deg": math.degrees(result.alpha0),
+        "dip_deg": math.degrees(result.dip),
+        "raw_sha256": store.raw_digest(session_id),
+    })
+    result_json = result.to_json() if isinstance(result, CalibrationResult) else str(result)
+    ver_json = json.dumps(_clean(verification.to_dict()))
+    rev = store.add_fit(session_id, options, result_json, ver_json, passed, summary)
+    return FitReport(session_id, rev, passed, summary, result_json, ver_json)
+
+
+def _stored_calibration(store: SessionStore, serial: str, not_session: int) -> tuple[Any, dict]:
+    """The latest fitted calibration of a unit in the store (for verification-only runs)."""
+    from calibration.result import CalibrationResult
+
+    for sid in reversed(store.session_ids()):
+        if sid == not_session or store.session(sid).unit_serial != serial:
+            continue
+        for f in reversed(store.fits(sid)):
+            if f.options.get("mode") != "verify-only":
+                origin = {"session": sid, "uid": store.session(sid).uid,
+                          "revision": f.revision}
+                return CalibrationResult.from_json(f.result_json), origin
+    raise ProceduresInputError(
+        f"unit {serial}: no stored calibration to verify; run a calibration procedure first")

@@ -1,0 +1,529 @@
+"""The run engine: a procedure as a generator of steps, executed in a worker thread.
+
+    steps(plan) -> Checkpoint, Move, Settle, Acquire, Record, Checkpoint, Move, ...
+
+Pause takes effect at the next checkpoint (there is one before every move); abort at the
+next checkpoint or during a settle or an acquisition, and stops the table. A driver
+exception stops the table, records a fault and leaves the session resumable.
+
+A recorder thread drains the probe's sample queue and commits every reading to the store
+as it arrives, tagged with the attempt and phase (move, settle, acquire, idle) in force
+at the reading's host time. An attitude is complete only when its `attempt_done` row is
+written, so a kill at any moment loses at most the attitude in progress; on resume the
+engine starts a new attempt at the first plan entry without one.
+
+Listeners (the CLI's progress bar, the GUI's Qt signals) get `Event`s from the worker
+threads; they must be thread-safe and quick (`EventQueue` hands events to another thread).
+"""
+
+from __future__ import annotations
+
+import bisect
+import contextlib
+import logging
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from procedures.bench import Kinematics
+from procedures.errors import ProceduresError, RunFailed
+from procedures.ordering import move_time
+from procedures.procedure import Acquisition, SettleRule
+from procedures.store import PlanEntry, ReadingRow, SessionStore
+
+log = logging.getLogger(__name__)
+
+
+# -- what the engine needs from the drivers (duck-typed: drivers.Turntable, drivers.Probe) --
+class TurntableLike(Protocol):
+    """The turntable calls the engine makes."""
+
+    def move_to(self, alpha_deg: float, theta_deg: float, phi_deg: float,
+                timeout: float | None = None) -> Any: ...
+
+    def attitude(self) -> Any: ...
+
+    def stop(self) -> Any: ...
+
+
+class ProbeLike(Protocol):
+    """The probe calls the engine makes; samples arrive on `samples`."""
+
+    samples: queue.Queue[Any]
+
+    def start(self) -> Any: ...
+
+    def stop(self) -> Any: ...
+
+
+# -- events -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Event:
+    """Something listeners hear about: kind and plain data (degrees, nT, m/s^2, s)."""
+
+    kind: str
+    data: dict[str, Any] = field(default_factory=dict)
+    time: float = field(default_factory=time.time)
+
+
+Listener = Callable[[Event], None]
+
+
+class EventQueue:
+    """A listener that queues events for another thread (e.g. a CLI main loop)."""
+
+    def __init__(self) -> None:
+        self.queue: queue.Queue[Event] = queue.Queue()
+
+    def __call__(self, event: Event) -> None:
+        self.queue.put(event)
+
+
+# -- steps ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Checkpoint:
+    """A safe place to pause or abort: before every move."""
+
+    entry: PlanEntry
+
+
+@dataclass(frozen=True)
+class Move:
+    """Move the table to a planned attitude (opens a new attempt)."""
+
+    entry: PlanEntry
+
+
+@dataclass(frozen=True)
+class Settle:
+    """Dwell, then wait until the last readings are stable (or time out)."""
+
+    entry: PlanEntry
+    rule: SettleRule
+
+
+@dataclass(frozen=True)
+class Acquire:
+    """Record the acquisition readings."""
+
+    entry: PlanEntry
+    acquisition: Acquisition
+
+
+@dataclass(frozen=True)
+class Record:
+    """Mark the attitude complete in the store."""
+
+    entry: PlanEntry
+
+
+Step = Checkpoint | Move | Settle | Acquire | Record
+
+
+def steps(
+    plan: Sequence[PlanEntry], settle: SettleRule, acquisition: Acquisition
+) -> Iterator[Step]:
+    """The steps of a run over `plan` (the entries still to do, in order)."""
+    for entry in plan:
+        yield Checkpoint(entry)
+        yield Move(entry)
+        yield Settle(entry, settle)
+        yield Acquire(entry, acquisition)
+        yield Record(entry)
+
+
+class Aborted(ProceduresError):
+    """The operator aborted the run (table stopped, data kept)."""
+
+
+@dataclass
+class RunOutcome:
+    """How a run segment ended: completed, aborted or failed (with the error)."""
+
+    status: str
+    session_id: int
+    done: int
+    total: int
+    error: str | None = None
+
+
+def _angles(att: Any) -> tuple[float, float, float]:
+    """(alpha, theta, phi) in degrees from a driver Attitude (or a 3-sequence)."""
+    if hasattr(att, "alpha_deg"):
+        return (float(att.alpha_deg), float(att.theta_deg), float(att.phi_deg))
+    a, t, p = att
+    return (float(a), float(t), float(p))
+
+
+class _Recorder(threading.Thread):
+    """Drains the probe queue and commits readings, tagged by the phase at their host time."""
+
+    def __init__(self, store: SessionStore, probe: ProbeLike, publish: Listener) -> None:
+        super().__init__(name="magbench-recorder", daemon=True)
+        self.store = store
+        self.probe = probe
+        self.publish = publish
+        self._bounds_t: list[float] = []
+        self._bounds: list[tuple[int, str]] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.stored: queue.Queue[tuple[int, int, str, ReadingRow]] = queue.Queue()
+        self.error: BaseException | None = None
+        self.last_reading = time.time()
+
+    def phase(self, attempt_id: int, phase: str, at: float | None = None) -> float:
+        """Readings with host time from `at` (now) on belong to this attempt and phase."""
+        t = time.time() if at is None else at
+        with self._lock:
+            self._bounds_t.append(t)
+            self._bounds.append((attempt_id, phase))
+        return t
+
+    def _tag(self, host_time: float) -> tuple[int, str] | None:
+        with self._lock:
+            i = bisect.bisect_right(self._bounds_t, host_time) - 1
+            if i < 0:
+                # Received before the first attempt opened: keep it with the first one.
+                return (self._bounds[0][0], "move") if self._bounds else None
+            return self._bounds[i]
+
+    def run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self._drain(block=True)
+            self._drain(block=False)
+        except BaseException as exc:  # surfaced by the engine as a fault
+            self.error = exc
+
+    def _drain(self, block: bool) -> None:
+        batch: list[Any] = []
+        try:
+            batch.append(self.probe.samples.get(timeout=0.05) if block
+                         else self.probe.samples.get_nowait())
+            while True:
+                batch.append(self.probe.samples.get_nowait())
+        except queue.Empty:
+            pass
+        if not batch:
+            return
+        groups: dict[int, list[tuple[str, ReadingRow]]] = {}
+        for s in batch:
+            row = ReadingRow(float(s.host_time), int(s.seq), int(s.t_ms),
+                             tuple(float(x) for x in s.mag),  # type: ignore[arg-type]
+                             tuple(float(x) for x in s.acc),  # type: ignore[arg-type]
+                             float(s.temp_c))
+            tag = self._tag(row.host_time)
+            if tag is None:
+                continue
+            groups.setdefault(tag[0], []).append((tag[1], row))
+        for attempt_id, rows in groups.items():
+            ids = self.store.add_readings(attempt_id, rows)
+            for rid, (phase, row) in zip(ids, rows, strict=True):
+                self.stored.put((rid, attempt_id, phase, row))
+                self.publish(Event("reading", {
+                    "id": rid, "attempt": attempt_id, "phase": phase, "seq": row.seq,
+                    "t_ms": row.t_ms, "host_time": row.host_time, "mag": list(row.mag),
+                    "acc": list(row.acc), "temp_c": row.temp_c,
+                }))
+        self.last_reading = time.time()
+
+    def close(self) -> None:
+        self._stop.set()
+        self.join(timeout=5)
+
+
+class Engine:
+    """Runs a session's remaining plan on a turntable and a probe, recording everything."""
+
+    def __init__(
+        self,
+        store: SessionStore,
+        session_id: int,
+        turntable: TurntableLike,
+        probe: ProbeLike,
+        settle: SettleRule,
+        acquisition: Acquisition,
+        kinematics: Kinematics | None = None,
+        listeners: Sequence[Listener] = (),
+        move_timeout_s: float | None = 120.0,
+        silence_s: float = 3.0,
+    ) -> None:
+        self.store = store
+        self.session_id = session_id
+        self.turntable = turntable
+        self.probe = probe
+        self.settle_rule = settle
+        self.acquisition = acquisition
+        self.kinematics = kinematics or Kinematics()
+        self.listeners: list[Listener] = list(listeners)
+        self.move_timeout_s = move_timeout_s
+        self.silence_s = silence_s
+        self._pause = threading.Event()
+        self._resume = threading.Event()
+        self._abort = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.outcome: RunOutcome | None = None
+        self._recorder: _Recorder | None = None
+        self._attempt: int | None = None
+        self._done_times: list[float] = []
+
+    # -- control (any thread) --------------------------------------------------------
+    def add_listener(self, listener: Listener) -> None:
+        """Hear every event from now on."""
+        self.listeners.append(listener)
+
+    def pause(self) -> None:
+        """Pause at the next checkpoint (before the next move)."""
+        self._resume.clear()
+        self._pause.set()
+
+    def resume(self) -> None:
+        """Continue after a pause."""
+        self._pause.clear()
+        self._resume.set()
+
+    def abort(self) -> None:
+        """Stop at the next checkpoint, settle or acquisition; the table is stopped."""
+        self._abort.set()
+        self._resume.set()
+
+    def start(self) -> threading.Thread:
+        """Run in a worker thread; `wait()` for the outcome."""
+        self._thread = threading.Thread(target=self.run, name="magbench-engine", daemon=True)
+        self._thread.start()
+        return self._thread
+
+    def wait(self, timeout: float | None = None) -> RunOutcome | None:
+        """Wait for the worker thread; the outcome, or None if still running."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                return None
+        return self.outcome
+
+    # -- plumbing --------------------------------------------------------------------
+    def _publish(self, event: Event) -> None:
+        for listener in list(self.listeners):
+            try:
+                listener(event)
+            except Exception:  # a broken listener must not stop a calibration
+                log.exception("listener failed on %s", event.kind)
+
+    def _record_event(self, kind: str, data: dict[str, Any] | None = None) -> None:
+        self.store.add_event(self.session_id, kind, data or {}, self._attempt)
+        self._publish(Event(kind, dict(data or {})))
+
+    def _check_recorder(self) -> None:
+        rec = self._recorder
+        if rec is not None and rec.error is not None:
+            raise rec.error
+
+    def _interruptible_sleep(self, seconds: float) -> None:
+        end = time.time() + seconds
+        while True:
+            if self._abort.is_set():
+                raise Aborted("aborted by the operator")
+            self._check_recorder()
+            left = end - time.time()
+            if left <= 0:
+                return
+            time.sleep(min(left, 0.02))
+
+    def _next_stored(self, attempt: int, phases: tuple[str, ...], deadline: float,
+                     what: str) -> tuple[int, ReadingRow] | None:
+        """The next committed reading of this attempt in `phases`, or None at the deadline."""
+        assert self._recorder is not None
+        while True:
+            if self._abort.is_set():
+                raise Aborted("aborted by the operator")
+            self._check_recorder()
+            now = time.time()
+            if now >= deadline:
+                return None
+            if now - self._recorder.last_reading > self.silence_s:
+                raise RunFailed(f"the probe sent no readings for {self.silence_s:g} s "
+                                f"while {what}")
+            try:
+                rid, att, phase, row = self._recorder.stored.get(timeout=min(0.05,
+                                                                            deadline - now))
+            except queue.Empty:
+                continue
+            if att == attempt and phase in phases:
+                return rid, row
+
+    def _eta(self, remaining: int) -> float:
+        if len(self._done_times) >= 2:
+            per = (self._done_times[-1] - self._done_times[0]) / (len(self._done_times) - 1)
+        else:
+            per = (self.settle_rule.dwell_s + self.settle_rule.window / self.acquisition.rate_hz
+                   + self.acquisition.duration_s() + 1.0)
+        return remaining * per
+
+    # -- the run ---------------------------------------------------------------------
+    def run(self) -> RunOutcome:
+        """Run the remaining plan in the calling thread."""
+        plan = self.store.plan(self.session_id)
+        done = self.store.done(self.session_id)
+        todo = [e for e in plan if e.idx not in done]
+        total = len(plan)
+        n_done = total - len(todo)
+        resumed = bool(self.store.attempts(self.session_id))
+        self._record_event("start", {"resumed": resumed, "done": n_done, "total": total,
+                                     "next": todo[0].idx if todo else None})
+        status, error = "completed", None
+        here = None
+        try:
+            here = _angles(self.turntable.attitude())
+        except Exception as exc:  # position unknown: ETA only, not fatal here
+            log.debug("no start attitude: %s", exc)
+        self._publish(Event("progress", {"done": n_done, "total": total,
+                                         "eta_s": self._eta(len(todo))}))
+        try:
+            if todo:
+                self._recorder = _Recorder(self.store, self.probe, self._publish)
+                started = False
+                for step in steps(todo, self.settle_rule, self.acquisition):
+                    if isinstance(step, Checkpoint):
+                        self._checkpoint(step.entry)
+                    elif isinstance(step, Move):
+                        self._attempt = self.store.start_attempt(self.session_id, step.entry.idx)
+                        self._recorder.phase(self._attempt, "move")
+                        if not started:
+                            self._recorder.start()
+                            self.probe.start()
+                            started = True
+                        target = (step.entry.alpha_deg, step.entry.theta_deg, step.entry.phi_deg)
+                        self._publish(Event("attitude", {
+                            "idx": step.entry.idx, "key": step.entry.key, "role": step.entry.role,
+                            "commanded": list(target), "attempt": self._attempt,
+                            "estimated_move_s": None if here is None else
+                            move_time(here, target, self.kinematics)}))
+                        actual = _angles(self.turntable.move_to(*target,
+                                                                timeout=self.move_timeout_s))
+                        here = actual
+                        self._publish(Event("moved", {"idx": step.entry.idx,
+                                                      "actual": list(actual)}))
+                    elif isinstance(step, Settle):
+                        settle_data = self._settle(step.rule)
+                    elif isinstance(step, Acquire):
+                        first, last, n = self._acquire(step.acquisition)
+                    elif isinstance(step, Record):
+                        assert self._attempt is not None
+                        actual = _angles(self.turntable.attitude())
+                        self.store.finish_attempt(self._attempt, actual, settle_data, first, last)
+                        self._recorder.phase(self._attempt, "idle")
+                        n_done += 1
+                        self._done_times.append(time.time())
+                        self._publish(Event("recorded", {
+                            "idx": step.entry.idx, "key": step.entry.key, "readings": n,
+                            "actual": list(actual), "settle": settle_data}))
+                        self._publish(Event("progress", {
+                            "done": n_done, "total": total, "eta_s": self._eta(total - n_done)}))
+        except Aborted:
+            status = "aborted"
+            self._safe_stop_table()
+            self._record_event("abort", {"done": n_done})
+        except Exception as exc:  # a hardware fault or a store fault
+            status, error = "failed", f"{type(exc).__name__}: {exc}"
+            self._safe_stop_table()
+            with contextlib.suppress(Exception):
+                self._record_event("fault", {"error": str(exc), "type": type(exc).__name__})
+            self._publish(Event("fault", {"error": str(exc), "type": type(exc).__name__}))
+        finally:
+            with contextlib.suppress(Exception):
+                self.probe.stop()
+            if self._recorder is not None and self._recorder.is_alive():
+                self._recorder.close()
+        self._attempt = None
+        with contextlib.suppress(Exception):
+            self._record_event("stop", {"status": status, "done": n_done, "total": total,
+                                        **({"error": error} if error else {})})
+        self.outcome = RunOutcome(status, self.session_id, n_done, total, error)
+        return self.outcome
+
+    def _safe_stop_table(self) -> None:
+        try:
+            self.turntable.stop()
+        except Exception as exc:
+            log.warning("could not stop the turntable: %s", exc)
+
+    def _checkpoint(self, entry: PlanEntry) -> None:
+        if self._abort.is_set():
+            raise Aborted("aborted by the operator")
+        if self._pause.is_set():
+            self._record_event("pause", {"before": entry.idx})
+            while not self._resume.wait(0.05):
+                self._check_recorder()
+            if self._abort.is_set():
+                raise Aborted("aborted by the operator")
+            self._record_event("resume", {"before": entry.idx})
+
+    def _settle(self, rule: SettleRule) -> dict[str, Any]:
+        assert self._recorder is not None and self._attempt is not None
+        t_in = self._recorder.phase(self._attempt, "settle")
+        self._publish(Event("settle", {"state": "dwell", "dwell_s": rule.dwell_s}))
+        self._interruptible_sleep(rule.dwell_s)
+        t_check = time.time()
+        deadline = t_check + rule.timeout_s
+        window: deque[ReadingRow] = deque(maxlen=rule.window)
+        mag_spread = acc_spread = float("inf")
+        stable = False
+        while True:
+            got = self._next_stored(self._attempt, ("settle",), deadline, "settling")
+            if got is None:
+                break
+            _, row = got
+            if row.host_time < t_check:
+                continue  # still in the dwell
+            window.append(row)
+            if len(window) == rule.window:
+                mag = np.array([r.mag for r in window])
+                acc = np.array([r.acc for r in window])
+                mag_spread = float(np.ptp(mag, axis=0).max())
+                acc_spread = float(np.ptp(acc, axis=0).max())
+                stable = mag_spread <= rule.mag_spread_nt and acc_spread <= rule.acc_spread_ms2
+                self._publish(Event("settle", {"state": "stable" if stable else "waiting",
+                                               "mag_spread_nt": mag_spread,
+                                               "acc_spread_ms2": acc_spread}))
+                if stable:
+                    break
+        data = {"dwell_s": rule.dwell_s, "stable": stable, "settle_s": time.time() - t_in,
+                "window": rule.window, "mag_spread_nt": _finite(mag_spread),
+                "acc_spread_ms2": _finite(acc_spread)}
+        if not stable:
+            self._record_event("settle_timeout", data)
+        return data
+
+    def _acquire(self, acq: Acquisition) -> tuple[int, int, int]:
+        assert self._recorder is not None and self._attempt is not None
+        t0 = self._recorder.phase(self._attempt, "acquire")
+        self._publish(Event("acquire", {"readings": acq.readings, "seconds": acq.seconds}))
+        expected = acq.duration_s()
+        deadline = t0 + 2.0 * expected + self.silence_s + 1.0
+        ids: list[int] = []
+        while True:
+            if acq.seconds is not None and time.time() >= t0 + acq.seconds:
+                break
+            got = self._next_stored(self._attempt, ("acquire",), deadline, "acquiring")
+            if got is None:
+                raise RunFailed(f"acquisition took longer than {deadline - t0:.1f} s "
+                                f"({len(ids)} readings)")
+            rid, row = got
+            if acq.seconds is not None and row.host_time >= t0 + acq.seconds:
+                break
+            ids.append(rid)
+            if acq.readings is not None and len(ids) >= acq.readings:
+                break
+        if not ids:
+            raise RunFailed("no readings acquired")
+        return ids[0], ids[-1], len(ids)
+
+
+def _finite(x: float) -> float | None:
+    return x if np.isfinite(x) else None

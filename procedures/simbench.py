@@ -1,0 +1,87 @@
+"""The simulated bench behind `magbench run --sim`: the drivers' simulators fed by the
+calibration core's synthetic probe, with a truth derived from the unit's serial number.
+
+The truth of a unit is a pure function of its serial (`unit_truth`), so a resumed
+session, `magbench sim`-style tools and tests all see the same probe.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from calibration.reference import FieldReference
+from calibration.synthetic import Noise, ProbeTruth, SyntheticProbe, random_truth
+from procedures.bench import Bench
+
+SIM_MODEL = "MB-3"
+SIM_FIRMWARE = "1.2.0"
+
+
+def unit_seed(serial: str) -> int:
+    """A 64-bit seed from a serial number (stable across runs and machines)."""
+    return int.from_bytes(hashlib.sha256(serial.encode("utf-8")).digest()[:8], "big")
+
+
+def unit_truth(serial: str) -> ProbeTruth:
+    """The simulated probe's true error model for a serial number."""
+    return random_truth(np.random.default_rng(unit_seed(serial)))
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """How the simulated probe behaves (stored with the session, so resume matches)."""
+
+    mag_noise_nt: float = 10.0
+    acc_noise_ms2: float = 0.002
+    alpha0_deg: float = 0.0
+    speed_scale: float = 6.0
+    model: str = SIM_MODEL
+    firmware: str = SIM_FIRMWARE
+    faults: tuple[tuple[str, float], ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict for the session's sim record."""
+        return {"mag_noise_nt": self.mag_noise_nt, "acc_noise_ms2": self.acc_noise_ms2,
+                "alpha0_deg": self.alpha0_deg, "speed_scale": self.speed_scale,
+                "model": self.model, "firmware": self.firmware,
+                "faults": [list(f) for f in self.faults]}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SimOptions:
+        """Inverse of to_dict."""
+        return cls(float(d["mag_noise_nt"]), float(d["acc_noise_ms2"]), float(d["alpha0_deg"]),
+                   float(d["speed_scale"]), str(d["model"]), str(d["firmware"]),
+                   tuple((str(a), float(b)) for a, b in d.get("faults", [])))
+
+
+def start(serial: str, bench: Bench, options: SimOptions | None = None,
+          seed: int | None = None) -> Any:
+    """Start the simulators for a unit; returns a drivers.sim.SimulatedBench."""
+    from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
+
+    opt = options or SimOptions()
+    rng = np.random.default_rng(seed)
+    probe = SyntheticProbe(
+        unit_truth(serial),
+        noise=Noise(opt.mag_noise_nt, opt.acc_noise_ms2),
+        rng=rng,
+        reference=FieldReference(bench.field.total_nt, bench.field.dip_deg,
+                                 bench.field.gravity_ms2),
+        alpha0_deg=opt.alpha0_deg,
+    )
+
+    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float) -> Any:
+        mag, acc, temp = probe.sample(alpha_deg, theta_deg, phi_deg, t)
+        return (tuple(map(float, mag)), tuple(map(float, acc)), float(temp))
+
+    return start_simulated_bench(
+        source,
+        seed=int(rng.integers(1 << 31)),
+        config=TurntableSimConfig(speed_scale=opt.speed_scale),
+        faults=dict(opt.faults) or None,
+        identity=ProbeIdentityData(model=opt.model, serial=serial, firmware=opt.firmware),
+    )
