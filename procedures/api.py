@@ -1,0 +1,305 @@
+"""The Python API for production scripts (and what the CLI calls).
+
+    from procedures.api import run_calibration
+    for sn in ("A1001", "A1002"):
+        out = run_calibration("standard-36", sn, bench="bench.toml", db="lab.sqlite")
+        print(sn, out.session_id, "PASS" if out.passed else "FAIL")
+
+Every function opens the store before it touches a device, so a locked or corrupted
+store stops the run before anything moves, and checks the probe's serial before it
+records anything.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import os
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from procedures.analysis import FitReport, analyse, software_version
+from procedures.bench import Bench, load_bench, sim_bench
+from procedures.engine import Engine, Event, Listener, RunOutcome
+from procedures.errors import ProceduresInputError, SerialMismatchError, StoreError
+from procedures.ordering import optimise
+from procedures.procedure import Procedure, load_procedure, parse_procedure
+from procedures.simbench import SimOptions, unit_truth
+from procedures.store import SessionStore, default_db_path
+
+
+@dataclass(frozen=True)
+class CalibrationOutcome:
+    """How a run ended; `exit_code` is the CLI's: 0 pass, 1 out of tolerance, 2 error."""
+
+    session_id: int
+    uid: str
+    status: str
+    done: int
+    total: int
+    passed: bool | None = None
+    revision: int | None = None
+    summary: dict[str, Any] | None = None
+    error: str | None = None
+
+    @property
+    def exit_code(self) -> int:
+        """0 completed and passed, 1 completed and out of tolerance, 2 anything else."""
+        if self.status == "completed" and self.passed is not None:
+            return 0 if self.passed else 1
+        return 2
+
+
+def open_store(db: str | Path | None = None, create: bool = True) -> SessionStore:
+    """The session store at `db` (default: one file in the user's data directory)."""
+    return SessionStore(default_db_path() if db is None else db, create=create)
+
+
+@contextlib.contextmanager
+def _session_lock(store: SessionStore, session_id: int) -> Iterator[None]:
+    """One process records a session at a time (released by the OS if it is killed)."""
+    path = store.path.with_name(f"{store.path.name}.session-{session_id}.lock")
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise StoreError(f"session {session_id} is being recorded by another magbench "
+                             f"process ({path})") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+@dataclass
+class _Devices:
+    turntable: Any
+    probe: Any
+    sim: Any = None
+
+    def close(self) -> None:
+        for f in (getattr(self.probe, "close", None), getattr(self.turntable, "close", None),
+                  getattr(self.sim, "stop", None)):
+            if f is not None:
+                with contextlib.suppress(Exception):
+                    f()
+
+
+def _profile_path(value: str, bench: Bench, kind: str) -> Path:
+    from drivers.profiles import reference_profile
+
+    p = Path(value)
+    if not p.is_absolute() and bench.source and not bench.source.startswith("<"):
+        cand = Path(bench.source).parent / p
+        if cand.exists():
+            return cand
+    if p.exists():
+        return p
+    try:
+        return Path(reference_profile(value))
+    except Exception:
+        raise ProceduresInputError(
+            f"{bench.source}: {kind}.profile: no profile file or reference profile {value!r}"
+        ) from None
+
+
+def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) -> _Devices:
+    """Start the simulators (sim) or open the bench's devices, turntable first."""
+    from drivers.probe import Probe
+    from drivers.profiles import load_probe_profile, load_turntable_profile
+    from drivers.turntable import Turntable
+
+    simb = None
+    if sim is not None:
+        from procedures import simbench
+
+        simb = simbench.start(unit, bench, sim, seed)
+        tprof, pprof, port = simb.turntable_profile, simb.probe_profile, None
+    else:
+        tprof = load_turntable_profile(_profile_path(
+            str(bench.turntable.get("profile", "turntable-tcp")), bench, "turntable"))
+        overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
+                     if k in bench.turntable}
+        if overrides:
+            tprof = dataclasses.replace(tprof, **overrides)
+        pprof = load_probe_profile(_profile_path(
+            str(bench.probe.get("profile", "probe-ascii")), bench, "probe"))
+        port = bench.probe.get("port")
+    dev = _Devices(Turntable(tprof), Probe(pprof, port), simb)
+    try:
+        dev.turntable.connect()
+        dev.probe.open()
+    except BaseException:
+        dev.close()
+        raise
+    return dev
+
+
+def _prepare_table(turntable: Any) -> tuple[float, float, float]:
+    """Clear a latched fault and home if needed; the table's attitude afterwards."""
+    st = turntable.status()
+    if st.fault and not st.estop:
+        turntable.reset()
+        st = turntable.status()
+    if not st.homed:
+        turntable.home()
+    return tuple(turntable.attitude().as_tuple())  # type: ignore[return-value]
+
+
+def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
+    """Run the engine in its worker thread; Ctrl-C aborts (table stopped, data kept)."""
+    if on_engine is not None:
+        on_engine(engine)
+    engine.start()
+    try:
+        while (out := engine.wait(0.1)) is None:
+            pass
+    except KeyboardInterrupt:
+        engine.abort()
+        out = engine.wait()
+    return out
+
+
+def run_calibration(
+    procedure: str | Path | Procedure,
+    unit: str,
+    *,
+    bench: str | Path | Bench | None = None,
+    sim: bool | SimOptions = False,
+    db: str | Path | SessionStore | None = None,
+    operator: str | None = None,
+    listeners: Sequence[Listener] = (),
+    free: tuple[str, ...] | None = None,
+    robust: str | None = None,
+    seed: int | None = None,
+    on_engine: Callable[[Engine], None] | None = None,
+) -> CalibrationOutcome:
+    """Calibrate one probe: move, settle, acquire every attitude, fit, verify, store."""
+    proc = procedure if isinstance(procedure, Procedure) else load_procedure(procedure)
+    if isinstance(bench, Bench):
+        b = bench
+    elif bench is not None:
+        b = load_bench(bench)
+    elif sim:
+        b = sim_bench()
+    else:
+        raise ProceduresInputError("no bench: give --bench BENCH.toml (or --sim)")
+    sim_opt = (sim if isinstance(sim, SimOptions) else SimOptions()) if sim else None
+    store = db if isinstance(db, SessionStore) else open_store(db)
+    dev = _connect(b, unit, sim_opt, seed)
+    try:
+        ident = dev.probe.identify()
+        if ident.serial != unit:
+            raise SerialMismatchError(
+                f"the probe on the bench reports serial {ident.serial!r}, not --unit {unit!r}; "
+                f"nothing was recorded")
+        dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
+        start = _prepare_table(dev.turntable)
+        atts = list(proc.attitudes)
+        if proc.ordering == "optimised":
+            atts = [atts[i] for i in optimise(start, [a.angles for a in atts], b.kinematics)]
+        sim_rec = None
+        if sim_opt is not None:
+            sim_rec = {**sim_opt.to_dict(), "truth": unit_truth(unit).to_dict()}
+        sid = store.create_session(
+            operator=operator or os.environ.get("USER", "unknown"),
+            unit_serial=unit, probe_model=ident.model, probe_serial=ident.serial,
+            probe_firmware=ident.firmware, bench_id=b.id, bench=b.to_dict(),
+            procedure_name=proc.name, procedure_text=proc.text,
+            plan=[(a.key, a.role, *a.angles) for a in atts],
+            simulated=sim_opt is not None, sim=sim_rec, software_version=software_version(),
+        )
+        for listener in listeners:
+            listener(Event("session", {"id": sid, "uid": store.session(sid).uid,
+                                       "unit": unit, "procedure": proc.name,
+                                       "attitudes": len(atts)}))
+        with _session_lock(store, sid):
+            engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
+                            b.kinematics, listeners)
+            out = _drive(engine, on_engine)
+    finally:
+        dev.close()
+    return _finish(store, sid, out, free, robust, listeners)
+
+
+def _finish(store: SessionStore, sid: int, out: Any, free: tuple[str, ...] | None,
+            robust: str | None, listeners: Sequence[Listener]) -> CalibrationOutcome:
+    uid = store.session(sid).uid
+    if out.status != "completed":
+        return CalibrationOutcome(sid, uid, out.status, out.done, out.total, error=out.error)
+    rep = analyse(store, sid, free=free, robust=robust)
+    for listener in listeners:
+        listener(Event("fit", {"revision": rep.revision, "passed": rep.passed,
+                               "summary": rep.summary}))
+    return CalibrationOutcome(sid, uid, "completed", out.done, out.total, rep.passed,
+                              rep.revision, rep.summary)
+
+
+def resume_session(
+    session: str | int,
+    *,
+    db: str | Path | SessionStore | None = None,
+    listeners: Sequence[Listener] = (),
+    seed: int | None = None,
+    on_engine: Callable[[Engine], None] | None = None,
+) -> CalibrationOutcome:
+    """Continue a session at its first attitude not fully recorded, then fit and verify."""
+    store = db if isinstance(db, SessionStore) else open_store(db, create=False)
+    sid = store.resolve(session)
+    info = store.session(sid)
+    status = store.status(sid)
+    if status == "complete":
+        raise ProceduresInputError(
+            f"session {sid} is complete; nothing to resume (magbench reanalyze {sid} refits)")
+    proc = parse_procedure(info.procedure_text, f"<session {sid} procedure>")
+    b = Bench.from_dict(info.bench)
+    with _session_lock(store, sid):
+        todo = store.next_plan_index(sid)
+        if todo is None:  # recorded but never fitted (killed during the fit)
+            n = len(store.plan(sid))
+            return _finish(store, sid, RunOutcome("completed", sid, n, n), None, None,
+                           listeners)
+        sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
+        dev = _connect(b, info.unit_serial, sim_opt, seed)
+        try:
+            ident = dev.probe.identify()
+            if ident.serial != info.unit_serial:
+                raise SerialMismatchError(
+                    f"the probe on the bench reports serial {ident.serial!r}, but session "
+                    f"{sid} is unit {info.unit_serial!r}; nothing was recorded")
+            dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
+            _prepare_table(dev.turntable)
+            for listener in listeners:
+                listener(Event("session", {"id": sid, "uid": info.uid, "unit": info.unit_serial,
+                                           "procedure": info.procedure_name,
+                                           "attitudes": len(store.plan(sid)),
+                                           "resumed_at": todo}))
+            engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
+                            b.kinematics, listeners)
+            out = _drive(engine, on_engine)
+        finally:
+            dev.close()
+    return _finish(store, sid, out, None, None, listeners)
+
+
+def reanalyze(
+    session: str | int,
+    *,
+    db: str | Path | SessionStore | None = None,
+    free: tuple[str, ...] | None = None,
+    robust: str | None = None,
+) -> tuple[FitReport, FitReport | None]:
+    """Refit a session's stored raw data as a new revision; (new, previous or None)."""
+    store = db if isinstance(db, SessionStore) else open_store(db, create=False)
+    sid = store.resolve(session)
+    fits = store.fits(sid)
+    prev = None
+    if fits:
+        f = fits[-1]
+        prev = FitReport(sid, f.revision, f.passed, f.summary, f.result_json,
+                         f.verification_json)
+    new = analyse(store, sid, free=free, robust=robust, reason="reanalyze")
+    return new, prev
