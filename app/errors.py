@@ -4,6 +4,7 @@ rather than a bug (traceback)."""
 from __future__ import annotations
 
 from calibration.errors import CalibrationError
+from procedures.errors import ProceduresError
 
 
 class UserError(Exception):
@@ -11,4 +12,4 @@ class UserError(Exception):
 
 
 # Each package's base error class is added here as the package grows one.
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError, CalibrationError)
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError, CalibrationError, ProceduresError)

@@ -24,7 +24,12 @@ from typing import Any
 from procedures.analysis import FitReport, analyse, software_version
 from procedures.bench import Bench, load_bench, sim_bench
 from procedures.engine import Engine, Event, Listener, RunOutcome
-from procedures.errors import ProceduresInputError, SerialMismatchError, StoreError
+from procedures.errors import (
+    ProceduresInputError,
+    RunFailed,
+    SerialMismatchError,
+    StoreError,
+)
 from procedures.ordering import optimise
 from procedures.procedure import Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
@@ -130,12 +135,24 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) 
         port = bench.probe.get("port")
     dev = _Devices(Turntable(tprof), Probe(pprof, port), simb)
     try:
-        dev.turntable.connect()
-        dev.probe.open()
+        with _device_errors():
+            dev.turntable.connect()
+            dev.probe.open()
     except BaseException:
         dev.close()
         raise
     return dev
+
+
+@contextlib.contextmanager
+def _device_errors() -> Iterator[None]:
+    """A driver error before the engine runs is one line (nothing recorded yet)."""
+    from drivers.errors import DriverError
+
+    try:
+        yield
+    except DriverError as exc:
+        raise RunFailed(str(exc)) from exc
 
 
 def _prepare_table(turntable: Any) -> tuple[float, float, float]:
@@ -146,7 +163,8 @@ def _prepare_table(turntable: Any) -> tuple[float, float, float]:
         st = turntable.status()
     if not st.homed:
         turntable.home()
-    return tuple(turntable.attitude().as_tuple())  # type: ignore[return-value]
+    a, t, p = turntable.attitude().as_tuple()
+    return (float(a), float(t), float(p))
 
 
 def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
@@ -191,13 +209,14 @@ def run_calibration(
     store = db if isinstance(db, SessionStore) else open_store(db)
     dev = _connect(b, unit, sim_opt, seed)
     try:
-        ident = dev.probe.identify()
+        with _device_errors():
+            ident = dev.probe.identify()
+            dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
+            start = _prepare_table(dev.turntable)
         if ident.serial != unit:
             raise SerialMismatchError(
                 f"the probe on the bench reports serial {ident.serial!r}, not --unit {unit!r}; "
                 f"nothing was recorded")
-        dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
-        start = _prepare_table(dev.turntable)
         atts = list(proc.attitudes)
         if proc.ordering == "optimised":
             atts = [atts[i] for i in optimise(start, [a.angles for a in atts], b.kinematics)]
@@ -265,13 +284,14 @@ def resume_session(
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
         dev = _connect(b, info.unit_serial, sim_opt, seed)
         try:
-            ident = dev.probe.identify()
+            with _device_errors():
+                ident = dev.probe.identify()
+                dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
+                _prepare_table(dev.turntable)
             if ident.serial != info.unit_serial:
                 raise SerialMismatchError(
                     f"the probe on the bench reports serial {ident.serial!r}, but session "
                     f"{sid} is unit {info.unit_serial!r}; nothing was recorded")
-            dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
-            _prepare_table(dev.turntable)
             for listener in listeners:
                 listener(Event("session", {"id": sid, "uid": info.uid, "unit": info.unit_serial,
                                            "procedure": info.procedure_name,

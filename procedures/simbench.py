@@ -37,7 +37,7 @@ class SimOptions:
 
     mag_noise_nt: float = 10.0
     acc_noise_ms2: float = 0.002
-    alpha0_deg: float = 0.0
+    alpha0_deg: float = 1.5  # the bench's azimuth zero is not exactly magnetic north
     speed_scale: float = 6.0
     model: str = SIM_MODEL
     firmware: str = SIM_FIRMWARE

@@ -1,0 +1,61 @@
+"""`magbench export`: a session's readings as READINGS.csv (docs/readings-csv.md)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+from pathlib import Path
+from typing import Any
+
+from app.commands._store_args import add_db
+from procedures.errors import ProceduresInputError
+
+
+def register(subparsers: Any) -> None:
+    """Add the `export` subcommand."""
+    p = subparsers.add_parser(
+        "export", help="export a session's acquisition readings as READINGS.csv",
+        description="Write the acquisition readings of every fully recorded attitude in the "
+        "READINGS.csv format `magbench fit` reads; extra columns (role, key, seq, t_ms, "
+        "host_time) are ignored by it.")
+    p.add_argument("session", metavar="SESSION", help="session id (or uid prefix)")
+    p.add_argument("--csv", required=True, type=Path, metavar="FILE", help="file to write")
+    p.add_argument("--role", choices=("all", "fit", "verify"), default="all",
+                   help="which attitudes (fit: what the session's fit used; default all)")
+    add_db(p)
+    p.set_defaults(func=run)
+
+
+COLUMNS = ["alpha_deg", "theta_deg", "phi_deg", "mx", "my", "mz", "ax", "ay", "az", "temp_c",
+           "role", "key", "seq", "t_ms", "host_time"]
+
+
+def export_csv(store: Any, session_id: int, role: str = "all") -> str:
+    """The CSV text (floats in repr form, so a round trip keeps every reading exactly)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for entry, _, rows in store.acquisition(session_id):
+        if role != "all" and entry.role != role:
+            continue
+        for r in rows:
+            w.writerow([repr(entry.alpha_deg), repr(entry.theta_deg), repr(entry.phi_deg),
+                        *map(repr, r.mag), *map(repr, r.acc), repr(r.temp_c), entry.role,
+                        entry.key, r.seq, r.t_ms, repr(r.host_time)])
+    return buf.getvalue()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handle `magbench export`."""
+    from procedures.api import open_store
+
+    store = open_store(args.db, create=False)
+    sid = store.resolve(args.session)
+    text = export_csv(store, sid, args.role)
+    try:
+        args.csv.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ProceduresInputError(f"{args.csv}: cannot write: {exc.strerror}") from None
+    print(f"session {sid}: {text.count(chr(10)) - 1} readings written to {args.csv}")
+    return 0

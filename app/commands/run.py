@@ -1,0 +1,72 @@
+"""`magbench run`: calibrate one probe on the bench (or on the built-in simulators)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from app.commands._store_args import Progress, add_db, print_outcome
+from procedures.engine import Event
+
+
+def register(subparsers: Any) -> None:
+    """Add the `run` subcommand."""
+    p = subparsers.add_parser(
+        "run", help="run a calibration procedure on a probe, fit, verify and store it",
+        description="Move through the procedure's attitudes, record every reading, fit and "
+        "verify, store the session. Exit code 0 pass, 1 out of tolerance, 2 error.")
+    p.add_argument("--procedure", required=True, metavar="NAME|FILE",
+                   help="a built-in procedure (magbench procedures) or a procedure TOML file")
+    p.add_argument("--unit", required=True, metavar="SN", help="serial number of the probe")
+    p.add_argument("--bench", metavar="BENCH.toml", help="bench file (default with --sim: a "
+                   "built-in simulated bench)")
+    p.add_argument("--sim", action="store_true",
+                   help="start the turntable and probe simulators in this process")
+    p.add_argument("--operator", help="who runs it (default: $USER)")
+    p.add_argument("--seed", type=int, help="seed of the simulated probe's noise")
+    p.add_argument("--events", metavar="FILE.jsonl",
+                   help="append every event (progress, readings, faults) as JSON lines")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_db(p)
+    p.set_defaults(func=run)
+
+
+class JsonlEvents:
+    """A listener that appends events to a JSON-lines file (flushed per event)."""
+
+    def __init__(self, path: str) -> None:
+        self.f = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
+
+    def __call__(self, e: Event) -> None:
+        self.f.write(json.dumps({"t": e.time, "kind": e.kind, **e.data}) + "\n")
+        self.f.flush()
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def listeners_for(args: argparse.Namespace) -> tuple[Progress, list[Any]]:
+    """The progress bar and optional event log of a run or resume."""
+    progress = Progress(quiet=args.quiet)
+    out: list[Any] = [progress]
+    if getattr(args, "events", None):
+        out.append(JsonlEvents(args.events))
+    return progress, out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handle `magbench run`."""
+    from procedures.api import run_calibration
+
+    progress, listeners = listeners_for(args)
+    try:
+        out = run_calibration(args.procedure, args.unit, bench=args.bench, sim=args.sim,
+                              db=args.db, operator=args.operator, listeners=listeners,
+                              seed=args.seed)
+    finally:
+        progress.close()
+        for listener in listeners[1:]:
+            listener.close()
+    print_outcome(out)
+    return out.exit_code
