@@ -1,0 +1,131 @@
+"""The run engine against the real simulators (Modbus TCP on loopback, probe on a pty)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from procedures.engine import Acquire, Checkpoint, Engine, Move, Record, Settle, steps
+from procedures.store import PlanEntry
+
+
+def make_engine(r, listeners=()):
+    return Engine(r.store, r.session_id, r.turntable, r.probe, r.procedure.settle,
+                  r.procedure.acquisition, listeners=list(listeners))
+
+
+def test_steps_put_a_checkpoint_before_every_move():
+    plan = [PlanEntry(i, f"k{i}", "fit", 0.0, 90.0, 0.0) for i in range(3)]
+    kinds = [type(s) for s in steps(plan, None, None)]  # type: ignore[arg-type]
+    assert kinds == [Checkpoint, Move, Settle, Acquire, Record] * 3
+
+
+def test_full_run_records_every_attitude_once(tmp_path):
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        events = []
+        out = make_engine(r, [events.append]).run()
+        assert out.status == "completed" and out.done == out.total == 14
+        attempts = r.store.attempts(r.session_id)
+        assert [idx for _, idx, _ in attempts] == list(range(14))
+        assert all(done for _, _, done in attempts)
+        for entry, done, rows in r.store.acquisition(r.session_id):
+            assert done.n_readings == len(rows) == 10
+            # the actual attitude is where the table really stopped
+            assert abs(done.actual[1] - entry.theta_deg) < 0.02
+            assert done.settle["stable"] is True
+        # every reading the engine announced is in the store, none twice
+        announced = [e.data["id"] for e in events if e.kind == "reading"]
+        assert len(announced) == len(set(announced)) == r.store.count_readings(r.session_id)
+        kinds = [k for _, k, _, _ in r.store.events(r.session_id)]
+        assert kinds[0] == "start" and kinds[-1] == "stop"
+        assert r.store.status(r.session_id) == "acquired"
+        # progress reaches the end with no time left
+        last = [e for e in events if e.kind == "progress"][-1].data
+        assert (last["done"], last["total"], last["eta_s"]) == (14, 14, 0)
+
+
+def test_pause_takes_effect_at_the_next_checkpoint(tmp_path):
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        events = []
+        engine = make_engine(r)
+
+        def listener(e):
+            events.append(e)
+            if e.kind == "recorded" and e.data["idx"] == 1:
+                engine.pause()
+
+        engine.add_listener(listener)
+        engine.start()
+        deadline = time.time() + 20
+        while not any(e.kind == "pause" for e in events) and time.time() < deadline:
+            time.sleep(0.02)
+        moves_at_pause = sum(e.kind == "attitude" for e in events)
+        assert moves_at_pause == 2  # paused before the third move
+        time.sleep(0.5)
+        assert sum(e.kind == "attitude" for e in events) == moves_at_pause
+        assert not r.sim.turntable.moving
+        engine.resume()
+        out = engine.wait(60)
+        assert out is not None and out.status == "completed"
+        kinds = [k for _, k, _, _ in r.store.events(r.session_id)]
+        assert kinds.count("pause") == 1 and kinds.count("resume") == 1
+
+
+def test_abort_stops_the_table_keeps_data_and_resume_continues(tmp_path):
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        engine = make_engine(r)
+        fired = threading.Event()
+
+        def listener(e):
+            # abort while the table is moving to the 4th attitude
+            if e.kind == "attitude" and e.data["idx"] == 3 and not fired.is_set():
+                fired.set()
+                engine.abort()
+
+        engine.add_listener(listener)
+        engine.start()
+        out = engine.wait(60)
+        assert out is not None and out.status == "aborted" and out.done == 3
+        assert not r.sim.turntable.moving
+        kept = r.store.readings_fingerprint(r.session_id)
+        assert kept and r.store.status(r.session_id) == "aborted"
+        assert r.store.next_plan_index(r.session_id) == 3
+        # resume on the same drivers: finished attitudes are not replayed
+        out2 = make_engine(r).run()
+        assert out2.status == "completed" and out2.done == 14
+        attempts = r.store.attempts(r.session_id)
+        assert [idx for _, idx, done in attempts if done] == list(range(14))
+        assert [idx for _, idx, done in attempts if not done] == [3]  # the aborted attempt
+        after = r.store.readings_fingerprint(r.session_id)
+        assert all(after[k] == v for k, v in kept.items())  # nothing changed or lost
+
+
+def test_turntable_fault_stops_and_leaves_the_session_resumable(tmp_path):
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        engine = make_engine(r)
+
+        def listener(e):
+            if e.kind == "recorded" and e.data["idx"] == 4:
+                r.sim.turntable.inject("following_error")  # the next move stalls
+
+        engine.add_listener(listener)
+        out = engine.run()
+        assert out.status == "failed" and "following" in (out.error or "").lower()
+        assert out.done == 5
+        assert not r.sim.turntable.moving
+        assert r.store.status(r.session_id) == "failed"
+        faults = [d for _, k, _, d in r.store.events(r.session_id) if k == "fault"]
+        assert len(faults) == 1 and faults[0]["type"] == "FollowingError"
+        r.turntable.reset()
+        out2 = make_engine(r).run()
+        assert out2.status == "completed"
+        done_idx = [idx for _, idx, done in r.store.attempts(r.session_id) if done]
+        assert done_idx == list(range(14))
