@@ -211,12 +211,13 @@ def run_calibration(
     try:
         with _device_errors():
             ident = dev.probe.identify()
-            dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
-            start = _prepare_table(dev.turntable)
         if ident.serial != unit:
             raise SerialMismatchError(
                 f"the probe on the bench reports serial {ident.serial!r}, not --unit {unit!r}; "
                 f"nothing was recorded")
+        with _device_errors():
+            dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
+            start = _prepare_table(dev.turntable)
         atts = list(proc.attitudes)
         if proc.ordering == "optimised":
             atts = [atts[i] for i in optimise(start, [a.angles for a in atts], b.kinematics)]
@@ -286,12 +287,13 @@ def resume_session(
         try:
             with _device_errors():
                 ident = dev.probe.identify()
-                dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
-                _prepare_table(dev.turntable)
             if ident.serial != info.unit_serial:
                 raise SerialMismatchError(
                     f"the probe on the bench reports serial {ident.serial!r}, but session "
                     f"{sid} is unit {info.unit_serial!r}; nothing was recorded")
+            with _device_errors():
+                dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
+                _prepare_table(dev.turntable)
             for listener in listeners:
                 listener(Event("session", {"id": sid, "uid": info.uid, "unit": info.unit_serial,
                                            "procedure": info.procedure_name,
