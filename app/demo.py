@@ -1,8 +1,14 @@
-"""`make demo`: the calibration core end to end on a simulated probe.
+"""`make demo`: the calibration core on synthetic readings, then a full simulated bench run.
 
-A random probe (0.5 deg misalignments, 2 % sensitivity spread, 300 nT offsets) is read at
-the standard 36-attitude design, fitted with dip and alpha0 free, and checked at 36
-held-out attitudes. Later issues grow this into a full bench run.
+Part 1: a random probe (0.5 deg misalignments, 2 % sensitivity spread, 300 nT offsets) is
+read at the standard 36-attitude design, fitted with dip and alpha0 free, and checked at
+36 held-out attitudes.
+
+Part 2: `magbench run --sim --procedure standard-36` through the Python API: the turntable
+simulator behind a real Modbus TCP server, the probe simulator on a pty, the engine
+moving, settling and recording every reading into a session store in demo-out/, then the
+fit, the held-out verification against the probe's true calibration, and an export of
+the readings as READINGS.csv.
 """
 
 from __future__ import annotations
@@ -21,7 +27,55 @@ from calibration.verify import verify
 
 
 def main(seed: int = 2026) -> int:
-    """Simulate, fit, verify, print."""
+    """Both parts."""
+    core_demo(seed)
+    print()
+    return bench_demo()
+
+
+def bench_demo(out_dir: str = "demo-out", unit: str = "DEMO-0001") -> int:
+    """A full simulated bench run that ends with a stored session."""
+    from pathlib import Path
+
+    from app.commands._store_args import Progress, print_outcome
+    from app.commands.export import export_csv
+    from procedures.api import run_calibration
+    from procedures.simcheck import heldout_vs_noise_floor
+    from procedures.store import SessionStore
+
+    out = Path(out_dir)
+    out.mkdir(exist_ok=True)
+    db = out / "sessions.sqlite"
+    print(f"magbench demo, part 2: simulated bench run of standard-36 on unit {unit} "
+          f"(store {db})")
+    progress = Progress()
+    try:
+        result = run_calibration("standard-36", unit, sim=True, db=db, operator="demo",
+                                 listeners=[progress])
+    finally:
+        progress.close()
+    print_outcome(result)
+    store = SessionStore(db)
+    s = store.summary(result.session_id)
+    print(f"stored session {s.info.id} ({s.info.uid}): {s.status}, {s.n_done}/{s.n_planned} "
+          f"attitudes, {s.n_readings} raw readings, raw data sha256 "
+          f"{store.raw_digest(result.session_id)[:16]}...")
+    if result.status == "completed":
+        f = heldout_vs_noise_floor(store, result.session_id)
+        for label in ("per_reading", "per_attitude"):
+            a = f[label]["azimuth"]
+            print(f"held-out azimuth RMS {label.replace('_', ' ')}: fitted "
+                  f"{a['fitted_rms_deg']:.4f} deg vs noise floor (true calibration) "
+                  f"{a['floor_rms_deg']:.4f} deg, ratio {a['ratio']:.3f}")
+        csv_path = out / f"{unit}-readings.csv"
+        csv_path.write_text(export_csv(store, result.session_id), encoding="utf-8")
+        print(f"readings exported to {csv_path}; list sessions with: "
+              f"magbench sessions --db {db}")
+    return 0 if result.exit_code in (0, 1) else result.exit_code
+
+
+def core_demo(seed: int = 2026) -> int:
+    """Part 1: simulate readings, fit, verify, print."""
     rng = np.random.default_rng(seed)
     truth = random_truth(rng)
     bench_field = FieldReference(50_000.0, 65.3)  # what the bench really has
@@ -31,7 +85,7 @@ def main(seed: int = 2026) -> int:
     )
     readings = probe.readings(standard_36(), per_attitude=20)
     result = fit(readings, given, free=("dip", "alpha0"))
-    print("magbench demo: simulated probe, 36 attitudes x 20 readings, 10 nT noise")
+    print("magbench demo, part 1: simulated probe, 36 attitudes x 20 readings, 10 nT noise")
     print(summary(result, "simulated readings", verify(readings, result).summary()))
     true_mis = np.degrees(truth.mag.params.misalignment)
     fit_mis = np.degrees(result.magnetometer.params.misalignment)
