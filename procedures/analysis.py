@@ -123,8 +123,11 @@ def analyse(
     if fit_r is not None:
         result = fit(fit_r, ref, free=options["free"], robust=robust,
                      source=f"session {session_id}")
+        result_json = result.to_json()
     else:
-        result, origin = _stored_calibration(store, info.unit_serial, session_id)
+        # the stored text itself, not a re-serialisation of it
+        result_json, origin = _stored_calibration(store, info.unit_serial, session_id)
+        result = CalibrationResult.from_json(result_json)
         options.update({"mode": "verify-only", "calibration_from": origin})
     verification = None
     in_sample = ver_r is None
@@ -147,16 +150,13 @@ def analyse(
         "dip_deg": math.degrees(result.dip),
         "raw_sha256": store.raw_digest(session_id),
     })
-    result_json = result.to_json() if isinstance(result, CalibrationResult) else str(result)
     ver_json = json.dumps(_clean(verification.to_dict()))
     rev = store.add_fit(session_id, options, result_json, ver_json, passed, summary)
     return FitReport(session_id, rev, passed, summary, result_json, ver_json)
 
 
-def _stored_calibration(store: SessionStore, serial: str, not_session: int) -> tuple[Any, dict]:
-    """The latest fitted calibration of a unit in the store (for verification-only runs)."""
-    from calibration.result import CalibrationResult
-
+def _stored_calibration(store: SessionStore, serial: str, not_session: int) -> tuple[str, dict]:
+    """The latest fitted calibration (JSON text) of a unit in the store, and where from."""
     for sid in reversed(store.session_ids()):
         if sid == not_session or store.session(sid).unit_serial != serial:
             continue
@@ -164,6 +164,6 @@ def _stored_calibration(store: SessionStore, serial: str, not_session: int) -> t
             if f.options.get("mode") != "verify-only":
                 origin = {"session": sid, "uid": store.session(sid).uid,
                           "revision": f.revision}
-                return CalibrationResult.from_json(f.result_json), origin
+                return f.result_json, origin
     raise ProceduresInputError(
         f"unit {serial}: no stored calibration to verify; run a calibration procedure first")

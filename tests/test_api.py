@@ -1,0 +1,56 @@
+"""The Python API for production scripts, on the simulators."""
+
+from __future__ import annotations
+
+from procedures.api import run_calibration
+from procedures.engine import EventQueue
+from procedures.procedure import parse_procedure
+from procedures.simbench import SimOptions
+from procedures.store import SessionStore
+from tests.store_helpers import fast_procedure
+
+VERIFY_ONLY = """\
+[procedure]
+name = "verify-test"
+[settle]
+dwell_s = 0.05
+window = 5
+[acquisition]
+rate_hz = 100
+readings = 10
+[[attitudes]]
+alpha = 45
+theta = 70
+phi = 80
+role = "verify"
+[[attitudes]]
+alpha = 200
+theta = 120
+phi = 330
+role = "verify"
+"""
+
+FAST_SIM = SimOptions(speed_scale=20.0)
+
+
+def test_script_loop_then_verification_only_run(tmp_path):
+    db = tmp_path / "lab.sqlite"
+    events = EventQueue()
+    out = run_calibration(fast_procedure(), "SN-API", sim=FAST_SIM, db=db, operator="script",
+                          listeners=[events])
+    assert (out.status, out.passed, out.exit_code) == ("completed", True, 0)
+    kinds = set()
+    while not events.queue.empty():
+        kinds.add(events.queue.get().kind)
+    assert {"session", "start", "attitude", "settle", "reading", "recorded", "progress",
+            "stop", "fit"} <= kinds
+    # a verification-only procedure checks the unit's stored calibration
+    ver = run_calibration(parse_procedure(VERIFY_ONLY, "verify.toml"), "SN-API", sim=FAST_SIM,
+                          db=db)
+    assert ver.status == "completed" and ver.passed is True
+    store = SessionStore(db)
+    fit = store.fits(ver.session_id)[0]
+    assert fit.options["mode"] == "verify-only"
+    assert fit.options["calibration_from"]["session"] == out.session_id
+    # the calibration applied is the stored one, character for character
+    assert fit.result_json == store.fits(out.session_id)[0].result_json
