@@ -4,6 +4,7 @@ rather than a bug (traceback)."""
 from __future__ import annotations
 
 from calibration.errors import CalibrationError
+from drivers.errors import DriverError
 from procedures.errors import ProceduresError
 
 
@@ -12,4 +13,9 @@ class UserError(Exception):
 
 
 # Each package's base error class is added here as the package grows one.
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError, CalibrationError, ProceduresError)
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    UserError,
+    CalibrationError,
+    DriverError,
+    ProceduresError,
+)

@@ -16,17 +16,21 @@ import shutil
 import tempfile
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from drivers.framing import StreamParser, ascii_frame, binary_frame
-from drivers.profiles import ProbeProfile
+from drivers.profiles import ProbeProfile, load_probe_profile, reference_profile
 from drivers.sim.pty_pair import open_pty
 from drivers.sim.world import World
 
 Vec3 = tuple[float, float, float]
-Source = Callable[[float, float, float, float], tuple[Vec3, Vec3, float]]
+# source(alpha_deg, theta_deg, phi_deg, t_s) -> (mag3 nT, acc3 m/s^2, temp_c); mag3 and acc3
+# may be any indexable of three floats (a tuple, a numpy array).
+Source = Callable[[float, float, float, float], tuple[Any, Any, float]]
 PROBE_FAULTS = ("garbage", "bad_checksum", "drop", "silence", "unplug")
 
 # Decimal places per field in ASCII frames: 0.1 nT, 1e-5 m/s^2, 0.01 degC.
@@ -68,11 +72,14 @@ def ideal_source(total_nt: float = 50000.0, dip_deg: float = 65.0,
 class ProbeSimulator:
     """The probe end of a pty, reachable at a stable link path that survives a replug."""
 
-    def __init__(self, profile: ProbeProfile, source: Source, world: World | None = None,
-                 identity: ProbeIdentityData | None = None, seed: int = 0,
-                 link_dir: str | None = None) -> None:
+    def __init__(self, source: Source | None = None, profile: ProbeProfile | None = None,
+                 world: World | None = None, identity: ProbeIdentityData | None = None,
+                 seed: int = 0, link_dir: str | None = None) -> None:
+        if profile is None:
+            profile = load_probe_profile(reference_profile("probe-ascii"))
         self.profile = profile
-        self.source = source
+        self.source = source or ideal_source()
+        self.error: BaseException | None = None   # what stopped the stream, if anything
         self.world = world or World()
         self.identity = identity or ProbeIdentityData()
         self.rng = random.Random(seed)
@@ -80,11 +87,15 @@ class ProbeSimulator:
         self.faults: dict[str, float] = {}
         self.frames_sent = 0
         self.frames_overrun = 0
+        self.frames_dropped = 0      # by the injected "drop" fault
+        self.frames_corrupted = 0    # by the injected "bad_checksum" fault
         self.bytes_sent = 0
         self.commands: list[str] = []
         self._own_dir = link_dir is None
         self._dir = Path(link_dir or tempfile.mkdtemp(prefix="magbench-probe-"))
         self.path = str(self._dir / "probe")
+        if self._own_dir:   # removed by stop(), or at exit if nobody called it
+            self._cleanup = weakref.finalize(self, shutil.rmtree, str(self._dir), True)
         self._lock = threading.Lock()
         self._master = -1
         self._slave = -1
@@ -121,7 +132,7 @@ class ProbeSimulator:
             with contextlib.suppress(OSError):
                 os.close(fd)
         if self._own_dir:
-            shutil.rmtree(self._dir, ignore_errors=True)
+            self._cleanup()
 
     def __enter__(self) -> ProbeSimulator:
         return self.start()
@@ -187,11 +198,18 @@ class ProbeSimulator:
                 continue
             if self._wake_r in ready:
                 os.read(self._wake_r, 64)
-            if master >= 0 and master in ready:
-                self._read_commands(master)
-            if self._streaming:
-                self._emit_due()
-            self._flush()
+            with self._lock:   # an unplug from another thread closes fds under this lock
+                if master != self._master:
+                    continue
+                if master >= 0 and master in ready:
+                    self._read_commands(master)
+                if self._streaming:
+                    try:
+                        self._emit_due()
+                    except Exception as exc:  # a broken source stops the stream, visibly
+                        self.error = exc
+                        self._streaming = False
+                self._flush()
 
     def _read_commands(self, master: int) -> None:
         try:
@@ -264,6 +282,7 @@ class ProbeSimulator:
             if "silence" in faults:
                 continue
             if "drop" in faults and self.rng.random() < faults["drop"]:
+                self.frames_dropped += 1
                 continue
             mag, acc, temp = self.source(*self.world.attitude(t), t)
             named = {"mx": mag[0] * mag_k, "my": mag[1] * mag_k, "mz": mag[2] * mag_k,
@@ -277,8 +296,10 @@ class ProbeSimulator:
             else:
                 frame = binary_frame(seq, t_ms, [named[f] for f in p.fields])
             if "bad_checksum" in faults and self.rng.random() < faults["bad_checksum"]:
-                frame = frame[:-4] + bytes([frame[-4] ^ 0x01]) + frame[-3:] \
-                    if p.framing == "ascii" else frame[:-1] + bytes([frame[-1] ^ 0xFF])
+                # flip one bit of the seq field: a digit stays a digit (ASCII), and the
+                # checksum or CRC no longer matches
+                frame = frame[:5] + bytes([frame[5] ^ 0x01]) + frame[6:]
+                self.frames_corrupted += 1
             if "garbage" in faults and self.rng.random() < faults["garbage"]:
                 frame = bytes(self.rng.getrandbits(8) for _ in range(self.rng.randint(1, 40))) \
                     + frame
