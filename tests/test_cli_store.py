@@ -69,6 +69,18 @@ def test_export_is_readings_csv_the_fitter_reads(ran, tmp_path, capsys):
     assert readings.mag[0].tolist() == list(fit_rows[0].mag)
 
 
+def test_exported_truth_is_what_magbench_sim_loads(ran, tmp_path, capsys):
+    from app.commands.sim import load_truth
+    from procedures.simbench import unit_truth
+
+    _, db, _ = ran
+    out = tmp_path / "truth.json"
+    assert main(["export", "1", "--truth", str(out), "--db", str(db)]) == 0
+    probe = load_truth(out, seed=0)
+    assert (probe.truth.mag.matrix == unit_truth("SN-CLI").mag.matrix).all()
+    assert probe.alpha0_deg == 1.5 and probe.noise.mag_nt == 10.0
+
+
 def test_reanalyze_adds_a_revision_and_shows_changes(ran, capsys):
     _, db, _ = ran
     store = SessionStore(db)

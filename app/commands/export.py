@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import json
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,10 @@ def register(subparsers: Any) -> None:
         "READINGS.csv format `magbench fit` reads; extra columns (role, key, seq, t_ms, "
         "host_time) are ignored by it.")
     p.add_argument("session", metavar="SESSION", help="session id (or uid prefix)")
-    p.add_argument("--csv", required=True, type=Path, metavar="FILE", help="file to write")
+    p.add_argument("--csv", type=Path, metavar="FILE", help="readings file to write")
+    p.add_argument("--truth", type=Path, metavar="FILE",
+                   help="(simulated sessions) write the probe's truth in the format of "
+                   "magbench sim --unit-truth")
     p.add_argument("--role", choices=("all", "fit", "verify"), default="all",
                    help="which attitudes (fit: what the session's fit used; default all)")
     add_db(p)
@@ -50,12 +54,31 @@ def run(args: argparse.Namespace) -> int:
     """Handle `magbench export`."""
     from procedures.api import open_store
 
+    if args.csv is None and args.truth is None:
+        raise ProceduresInputError("export: give --csv FILE (and/or --truth FILE)")
     store = open_store(args.db, create=False)
     sid = store.resolve(args.session)
-    text = export_csv(store, sid, args.role)
-    try:
-        args.csv.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise ProceduresInputError(f"{args.csv}: cannot write: {exc.strerror}") from None
-    print(f"session {sid}: {text.count(chr(10)) - 1} readings written to {args.csv}")
+    if args.csv is not None:
+        text = export_csv(store, sid, args.role)
+        _write(args.csv, text)
+        print(f"session {sid}: {text.count(chr(10)) - 1} readings written to {args.csv}")
+    if args.truth is not None:
+        info = store.session(sid)
+        if not info.simulated or not info.sim:
+            raise ProceduresInputError(f"session {sid} is not simulated: it has no truth")
+        field = info.bench["field"]
+        doc = {**info.sim["truth"],
+               "noise": {"mag_nt": info.sim["mag_noise_nt"],
+                         "acc_ms2": info.sim["acc_noise_ms2"]},
+               "field": {"total_nt": field["total_nt"], "dip_deg": field["dip_deg"]},
+               "alpha0_deg": info.sim["alpha0_deg"]}
+        _write(args.truth, json.dumps(doc, indent=2) + "\n")
+        print(f"session {sid}: simulated probe truth written to {args.truth}")
     return 0
+
+
+def _write(path: Path, text: str) -> None:
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ProceduresInputError(f"{path}: cannot write: {exc.strerror}") from None
