@@ -237,10 +237,10 @@ total_nt = 50000.0
 dip_deg = 70.0
 
 [turntable]
-# The simulated table runs 6x its reference profile (20 deg/s, 60 deg/s^2): 120 deg/s,
-# 2160 deg/s^2, so simulated runs stay short.
-speed_deg_s = 120.0
-accel_deg_s2 = 2160.0
+# The simulated table runs 10x its reference profile (20 deg/s, 60 deg/s^2; the
+# acceleration scales with the square): 200 deg/s, 6000 deg/s^2, so simulated runs stay short.
+speed_deg_s = 200.0
+accel_deg_s2 = 6000.0
 overhead_s = 0.1
 
 [tolerances.default]

@@ -272,6 +272,7 @@ class Engine:
         self._recorder: _Recorder | None = None
         self._attempt: int | None = None
         self._done_times: list[float] = []
+        self._acq_quality: dict[str, int] = {}
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -320,9 +321,13 @@ class Engine:
         self._publish(Event(kind, dict(data or {})))
 
     def _check_recorder(self) -> None:
+        """Raise a fault the recorder or the probe's reader thread noticed."""
         rec = self._recorder
         if rec is not None and rec.error is not None:
             raise rec.error
+        check = getattr(self.probe, "check", None)
+        if check is not None:
+            check()  # a lost or silent line: stop, keep the data, resume later
 
     def _interruptible_sleep(self, seconds: float) -> None:
         end = time.time() + seconds
@@ -416,7 +421,9 @@ class Engine:
                     elif isinstance(step, Record):
                         assert self._attempt is not None
                         actual = _angles(self.turntable.attitude())
-                        self.store.finish_attempt(self._attempt, actual, settle_data, first, last)
+                        self.store.finish_attempt(self._attempt, actual,
+                                                  {**settle_data, **self._acq_quality},
+                                                  first, last)
                         self._recorder.phase(self._attempt, "idle")
                         n_done += 1
                         self._done_times.append(time.time())
@@ -502,6 +509,9 @@ class Engine:
 
     def _acquire(self, acq: Acquisition) -> tuple[int, int, int]:
         assert self._recorder is not None and self._attempt is not None
+        stats = getattr(self.probe, "stats", None)
+        lost0 = getattr(stats, "lost_frames", 0)
+        bad0 = getattr(stats, "checksum_errors", 0)
         t0 = self._recorder.phase(self._attempt, "acquire")
         self._publish(Event("acquire", {"readings": acq.readings, "seconds": acq.seconds}))
         expected = acq.duration_s()
@@ -522,6 +532,9 @@ class Engine:
                 break
         if not ids:
             raise RunFailed("no readings acquired")
+        # frames the probe's counter says were lost or corrupted while acquiring
+        self._acq_quality = {"lost_frames": getattr(stats, "lost_frames", 0) - lost0,
+                             "checksum_errors": getattr(stats, "checksum_errors", 0) - bad0}
         return ids[0], ids[-1], len(ids)
 
 

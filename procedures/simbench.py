@@ -38,7 +38,7 @@ class SimOptions:
     mag_noise_nt: float = 10.0
     acc_noise_ms2: float = 0.002
     alpha0_deg: float = 1.5  # the bench's azimuth zero is not exactly magnetic north
-    speed_scale: float = 6.0
+    speed_scale: float = 10.0  # matches the built-in simulated bench's kinematics
     model: str = SIM_MODEL
     firmware: str = SIM_FIRMWARE
     faults: tuple[tuple[str, float], ...] = ()

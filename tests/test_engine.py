@@ -129,3 +129,30 @@ def test_turntable_fault_stops_and_leaves_the_session_resumable(tmp_path):
         assert out2.status == "completed"
         done_idx = [idx for _, idx, done in r.store.attempts(r.session_id) if done]
         assert done_idx == list(range(14))
+
+
+def test_probe_unplugged_stops_the_run_and_resume_completes(tmp_path):
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        engine = make_engine(r)
+
+        def listener(e):
+            if e.kind == "acquire" and not r.sim.probe.faults:
+                if len([1 for _, _, d in r.store.attempts(r.session_id) if d]) == 6:
+                    r.sim.probe.inject("unplug")
+
+        engine.add_listener(listener)
+        out = engine.run()
+        assert out.status == "failed" and out.done == 6, out
+        assert "probe" in (out.error or "")
+        assert not r.sim.turntable.moving
+        kept = r.store.readings_fingerprint(r.session_id)
+        r.sim.probe.clear("unplug")
+        time.sleep(0.5)  # the driver reopens the line
+        out2 = make_engine(r).run()
+        assert out2.status == "completed" and out2.done == 14
+        after = r.store.readings_fingerprint(r.session_id)
+        assert all(after[k] == v for k, v in kept.items())
+        for _, done, _ in r.store.acquisition(r.session_id):
+            assert done.settle["lost_frames"] >= 0 and "checksum_errors" in done.settle
