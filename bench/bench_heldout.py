@@ -5,7 +5,7 @@ Runs `procedures.api.run_calibration("standard-36", ..., sim=True)` for several 
 attitudes, the fitted calibration with the probe's true one (`procedures.simcheck`).
 Prints each run and the pooled ratio (sqrt of summed squares over all runs).
 
-    python bench/bench_heldout.py [RUNS]
+    python bench/bench_heldout.py [RUNS] [PROCEDURE]
 """
 
 from __future__ import annotations
@@ -21,15 +21,16 @@ from procedures.simcheck import heldout_vs_noise_floor
 from procedures.store import SessionStore
 
 
-def main(runs: int = 4) -> None:
+def main(runs: int = 4, procedure: str = "standard-36") -> None:
     db = Path(tempfile.mkdtemp(prefix="magbench-heldout-")) / "s.sqlite"
     sums = {k: [0.0, 0.0] for k in ("per_reading", "per_attitude")}
+    print(f"procedure {procedure}, simulated bench, {runs} units")
     print(f"{'unit':<10}{'run s':>7}{'reading fit':>13}{'floor':>9}{'ratio':>7}"
           f"{'attitude fit':>14}{'floor':>9}{'ratio':>7}   (azimuth RMS, deg)")
     for k in range(runs):
         unit = f"SIM-H{k:02d}"
         t0 = time.time()
-        out = run_calibration("standard-36", unit, sim=True, db=db)
+        out = run_calibration(procedure, unit, sim=True, db=db)
         dt = time.time() - t0
         f = heldout_vs_noise_floor(SessionStore(db), out.session_id)
         row = f"{unit:<10}{dt:>7.0f}"
@@ -46,4 +47,5 @@ def main(runs: int = 4) -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 4)
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 4,
+         sys.argv[2] if len(sys.argv) > 2 else "standard-36")

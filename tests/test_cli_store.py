@@ -192,3 +192,32 @@ def test_locked_store_is_one_line_and_exit_2(ran, tmp_path):
     assert r.stderr.strip().splitlines() == [
         f"magbench: error: session store {db} is locked by another process (waited 5 s); "
         "close the other magbench and retry"]
+
+
+def test_a_session_being_recorded_cannot_be_resumed_twice(tmp_path, capsys):
+    from procedures.api import _session_lock
+    from procedures.bench import sim_bench
+    from tests.store_helpers import fast_procedure
+
+    store = SessionStore(tmp_path / "s.sqlite")
+    proc = fast_procedure()
+    sid = store.create_session(
+        operator="t", unit_serial="SN", probe_model="MB-3", probe_serial="SN",
+        probe_firmware="1", bench_id="SIM-1", bench=sim_bench().to_dict(),
+        procedure_name=proc.name,
+        procedure_text=proc.text, plan=[(a.key, a.role, *a.angles) for a in proc.attitudes])
+    with _session_lock(store, sid):  # as a running `magbench run` holds it
+        rc = main(["resume", str(sid), "--db", str(store.path)])
+    assert rc == 2
+    assert f"session {sid} is being recorded by another magbench process" in \
+        capsys.readouterr().err
+
+
+def test_procedures_lists_builtins_with_durations(capsys):
+    assert main(["procedures", "--sim"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line.split() for line in out.splitlines()[2:]}
+    assert set(rows) == {"quick-12", "standard-36", "full-72", "verification"}
+    assert rows["standard-36"][1:3] == ["36", "8"]
+    minutes, seconds = rows["standard-36"][3].split(":")
+    assert 30 < int(minutes) * 60 + int(seconds) < 180  # a simulated standard run
