@@ -221,3 +221,54 @@ def test_procedures_lists_builtins_with_durations(capsys):
     assert rows["standard-36"][1:3] == ["36", "8"]
     minutes, seconds = rows["standard-36"][3].split(":")
     assert 30 < int(minutes) * 60 + int(seconds) < 180  # a simulated standard run
+
+
+def test_run_with_a_bench_file_on_devices_it_does_not_start(tmp_path, capsys):
+    """The production path: devices named by a bench file (here, simulators we started)."""
+    import numpy as np
+
+    from calibration.reference import FieldReference
+    from calibration.synthetic import Noise, SyntheticProbe
+    from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
+    from procedures.simbench import unit_truth
+
+    probe = SyntheticProbe(unit_truth("SN-BENCH"), Noise(10.0, 0.002),
+                           rng=np.random.default_rng(5), reference=FieldReference(50000, 65))
+    proc = tmp_path / "fast.toml"
+    proc.write_text(fast_procedure_text(readings=20))
+    with start_simulated_bench(probe.sample, identity=ProbeIdentityData(serial="SN-BENCH"),
+                               config=TurntableSimConfig(speed_scale=20.0)) as sim:
+        bench = tmp_path / "bench.toml"
+        bench.write_text(f"""
+[bench]
+id = "B-REAL"
+lab = "test lab"
+[location]
+latitude_deg = 55.7
+longitude_deg = 37.6
+[field]
+source = "measured"
+total_nt = 50000
+dip_deg = 65
+[turntable]
+profile = "turntable-tcp"
+host = "127.0.0.1"
+port = {sim.server.port}
+speed_deg_s = 400
+accel_deg_s2 = 24000
+[probe]
+profile = "probe-ascii"
+port = "{sim.probe_path}"
+[tolerances."MB-3"]
+azimuth_deg = 0.2
+""")
+        db = tmp_path / "s.sqlite"
+        rc = main(["run", "--procedure", str(proc), "--unit", "SN-BENCH", "--bench", str(bench),
+                   "--db", str(db), "--quiet"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    store = SessionStore(db)
+    info = store.session(1)
+    assert not info.simulated and info.sim is None and info.bench_id == "B-REAL"
+    summary = store.fits(1)[0].summary
+    assert summary["tolerance_model"] == "MB-3" and summary["checks"]["azimuth"]["limit"] == 0.2
