@@ -156,3 +156,27 @@ def test_probe_unplugged_stops_the_run_and_resume_completes(tmp_path):
         assert all(after[k] == v for k, v in kept.items())
         for _, done, _ in r.store.acquisition(r.session_id):
             assert done.settle["lost_frames"] >= 0 and "checksum_errors" in done.settle
+
+
+def test_settle_timeout_is_recorded_and_acquisition_goes_on(tmp_path):
+    from procedures.procedure import SettleRule
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        # 0.001 nT spread is never reached with 10 nT noise: every settle times out
+        strict = SettleRule(dwell_s=0.0, window=5, mag_spread_nt=0.001, acc_spread_ms2=1.0,
+                            timeout_s=0.2)
+        engine = Engine(r.store, r.session_id, r.turntable, r.probe, strict,
+                        r.procedure.acquisition)
+
+        def listener(e):
+            if e.kind == "recorded" and e.data["idx"] == 1:
+                engine.abort()
+
+        engine.add_listener(listener)
+        out = engine.run()
+        assert out.status == "aborted" and out.done == 2
+        timeouts = [d for _, k, _, d in r.store.events(r.session_id) if k == "settle_timeout"]
+        assert len(timeouts) == 2 and all(d["mag_spread_nt"] > 0.001 for d in timeouts)
+        for _, done, rows in r.store.acquisition(r.session_id):
+            assert done.settle["stable"] is False and len(rows) == 10
