@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from procedures.bench import load_bench, parse_bench, sim_bench
 from procedures.errors import ProceduresInputError
@@ -142,3 +144,23 @@ def test_bench_round_trips_through_its_stored_form():
 
     b = sim_bench()
     assert Bench.from_dict(b.to_dict()) == b
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 8), bad=st.data(), blank=st.lists(st.integers(0, 3), min_size=8,
+                                                         max_size=8))
+def test_error_line_is_the_line_of_the_bad_key(n, bad, blank):
+    k = bad.draw(st.integers(0, n - 1))
+    lines = ["[procedure]", "name = 'p'"]
+    where = 0
+    for i in range(n):
+        lines += [""] * blank[i] + ["[[attitudes]]", f"alpha = {10 * i}"]
+        if i == k:
+            where = len(lines) + 1
+            lines.append("theta = 181")
+        else:
+            lines.append("theta = 45")
+        lines.append("phi = 0")
+    with pytest.raises(ProceduresInputError) as info:
+        parse_procedure("\n".join(lines) + "\n", "h.toml")
+    assert str(info.value).startswith(f"h.toml:{where}: attitudes[{k}].theta:")
