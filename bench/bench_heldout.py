@@ -21,7 +21,7 @@ from procedures.simcheck import heldout_vs_noise_floor
 from procedures.store import SessionStore
 
 
-def main(runs: int = 4, procedure: str = "standard-36") -> None:
+def main(runs: int = 3, procedure: str = "standard-36") -> None:
     db = Path(tempfile.mkdtemp(prefix="magbench-heldout-")) / "s.sqlite"
     sums = {k: [0.0, 0.0] for k in ("per_reading", "per_attitude")}
     print(f"procedure {procedure}, simulated bench, {runs} units")
@@ -47,5 +47,5 @@ def main(runs: int = 4, procedure: str = "standard-36") -> None:
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 4,
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 3,
          sys.argv[2] if len(sys.argv) > 2 else "standard-36")
