@@ -1,0 +1,66 @@
+"""Writing and reading certificate JSON files, validated against certificate-v1.json."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from reports.errors import SchemaError
+
+
+@cache
+def schema() -> dict[str, Any]:
+    """The certificate-v1 JSON Schema (draft 2020-12) shipped in reports/schema/."""
+    text = resources.files("reports").joinpath("schema/certificate-v1.json").read_text("utf-8")
+    data: dict[str, Any] = json.loads(text)
+    return data
+
+
+def _where(err: jsonschema.ValidationError) -> str:
+    path = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err.absolute_path)
+    return path.lstrip(".") or "(top level)"
+
+
+def validate(cert: dict[str, Any], source: str = "certificate") -> None:
+    """Raise SchemaError naming the field of the first schema violation."""
+    validator = jsonschema.Draft202012Validator(schema())
+    errors = sorted(validator.iter_errors(cert), key=lambda e: list(e.absolute_path))
+    if errors:
+        e = errors[0]
+        raise SchemaError(f"{source}: field '{_where(e)}': {e.message} (schema certificate-v1)")
+
+
+def dumps(cert: dict[str, Any]) -> str:
+    """The certificate as indented, human-readable JSON text."""
+    return json.dumps(cert, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write(cert: dict[str, Any], path: Path) -> Path:
+    """Validate and write a certificate JSON file."""
+    validate(cert, str(path))
+    path.write_text(dumps(cert), encoding="utf-8")
+    return path
+
+
+def load(path: Path) -> dict[str, Any]:
+    """Read and validate a certificate JSON file; errors name the file, line or field."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SchemaError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SchemaError(
+            f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})"
+        ) from None
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise SchemaError(f"{path}: expected a JSON object (a certificate), got {kind}")
+    validate(data, str(path))
+    return data

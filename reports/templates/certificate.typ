@@ -1,0 +1,323 @@
+// magbench calibration certificate, template for certificate-v1.
+//
+// A lab restyles its certificate by copying this file and pointing its bench file at the
+// copy ([certificate] template = "..."). The data arrive as `sys.inputs.cert`: the
+// certificate JSON with every number already written as the string the certificate must
+// show (formatted once, in Python), so a template never rounds anything itself. Plots
+// convert those strings back with float().
+
+#let C = json(bytes(sys.inputs.at("cert")))
+#let V = C.verification
+#let R = C.results
+#let dash = "—"
+#let s(x) = if x == none { dash } else { x }
+#let f(x) = if x == none { none } else { float(x) }
+#let ink = rgb("#1f3a5f")
+#let pass-col = rgb("#1b7f3b")
+#let fail-col = rgb("#b3261e")
+#let before-col = rgb("#c77800")
+#let after-col = rgb("#1f5fa8")
+#let grid-col = luma(215)
+
+#set document(title: "Calibration certificate " + C.certificate.number, author: C.lab.name)
+#set text(font: "Libertinus Serif", size: 9.5pt, lang: "en")
+#set par(justify: false, leading: 0.55em)
+#set page(
+  paper: "a4",
+  margin: (top: 26mm, bottom: 22mm, x: 18mm),
+  header: context [
+    #set text(size: 8.5pt)
+    #grid(columns: (1fr, auto), align: (left + bottom, right + bottom),
+      [*#C.lab.name* \ #text(fill: luma(90))[#C.lab.address]],
+      [Calibration certificate \ *#C.certificate.number*])
+    #v(-4pt)
+    #line(length: 100%, stroke: 0.6pt + ink)
+  ],
+  footer: context [
+    #set text(size: 7.5pt, fill: luma(70))
+    #line(length: 100%, stroke: 0.4pt + luma(160))
+    #v(-3pt)
+    #grid(columns: (auto, 1fr, auto), align: (left, center, right),
+      [Certificate #C.certificate.number],
+      [Content SHA-256 #C.digests.content],
+      [Page #counter(page).display() of #counter(page).final().first()])
+    #text(size: 6.5pt)[This certificate may not be reproduced other than in full without the
+      written approval of the issuing laboratory. The results relate only to the item calibrated.]
+  ],
+)
+#show heading.where(level: 1): it => block(above: 1.0em, below: 0.5em)[
+  #set text(size: 10.5pt, fill: ink, weight: "bold")
+  #it.body
+]
+#set table(stroke: 0.4pt + luma(150), inset: (x: 4pt, y: 2.6pt))
+#let hdr(..cells) = table.header(..cells.pos().map(c => strong(c)))
+#let unit(u) = u.replace("^2", "²").replace("^3", "³")
+
+#let kv(..pairs) = grid(
+  columns: (38mm, 1fr), row-gutter: 4.4pt,
+  ..pairs.pos().map(((k, v)) => (text(fill: luma(70))[#k], v)).flatten(),
+)
+
+// ---------------------------------------------------------------- plots, drawn in typst
+#let nice-step(span, n) = {
+  let raw = span / n
+  let mag = calc.pow(10.0, calc.floor(calc.log(raw, base: 10)))
+  let q = raw / mag
+  (if q <= 1 { 1 } else if q <= 2 { 2 } else if q <= 5 { 5 } else { 10 }) * mag
+}
+#let tick-label(v, step) = {
+  let d = calc.max(0, -calc.floor(calc.log(step, base: 10)))
+  let r = calc.round(v, digits: d)
+  if calc.abs(r) < step / 1000 { r = 0 }
+  str(r)
+}
+
+// series: array of dictionaries (name, color, ys: array of float or none, kind: "line"|"bar")
+#let chart(title: "", unit: "", series: (), band: none, wd: 80mm, ht: 42mm) = {
+  let vals = series.map(x => x.ys).flatten().filter(v => v != none)
+  if band != none { vals += (band, -band) }
+  if vals.len() == 0 { vals = (0.0, 1.0) }
+  let lo = calc.min(0.0, ..vals)
+  let hi = calc.max(0.0, ..vals)
+  if hi - lo == 0 { hi = lo + 1.0 }
+  let step = nice-step(hi - lo, 4)
+  let y0 = calc.floor(lo / step + 1e-9) * step
+  let y1 = calc.ceil(hi / step - 1e-9) * step
+  let n = calc.max(1, ..series.map(x => x.ys.len()))
+  let X(i) = wd * (i + 0.5) / n
+  let Y(v) = ht * (1 - (v - y0) / (y1 - y0))
+  let body = {
+    // grid and y tick labels
+    let k = 0
+    while y0 + k * step <= y1 + step * 1e-6 {
+      let v = y0 + k * step
+      place(line(start: (0pt, Y(v)), end: (wd, Y(v)),
+        stroke: if calc.abs(v) < step / 1000 { 0.6pt + luma(90) } else { 0.3pt + grid-col }))
+      place(dx: -1.5mm - 14mm, dy: Y(v) - 1.1mm,
+        box(width: 14mm, align(right, text(size: 6pt, tick-label(v, step)))))
+      k += 1
+    }
+    if band != none {
+      for b in (band, -band) {
+        place(line(start: (0pt, Y(b)), end: (wd, Y(b)), stroke: (paint: fail-col, thickness: 0.6pt, dash: "dashed")))
+      }
+    }
+    let m = series.len()
+    for (j, sr) in series.enumerate() {
+      if sr.kind == "bar" {
+        let bw = wd / n * 0.8 / m
+        for (i, v) in sr.ys.enumerate() {
+          if v != none {
+            let x = X(i) - wd / n * 0.4 + j * bw
+            let top = calc.min(Y(v), Y(0.0))
+            place(dx: x, dy: top, rect(width: bw, height: calc.abs(Y(v) - Y(0.0)), fill: sr.color, stroke: none))
+          }
+        }
+      } else {
+        let pts = sr.ys.enumerate().filter(((i, v)) => v != none).map(((i, v)) => (X(i), Y(v)))
+        if pts.len() > 1 {
+          place(curve(stroke: 0.7pt + sr.color, curve.move(pts.first()), ..pts.slice(1).map(p => curve.line(p))))
+        }
+        for p in pts { place(dx: p.at(0) - 1.1pt, dy: p.at(1) - 1.1pt, circle(radius: 1.1pt, fill: sr.color)) }
+      }
+    }
+    place(rect(width: wd, height: ht, stroke: 0.5pt + luma(120)))
+  }
+  block(breakable: false)[
+    #text(size: 8pt, weight: "bold")[#title] #text(size: 7pt)[(#unit)]
+    #v(-2pt)
+    #pad(left: 15mm)[#box(width: wd, height: ht, body)]
+    #v(-2pt)
+    #pad(left: 15mm)[#text(size: 6.5pt)[attitude 1 … #n (verification order)
+      #h(1fr)
+      #for sr in series [#box(rect(width: 6pt, height: 4pt, fill: sr.color, stroke: none)) #sr.name #h(6pt)]
+      #if band != none [#box(line(length: 8pt, stroke: (paint: fail-col, thickness: 0.6pt, dash: "dashed"))) tolerance]]]
+  ]
+}
+
+// ---------------------------------------------------------------- page 1: identification
+#align(center)[
+  #text(size: 17pt, weight: "bold", fill: ink)[Calibration Certificate]
+  #v(-6pt)
+  #text(size: 10pt)[Triaxial magnetometer and accelerometer of a borehole inclinometer probe]
+]
+#v(2pt)
+#grid(columns: (1fr, 1fr), column-gutter: 8mm,
+  kv(
+    ([Certificate number], [*#C.certificate.number*]),
+    ([Date of issue], C.certificate.issued),
+    ([Session / fit revision], [#C.certificate.session / #C.certificate.fit_revision]),
+    ..if C.certificate.replaces.len() > 0 { (([Replaces], C.certificate.replaces.join(", ")),) },
+    ([Laboratory], [#C.lab.name#if "accreditation" in C.lab [ \ #C.lab.accreditation]]),
+    ([Bench], [#C.bench.id#if "location" in C.bench [, #C.bench.location]]),
+  ),
+  kv(
+    ([Customer], [#C.customer.name#if "address" in C.customer [ \ #C.customer.address]]),
+    ..if "order" in C.customer { (([Order], C.customer.order),) },
+    ([Item], [#C.item.model]),
+    ([Serial number], [*#C.item.serial*]),
+    ([Firmware], C.item.firmware),
+    ([Calibration run], [#C.dates.run_start \ to #C.dates.run_end]),
+  ),
+)
+
+= Method
+#kv(
+  ([Procedure], [#C.procedure.name#if "version" in C.procedure [ (version #C.procedure.version)]]),
+  ([Procedure SHA-256], text(font: "DejaVu Sans Mono", size: 7pt, C.procedure.sha256)),
+  ([Principle], [The probe is stepped through prescribed attitudes (azimuth α, zenith angle θ,
+    toolface φ) on a non-magnetic three-axis turntable. At each attitude the readings are averaged
+    and compared with the known reference field and gravity rotated into the case frame. The
+    misalignments, sensitivities and offsets of each triad are fitted by least squares; the
+    correction applied by the tool is *v = M (raw − o)*.
+    #if "method" in C.procedure [ #C.procedure.method]]),
+)
+
+= Conditions
+#kv(
+  ([Probe temperature], [#s(C.conditions.temperature_c.min) °C to #s(C.conditions.temperature_c.max) °C (probe's own sensor, during the run)]),
+  ([Local field], [T = #C.conditions.local_field.total_nt nT, dip = #C.conditions.local_field.dip_deg° \ #C.conditions.local_field.method]),
+  ([Local gravity], [#C.conditions.gravity_m_s2 m/s²]),
+)
+
+= References and traceability
+#{
+  let tt = C.traceability.turntable
+  let fr = C.traceability.field_reference
+  let gm = C.traceability.geomagnetic_model
+  kv(
+    ([Turntable], [#tt.model#if "serial" in tt [, s/n #tt.serial]; axis accuracy ±#tt.axis_accuracy_deg°#if "calibration" in tt [ \ #tt.calibration]]),
+    ([Field reference], [#fr.description#if "calibration" in fr [ \ #fr.calibration]]),
+    ([Geomagnetic model], [#gm.name version #gm.version#if gm.total_nt != none [: T = #gm.total_nt nT, dip = #s(gm.dip_deg)°]#if gm.latitude_deg != none [ at #gm.latitude_deg° N, #gm.longitude_deg° E]#if "date" in gm [, #gm.date] (used as a check of the local field, not as the north reference)]),
+  )
+}
+
+= Statement of conformity
+#{
+  let ok = V.verdict == "PASS"
+  let sp = V.specification
+  block(width: 100%, inset: 7pt, stroke: 1.2pt + (if ok { pass-col } else { fail-col }), radius: 2pt)[
+    #grid(columns: (auto, 1fr), column-gutter: 8pt, align: horizon,
+      text(size: 20pt, weight: "bold", fill: if ok { pass-col } else { fail-col }, V.verdict),
+      [Specification: #sp.model, #sp.source: azimuth ±#sp.azimuth_deg°, zenith angle ±#sp.zenith_deg°,
+       toolface ±#sp.toolface_deg°. \
+       Decision rule: #V.decision_rule.name.])
+    #text(size: 8pt)[#V.decision_rule.text]
+    #if not ok [
+      #v(2pt)
+      *Why FAIL:*
+      #for r in V.reasons [- #r]
+    ]
+  ]
+}
+
+// ---------------------------------------------------------------- page 2: results
+#pagebreak()
+= Results: correction coefficients
+#let triad-block(name, T) = [
+  #text(weight: "bold")[#name] (corrected unit #unit(T.unit), raw unit #unit(T.raw_unit); fit residual RMS #T.residual_rms #unit(T.unit))
+  #v(-2pt)
+  #grid(columns: (1fr, 1fr), column-gutter: 6mm,
+    table(columns: (auto, 1fr, 1fr), align: (left, right, right),
+      hdr[Misalignment][angle / °][U (k=2) / °],
+      ..T.misalignment_deg.map(m => (m.name, m.value, m.u_k2)).flatten()),
+    table(columns: (auto, 1fr, 1fr), align: (left, right, right),
+      hdr[Axis][value][U (k=2)],
+      ..T.sensitivity.map(m => ([sensitivity #m.axis], m.value, m.u_k2)).flatten(),
+      ..T.offset.map(m => ([offset #m.axis / #unit(T.raw_unit)], m.value, m.u_k2)).flatten()),
+  )
+  #v(-2pt)
+  #grid(columns: (auto, auto), column-gutter: 8mm,
+    [Correction matrix *M* \
+     #table(columns: 3, align: right, stroke: 0.4pt + luma(150),
+       ..T.matrix.flatten().map(x => text(font: "DejaVu Sans Mono", size: 8pt, x)))],
+    [Offset *o* / #unit(T.raw_unit) \
+     #table(columns: 1, align: right, stroke: 0.4pt + luma(150),
+       ..T.offset_vector.map(x => text(font: "DejaVu Sans Mono", size: 8pt, x)))],
+  )
+]
+#triad-block("Magnetometer", R.magnetometer)
+#if "accelerometer" in R { triad-block("Accelerometer", R.accelerometer) }
+
+= Verification summary (errors in degrees)
+#{
+  let S = V.summary
+  table(columns: (auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr), align: (left, ..range(6).map(_ => right)),
+    hdr[][azimuth RMS][azimuth max][zenith RMS][zenith max][toolface RMS][toolface max],
+    ..(("before", [before correction]), ("after", [after correction])).map(((k, label)) => (
+      label,
+      s(S.at(k).azimuth.rms), s(S.at(k).azimuth.max),
+      s(S.at(k).zenith.rms), s(S.at(k).zenith.max),
+      s(S.at(k).toolface.rms), s(S.at(k).toolface.max),
+    )).flatten(),
+    [tolerance], [], [±#V.specification.azimuth_deg], [], [±#V.specification.zenith_deg], [], [±#V.specification.toolface_deg],
+  )
+}
+
+= Plots
+#{
+  let A = V.attitudes
+  grid(columns: (1fr, 1fr), row-gutter: 4mm,
+    chart(title: "Azimuth error before correction", unit: "deg", wd: 62mm, ht: 36mm,
+      series: ((name: "before", color: before-col, kind: "line", ys: A.map(a => f(a.before.azimuth))),)),
+    chart(title: "Azimuth error after correction", unit: "deg", wd: 62mm, ht: 36mm,
+      band: float(V.specification.azimuth_deg),
+      series: ((name: "after", color: after-col, kind: "line", ys: A.map(a => f(a.after.azimuth))),)),
+    chart(title: "Magnetometer residual |M(raw − o) − B| after fit", unit: unit(R.magnetometer.unit), wd: 62mm, ht: 30mm,
+      series: ((name: "residual", color: ink, kind: "bar", ys: A.map(a => f(a.residual_mag))),)),
+    if "accelerometer" in R {
+      chart(title: "Accelerometer residual |M(raw − o) − g| after fit", unit: unit(R.accelerometer.unit), wd: 62mm, ht: 30mm,
+        series: ((name: "residual", color: ink, kind: "bar", ys: A.map(a => f(a.residual_acc))),))
+    },
+  )
+}
+
+// ---------------------------------------------------------------- page 3: per attitude
+#pagebreak()
+= Verification per attitude (errors in degrees; U is the expanded uncertainty, k=2)
+#{
+  set text(size: 7pt)
+  set table(inset: (x: 3pt, y: 1.6pt))
+  show table.cell.where(y: 0): strong
+  show table.cell.where(y: 1): strong
+  table(
+    columns: (auto, auto, auto, auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr, auto, auto),
+    align: (right, right, right, right, right, right, right, right, right, right, right, center),
+    table.header(
+      table.cell(rowspan: 2)[no.], table.cell(colspan: 3)[attitude / °],
+      table.cell(colspan: 2)[azimuth error], table.cell(colspan: 2)[zenith error],
+      table.cell(colspan: 2)[toolface error], table.cell(rowspan: 2)[U az], table.cell(rowspan: 2)[result],
+      [α], [θ], [φ], [before], [after], [before], [after], [before], [after],
+    ),
+    ..V.attitudes.map(a => (
+      a.id, a.alpha_deg, a.theta_deg, a.phi_deg,
+      s(a.before.azimuth), s(a.after.azimuth), s(a.before.zenith), s(a.after.zenith),
+      s(a.before.toolface), s(a.after.toolface), s(a.u_k2.azimuth),
+      if a.pass { text(fill: pass-col)[pass] } else { text(fill: fail-col, weight: "bold")[FAIL] },
+    )).flatten(),
+  )
+}
+#text(size: 7.5pt)[Error = probe reading minus turntable reference. "—": undefined at this attitude (azimuth and toolface at zenith angle 0).]
+
+= Revision history of this session's fits
+#table(columns: (auto, auto, 1fr, auto, auto), align: (right, left, left, right, right),
+  hdr[rev.][created][note][mag. RMS][acc. RMS],
+  ..C.revisions.map(r => (
+    if r.revision == C.certificate.fit_revision [*#r.revision* (certified)] else [#r.revision],
+    r.created, r.note, s(r.at("mag_residual_rms", default: none)), s(r.at("acc_residual_rms", default: none)),
+  )).flatten(),
+)
+
+= Integrity
+#kv(
+  ([Raw-data SHA-256], text(font: "DejaVu Sans Mono", size: 7pt, C.digests.raw_data)),
+  ([Content SHA-256], text(font: "DejaVu Sans Mono", size: 7pt, C.digests.content)),
+  ([How to check], [`magbench verify` recomputes both from the session database and the JSON certificate that accompanies this PDF. #C.digests.raw_data_method]),
+  ([Software], [#C.software.name #C.software.version]),
+)
+
+#v(8mm)
+#block(breakable: false, grid(columns: (1fr, 1fr), column-gutter: 12mm,
+  [Calibrated by (operator) \ #v(10mm) #line(length: 90%, stroke: 0.5pt) #C.people.operator],
+  [Authorised by \ #v(10mm) #line(length: 90%, stroke: 0.5pt) #C.people.authoriser, #C.certificate.issued],
+))
