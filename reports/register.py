@@ -1,0 +1,151 @@
+"""Certificate numbers: sequential per lab, surviving restarts, never reused.
+
+A small SQLite file (by default next to the session store, shared by every bench of a lab
+that points at it). A number is *reserved* in one ``BEGIN IMMEDIATE`` transaction (so two
+processes never take the same one) before the certificate is built, because the number is
+part of the content the digest covers; it is marked *issued* with that digest once the
+files are written. A reserved number whose certificate failed stays void and is never
+handed out again. Triggers make both tables append-only.
+"""
+
+from __future__ import annotations
+
+import re
+import sqlite3
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+from reports.errors import RegisterError, ReportInputError
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS numbers (
+    lab TEXT NOT NULL,
+    seq INTEGER NOT NULL,
+    number TEXT NOT NULL UNIQUE,
+    session TEXT NOT NULL,
+    fit_revision INTEGER NOT NULL,
+    reserved_at TEXT NOT NULL,
+    PRIMARY KEY (lab, seq)
+);
+CREATE TABLE IF NOT EXISTS issued (
+    number TEXT PRIMARY KEY REFERENCES numbers(number),
+    content_sha256 TEXT NOT NULL,
+    issued_at TEXT NOT NULL
+);
+CREATE TRIGGER IF NOT EXISTS numbers_no_update BEFORE UPDATE ON numbers
+BEGIN SELECT RAISE(ABORT, 'certificate numbers are never changed'); END;
+CREATE TRIGGER IF NOT EXISTS numbers_no_delete BEFORE DELETE ON numbers
+BEGIN SELECT RAISE(ABORT, 'certificate numbers are never deleted'); END;
+CREATE TRIGGER IF NOT EXISTS issued_no_update BEFORE UPDATE ON issued
+BEGIN SELECT RAISE(ABORT, 'issued certificates are never changed'); END;
+CREATE TRIGGER IF NOT EXISTS issued_no_delete BEFORE DELETE ON issued
+BEGIN SELECT RAISE(ABORT, 'issued certificates are never deleted'); END;
+"""
+
+_LAB_CODE = re.compile(r"^[A-Z0-9][A-Z0-9-]{0,15}$")
+
+
+@dataclass(frozen=True)
+class Issued:
+    """One issued certificate as the register knows it."""
+
+    number: str
+    session: str
+    fit_revision: int
+    content_sha256: str
+    issued_at: str
+
+
+def format_number(lab: str, seq: int) -> str:
+    """The certificate number of a lab's seq-th certificate, e.g. ``BSCL-000042``."""
+    return f"{lab}-{seq:06d}"
+
+
+def default_path(db: Path) -> Path:
+    """The register used with a session store when none is named: same folder."""
+    return Path(db).resolve().parent / "certificates.sqlite"
+
+
+class CertificateRegister:
+    """The file that hands out certificate numbers and remembers what was issued."""
+
+    def __init__(self, path: str | Path, timeout: float = 10.0) -> None:
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._db = sqlite3.connect(str(self.path), timeout=timeout, isolation_level=None)
+            self._db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as exc:
+            raise RegisterError(f"certificate register {self.path}: {exc}") from None
+        except OSError as exc:
+            raise RegisterError(f"certificate register {self.path}: {exc}") from None
+
+    def close(self) -> None:
+        """Close the file."""
+        self._db.close()
+
+    def __enter__(self) -> CertificateRegister:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def reserve(self, lab: str, session: str, fit_revision: int) -> str:
+        """Take the lab's next number for a session's fit revision."""
+        if not _LAB_CODE.match(lab):
+            raise ReportInputError(
+                f"lab code {lab!r}: expected 1-16 upper-case letters, digits or '-'"
+            )
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                (seq,) = self._db.execute(
+                    "SELECT COALESCE(MAX(seq), 0) + 1 FROM numbers WHERE lab=?", (lab,)
+                ).fetchone()
+                number = format_number(lab, int(seq))
+                self._db.execute(
+                    "INSERT INTO numbers VALUES (?,?,?,?,?,?)",
+                    (lab, seq, number, session, int(fit_revision), _now()),
+                )
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+        except sqlite3.DatabaseError as exc:
+            raise RegisterError(f"certificate register {self.path}: {exc}") from None
+        return number
+
+    def mark_issued(self, number: str, content_sha256: str) -> None:
+        """Record that `number` went out with this content digest."""
+        try:
+            self._db.execute(
+                "INSERT INTO issued VALUES (?,?,?)", (number, content_sha256, _now())
+            )
+        except sqlite3.IntegrityError:
+            raise RegisterError(
+                f"certificate register {self.path}: {number} was already issued"
+            ) from None
+
+    def issued(self, number: str) -> Issued | None:
+        """What was issued under a number, or None."""
+        row = self._db.execute(
+            "SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at "
+            "FROM issued i JOIN numbers n ON n.number = i.number WHERE i.number=?",
+            (number,),
+        ).fetchone()
+        return None if row is None else Issued(row[0], row[1], int(row[2]), row[3], row[4])
+
+    def issued_for(self, session: str) -> list[Issued]:
+        """Every certificate issued for a session, oldest first."""
+        rows = self._db.execute(
+            "SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at "
+            "FROM issued i JOIN numbers n ON n.number = i.number WHERE n.session=? "
+            "ORDER BY n.lab, n.seq",
+            (session,),
+        ).fetchall()
+        return [Issued(r[0], r[1], int(r[2]), r[3], r[4]) for r in rows]
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
