@@ -57,8 +57,34 @@ class AttitudeCheck:
     before: Mapping[str, float | None]
     after: Mapping[str, float | None]
     scatter_deg: Mapping[str, float | None] = field(default_factory=dict)
-    residual_mag: float | None = None
-    residual_acc: float | None = None
+
+
+@dataclass(frozen=True)
+class AttitudeResidual:
+    """Length of the fit residual at one fitted attitude, physical units (nT, m/s^2)."""
+
+    id: int
+    alpha_deg: float
+    theta_deg: float
+    phi_deg: float
+    mag: float
+    acc: float | None = None
+
+
+@dataclass(frozen=True)
+class FitInput:
+    """How the fit was made: free bench quantities, readings used, residual per attitude.
+
+    ``bench`` maps a bench quantity (e.g. ``dip``, ``alpha0``, ``total_field``) to
+    (value, U k=2, unit, estimated?) with angles in degrees.
+    """
+
+    free: Sequence[str]
+    robust: str | None
+    n_readings: int
+    n_attitudes: int
+    bench: Mapping[str, tuple[float, float, str, bool]]
+    residuals: Sequence[AttitudeResidual]
 
 
 @dataclass(frozen=True)
@@ -72,6 +98,7 @@ class CertificateInputs:
     meta: Mapping[str, Any]
     magnetometer: TriadInput
     accelerometer: TriadInput | None
+    fit: FitInput
     checks: Sequence[AttitudeCheck]
     revisions: Sequence[Mapping[str, Any]]
     raw_data: Mapping[str, Any]
@@ -212,10 +239,6 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
             "before": {q: _opt_angle(before[q]) for q in decision.QUANTITIES},
             "after": {q: _opt_angle(after[q]) for q in decision.QUANTITIES},
             "u_k2": {q: _opt_angle(u[q]) for q in decision.QUANTITIES},
-            "residual_mag": (None if c.residual_mag is None
-                             else numbers.significant(c.residual_mag, 3)),
-            "residual_acc": (None if c.residual_acc is None
-                             else numbers.significant(c.residual_acc, 3)),
         }
         rows.append(row)
         raw_rows.append(row)
@@ -306,6 +329,7 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
             },
         },
         "results": results,
+        "fit": _fit(inp.fit),
         "verification": _verification(inp),
         "revisions": [_revision(r) for r in inp.revisions],
         "software": {"name": "magbench", "version": inp.software_version},
@@ -315,6 +339,33 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
             "raw_data_method": str(inp.raw_data.get("method", "")),
             "attitudes": {str(k): str(v) for k, v in inp.raw_data.get("attitudes", {}).items()},
         },
+    }
+
+
+def _fit(f: FitInput) -> dict[str, Any]:
+    bench = []
+    for name, (value, u, unit, estimated) in f.bench.items():
+        v, uu = numbers.with_uncertainty(value, u) if estimated else (
+            numbers.coefficient(value), 0.0)
+        bench.append({"name": name, "value": v, "u_k2": uu, "unit": unit,
+                      "estimated": bool(estimated)})
+    return {
+        "free": list(f.free),
+        "robust": f.robust,
+        "n_readings": int(f.n_readings),
+        "n_attitudes": int(f.n_attitudes),
+        "bench": bench,
+        "residuals": [
+            {
+                "id": int(r.id),
+                "alpha_deg": numbers.angle(r.alpha_deg),
+                "theta_deg": numbers.angle(r.theta_deg),
+                "phi_deg": numbers.angle(r.phi_deg),
+                "mag": numbers.significant(r.mag, 3),
+                "acc": None if r.acc is None else numbers.significant(r.acc, 3),
+            }
+            for r in f.residuals
+        ],
     }
 
 

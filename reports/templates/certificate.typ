@@ -73,7 +73,8 @@
 }
 
 // series: array of dictionaries (name, color, ys: array of float or none, kind: "line"|"bar")
-#let chart(title: "", unit: "", series: (), band: none, wd: 80mm, ht: 42mm) = {
+#let chart(title: "", unit: "", series: (), band: none, wd: 80mm, ht: 42mm,
+  xlabel: "verification attitude") = {
   let vals = series.map(x => x.ys).flatten().filter(v => v != none)
   if band != none { vals += (band, -band) }
   if vals.len() == 0 { vals = (0.0, 1.0) }
@@ -128,7 +129,7 @@
     #v(-2pt)
     #pad(left: 15mm)[#box(width: wd, height: ht, body)]
     #v(-2pt)
-    #pad(left: 15mm)[#text(size: 6.5pt)[attitude 1 … #n (verification order)
+    #pad(left: 15mm)[#text(size: 6.5pt)[#xlabel 1 … #n
       #h(1fr)
       #for sr in series [#box(rect(width: 6pt, height: 4pt, fill: sr.color, stroke: none)) #sr.name #h(6pt)]
       #if band != none [#box(line(length: 8pt, stroke: (paint: fail-col, thickness: 0.6pt, dash: "dashed"))) tolerance]]]
@@ -236,6 +237,11 @@
        ..T.offset_vector.map(x => text(font: "DejaVu Sans Mono", size: 8pt, x)))],
   )
 ]
+#{
+  let F = C.fit
+  [Fitted from #F.n_readings readings at #F.n_attitudes attitudes#if F.robust != none [ (robust: #F.robust)]; bench quantities:
+   #F.bench.map(b => [#b.name = #b.value#if b.estimated [ ± #b.u_k2] #unit(b.unit) (#if b.estimated [estimated] else [given])]).join("; ").]
+}
 #triad-block("Magnetometer", R.magnetometer)
 #if "accelerometer" in R { triad-block("Accelerometer", R.accelerometer) }
 
@@ -257,17 +263,20 @@
 = Plots
 #{
   let A = V.attitudes
+  let FR = C.fit.residuals
   grid(columns: (1fr, 1fr), row-gutter: 4mm,
     chart(title: "Azimuth error before correction", unit: "deg", wd: 62mm, ht: 36mm,
       series: ((name: "before", color: before-col, kind: "line", ys: A.map(a => f(a.before.azimuth))),)),
     chart(title: "Azimuth error after correction", unit: "deg", wd: 62mm, ht: 36mm,
       band: float(V.specification.azimuth_deg),
       series: ((name: "after", color: after-col, kind: "line", ys: A.map(a => f(a.after.azimuth))),)),
-    chart(title: "Magnetometer residual |M(raw − o) − B| after fit", unit: unit(R.magnetometer.unit), wd: 62mm, ht: 30mm,
-      series: ((name: "residual", color: ink, kind: "bar", ys: A.map(a => f(a.residual_mag))),)),
+    chart(title: "Magnetometer fit residual |M(raw − o) − B|", unit: unit(R.magnetometer.unit), wd: 62mm, ht: 30mm,
+      xlabel: "fitted attitude",
+      series: ((name: "residual", color: ink, kind: "bar", ys: FR.map(a => f(a.mag))),)),
     if "accelerometer" in R {
-      chart(title: "Accelerometer residual |M(raw − o) − g| after fit", unit: unit(R.accelerometer.unit), wd: 62mm, ht: 30mm,
-        series: ((name: "residual", color: ink, kind: "bar", ys: A.map(a => f(a.residual_acc))),))
+      chart(title: "Accelerometer fit residual |M(raw − o) − g|", unit: unit(R.accelerometer.unit), wd: 62mm, ht: 30mm,
+        xlabel: "fitted attitude",
+        series: ((name: "residual", color: ink, kind: "bar", ys: FR.map(a => f(a.acc))),))
     },
   )
 }
