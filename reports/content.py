@@ -105,6 +105,7 @@ class CertificateInputs:
     software_version: str
     replaces: Sequence[str] = ()
     source: str = "session metadata"
+    verified_on: str = "held-out verification attitudes"
 
 
 # (dotted field, expected type, what it should hold) for every metadata field a
@@ -253,6 +254,7 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
         for stage in ("before", "after")
     }
     return {
+        "basis": inp.verified_on,
         "attitudes": rows,
         "summary": summary,
         "specification": {

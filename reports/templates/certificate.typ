@@ -147,7 +147,8 @@
   kv(
     ([Certificate number], [*#C.certificate.number*]),
     ([Date of issue], C.certificate.issued),
-    ([Session / fit revision], [#C.certificate.session / #C.certificate.fit_revision]),
+    ([Session], text(font: "DejaVu Sans Mono", size: 7pt, C.certificate.session)),
+    ([Fit revision], C.certificate.fit_revision),
     ..if C.certificate.replaces.len() > 0 { (([Replaces], C.certificate.replaces.join(", ")),) },
     ([Laboratory], [#C.lab.name#if "accreditation" in C.lab [ \ #C.lab.accreditation]]),
     ([Bench], [#C.bench.id#if "location" in C.bench [, #C.bench.location]]),
@@ -213,6 +214,27 @@
 }
 
 // ---------------------------------------------------------------- page 2: results
+= Verification summary (errors in degrees)
+#{
+  let S = V.summary
+  table(columns: (auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr), align: (left, ..range(6).map(_ => right)),
+    hdr[][azimuth RMS][azimuth max][zenith RMS][zenith max][toolface RMS][toolface max],
+    ..(("before", [before correction]), ("after", [after correction])).map(((k, label)) => (
+      label,
+      s(S.at(k).azimuth.rms), s(S.at(k).azimuth.max),
+      s(S.at(k).zenith.rms), s(S.at(k).zenith.max),
+      s(S.at(k).toolface.rms), s(S.at(k).toolface.max),
+    )).flatten(),
+    [tolerance], [], [±#V.specification.azimuth_deg], [], [±#V.specification.zenith_deg], [], [±#V.specification.toolface_deg],
+  )
+}
+
+#v(4mm)
+#block(breakable: false, grid(columns: (1fr, 1fr), column-gutter: 12mm,
+  [Calibrated by (operator) \ #v(9mm) #line(length: 90%, stroke: 0.5pt) #C.people.operator],
+  [Authorised by \ #v(9mm) #line(length: 90%, stroke: 0.5pt) #C.people.authoriser, #C.certificate.issued],
+))
+
 #pagebreak()
 = Results: correction coefficients
 #let triad-block(name, T) = [
@@ -239,42 +261,29 @@
 ]
 #{
   let F = C.fit
-  [Fitted from #F.n_readings readings at #F.n_attitudes attitudes#if F.robust != none [ (robust: #F.robust)]; bench quantities:
-   #F.bench.map(b => [#b.name = #b.value#if b.estimated [ ± #b.u_k2] #unit(b.unit) (#if b.estimated [estimated] else [given])]).join("; ").]
+  [Fitted from #F.n_readings readings at #F.n_attitudes attitudes#if F.robust != none [ (robust loss: #F.robust)]. Bench quantities:
+   #F.bench.map(b => [#b.name = #b.value#if b.estimated [ ± #b.u_k2] #unit(b.unit) (#if b.estimated [estimated, U k=2] else [given])]).join("; ").]
+  parbreak()
 }
 #triad-block("Magnetometer", R.magnetometer)
 #if "accelerometer" in R { triad-block("Accelerometer", R.accelerometer) }
 
-= Verification summary (errors in degrees)
-#{
-  let S = V.summary
-  table(columns: (auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr), align: (left, ..range(6).map(_ => right)),
-    hdr[][azimuth RMS][azimuth max][zenith RMS][zenith max][toolface RMS][toolface max],
-    ..(("before", [before correction]), ("after", [after correction])).map(((k, label)) => (
-      label,
-      s(S.at(k).azimuth.rms), s(S.at(k).azimuth.max),
-      s(S.at(k).zenith.rms), s(S.at(k).zenith.max),
-      s(S.at(k).toolface.rms), s(S.at(k).toolface.max),
-    )).flatten(),
-    [tolerance], [], [±#V.specification.azimuth_deg], [], [±#V.specification.zenith_deg], [], [±#V.specification.toolface_deg],
-  )
-}
-
+#pagebreak()
 = Plots
 #{
   let A = V.attitudes
   let FR = C.fit.residuals
-  grid(columns: (1fr, 1fr), row-gutter: 4mm,
-    chart(title: "Azimuth error before correction", unit: "deg", wd: 62mm, ht: 36mm,
+  grid(columns: (1fr, 1fr), row-gutter: 2mm,
+    chart(title: "Azimuth error before correction", unit: "deg", wd: 66mm, ht: 30mm,
       series: ((name: "before", color: before-col, kind: "line", ys: A.map(a => f(a.before.azimuth))),)),
-    chart(title: "Azimuth error after correction", unit: "deg", wd: 62mm, ht: 36mm,
+    chart(title: "Azimuth error after correction", unit: "deg", wd: 66mm, ht: 30mm,
       band: float(V.specification.azimuth_deg),
       series: ((name: "after", color: after-col, kind: "line", ys: A.map(a => f(a.after.azimuth))),)),
-    chart(title: "Magnetometer fit residual |M(raw − o) − B|", unit: unit(R.magnetometer.unit), wd: 62mm, ht: 30mm,
+    chart(title: "Magnetometer fit residual |M(raw − o) − B|", unit: unit(R.magnetometer.unit), wd: 66mm, ht: 22mm,
       xlabel: "fitted attitude",
       series: ((name: "residual", color: ink, kind: "bar", ys: FR.map(a => f(a.mag))),)),
     if "accelerometer" in R {
-      chart(title: "Accelerometer fit residual |M(raw − o) − g|", unit: unit(R.accelerometer.unit), wd: 62mm, ht: 30mm,
+      chart(title: "Accelerometer fit residual |M(raw − o) − g|", unit: unit(R.accelerometer.unit), wd: 66mm, ht: 22mm,
         xlabel: "fitted attitude",
         series: ((name: "residual", color: ink, kind: "bar", ys: FR.map(a => f(a.acc))),))
     },
@@ -282,8 +291,8 @@
 }
 
 // ---------------------------------------------------------------- page 3: per attitude
-#pagebreak()
 = Verification per attitude (errors in degrees; U is the expanded uncertainty, k=2)
+#text(size: 8pt)[Verified on #V.basis.]
 #{
   set text(size: 7pt)
   set table(inset: (x: 3pt, y: 1.6pt))
@@ -325,8 +334,3 @@
   ([Software], [#C.software.name #C.software.version]),
 )
 
-#v(8mm)
-#block(breakable: false, grid(columns: (1fr, 1fr), column-gutter: 12mm,
-  [Calibrated by (operator) \ #v(10mm) #line(length: 90%, stroke: 0.5pt) #C.people.operator],
-  [Authorised by \ #v(10mm) #line(length: 90%, stroke: 0.5pt) #C.people.authoriser, #C.certificate.issued],
-))

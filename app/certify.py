@@ -1,0 +1,452 @@
+"""Glue between the session store and the certificate: issue one, or check one against it.
+
+reports/ never opens the store (docs/architecture.md); this module reads a session, its
+fit revision and its raw data, and hands plain data to reports.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app import __version__
+from calibration.readings import Readings
+from calibration.result import CalibrationResult
+from calibration.verify import Verification, verify
+from procedures.bench import Bench
+from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
+from reports import (
+    assemble,
+    content,
+    digest,
+    firmware,
+    jsonfile,
+    labfile,
+    numbers,
+    pdf,
+    register,
+)
+from reports.errors import ReportInputError
+
+RAW_DATA_METHOD = (
+    "SHA-256 of the store's canonical serialisation of the session's raw data "
+    "(session identity, plan, every attempt and every reading; procedures.store, "
+    "format {fmt}); per attitude, SHA-256 of that attitude's plan, attempt and reading lines."
+)
+
+
+# ------------------------------------------------------------------- reading the session
+@dataclass(frozen=True)
+class SessionRecord:
+    """What a certificate needs from one session and one of its fit revisions."""
+
+    info: SessionInfo
+    bench: Bench
+    plan: list[PlanEntry]
+    fits: list[FitRevision]
+    fit: FitRevision
+    result: CalibrationResult
+    verification: Verification
+    verified_on: str
+    fit_readings: Readings
+    verify_readings: Readings | None
+    temp_range: tuple[float | None, float | None]
+    run_start: str
+    run_end: str
+    raw_digest: str
+    raw_format: str
+    attitude_digests: dict[str, str] = field(default_factory=dict)
+
+
+def _iso(t: float) -> str:
+    return datetime.fromtimestamp(t, UTC).isoformat(timespec="seconds")
+
+
+def session_readings(
+    store: SessionStore, session_id: int, role: str
+) -> tuple[Readings | None, list[float]]:
+    """The acquisition readings of a session's completed attitudes of one role.
+
+    Commanded angles from the plan; attitude_id is the plan index. Also returns every
+    temperature the probe reported at those attitudes.
+    """
+    alpha: list[float] = []
+    theta: list[float] = []
+    phi: list[float] = []
+    mag: list[tuple[float, float, float]] = []
+    acc: list[tuple[float, float, float]] = []
+    temp: list[float] = []
+    att: list[int] = []
+    for entry, _done, rows in store.acquisition(session_id):
+        if entry.role != role:
+            continue
+        for r in rows:
+            alpha.append(entry.alpha_deg)
+            theta.append(entry.theta_deg)
+            phi.append(entry.phi_deg)
+            mag.append(r.mag)
+            acc.append(r.acc)
+            temp.append(r.temp_c)
+            att.append(entry.idx)
+    if not alpha:
+        return None, temp
+    return (
+        Readings.from_degrees(alpha, theta, phi, np.array(mag), np.array(acc), temp, att),
+        temp,
+    )
+
+
+def attitude_digests(lines: Iterable[str]) -> dict[str, str]:
+    """SHA-256 per plan index of the raw-data lines belonging to that attitude.
+
+    Lines are the store's canonical serialisation: ``plan|idx|...``,
+    ``attempt|id|plan_idx|...`` and ``reading|id|attempt_id|...``.
+    """
+    attempt_plan: dict[str, str] = {}
+    groups: dict[str, list[str]] = {}
+    for line in lines:
+        parts = line.split("|")
+        if parts[0] == "plan":
+            groups.setdefault(parts[1], []).append(line)
+        elif parts[0] == "attempt":
+            attempt_plan[parts[1]] = parts[2]
+            groups.setdefault(parts[2], []).append(line)
+        elif parts[0] == "reading":
+            idx = attempt_plan.get(parts[2])
+            if idx is not None:
+                groups.setdefault(idx, []).append(line)
+    out = {}
+    for idx in sorted(groups, key=int):
+        h = hashlib.sha256()
+        for line in groups[idx]:
+            h.update(line.encode("utf-8") + b"\n")
+        out[idx] = h.hexdigest()
+    return out
+
+
+def verification_of(readings: Readings, result: CalibrationResult) -> Verification:
+    """Verification at the given readings' attitudes, against the fit's own reference."""
+    return verify(readings, result, result.reference)
+
+
+def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:
+    """Read a session and one fit revision (the latest when `revision` is None)."""
+    sid = store.resolve(ref)
+    info = store.session(sid)
+    fits = store.fits(sid)
+    if not fits:
+        raise ReportInputError(
+            f"session {sid} in {store.path} has no fit yet: run `magbench fit {sid}` first"
+        )
+    if revision is None:
+        fit = fits[-1]
+    else:
+        match = [f for f in fits if f.revision == revision]
+        if not match:
+            have = ", ".join(str(f.revision) for f in fits)
+            raise ReportInputError(
+                f"--revision {revision}: session {sid} has fit revisions {have}"
+            )
+        fit = match[0]
+    result = CalibrationResult.from_json(fit.result_json, f"session {sid} fit {fit.revision}")
+    fit_readings, temps = session_readings(store, sid, "fit")
+    if fit_readings is None:
+        raise ReportInputError(f"session {sid}: no completed fit attitudes to certify")
+    verify_readings, vtemps = session_readings(store, sid, "verify")
+    temps = temps + vtemps
+    # Recomputed from the stored readings (deterministic, so it equals what the fit step
+    # stored); held-out attitudes when the procedure has them, else the fit attitudes.
+    verified_on = "held-out verification attitudes" if verify_readings is not None else (
+        "the fit attitudes (the procedure has no held-out attitudes)")
+    verification = verification_of(verify_readings or fit_readings, result)
+    events = store.events(sid)
+    starts = [e[0] for e in events if e[1] == "start"]
+    lines = list(store.raw_lines(sid))
+    raw = hashlib.sha256("".join(x + "\n" for x in lines).encode("utf-8")).hexdigest()
+    end_candidates = [e[0] for e in events] + [
+        r.host_time for _p, _d, rows in store.acquisition(sid) for r in rows[-1:]
+    ]
+    return SessionRecord(
+        info=info,
+        bench=Bench.from_dict(info.bench),
+        plan=store.plan(sid),
+        fits=fits,
+        fit=fit,
+        result=result,
+        verification=verification,
+        verified_on=verified_on,
+        fit_readings=fit_readings,
+        verify_readings=verify_readings,
+        temp_range=(min(temps), max(temps)) if temps else (None, None),
+        run_start=_iso(min(starts)) if starts else info.created_at,
+        run_end=_iso(max(end_candidates)) if end_candidates else info.created_at,
+        raw_digest=raw,
+        raw_format=lines[0] if lines else "",
+        attitude_digests=attitude_digests(lines),
+    )
+
+
+# ------------------------------------------------------------------ building the inputs
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def checks(v: Verification, readings: Readings) -> list[content.AttitudeCheck]:
+    """Per-attitude checks from a calibration.verify.Verification.
+
+    The type-A uncertainty of each after-correction error is the standard deviation of the
+    per-reading errors at that attitude over sqrt(n) (the error is of the mean reading).
+    """
+    qs = ("azimuth", "zenith", "toolface")
+    assert v.attitude_id is not None
+    _first, _angles, inverse = readings.attitudes()  # the order verify() used
+    out = []
+    for k in range(v.attitude_id.size):
+        sel = inverse == k
+        scatter: dict[str, float | None] = {}
+        for q in qs:
+            e = v.after_readings.get(q)[sel]
+            e = e[np.isfinite(e)]
+            scatter[q] = (float(np.std(e, ddof=1) / math.sqrt(e.size)) if e.size > 1
+                          else None)
+        out.append(content.AttitudeCheck(
+            id=int(v.attitude_id[k]),
+            alpha_deg=float(v.alpha_deg[k]),
+            theta_deg=float(v.theta_deg[k]),
+            phi_deg=float(v.phi_deg[k]),
+            before={q: _finite(v.before.get(q)[k]) for q in qs},
+            after={q: _finite(v.after.get(q)[k]) for q in qs},
+            scatter_deg=scatter,
+        ))
+    return out
+
+
+def _field_text(rec: SessionRecord) -> str:
+    f = rec.bench.field
+    if f.source == "measured":
+        how = "stated in the bench file as measured at the bench"
+    else:
+        how = f"from {f.model} ({f.model_version}) for {f.date} at the bench location"
+    dip = rec.result.bench.get("dip")
+    if dip is not None and dip.free:
+        d = dip.to_dict()
+        v, u = numbers.with_uncertainty(d["value"], d["U_k2"])
+        how += (f"; dip re-estimated in the fit: {numbers.text(v)} deg "
+                f"(U = {numbers.text(u)} deg, k=2)")
+    return how
+
+
+def _geomagnetic(rec: SessionRecord) -> dict[str, Any]:
+    f = rec.bench.field
+    loc = rec.bench.location
+    if f.source != "measured" and f.model:
+        return {"name": str(f.model), "version": str(f.model_version), "date": str(f.date),
+                "total_nt": f.total_nt, "dip_deg": f.dip_deg,
+                "latitude_deg": loc.latitude_deg, "longitude_deg": loc.longitude_deg}
+    # A measured field: state what the model gives here, as the QC check it is.
+    from procedures.bench import model_field
+
+    date = datetime.fromisoformat(rec.run_start).date()
+    try:
+        m = model_field("igrf", loc, date)
+    except Exception as exc:  # a model outside its validity must not stop a certificate
+        return {"name": "IGRF", "version": f"not evaluated ({type(exc).__name__})",
+                "date": date.isoformat(), "total_nt": None, "dip_deg": None,
+                "latitude_deg": loc.latitude_deg, "longitude_deg": loc.longitude_deg}
+    return {"name": str(m.model), "version": str(m.model_version), "date": str(m.date),
+            "total_nt": m.total_nt, "dip_deg": m.dip_deg,
+            "latitude_deg": loc.latitude_deg, "longitude_deg": loc.longitude_deg}
+
+
+def _pick(*sources: Mapping[str, Any], key: str) -> Any:
+    for s in sources:
+        if s.get(key) not in (None, ""):
+            return s[key]
+    return None
+
+
+def session_meta(
+    rec: SessionRecord,
+    lab: Mapping[str, Any],
+    customer: str | None = None,
+    authoriser: str | None = None,
+) -> dict[str, Any]:
+    """Certificate metadata: from the session, the bench it stored, and the lab file."""
+    info = rec.info
+    tt_bench = rec.bench.turntable
+    tt_lab = lab.get("turntable", {})
+    cert_lab = lab.get("certificate", {})
+    fr = lab.get("field_reference", {})
+    tol = rec.bench.tolerance_for(info.probe_model)
+    spec_table = (f'[tolerances."{info.probe_model}"]'
+                  if info.probe_model in rec.bench.tolerances else "[tolerances.default]")
+    return {
+        "lab": dict(lab.get("lab", {})),
+        "bench": {"id": info.bench_id, "location": (
+            f"{rec.bench.location.latitude_deg:.4f} N, {rec.bench.location.longitude_deg:.4f} E"
+        )},
+        "customer": {"name": customer or cert_lab.get("customer"),
+                     "address": cert_lab.get("customer_address")},
+        "item": {"model": info.probe_model, "serial": info.probe_serial,
+                 "firmware": info.probe_firmware},
+        "procedure": {"name": info.procedure_name, "sha256": info.procedure_sha256},
+        "dates": {"run_start": rec.run_start, "run_end": rec.run_end},
+        "people": {"operator": info.operator,
+                   "authoriser": authoriser or cert_lab.get("authoriser")},
+        "conditions": {
+            "temperature_c": {"min": rec.temp_range[0], "max": rec.temp_range[1]},
+            "local_field": {"total_nt": rec.bench.field.total_nt,
+                            "dip_deg": rec.bench.field.dip_deg, "method": _field_text(rec)},
+            "gravity_m_s2": rec.bench.field.gravity_ms2,
+        },
+        "traceability": {
+            "turntable": {
+                "model": _pick(tt_lab, tt_bench, key="model"),
+                "serial": _pick(tt_lab, tt_bench, key="serial"),
+                "axis_accuracy_deg": _pick(tt_lab, tt_bench, key="axis_accuracy_deg"),
+                "calibration": _pick(tt_lab, tt_bench, key="calibration"),
+            },
+            "field_reference": {"description": fr.get("description"),
+                                "calibration": fr.get("calibration")},
+            "geomagnetic_model": _geomagnetic(rec),
+        },
+        "specification": {
+            "model": info.probe_model,
+            "source": cert_lab.get("specification_source", "bench file") + f" {spec_table}",
+            "azimuth_deg": tol.azimuth_deg,
+            "zenith_deg": tol.zenith_deg,
+            "toolface_deg": tol.toolface_deg,
+        },
+    }
+
+
+def certificate_inputs(
+    rec: SessionRecord,
+    meta: Mapping[str, Any],
+    number: str,
+    issued: str,
+    replaces: Iterable[str] = (),
+    source: str = "certificate metadata",
+) -> content.CertificateInputs:
+    """Everything the certificate is built from."""
+    res = rec.result
+    return content.CertificateInputs(
+        number=number,
+        session=rec.info.uid,
+        revision=rec.fit.revision,
+        issued=issued,
+        meta=meta,
+        magnetometer=assemble.triad_input(res.magnetometer),
+        accelerometer=(None if res.accelerometer is None
+                       else assemble.triad_input(res.accelerometer)),
+        fit=assemble.fit_input(res, rec.fit_readings),
+        checks=checks(rec.verification, rec.verify_readings or rec.fit_readings),
+        revisions=[_revision(f) for f in rec.fits],
+        raw_data={"sha256": rec.raw_digest,
+                  "method": RAW_DATA_METHOD.format(fmt=rec.raw_format),
+                  "attitudes": rec.attitude_digests},
+        software_version=__version__,
+        replaces=tuple(replaces),
+        source=source,
+        verified_on=rec.verified_on,
+    )
+
+
+def _revision(f: FitRevision) -> dict[str, Any]:
+    s = f.summary
+    note = s.get("note") or ", ".join(
+        f"{k}={v}" for k, v in sorted(f.options.items()) if v not in (None, "", [], ())
+    ) or "default fit"
+    out: dict[str, Any] = {"revision": f.revision, "created": f.created_at, "note": note}
+    try:
+        r = CalibrationResult.from_json(f.result_json)
+    except Exception:  # an unreadable old revision still appears in the history
+        return out
+    out["mag_residual_rms"] = math.sqrt(sum(x * x for x in r.magnetometer.residuals.rms) / 3)
+    if r.accelerometer is not None:
+        out["acc_residual_rms"] = math.sqrt(sum(x * x for x in r.accelerometer.residuals.rms) / 3)
+    return out
+
+
+# ---------------------------------------------------------------------------- issuing
+@dataclass(frozen=True)
+class IssuedFiles:
+    """The files one `magbench certificate` wrote."""
+
+    number: str
+    verdict: str
+    json: Path
+    pdf: Path
+    header: Path
+    coefficients: Path
+
+
+def find_lab_file(lab: Path | None, db: Path) -> Path:
+    """The lab file to use: --lab, else lab.toml next to the session store."""
+    if lab is not None:
+        return lab
+    here = Path(db).resolve().parent / "lab.toml"
+    if here.is_file():
+        return here
+    raise ReportInputError(
+        f"no lab file: pass --lab FILE or put lab.toml next to {db} "
+        "(see reports/example-lab.toml)"
+    )
+
+
+def issue(
+    db: Path,
+    session: str | int,
+    out_dir: Path,
+    revision: int | None = None,
+    lab_path: Path | None = None,
+    register_path: Path | None = None,
+    customer: str | None = None,
+    authoriser: str | None = None,
+    template: Path | None = None,
+    now: datetime | None = None,
+) -> IssuedFiles:
+    """Build, number, seal and write a certificate for a session's fit revision."""
+    lab_file = find_lab_file(lab_path, db)
+    lab = labfile.load(lab_file)
+    if not Path(db).is_file():
+        raise ReportInputError(f"--db {db}: no session store there")
+    with SessionStore(db, create=False) as store:
+        rec = load_session(store, session, revision)
+    meta = session_meta(rec, lab, customer, authoriser)
+    source = f"session {rec.info.id} with lab file {lab_file}"
+    content.check_meta(meta, source)  # before a number is taken
+    tpl = template or (Path(lab["certificate"]["template"])
+                       if lab.get("certificate", {}).get("template") else None)
+    issued_at = (now or datetime.now(UTC)).isoformat(timespec="seconds")
+    reg_path = register_path or register.default_path(db)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with register.CertificateRegister(reg_path) as reg:
+        replaces = [i.number for i in reg.issued_for(rec.info.uid)]
+        number = reg.reserve(str(lab["lab"]["code"]), rec.info.uid, rec.fit.revision)
+        cert = digest.seal(content.build(
+            certificate_inputs(rec, meta, number, issued_at, replaces, source)
+        ))
+        jsonfile.validate(cert, f"certificate {number}")
+        pdf_bytes = pdf.render(cert, tpl)
+        stem = out_dir / number
+        files = IssuedFiles(
+            number=number,
+            verdict=cert["verification"]["verdict"],
+            json=jsonfile.write(cert, stem.with_suffix(".json")),
+            pdf=stem.with_suffix(".pdf"),
+            header=out_dir / f"{number}_coefficients.h",
+            coefficients=out_dir / f"{number}_coefficients.txt",
+        )
+        files.pdf.write_bytes(pdf_bytes)
+        files.header.write_text(firmware.c_header(cert), encoding="utf-8")
+        files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
+        reg.mark_issued(number, cert["digests"]["content"])
+    return files
