@@ -35,6 +35,7 @@ from reports import (
 )
 from reports.errors import ReportInputError
 
+READING_DIGEST_HEX = 12  # 48 bits per reading: enough to tell which one changed
 RAW_DATA_METHOD = (
     "SHA-256 of the store's canonical serialisation of the session's raw data "
     "(session identity, plan, every attempt and every reading; procedures.store, "
@@ -62,7 +63,7 @@ class SessionRecord:
     run_end: str
     raw_digest: str
     raw_format: str
-    attitude_digests: dict[str, str] = field(default_factory=dict)
+    attitude_digests: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def _iso(t: float) -> str:
@@ -103,14 +104,16 @@ def session_readings(
     )
 
 
-def attitude_digests(lines: Iterable[str]) -> dict[str, str]:
-    """SHA-256 per plan index of the raw-data lines belonging to that attitude.
+def attitude_digests(lines: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """Per plan index: SHA-256 of that attitude's raw-data lines, and a short digest of
+    each of its readings (so a check can name the reading that changed).
 
     Lines are the store's canonical serialisation: ``plan|idx|...``,
     ``attempt|id|plan_idx|...`` and ``reading|id|attempt_id|...``.
     """
     attempt_plan: dict[str, str] = {}
     groups: dict[str, list[str]] = {}
+    readings: dict[str, list[str]] = {}
     for line in lines:
         parts = line.split("|")
         if parts[0] == "plan":
@@ -122,12 +125,30 @@ def attitude_digests(lines: Iterable[str]) -> dict[str, str]:
             idx = attempt_plan.get(parts[2])
             if idx is not None:
                 groups.setdefault(idx, []).append(line)
-    out = {}
+                short = hashlib.sha256(line.encode("utf-8")).hexdigest()[:READING_DIGEST_HEX]
+                readings.setdefault(idx, []).append(f"{parts[1]}:{short}")
+    out: dict[str, dict[str, Any]] = {}
     for idx in sorted(groups, key=int):
         h = hashlib.sha256()
         for line in groups[idx]:
             h.update(line.encode("utf-8") + b"\n")
-        out[idx] = h.hexdigest()
+        out[idx] = {"sha256": h.hexdigest(), "readings": readings.get(idx, [])}
+    return out
+
+
+def reading_changes(then: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
+    """Which readings of one attitude changed, were added or are gone (by store id)."""
+    a = dict(x.split(":") for x in then.get("readings", []))
+    b = dict(x.split(":") for x in now.get("readings", []))
+    out = []
+    order = {rid: i for i, rid in enumerate(a)}
+    for rid in sorted(set(a) | set(b), key=int):
+        if rid not in b:
+            out.append(f"reading {rid} is gone")
+        elif rid not in a:
+            out.append(f"reading {rid} was added")
+        elif a[rid] != b[rid]:
+            out.append(f"reading {rid} ({order[rid] + 1} of {len(a)}) changed")
     return out
 
 
@@ -169,7 +190,7 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
     events = store.events(sid)
     starts = [e[0] for e in events if e[1] == "start"]
     lines = list(store.raw_lines(sid))
-    raw = hashlib.sha256("".join(x + "\n" for x in lines).encode("utf-8")).hexdigest()
+    raw = store.raw_digest(sid)  # the store defines the canonical digest
     end_candidates = [e[0] for e in events] + [
         r.host_time for _p, _d, rows in store.acquisition(sid) for r in rows[-1:]
     ]
@@ -450,3 +471,150 @@ def issue(
         files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
         reg.mark_issued(number, cert["digests"]["content"])
     return files
+
+
+# ---------------------------------------------------------------------------- checking
+@dataclass
+class CheckReport:
+    """What `magbench verify` found: one line per check, and every difference."""
+
+    number: str
+    passed: list[str] = field(default_factory=list)
+    altered: list[str] = field(default_factory=list)
+
+    @property
+    def intact(self) -> bool:
+        """True when nothing was found altered."""
+        return not self.altered
+
+
+def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(data, dict):
+        out: dict[str, Any] = {}
+        for k, v in data.items():
+            out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out or {prefix: {}}
+    if isinstance(data, list):
+        out = {}
+        for i, v in enumerate(data):
+            out.update(_flatten(v, f"{prefix}[{i}]"))
+        return out or {prefix: []}
+    return {prefix: data}
+
+
+def _show(x: Any) -> str:
+    if x is _MISSING:
+        return "(absent)"
+    return numbers.text(x) if isinstance(x, float) else repr(x) if isinstance(x, str) else str(x)
+
+
+_MISSING = object()
+
+
+def differences(stated: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
+    """Every leaf where two certificates differ, as 'path: stated X, expected Y'."""
+    a, b = _flatten(dict(stated)), _flatten(dict(expected))
+    out = []
+    for key in sorted(set(a) | set(b)):
+        va, vb = a.get(key, _MISSING), b.get(key, _MISSING)
+        if va != vb or type(va) is not type(vb):
+            out.append(f"{key}: certificate says {_show(va)}, the session gives {_show(vb)}")
+    return out
+
+
+def _meta_from_certificate(cert: Mapping[str, Any], rec: SessionRecord) -> dict[str, Any]:
+    """Session metadata as issued, with what no session holds taken from the certificate."""
+    lab = {
+        "lab": cert["lab"],
+        "certificate": {"authoriser": cert["people"]["authoriser"],
+                        "customer": cert["customer"]["name"],
+                        "customer_address": cert["customer"].get("address")},
+        "turntable": cert["traceability"]["turntable"],
+        "field_reference": cert["traceability"]["field_reference"],
+    }
+    meta = session_meta(rec, lab)
+    meta["customer"] = dict(cert["customer"])
+    meta["specification"]["source"] = cert["verification"]["specification"]["source"]
+    return meta
+
+
+def check(cert_path: Path, db: Path, register_path: Path | None = None,
+          limit: int = 12) -> CheckReport:
+    """Recompute a certificate's digests and content from the session store and compare."""
+    cert = jsonfile.load(cert_path)
+    number = cert["certificate"]["number"]
+    rep = CheckReport(number)
+    stated = cert["digests"]["content"]
+    actual = digest.content_digest(cert)
+    if stated == actual:
+        rep.passed.append(f"content digest matches ({actual[:16]}...)")
+    else:
+        rep.altered.append(
+            f"{cert_path}: content altered: its SHA-256 is {actual}, the certificate states "
+            f"{stated}"
+        )
+    reg_path = register_path or register.default_path(db)
+    if reg_path.is_file():
+        with register.CertificateRegister(reg_path) as reg:
+            known = reg.issued(number)
+        if known is None:
+            rep.altered.append(f"{number} was never issued by the register {reg_path}")
+        elif known.content_sha256 != stated:
+            rep.altered.append(
+                f"{number}: the register {reg_path} recorded content digest "
+                f"{known.content_sha256} at issue, the certificate states {stated}"
+            )
+        else:
+            rep.passed.append(f"register {reg_path}: {number} issued with this digest")
+    if not Path(db).is_file():
+        raise ReportInputError(f"--db {db}: no session store there")
+    with SessionStore(db, create=False) as store:
+        uid = cert["certificate"]["session"]
+        rec = load_session(store, uid, cert["certificate"]["fit_revision"])
+        plan = {str(p.idx): p for p in rec.plan}
+    if rec.raw_digest == cert["digests"]["raw_data"]:
+        rep.passed.append(f"raw-data digest matches ({rec.raw_digest[:16]}...)")
+    else:
+        rep.altered.append(
+            f"session {rec.info.id} raw data altered: SHA-256 now {rec.raw_digest}, "
+            f"certified {cert['digests']['raw_data']}"
+        )
+        then = cert["digests"]["attitudes"]
+        now = rec.attitude_digests
+        for idx in sorted(set(then) | set(now), key=int):
+            if (then.get(idx) or {}).get("sha256") == (now.get(idx) or {}).get("sha256"):
+                continue
+            p = plan.get(idx)
+            where = (f"attitude {idx} ({p.key}: alpha {p.alpha_deg:g}, theta {p.theta_deg:g}, "
+                     f"phi {p.phi_deg:g} deg)" if p else f"attitude {idx}")
+            if idx not in now:
+                rep.altered.append(f"{where}: certified raw data no longer in the store")
+            elif idx not in then:
+                rep.altered.append(f"{where}: raw data in the store that was not certified")
+            else:
+                what = reading_changes(then[idx], now[idx]) or [
+                    "its plan entry or attempt record changed"]
+                rep.altered.append(f"{where}: {'; '.join(what)}")
+    rebuilt = digest.seal(content.build(certificate_inputs(
+        rec, _meta_from_certificate(cert, rec), number, cert["certificate"]["issued"],
+        cert["certificate"]["replaces"],
+    )))
+    body = {k: v for k, v in cert.items()}
+    body["digests"] = {k: v for k, v in cert["digests"].items() if k != "content"}
+    rebuilt["digests"].pop("content", None)
+    diffs = [d for d in differences(body, rebuilt)
+             if not d.startswith(("digests.raw_data", "digests.attitudes", "software.version"))]
+    if not diffs:
+        rep.passed.append(
+            f"content matches session {rec.info.id} fit revision {rec.fit.revision} "
+            "recomputed from the store"
+        )
+    else:
+        rep.altered.append(
+            f"{len(diffs)} value(s) differ from session {rec.info.id} fit revision "
+            f"{rec.fit.revision} recomputed from the store:"
+        )
+        rep.altered.extend("  " + d for d in diffs[:limit])
+        if len(diffs) > limit:
+            rep.altered.append(f"  ... and {len(diffs) - limit} more")
+    return rep

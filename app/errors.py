@@ -9,4 +9,6 @@ class UserError(Exception):
 
 
 # Each package's base error class is added here as the package grows one.
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError,)
+from reports.errors import ReportError  # noqa: E402
+
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError, ReportError)

@@ -339,7 +339,10 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
             "algorithm": "sha256",
             "raw_data": str(inp.raw_data["sha256"]),
             "raw_data_method": str(inp.raw_data.get("method", "")),
-            "attitudes": {str(k): str(v) for k, v in inp.raw_data.get("attitudes", {}).items()},
+            "attitudes": {
+                str(k): {"sha256": str(v["sha256"]), "readings": [str(r) for r in v["readings"]]}
+                for k, v in inp.raw_data.get("attitudes", {}).items()
+            },
         },
     }
 
