@@ -512,10 +512,11 @@ _MISSING = object()
 
 
 def differences(stated: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
-    """Every leaf where two certificates differ, as 'path: stated X, expected Y'."""
+    """Every leaf where two certificates differ, as 'path: stated X, expected Y', in the
+    certificate's own order (results before the fit details and verification)."""
     a, b = _flatten(dict(stated)), _flatten(dict(expected))
     out = []
-    for key in sorted(set(a) | set(b)):
+    for key in [*a, *(k for k in b if k not in a)]:
         va, vb = a.get(key, _MISSING), b.get(key, _MISSING)
         if va != vb or type(va) is not type(vb):
             out.append(f"{key}: certificate says {_show(va)}, the session gives {_show(vb)}")
