@@ -174,3 +174,21 @@ def test_coefficient_file_lines_match_the_json(issued):
         t = cert["results"][key]
         assert lines[f"{prefix}_M"].split() == [json.dumps(x) for r in t["matrix"] for x in r]
         assert lines[f"{prefix}_o"].split() == [json.dumps(x) for x in t["offset_vector"]]
+
+
+def test_a_lab_restyles_the_certificate_with_its_own_template(issued, tmp_path):
+    from reports import pdf
+
+    _, _, cert = issued
+    own = tmp_path / "our-certificate.typ"
+    own.write_text(pdf.default_template().read_text().replace(
+        "[Calibration Certificate]", "[Kalibrierschein / Calibration Certificate]"))
+    text = " ".join(pdftotext_bytes(pdf.render(cert, own), tmp_path).split())
+    assert "Kalibrierschein / Calibration Certificate" in text
+    assert cert["certificate"]["number"] in text
+
+
+def pdftotext_bytes(data: bytes, folder: Path) -> str:
+    p = folder / "x.pdf"
+    p.write_bytes(data)
+    return pdftotext(p)
