@@ -20,6 +20,7 @@ from app import __version__
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
+from procedures.analysis import readings_for, reference_of
 from procedures.bench import Bench
 from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
 from reports import (
@@ -70,40 +71,6 @@ def _iso(t: float) -> str:
     return datetime.fromtimestamp(t, UTC).isoformat(timespec="seconds")
 
 
-def session_readings(
-    store: SessionStore, session_id: int, role: str
-) -> tuple[Readings | None, list[float]]:
-    """The acquisition readings of a session's completed attitudes of one role.
-
-    Commanded angles from the plan; attitude_id is the plan index. Also returns every
-    temperature the probe reported at those attitudes.
-    """
-    alpha: list[float] = []
-    theta: list[float] = []
-    phi: list[float] = []
-    mag: list[tuple[float, float, float]] = []
-    acc: list[tuple[float, float, float]] = []
-    temp: list[float] = []
-    att: list[int] = []
-    for entry, _done, rows in store.acquisition(session_id):
-        if entry.role != role:
-            continue
-        for r in rows:
-            alpha.append(entry.alpha_deg)
-            theta.append(entry.theta_deg)
-            phi.append(entry.phi_deg)
-            mag.append(r.mag)
-            acc.append(r.acc)
-            temp.append(r.temp_c)
-            att.append(entry.idx)
-    if not alpha:
-        return None, temp
-    return (
-        Readings.from_degrees(alpha, theta, phi, np.array(mag), np.array(acc), temp, att),
-        temp,
-    )
-
-
 def attitude_digests(lines: Iterable[str]) -> dict[str, dict[str, Any]]:
     """Per plan index: SHA-256 of that attitude's raw-data lines, and a short digest of
     each of its readings (so a check can name the reading that changed).
@@ -152,9 +119,10 @@ def reading_changes(then: Mapping[str, Any], now: Mapping[str, Any]) -> list[str
     return out
 
 
-def verification_of(readings: Readings, result: CalibrationResult) -> Verification:
-    """Verification at the given readings' attitudes, against the fit's own reference."""
-    return verify(readings, result, result.reference)
+def verification_of(readings: Readings, result: CalibrationResult, bench: Bench) -> Verification:
+    """Verification at the given readings' attitudes against the bench's reference (as
+    procedures.analysis does when it stores a fit)."""
+    return verify(readings, result, reference_of(bench))
 
 
 def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:
@@ -177,16 +145,21 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
             )
         fit = match[0]
     result = CalibrationResult.from_json(fit.result_json, f"session {sid} fit {fit.revision}")
-    fit_readings, temps = session_readings(store, sid, "fit")
+    fit_readings = readings_for(store, sid, "fit")
     if fit_readings is None:
-        raise ReportInputError(f"session {sid}: no completed fit attitudes to certify")
-    verify_readings, vtemps = session_readings(store, sid, "verify")
-    temps = temps + vtemps
+        raise ReportInputError(
+            f"session {sid}: no completed fit attitudes to certify (a verification-only "
+            "session is certified through the session that fitted the probe)"
+        )
+    verify_readings = readings_for(store, sid, "verify")
+    temps = [float(t) for r in (fit_readings, verify_readings) if r is not None
+             for t in (r.temp_c if r.temp_c is not None else [])]
     # Recomputed from the stored readings (deterministic, so it equals what the fit step
     # stored); held-out attitudes when the procedure has them, else the fit attitudes.
     verified_on = "held-out verification attitudes" if verify_readings is not None else (
         "the fit attitudes (the procedure has no held-out attitudes)")
-    verification = verification_of(verify_readings or fit_readings, result)
+    bench = Bench.from_dict(info.bench)
+    verification = verification_of(verify_readings or fit_readings, result, bench)
     events = store.events(sid)
     starts = [e[0] for e in events if e[1] == "start"]
     lines = list(store.raw_lines(sid))
@@ -196,7 +169,7 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
     ]
     return SessionRecord(
         info=info,
-        bench=Bench.from_dict(info.bench),
+        bench=bench,
         plan=store.plan(sid),
         fits=fits,
         fit=fit,
@@ -381,10 +354,15 @@ def certificate_inputs(
 
 
 def _revision(f: FitRevision) -> dict[str, Any]:
-    s = f.summary
-    note = s.get("note") or ", ".join(
-        f"{k}={v}" for k, v in sorted(f.options.items()) if v not in (None, "", [], ())
-    ) or "default fit"
+    o = f.options
+    parts = [str(o.get("reason") or "fit")]
+    if o.get("free") is not None:
+        parts.append("free: " + (", ".join(o["free"]) or "none"))
+    if o.get("robust"):
+        parts.append(f"robust: {o['robust']}")
+    if o.get("mode"):
+        parts.append(str(o["mode"]))
+    note = str(f.summary.get("note") or "; ".join(parts))
     out: dict[str, Any] = {"revision": f.revision, "created": f.created_at, "note": note}
     try:
         r = CalibrationResult.from_json(f.result_json)

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from app.certify import session_readings, verification_of
 from calibration.designs import heldout_36, standard_36
-from calibration.fit import fit
 from calibration.reference import FieldReference
 from calibration.synthetic import Noise, SyntheticProbe, random_truth
+from procedures.analysis import analyse
 from procedures.bench import sim_bench
 from procedures.store import ReadingRow, SessionStore
 
@@ -92,14 +91,7 @@ def record_session(
             ids = store.add_readings(att, rows)
             store.finish_attempt(att, (a, th, p), {"stable": True}, ids[0], ids[-1])
         store.add_event(sid, "stop", {"status": "complete"})
-        readings, _ = session_readings(store, sid, "fit")
-        vreadings, _ = session_readings(store, sid, "verify")
-        assert readings is not None and vreadings is not None
         for n in range(fits):
-            robust = None if n == 0 else "huber"
-            res = fit(readings, ref, free=("dip", "alpha0"), robust=robust)
-            ver = verification_of(vreadings, res)
-            store.add_fit(sid, {"free": ["dip", "alpha0"], "robust": robust}, res.to_json(),
-                          json.dumps(ver.to_dict(), allow_nan=False), None,
-                          {"note": "initial fit" if n == 0 else "robust refit (huber)"})
+            analyse(store, sid, robust=None if n == 0 else "huber",
+                    reason="run" if n == 0 else "refit")
     return sid
