@@ -198,7 +198,7 @@ def checks(v: Verification, readings: Readings) -> list[content.AttitudeCheck]:
     The type-A uncertainty of each after-correction error is the standard deviation of the
     per-reading errors at that attitude over sqrt(n) (the error is of the mean reading).
     """
-    qs = ("azimuth", "zenith", "toolface")
+    qs = ("azimuth", "zenith", "toolface", "total_field", "dip")
     assert v.attitude_id is not None
     _first, _angles, inverse = readings.attitudes()  # the order verify() used
     out = []
@@ -217,7 +217,7 @@ def checks(v: Verification, readings: Readings) -> list[content.AttitudeCheck]:
             phi_deg=float(v.phi_deg[k]),
             before={q: _finite(v.before.get(q)[k]) for q in qs},
             after={q: _finite(v.after.get(q)[k]) for q in qs},
-            scatter_deg=scatter,
+            scatter=scatter,
         ))
     return out
 
@@ -317,6 +317,8 @@ def session_meta(
             "azimuth_deg": tol.azimuth_deg,
             "zenith_deg": tol.zenith_deg,
             "toolface_deg": tol.toolface_deg,
+            "total_field_nt": tol.total_field_nt,
+            "dip_deg": tol.dip_deg,
         },
     }
 

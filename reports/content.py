@@ -46,7 +46,7 @@ class AttitudeCheck:
     """One verification attitude: commanded angles and the probe's errors before/after.
 
     Errors are degrees keyed by ``azimuth``, ``zenith``, ``toolface``; None where the angle
-    is undefined (toolface and azimuth at zenith 0). ``scatter_deg`` is the standard
+    is undefined (toolface and azimuth at zenith 0); total_field in nT. ``scatter`` is the standard
     uncertainty of each error from the readings' scatter (type A), if known.
     """
 
@@ -56,7 +56,7 @@ class AttitudeCheck:
     phi_deg: float
     before: Mapping[str, float | None]
     after: Mapping[str, float | None]
-    scatter_deg: Mapping[str, float | None] = field(default_factory=dict)
+    scatter: Mapping[str, float | None] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -135,6 +135,8 @@ REQUIRED_META: tuple[tuple[str, type | tuple[type, ...], str], ...] = (
     ("specification.azimuth_deg", (int, float), "the azimuth tolerance in degrees"),
     ("specification.zenith_deg", (int, float), "the zenith-angle tolerance in degrees"),
     ("specification.toolface_deg", (int, float), "the toolface tolerance in degrees"),
+    ("specification.total_field_nt", (int, float), "the total-field QC limit in nT"),
+    ("specification.dip_deg", (int, float), "the dip QC limit in degrees"),
 )
 
 
@@ -158,16 +160,18 @@ def check_meta(meta: Mapping[str, Any], source: str = "session metadata") -> Non
                 f"{source}: field '{dotted}' is {value!r} (expected {what})"
             )
     for q in decision.QUANTITIES:
-        if _get(meta, f"specification.{q}_deg") <= 0:
+        key = decision.SPEC_KEYS[q]
+        if _get(meta, f"specification.{key}") <= 0:
             raise ReportInputError(
-                f"{source}: field 'specification.{q}_deg' must be a tolerance > 0 degrees"
+                f"{source}: field 'specification.{key}' must be a tolerance > 0 "
+                f"({decision.UNITS[q]})"
             )
 
 
-def _opt_angle(x: float | None) -> float | None:
+def _opt(x: float | None, q: str) -> float | None:
     if x is None or not math.isfinite(x):
         return None
-    return numbers.angle(x)
+    return numbers.error(x, decision.UNITS[q])
 
 
 def _wrap180(x: float | None) -> float | None:
@@ -208,27 +212,36 @@ def _triad(t: TriadInput, name: str) -> dict[str, Any]:
     }
 
 
-def _stats(values: Sequence[float | None]) -> dict[str, float | None]:
+def _stats(values: Sequence[float | None], q: str) -> dict[str, float | None]:
     xs = [abs(v) for v in values if v is not None and math.isfinite(v)]
     if not xs:
         return {"rms": None, "max": None}
     rms = math.sqrt(sum(x * x for x in xs) / len(xs))
-    return {"rms": numbers.angle(rms), "max": numbers.angle(max(xs))}
+    unit = decision.UNITS[q]
+    return {"rms": numbers.error(rms, unit), "max": numbers.error(max(xs), unit)}
 
 
 def _verification(inp: CertificateInputs) -> dict[str, Any]:
     spec = inp.meta["specification"]
-    tol = {q: float(spec[f"{q}_deg"]) for q in decision.QUANTITIES}
+    qs = decision.QUANTITIES
+    tol = {q: float(spec[decision.SPEC_KEYS[q]]) for q in qs}
     acc = float(inp.meta["traceability"]["turntable"]["axis_accuracy_deg"])
     rows: list[dict[str, Any]] = []
     raw_rows: list[dict[str, Any]] = []
+
+    def err(x: float | None, q: str) -> float | None:
+        if x is None or not math.isfinite(x):
+            return None
+        return _wrap180(x) if q in decision.ANGLES else float(x)
+
     for c in inp.checks:
-        before = {q: _wrap180(c.before.get(q)) for q in decision.QUANTITIES}
-        after = {q: _wrap180(c.after.get(q)) for q in decision.QUANTITIES}
+        before = {q: err(c.before.get(q), q) for q in qs}
+        after = {q: err(c.after.get(q), q) for q in qs}
         u = {
-            q: (decision.expanded_uncertainty(acc, c.scatter_deg.get(q))
+            q: (decision.expanded_uncertainty(acc if q in decision.ANGLES else 0.0,
+                                              c.scatter.get(q))
                 if after[q] is not None else None)
-            for q in decision.QUANTITIES
+            for q in qs
         }
         # The rule is applied to the rounded numbers the certificate shows, so a reader can
         # redo every decision from the printed table.
@@ -237,20 +250,20 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
             "alpha_deg": numbers.angle(c.alpha_deg),
             "theta_deg": numbers.angle(c.theta_deg),
             "phi_deg": numbers.angle(c.phi_deg),
-            "before": {q: _opt_angle(before[q]) for q in decision.QUANTITIES},
-            "after": {q: _opt_angle(after[q]) for q in decision.QUANTITIES},
-            "u_k2": {q: _opt_angle(u[q]) for q in decision.QUANTITIES},
+            "before": {q: _opt(before[q], q) for q in qs},
+            "after": {q: _opt(after[q], q) for q in qs},
+            "u_k2": {q: _opt(u[q], q) for q in qs},
         }
         rows.append(row)
         raw_rows.append(row)
     found = decision.findings(raw_rows, tol)
     failing = {(f.attitude, f.quantity) for f in found}
     for row in rows:
-        row["pass"] = not any((row["id"], q) in failing for q in decision.QUANTITIES)
+        row["pass"] = not any((row["id"], q) in failing for q in qs)
     if not rows:
         raise ReportInputError(f"{inp.source}: no verification attitudes to certify")
     summary = {
-        stage: {q: _stats([r[stage][q] for r in rows]) for q in decision.QUANTITIES}
+        stage: {q: _stats([r[stage][q] for r in rows], q) for q in qs}
         for stage in ("before", "after")
     }
     return {
@@ -260,7 +273,7 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
         "specification": {
             "model": str(spec.get("model", inp.meta["item"]["model"])),
             "source": str(spec.get("source", "probe model specification")),
-            **{f"{q}_deg": numbers.angle(tol[q]) for q in decision.QUANTITIES},
+            **{decision.SPEC_KEYS[q]: numbers.error(tol[q], decision.UNITS[q]) for q in qs},
         },
         "decision_rule": {"name": decision.RULE_NAME, "text": decision.RULE_TEXT},
         "verdict": "PASS" if not found else "FAIL",

@@ -18,12 +18,20 @@ from reports import numbers
 RULE_NAME = "guarded acceptance, w = U (ILAC-G8:09/2019 4.2.3)"
 RULE_TEXT = (
     "PASS when, at every verification attitude, the absolute azimuth, zenith-angle and "
-    "toolface errors after correction plus their expanded uncertainty U (k=2) do not exceed "
-    "the probe model's tolerance: |e| + U <= T. Otherwise FAIL. U combines the turntable's "
-    "stated axis accuracy (rectangular distribution) with the scatter of the probe's "
-    "readings at that attitude."
+    "toolface errors after correction, and the total-field and dip errors (field QC), "
+    "plus their expanded uncertainty U (k=2) do not exceed the tolerance: |e| + U <= T. "
+    "Otherwise FAIL. For the angles U combines the turntable's stated axis accuracy "
+    "(rectangular distribution) with the scatter of the probe's readings at that "
+    "attitude; for total field and dip (independent of the turntable) U is the scatter."
 )
-QUANTITIES = ("azimuth", "zenith", "toolface")
+#: checked quantities; the first three are the probe model's specification, the last two
+#: the bench's field QC (|T| and dip computed from the corrected readings).
+QUANTITIES = ("azimuth", "zenith", "toolface", "total_field", "dip")
+ANGLES = ("azimuth", "zenith", "toolface")
+UNITS = {"azimuth": "deg", "zenith": "deg", "toolface": "deg", "total_field": "nT",
+         "dip": "deg"}
+SPEC_KEYS = {"azimuth": "azimuth_deg", "zenith": "zenith_deg", "toolface": "toolface_deg",
+             "total_field": "total_field_nt", "dip": "dip_deg"}
 
 
 @dataclass(frozen=True)
@@ -32,30 +40,31 @@ class Finding:
 
     attitude: int
     quantity: str
-    error_deg: float
-    u_k2_deg: float
-    tolerance_deg: float
+    error: float
+    u_k2: float
+    tolerance: float
 
     @property
     def outside_tolerance(self) -> bool:
         """True when the error alone exceeds the tolerance (not just the guard band)."""
-        return abs(self.error_deg) > self.tolerance_deg
+        return abs(self.error) > self.tolerance
 
 
 def expanded_uncertainty(axis_accuracy_deg: float, type_a_deg: float | None) -> float:
-    """U (k=2) of an angle error: turntable accuracy as rectangular, plus reading scatter."""
+    """U (k=2) of an error: turntable accuracy as rectangular (0 for field QC), plus the
+    reading scatter (type A, standard uncertainty)."""
     u_ref = axis_accuracy_deg / math.sqrt(3.0)
     u_a = type_a_deg or 0.0
     return 2.0 * math.hypot(u_ref, u_a)
 
 
 def findings(
-    rows: Sequence[dict], tolerance_deg: dict[str, float]
+    rows: Sequence[dict], tolerance: dict[str, float]
 ) -> list[Finding]:
     """Every (attitude, quantity) whose after-correction error fails |e| + U <= T.
 
     `rows` hold per attitude ``id`` and ``after`` / ``u_k2`` dicts keyed by quantity
-    (degrees; None where the angle is undefined, e.g. toolface at zenith 0).
+    (degrees, nT for total_field; None where undefined, e.g. toolface at zenith 0).
     """
     out: list[Finding] = []
     for row in rows:
@@ -64,14 +73,14 @@ def findings(
             if e is None:
                 continue
             u = row["u_k2"].get(q) or 0.0
-            t = tolerance_deg[q]
+            t = tolerance[q]
             if abs(e) + u > t:
                 out.append(Finding(int(row["id"]), q, float(e), float(u), float(t)))
     return out
 
 
-def _deg(x: float) -> str:
-    return numbers.text(numbers.angle(x))
+def _txt(x: float, quantity: str) -> str:
+    return numbers.text(numbers.error(x, UNITS[quantity]))
 
 
 def reasons(found: Sequence[Finding]) -> list[str]:
@@ -81,7 +90,8 @@ def reasons(found: Sequence[Finding]) -> list[str]:
         fs = [f for f in found if f.quantity == q]
         if not fs:
             continue
-        worst = max(fs, key=lambda f: abs(f.error_deg) + f.u_k2_deg)
+        worst = max(fs, key=lambda f: abs(f.error) + f.u_k2)
+        u = UNITS[q]
         n_out = sum(f.outside_tolerance for f in fs)
         n_guard = len(fs) - n_out
         parts = []
@@ -89,10 +99,11 @@ def reasons(found: Sequence[Finding]) -> list[str]:
             parts.append(f"{n_out} outside the tolerance")
         if n_guard:
             parts.append(f"{n_guard} within it but inside the guard band")
+        name = q.replace("_", " ")
         out.append(
-            f"{q} error after correction fails at {len(fs)} attitude(s) "
+            f"{name} error after correction fails at {len(fs)} attitude(s) "
             f"({', '.join(parts)}); worst at attitude {worst.attitude}: "
-            f"|e| = {_deg(abs(worst.error_deg))} deg, U = {_deg(worst.u_k2_deg)} deg, "
-            f"tolerance {_deg(worst.tolerance_deg)} deg"
+            f"|e| = {_txt(abs(worst.error), q)} {u}, U = {_txt(worst.u_k2, q)} {u}, "
+            f"tolerance {_txt(worst.tolerance, q)} {u}"
         )
     return out

@@ -45,6 +45,17 @@ def angle(x_deg: float) -> float:
     return _canonical(round(float(x_deg), ANGLE_DECIMALS))
 
 
+#: decimals kept for field errors in nT (0.1 nT, far below any field QC limit).
+FIELD_DECIMALS = 1
+
+
+def error(x: float, unit: str) -> float:
+    """A verification error in its unit ("deg" or "nT"), rounded for the certificate."""
+    if unit == "nT":
+        return _canonical(round(float(x), FIELD_DECIMALS))
+    return angle(x)
+
+
 def _decimal_position(u: float, digits: int) -> int:
     """The number of decimals that keep `digits` significant digits of u."""
     return digits - 1 - math.floor(math.log10(abs(u)))

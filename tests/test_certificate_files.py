@@ -25,7 +25,7 @@ pytestmark = pytest.mark.skipif(
 def issued(tmp_path_factory):
     d = tmp_path_factory.mktemp("cert")
     write_lab(d)
-    sid = record_session(d / "s.sqlite", fits=2)
+    sid = record_session(d / "s.sqlite", fits=2, n_verify=36)
     files = issue(d / "s.sqlite", sid, d / "out")
     return d, files, json.loads(files.json.read_text())
 

@@ -202,7 +202,7 @@
     #grid(columns: (auto, 1fr), column-gutter: 8pt, align: horizon,
       text(size: 20pt, weight: "bold", fill: if ok { pass-col } else { fail-col }, V.verdict),
       [Specification: #sp.model, #sp.source: azimuth ±#sp.azimuth_deg°, zenith angle ±#sp.zenith_deg°,
-       toolface ±#sp.toolface_deg°. \
+       toolface ±#sp.toolface_deg°; field QC: total field ±#sp.total_field_nt nT, dip ±#sp.dip_deg°. \
        Decision rule: #V.decision_rule.name.])
     #text(size: 8pt)[#V.decision_rule.text]
     #if not ok [
@@ -214,21 +214,25 @@
 }
 
 // ---------------------------------------------------------------- page 2: results
-= Verification summary (errors in degrees)
+= Verification summary (after-correction errors decide; |T| and dip are the bench's field QC)
 #{
   let S = V.summary
-  table(columns: (auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr), align: (left, ..range(6).map(_ => right)),
-    hdr[][azimuth RMS][azimuth max][zenith RMS][zenith max][toolface RMS][toolface max],
-    ..(("before", [before correction]), ("after", [after correction])).map(((k, label)) => (
-      label,
-      s(S.at(k).azimuth.rms), s(S.at(k).azimuth.max),
-      s(S.at(k).zenith.rms), s(S.at(k).zenith.max),
-      s(S.at(k).toolface.rms), s(S.at(k).toolface.max),
+  let sp = V.specification
+  let rows = (
+    ("azimuth", [azimuth error / °], sp.azimuth_deg),
+    ("zenith", [zenith-angle error / °], sp.zenith_deg),
+    ("toolface", [toolface error / °], sp.toolface_deg),
+    ("total_field", [total-field error / nT], sp.total_field_nt),
+    ("dip", [dip error / °], sp.dip_deg),
+  )
+  table(columns: (auto, 1fr, 1fr, 1fr, 1fr, 1fr), align: (left, right, right, right, right, right),
+    hdr[][before: RMS][before: max][after: RMS][after: max][tolerance],
+    ..rows.map(((k, label, t)) => (
+      label, s(S.before.at(k).rms), s(S.before.at(k).max),
+      s(S.after.at(k).rms), strong(s(S.after.at(k).max)), [±#t],
     )).flatten(),
-    [tolerance], [], [±#V.specification.azimuth_deg], [], [±#V.specification.zenith_deg], [], [±#V.specification.toolface_deg],
   )
 }
-
 #v(4mm)
 #block(breakable: false, grid(columns: (1fr, 1fr), column-gutter: 12mm,
   [Calibrated by (operator) \ #v(9mm) #line(length: 90%, stroke: 0.5pt) #C.people.operator],
@@ -268,7 +272,6 @@
 #triad-block("Magnetometer", R.magnetometer)
 #if "accelerometer" in R { triad-block("Accelerometer", R.accelerometer) }
 
-#pagebreak()
 = Plots
 #{
   let A = V.attitudes
@@ -291,26 +294,30 @@
 }
 
 // ---------------------------------------------------------------- page 3: per attitude
-= Verification per attitude (errors in degrees; U is the expanded uncertainty, k=2)
+#pagebreak()
+= Verification per attitude (errors in degrees, ΔT in nT; U is the expanded uncertainty, k=2)
 #text(size: 8pt)[Verified on #V.basis.]
 #{
-  set text(size: 7pt)
-  set table(inset: (x: 3pt, y: 1.6pt))
+  // Up to 36 attitudes at 7 pt; a longer verification set is set smaller to stay on page 3.
+  let n = V.attitudes.len()
+  set text(size: if n > 36 { 5.6pt } else { 7pt })
+  set table(inset: (x: 3pt, y: if n > 36 { 1.0pt } else { 1.6pt }))
   show table.cell.where(y: 0): strong
   show table.cell.where(y: 1): strong
   table(
-    columns: (auto, auto, auto, auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr, auto, auto),
-    align: (right, right, right, right, right, right, right, right, right, right, right, center),
+    columns: (auto, auto, auto, auto, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr, 1fr, auto, auto),
+    align: (right, right, right, right, right, right, right, right, right, right, right, right, right, center),
     table.header(
       table.cell(rowspan: 2)[no.], table.cell(colspan: 3)[attitude / °],
       table.cell(colspan: 2)[azimuth error], table.cell(colspan: 2)[zenith error],
-      table.cell(colspan: 2)[toolface error], table.cell(rowspan: 2)[U az], table.cell(rowspan: 2)[result],
+      table.cell(colspan: 2)[toolface error], table.cell(rowspan: 2)[ΔT / nT after],
+      table.cell(rowspan: 2)[dip error after], table.cell(rowspan: 2)[U az], table.cell(rowspan: 2)[result],
       [α], [θ], [φ], [before], [after], [before], [after], [before], [after],
     ),
     ..V.attitudes.map(a => (
       a.id, a.alpha_deg, a.theta_deg, a.phi_deg,
       s(a.before.azimuth), s(a.after.azimuth), s(a.before.zenith), s(a.after.zenith),
-      s(a.before.toolface), s(a.after.toolface), s(a.u_k2.azimuth),
+      s(a.before.toolface), s(a.after.toolface), s(a.after.total_field), s(a.after.dip), s(a.u_k2.azimuth),
       if a.pass { text(fill: pass-col)[pass] } else { text(fill: fail-col, weight: "bold")[FAIL] },
     )).flatten(),
   )
