@@ -149,3 +149,16 @@ def test_lab_file_errors_name_file_line_and_key(text, expect):
     with pytest.raises(ReportInputError) as e:
         labfile.parse(text, "x.toml")
     assert expect in str(e.value)
+
+
+def test_every_schema_field_is_documented_and_the_example_lab_file_is_valid():
+    from pathlib import Path
+
+    from reports import jsonfile
+
+    doc = Path("docs/certificate-json.md").read_text()
+    for name in jsonfile.schema()["properties"]:
+        if name not in ("$schema", "schema_version"):
+            assert f"`{name}" in doc, name
+    lab = labfile.load(Path("reports/example-lab.toml"))
+    assert lab["lab"]["code"] == "MBDEMO"
