@@ -3,12 +3,16 @@ rather than a bug (traceback)."""
 
 from __future__ import annotations
 
+from calibration.errors import CalibrationError
+from procedures.errors import ProceduresError
+from reports.errors import ReportError
+
 
 class UserError(Exception):
     """A mistake in what the user asked for, with a one-line message."""
 
 
 # Each package's base error class is added here as the package grows one.
-from reports.errors import ReportError  # noqa: E402
-
-USER_ERRORS: tuple[type[BaseException], ...] = (UserError, ReportError)
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    UserError, CalibrationError, ProceduresError, ReportError,
+)
