@@ -49,7 +49,10 @@ def main(seed: int = 2026) -> int:
         f"held-out (36 other attitudes): azimuth RMS {b['rms']:.3f} deg raw -> "
         f"{a['rms']:.4f} deg calibrated (per reading), max {a['max_abs']:.4f} deg"
     )
-    return 0
+    # --- final step (issue 5): a bench session on the simulators, and its certificate ---
+    from app.demo_certificate import main as certificate_demo
+
+    return certificate_demo()
 
 
 if __name__ == "__main__":

@@ -124,6 +124,8 @@ def test_an_out_of_tolerance_probe_gets_fail_and_why(failed):
     assert "Why FAIL:" in text
     assert " ".join(v["reasons"][0].split()) in text
     assert "guarded acceptance" in text
+    info = subprocess.run(["pdfinfo", str(files.pdf)], capture_output=True, text=True).stdout
+    assert 1 <= int(re.search(r"Pages:\s+(\d+)", info).group(1)) <= 3
 
 
 def test_replaces_lists_the_earlier_certificate_of_the_same_session(issued):

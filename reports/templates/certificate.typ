@@ -20,7 +20,7 @@
 #let grid-col = luma(215)
 
 #set document(title: "Calibration certificate " + C.certificate.number, author: C.lab.name)
-#set text(font: "Libertinus Serif", size: 9.5pt, lang: "en")
+#set text(font: "Libertinus Serif", size: 9pt, lang: "en")
 #set par(justify: false, leading: 0.55em)
 #set page(
   paper: "a4",
@@ -45,7 +45,7 @@
       written approval of the issuing laboratory. The results relate only to the item calibrated.]
   ],
 )
-#show heading.where(level: 1): it => block(above: 1.0em, below: 0.5em)[
+#show heading.where(level: 1): it => block(above: 0.9em, below: 0.45em)[
   #set text(size: 10.5pt, fill: ink, weight: "bold")
   #it.body
 ]
@@ -150,7 +150,7 @@
     ([Session], text(font: "DejaVu Sans Mono", size: 7pt, C.certificate.session)),
     ([Fit revision], C.certificate.fit_revision),
     ..if C.certificate.replaces.len() > 0 { (([Replaces], C.certificate.replaces.join(", ")),) },
-    ([Laboratory], [#C.lab.name#if "accreditation" in C.lab [ \ #C.lab.accreditation]]),
+    ..if "accreditation" in C.lab { (([Accreditation], C.lab.accreditation),) },
     ([Bench], [#C.bench.id#if "location" in C.bench [, #C.bench.location]]),
   ),
   kv(
@@ -168,10 +168,9 @@
   ([Procedure], [#C.procedure.name#if "version" in C.procedure [ (version #C.procedure.version)]]),
   ([Procedure SHA-256], text(font: "DejaVu Sans Mono", size: 7pt, C.procedure.sha256)),
   ([Principle], [The probe is stepped through prescribed attitudes (azimuth α, zenith angle θ,
-    toolface φ) on a non-magnetic three-axis turntable. At each attitude the readings are averaged
-    and compared with the known reference field and gravity rotated into the case frame. The
-    misalignments, sensitivities and offsets of each triad are fitted by least squares; the
-    correction applied by the tool is *v = M (raw − o)*.
+    toolface φ) on a non-magnetic three-axis turntable; the averaged readings are compared with the
+    reference field and gravity rotated into the case frame, and the misalignments, sensitivities
+    and offsets of each triad are fitted by least squares. The tool applies *v = M (raw − o)*.
     #if "method" in C.procedure [ #C.procedure.method]]),
 )
 
@@ -233,10 +232,10 @@
     )).flatten(),
   )
 }
-#v(4mm)
+#v(2mm)
 #block(breakable: false, grid(columns: (1fr, 1fr), column-gutter: 12mm,
-  [Calibrated by (operator) \ #v(9mm) #line(length: 90%, stroke: 0.5pt) #C.people.operator],
-  [Authorised by \ #v(9mm) #line(length: 90%, stroke: 0.5pt) #C.people.authoriser, #C.certificate.issued],
+  [Calibrated by (operator) \ #v(7mm) #line(length: 90%, stroke: 0.5pt) #C.people.operator],
+  [Authorised by \ #v(7mm) #line(length: 90%, stroke: 0.5pt) #C.people.authoriser, #C.certificate.issued],
 ))
 
 #pagebreak()
