@@ -14,8 +14,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from app import __version__
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
@@ -188,40 +186,6 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
 
 
 # ------------------------------------------------------------------ building the inputs
-def _finite(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def checks(v: Verification, readings: Readings) -> list[content.AttitudeCheck]:
-    """Per-attitude checks from a calibration.verify.Verification.
-
-    The type-A uncertainty of each after-correction error is the standard deviation of the
-    per-reading errors at that attitude over sqrt(n) (the error is of the mean reading).
-    """
-    qs = ("azimuth", "zenith", "toolface", "total_field", "dip")
-    assert v.attitude_id is not None
-    _first, _angles, inverse = readings.attitudes()  # the order verify() used
-    out = []
-    for k in range(v.attitude_id.size):
-        sel = inverse == k
-        scatter: dict[str, float | None] = {}
-        for q in qs:
-            e = v.after_readings.get(q)[sel]
-            e = e[np.isfinite(e)]
-            scatter[q] = (float(np.std(e, ddof=1) / math.sqrt(e.size)) if e.size > 1
-                          else None)
-        out.append(content.AttitudeCheck(
-            id=int(v.attitude_id[k]),
-            alpha_deg=float(v.alpha_deg[k]),
-            theta_deg=float(v.theta_deg[k]),
-            phi_deg=float(v.phi_deg[k]),
-            before={q: _finite(v.before.get(q)[k]) for q in qs},
-            after={q: _finite(v.after.get(q)[k]) for q in qs},
-            scatter=scatter,
-        ))
-    return out
-
-
 def _field_text(rec: SessionRecord) -> str:
     f = rec.bench.field
     if f.source == "measured":
@@ -343,7 +307,9 @@ def certificate_inputs(
         accelerometer=(None if res.accelerometer is None
                        else assemble.triad_input(res.accelerometer)),
         fit=assemble.fit_input(res, rec.fit_readings),
-        checks=checks(rec.verification, rec.verify_readings or rec.fit_readings),
+        checks=assemble.attitude_checks(
+            rec.verification, rec.verify_readings or rec.fit_readings
+        ),
         revisions=[_revision(f) for f in rec.fits],
         raw_data={"sha256": rec.raw_digest,
                   "method": RAW_DATA_METHOD.format(fmt=rec.raw_format),

@@ -9,7 +9,8 @@ import numpy as np
 from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.result import CalibrationResult, TriadResult
-from reports.content import AttitudeResidual, FitInput, TriadInput
+from calibration.verify import Verification
+from reports.content import AttitudeCheck, AttitudeResidual, FitInput, TriadInput
 
 PHYSICAL_UNITS = {"magnetometer": "nT", "accelerometer": "m/s^2"}
 _AXES = ("x", "y", "z")
@@ -84,3 +85,37 @@ def fit_input(result: CalibrationResult, readings: Readings) -> FitInput:
         bench=bench,
         residuals=attitude_residuals(readings, result),
     )
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def attitude_checks(v: Verification, readings: Readings) -> list[AttitudeCheck]:
+    """Per-attitude checks from a calibration.verify.Verification.
+
+    The type-A uncertainty of each after-correction error is the standard deviation of the
+    per-reading errors at that attitude over sqrt(n) (the error is of the mean reading).
+    """
+    qs = ("azimuth", "zenith", "toolface", "total_field", "dip")
+    assert v.attitude_id is not None
+    _first, _angles, inverse = readings.attitudes()  # the order verify() used
+    out = []
+    for k in range(v.attitude_id.size):
+        sel = inverse == k
+        scatter: dict[str, float | None] = {}
+        for q in qs:
+            e = v.after_readings.get(q)[sel]
+            e = e[np.isfinite(e)]
+            scatter[q] = (float(np.std(e, ddof=1) / math.sqrt(e.size)) if e.size > 1
+                          else None)
+        out.append(AttitudeCheck(
+            id=int(v.attitude_id[k]),
+            alpha_deg=float(v.alpha_deg[k]),
+            theta_deg=float(v.theta_deg[k]),
+            phi_deg=float(v.phi_deg[k]),
+            before={q: _finite(v.before.get(q)[k]) for q in qs},
+            after={q: _finite(v.after.get(q)[k]) for q in qs},
+            scatter=scatter,
+        ))
+    return out

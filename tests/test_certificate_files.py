@@ -194,3 +194,13 @@ def pdftotext_bytes(data: bytes, folder: Path) -> str:
     p = folder / "x.pdf"
     p.write_bytes(data)
     return pdftotext(p)
+
+
+def test_every_font_is_embedded_so_the_pdf_renders_the_same_anywhere(issued):
+    _, files, _ = issued
+    out = subprocess.run(["pdffonts", str(files.pdf)], capture_output=True, text=True,
+                         check=True).stdout.splitlines()[2:]
+    assert out, "no fonts listed"
+    for line in out:
+        cols = line.split()
+        assert cols[-5] == "yes", line  # the 'emb' column
