@@ -381,10 +381,10 @@ def issue(
     now: datetime | None = None,
 ) -> IssuedFiles:
     """Build, number, seal and write a certificate for a session's fit revision."""
-    lab_file = find_lab_file(lab_path, db)
-    lab = labfile.load(lab_file)
     if not Path(db).is_file():
         raise ReportInputError(f"--db {db}: no session store there")
+    lab_file = find_lab_file(lab_path, db)
+    lab = labfile.load(lab_file)
     with SessionStore(db, create=False) as store:
         rec = load_session(store, session, revision)
     meta = session_meta(rec, lab, customer, authoriser)
@@ -489,6 +489,8 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
           limit: int = 12) -> CheckReport:
     """Recompute a certificate's digests and content from the session store and compare."""
     cert = jsonfile.load(cert_path)
+    if not Path(db).is_file():
+        raise ReportInputError(f"--db {db}: no session store there")
     number = cert["certificate"]["number"]
     rep = CheckReport(number)
     stated = cert["digests"]["content"]
@@ -513,8 +515,6 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
             )
         else:
             rep.passed.append(f"register {reg_path}: {number} issued with this digest")
-    if not Path(db).is_file():
-        raise ReportInputError(f"--db {db}: no session store there")
     with SessionStore(db, create=False) as store:
         uid = cert["certificate"]["session"]
         rec = load_session(store, uid, cert["certificate"]["fit_revision"])

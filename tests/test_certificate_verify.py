@@ -166,3 +166,11 @@ def test_numbers_continue_after_a_failed_issue_and_are_never_reused(bench, capsy
     seq = int(number.split("-")[1])
     # The failed attempt voided seq + 1; the next certificate gets seq + 2.
     assert out.split()[1].rstrip(":") == f"TCL-{seq + 2:06d}"
+
+
+def test_a_missing_store_is_named(bench, capsys):
+    tmp, _, cert, _ = bench
+    for argv in (["verify", str(cert)], ["certificate", "1", "--out", str(tmp / "o")]):
+        code, _, err = run(capsys, *argv, "--db", str(tmp / "nope.sqlite"))
+        assert code == 2 and err.strip() == f"magbench: error: --db {tmp / 'nope.sqlite'}: " \
+            "no session store there"
