@@ -394,7 +394,11 @@ def issue(
                        if lab.get("certificate", {}).get("template") else None)
     issued_at = (now or datetime.now(UTC)).isoformat(timespec="seconds")
     reg_path = register_path or register.default_path(db)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ReportInputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") \
+            from None
     with register.CertificateRegister(reg_path) as reg:
         replaces = [i.number for i in reg.issued_for(rec.info.uid)]
         number = reg.reserve(str(lab["lab"]["code"]), rec.info.uid, rec.fit.revision)
@@ -407,14 +411,20 @@ def issue(
         files = IssuedFiles(
             number=number,
             verdict=cert["verification"]["verdict"],
-            json=jsonfile.write(cert, stem.with_suffix(".json")),
+            json=stem.with_suffix(".json"),
             pdf=stem.with_suffix(".pdf"),
             header=out_dir / f"{number}_coefficients.h",
             coefficients=out_dir / f"{number}_coefficients.txt",
         )
-        files.pdf.write_bytes(pdf_bytes)
-        files.header.write_text(firmware.c_header(cert), encoding="utf-8")
-        files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
+        try:
+            jsonfile.write(cert, files.json)
+            files.pdf.write_bytes(pdf_bytes)
+            files.header.write_text(firmware.c_header(cert), encoding="utf-8")
+            files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
+        except OSError as exc:  # the number stays void in the register, never reused
+            raise ReportInputError(
+                f"--out {out_dir}: cannot write {number}'s files ({exc.strerror})"
+            ) from None
         reg.mark_issued(number, cert["digests"]["content"])
     return files
 
@@ -427,6 +437,7 @@ class CheckReport:
     number: str
     passed: list[str] = field(default_factory=list)
     altered: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def intact(self) -> bool:
@@ -515,6 +526,8 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
             )
         else:
             rep.passed.append(f"register {reg_path}: {number} issued with this digest")
+    else:
+        rep.notes.append(f"no certificate register at {reg_path}: issue record not checked")
     with SessionStore(db, create=False) as store:
         uid = cert["certificate"]["session"]
         rec = load_session(store, uid, cert["certificate"]["fit_revision"])

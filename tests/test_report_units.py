@@ -30,7 +30,8 @@ def test_a_coefficient_is_written_the_same_in_json_and_text(x):
 @given(finite, st.floats(min_value=1e-9, max_value=1e6))
 def test_uncertainty_has_two_significant_digits_and_the_value_its_decimals(x, u):
     v, uu = numbers.with_uncertainty(x, u)
-    digits = f"{uu:.15e}".split("e")[0].replace(".", "").rstrip("0").lstrip("-")
+    mantissa = numbers.text(uu).split("e")[0]  # the string the certificate shows
+    digits = mantissa.replace(".", "").lstrip("-").lstrip("0").rstrip("0")
     assert 1 <= len(digits) <= 2
     assert math.isclose(uu, u, rel_tol=0.06)
     # The value is rounded to the decimal place of U's last digit.

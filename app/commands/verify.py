@@ -34,10 +34,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"{rep.number}: intact")
         for line in rep.passed:
             print(f"  ok: {line}")
+        for line in rep.notes:
+            print(f"  note: {line}")
         return 0
     print(f"{rep.number}: ALTERED")
     for line in rep.altered:
         print(f"  {line}")
     for line in rep.passed:
         print(f"  ok: {line}")
+    for line in rep.notes:
+        print(f"  note: {line}")
     return 1
