@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # System packages the project needs beyond Python: Qt's runtime libraries for the GUI
 # (offscreen too), poppler for reading certificates back in tests, mbpoll as an
-# independent Modbus client. Installs what is missing when run as root; otherwise says
-# what to install.
+# independent Modbus client, gcc (and libc headers) to compile the certificate's C
+# header in tests. Installs what is missing when run as root; otherwise says what to
+# install.
 set -euo pipefail
-pkgs=(libegl1 libgl1 libxkbcommon0 libfontconfig1 libdbus-1-3 libglib2.0-0 poppler-utils mbpoll)
+pkgs=(libegl1 libgl1 libxkbcommon0 libfontconfig1 libdbus-1-3 libglib2.0-0 poppler-utils mbpoll gcc libc6-dev)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
