@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -15,10 +14,8 @@ from cert_sessions import record_session, write_lab
 from app.certify import issue
 from reports import digest, jsonfile
 
-pytestmark = pytest.mark.skipif(
-    not (shutil.which("pdftotext") and shutil.which("pdftoppm") and shutil.which("gcc")),
-    reason="poppler-utils and gcc are installed by scripts/system-deps.sh",
-)
+# poppler-utils and gcc come from scripts/system-deps.sh; without them these tests fail
+# (FileNotFoundError names the tool) rather than skip: they are the issue's must-shows.
 
 
 @pytest.fixture(scope="module")
