@@ -21,6 +21,8 @@ COMMANDS: list[str] = [
     "reanalyze",
     "export",
     "procedures",
+    "certificate",
+    "verify",
 ]
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 from calibration.errors import CalibrationError
 from drivers.errors import DriverError
 from procedures.errors import ProceduresError
+from reports.errors import ReportError
 
 
 class UserError(Exception):
@@ -18,4 +19,5 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     CalibrationError,
     DriverError,
     ProceduresError,
+    ReportError,
 )
