@@ -9,6 +9,9 @@ simulator behind a real Modbus TCP server, the probe simulator on a pty, the eng
 moving, settling and recording every reading into a session store in demo-out/, then the
 fit, the held-out verification against the probe's true calibration, and an export of
 the readings as READINGS.csv.
+
+Part 3: the session's certificate (PDF, JSON, C header, coefficient file) and a
+`magbench verify` of it against the store.
 """
 
 from __future__ import annotations
@@ -71,6 +74,12 @@ def bench_demo(out_dir: str = "demo-out", unit: str = "DEMO-0001") -> int:
         csv_path.write_text(export_csv(store, result.session_id), encoding="utf-8")
         print(f"readings exported to {csv_path}; list sessions with: "
               f"magbench sessions --db {db}")
+        print()
+        from app.demo_certificate import certificate_step
+
+        # Part 3: the session's calibration certificate, then `magbench verify` of it.
+        if certificate_step(db, result.session_id, out / "certificates") != 0:
+            return 2
     return 0 if result.exit_code in (0, 1) else result.exit_code
 
 
@@ -103,10 +112,7 @@ def core_demo(seed: int = 2026) -> int:
         f"held-out (36 other attitudes): azimuth RMS {b['rms']:.3f} deg raw -> "
         f"{a['rms']:.4f} deg calibrated (per reading), max {a['max_abs']:.4f} deg"
     )
-    # --- final step (issue 5): a bench session on the simulators, and its certificate ---
-    from app.demo_certificate import main as certificate_demo
-
-    return certificate_demo()
+    return 0
 
 
 if __name__ == "__main__":
