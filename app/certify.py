@@ -268,7 +268,11 @@ def session_meta(
             "turntable": {
                 "model": _pick(tt_lab, tt_bench, key="model"),
                 "serial": _pick(tt_lab, tt_bench, key="serial"),
-                "axis_accuracy_deg": _pick(tt_lab, tt_bench, key="axis_accuracy_deg"),
+                # what the run decided with (the session's bench); the lab file's only
+                # for sessions recorded before the bench file stated it
+                "axis_accuracy_deg": (rec.bench.axis_accuracy_deg
+                                      if rec.bench.axis_accuracy_deg is not None
+                                      else _pick(tt_lab, tt_bench, key="axis_accuracy_deg")),
                 "calibration": _pick(tt_lab, tt_bench, key="calibration"),
             },
             "field_reference": {"description": fr.get("description"),
@@ -283,6 +287,7 @@ def session_meta(
             "toolface_deg": tol.toolface_deg,
             "total_field_nt": tol.total_field_nt,
             "dip_deg": tol.dip_deg,
+            "decision_rule": rec.bench.decision_rule,
         },
     }
 
@@ -390,8 +395,10 @@ def issue(
     meta = session_meta(rec, lab, customer, authoriser)
     source = f"session {rec.info.id} with lab file {lab_file}"
     content.check_meta(meta, source)  # before a number is taken
-    tpl = template or (Path(lab["certificate"]["template"])
-                       if lab.get("certificate", {}).get("template") else None)
+    # --template, else the session's bench file's [certificate] template, else the lab's
+    tpl_text = rec.bench.certificate.get("template") or lab.get("certificate", {}).get(
+        "template")
+    tpl = template or (Path(tpl_text) if tpl_text else None)
     issued_at = (now or datetime.now(UTC)).isoformat(timespec="seconds")
     reg_path = register_path or register.default_path(db)
     try:

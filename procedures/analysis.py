@@ -1,10 +1,11 @@
 """Fit and verify a stored session: raw readings from the store to a new fit revision.
 
 The fit uses the acquisition readings of complete attempts at `fit` attitudes; the
-held-out `verify` attitudes are used only to verify. Pass/fail is the decision rule of
-the bench file: on every held-out attitude, |azimuth|, |zenith|, |toolface| errors after
-correction within the probe model's tolerances, and |T| and dip within the field QC
-limits.
+held-out `verify` attitudes are used only to verify. Pass/fail is the decision rule the
+bench file states (calibration.acceptance: guarded |e| + U <= T by default, or simple
+|e| <= T) on every held-out attitude's azimuth, zenith, toolface errors after correction
+against the probe model's tolerances and |T| and dip against the field QC limits; the
+certificate applies the same function to the same rows.
 """
 
 from __future__ import annotations
@@ -70,18 +71,31 @@ def reference_of(bench: Bench) -> Any:
     return FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
 
 
-def decide(verification: Any, tol: Tolerance) -> tuple[bool, dict[str, Any]]:
-    """Apply the decision rule to a Verification; (passed, per-check detail)."""
+def decide(verification: Any, readings: Any, bench: Bench, probe_model: str) -> Any:
+    """The bench's decision rule on a Verification (of `readings`): an acceptance.Decision."""
+    from calibration import acceptance
+
+    rows = acceptance.rows(verification, readings, bench.axis_accuracy_deg)
+    return acceptance.decide(rows, bench.tolerance_limits(probe_model), bench.decision_rule)
+
+
+def checks_of(decision: Any, verification: Any, tol: Tolerance) -> dict[str, Any]:
+    """Per quantity: worst |error| after correction, its limit, and whether it meets the rule
+    (the per-check view the CLI and GUI print; the findings say why)."""
+    from calibration import acceptance
+
+    failing = {f.quantity for f in decision.findings}
     checks: dict[str, Any] = {}
     for quantity, limit_name in CHECKS:
         errs = np.asarray(verification.after.get(quantity), dtype=float)
+        if quantity in acceptance.ANGLES:
+            errs = (errs + 180.0) % 360.0 - 180.0
         ok_vals = errs[np.isfinite(errs)]
         worst = float(np.abs(ok_vals).max()) if ok_vals.size else math.nan
-        limit = float(getattr(tol, limit_name))
-        checks[quantity] = {"max_abs": None if math.isnan(worst) else worst, "limit": limit,
-                            "unit": "nT" if quantity == "total_field" else "deg",
-                            "ok": bool(math.isnan(worst) or worst <= limit)}
-    return all(c["ok"] for c in checks.values()), checks
+        checks[quantity] = {"max_abs": None if math.isnan(worst) else worst,
+                            "limit": float(getattr(tol, limit_name)),
+                            "unit": acceptance.UNITS[quantity], "ok": quantity not in failing}
+    return checks
 
 
 def _clean(x: Any) -> Any:
@@ -102,6 +116,7 @@ def analyse(
     reason: str = "run",
 ) -> FitReport:
     """Fit the stored raw data, verify on the held-out attitudes, store a new revision."""
+    from calibration import acceptance
     from calibration.fit import fit
     from calibration.result import CalibrationResult
     from calibration.verify import verify
@@ -134,11 +149,20 @@ def analyse(
     if ver_r is None:
         ver_r = fit_r
     verification = verify(ver_r, result, ref)
-    passed, checks = decide(verification, tol)
+    dec = decide(verification, ver_r, bench, info.probe_model)
+    passed = dec.passed
+    checks = checks_of(dec, verification, tol)
+    worst = acceptance.worst(dec.findings)
     summary = _clean({
         "passed": passed,
-        "decision_rule": "every held-out attitude within the probe model's tolerances "
-                         "(max |error| after correction)",
+        "verdict": dec.verdict,
+        "rule": dec.rule,
+        "decision_rule": dec.rule_name,
+        "decision_rule_text": dec.rule_text,
+        "axis_accuracy_deg": bench.axis_accuracy_deg,
+        "findings": [f.to_dict() for f in dec.findings],
+        "worst_finding": None if worst is None else worst.sentence(),
+        "reasons": dec.reasons(),
         "tolerance_model": info.probe_model if info.probe_model in bench.tolerances
         else "default",
         "checks": checks,

@@ -247,10 +247,22 @@ def run_calibration(
 
 def _finish(store: SessionStore, sid: int, out: Any, free: tuple[str, ...] | None,
             robust: str | None, listeners: Sequence[Listener]) -> CalibrationOutcome:
+    from calibration.errors import CalibrationError
+
     uid = store.session(sid).uid
     if out.status != "completed":
         return CalibrationOutcome(sid, uid, out.status, out.done, out.total, error=out.error)
-    rep = analyse(store, sid, free=free, robust=robust)
+    try:
+        rep = analyse(store, sid, free=free, robust=robust)
+    except CalibrationError as exc:
+        # Every reading is stored; the session stays "acquired" (recorded, not fitted) and
+        # the event log says why, so a refit with other free parameters can follow.
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        store.add_event(sid, "fit_failed", {"error": msg, "type": type(exc).__name__})
+        for listener in listeners:
+            listener(Event("fit_failed", {"error": msg}))
+        return CalibrationOutcome(sid, uid, "acquired", out.done, out.total,
+                                  error=f"recorded but not fitted: {msg}")
     for listener in listeners:
         listener(Event("fit", {"revision": rep.revision, "passed": rep.passed,
                                "summary": rep.summary}))

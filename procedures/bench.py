@@ -3,10 +3,13 @@
     [bench]      id, lab
     [location]   latitude_deg, longitude_deg, height_m
     [field]      source = "measured" (total_nt, dip_deg) | "igrf" | "wmm" (date); gravity_ms2
-    [turntable]  profile (drivers profile name or file), speed_deg_s, accel_deg_s2, ...
+    [turntable]  profile (drivers profile name or file), speed_deg_s, accel_deg_s2,
+                 axis_accuracy_deg (the table's stated accuracy per axis), ...
     [probe]      profile, port, ...
+    [tolerances] decision_rule = "guarded" (default, |e| + U <= T) | "simple" (|e| <= T)
     [tolerances.default], [tolerances."<probe model>"]
                  azimuth_deg, zenith_deg, toolface_deg, total_field_nt, dip_deg
+    [certificate] template (a restyled typst template; relative to the bench file)
 
 A model field records the model, its version and the evaluation date with the session,
 so a certificate can state the reference's traceability.
@@ -21,6 +24,7 @@ from dataclasses import field as dc_field
 from pathlib import Path
 from typing import Any
 
+from calibration.acceptance import DEFAULT_RULE, RULES
 from procedures.files import TomlDoc
 
 
@@ -80,6 +84,13 @@ class Bench:
     probe: dict[str, Any]
     tolerances: dict[str, Tolerance] = dc_field(default_factory=dict)
     source: str = ""
+    #: calibration.acceptance rule key; sessions recorded before it was stated: guarded.
+    decision_rule: str = DEFAULT_RULE
+    #: the turntable's stated axis accuracy (deg); None in sessions recorded before it
+    #: was stated in the bench file (the certificate then takes the lab file's).
+    axis_accuracy_deg: float | None = None
+    #: certificate styling: {"template": absolute path} when the bench file names one.
+    certificate: dict[str, Any] = dc_field(default_factory=dict)
 
     def tolerance_for(self, probe_model: str) -> Tolerance:
         """The tolerances for a probe model (its own table, else `default`)."""
@@ -98,7 +109,16 @@ class Bench:
             turntable=dict(d["turntable"]), probe=dict(d["probe"]),
             tolerances={k: Tolerance(**v) for k, v in d["tolerances"].items()},
             source=d.get("source", ""),
+            decision_rule=d.get("decision_rule", DEFAULT_RULE),
+            axis_accuracy_deg=d.get("axis_accuracy_deg"),
+            certificate=dict(d.get("certificate") or {}),
         )
+
+    def tolerance_limits(self, probe_model: str) -> dict[str, float]:
+        """The tolerances for a probe model keyed by calibration.acceptance quantity."""
+        t = self.tolerance_for(probe_model)
+        return {"azimuth": t.azimuth_deg, "zenith": t.zenith_deg, "toolface": t.toolface_deg,
+                "total_field": t.total_field_nt, "dip": t.dip_deg}
 
 
 def model_field(source: str, loc: Location, date: dt.date) -> LocalField:
@@ -145,7 +165,8 @@ _TOL_KEYS = {"azimuth_deg", "zenith_deg", "toolface_deg", "total_field_nt", "dip
 def parse_bench(text: str, source: str | Path) -> Bench:
     """Validate bench text; every error names the file and the key's line."""
     doc = TomlDoc.load(source, text)
-    doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances"})
+    doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances",
+                   "certificate"})
     doc.known(("bench",), {"id", "lab"})
     bench_id = doc.string(("bench", "id"))
     lab = doc.string(("bench", "lab"))
@@ -198,12 +219,34 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     )
     if "profile" in tt:
         doc.string(("turntable", "profile"))
+    accuracy = (doc.number(("turntable", "axis_accuracy_deg"), positive=True, min=0, max=1,
+                           what="the turntable's axis accuracy in degrees")
+                if doc.has(("turntable", "axis_accuracy_deg")) else None)
     probe = doc.table(("probe",), required=False)
     if "profile" in probe:
         doc.string(("probe", "profile"))
 
+    rule = doc.string(("tolerances", "decision_rule"), DEFAULT_RULE, choices=RULES)
+    if rule == "guarded" and accuracy is None:
+        where = ("tolerances", "decision_rule") if doc.has(("tolerances", "decision_rule")) \
+            else ("turntable",) if doc.has(("turntable",)) else ()
+        raise doc.error(where, "the guarded decision rule (the default) needs the turntable's "
+                        "accuracy: add [turntable] axis_accuracy_deg = ... (degrees), or state "
+                        "[tolerances] decision_rule = \"simple\"")
+    doc.known(("certificate",), {"template"})
+    cert: dict[str, Any] = {}
+    if doc.has(("certificate", "template")):
+        tpl = Path(doc.string(("certificate", "template")))
+        if not tpl.is_absolute() and not str(source).startswith("<"):
+            tpl = Path(source).resolve().parent / tpl
+        doc.check(("certificate", "template"), tpl.is_file(),
+                  f"no template file {str(tpl)!r}")
+        cert["template"] = str(tpl)
+
     tolerances: dict[str, Tolerance] = {}
     for model in doc.table(("tolerances",), required=False):
+        if model == "decision_rule":
+            continue
         p = ("tolerances", model)
         doc.table(p)
         doc.known(p, _TOL_KEYS)
@@ -211,7 +254,8 @@ def parse_bench(text: str, source: str | Path) -> Bench:
         tolerances[model] = Tolerance(**{
             k: doc.number((*p, k), getattr(d, k), positive=True) for k in sorted(_TOL_KEYS)
         })
-    return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source))
+    return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source),
+                 rule, accuracy, cert)
 
 
 def load_bench(path: str | Path) -> Bench:
@@ -242,6 +286,10 @@ dip_deg = 70.0
 speed_deg_s = 200.0
 accel_deg_s2 = 6000.0
 overhead_s = 0.1
+axis_accuracy_deg = 0.01  # the simulated table's stated accuracy (guarded rule's U)
+
+[tolerances]
+decision_rule = "guarded"
 
 [tolerances.default]
 azimuth_deg = 0.3

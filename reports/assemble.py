@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from calibration import acceptance
 from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.result import CalibrationResult, TriadResult
@@ -94,28 +95,22 @@ def _finite(x: float) -> float | None:
 def attitude_checks(v: Verification, readings: Readings) -> list[AttitudeCheck]:
     """Per-attitude checks from a calibration.verify.Verification.
 
-    The type-A uncertainty of each after-correction error is the standard deviation of the
-    per-reading errors at that attitude over sqrt(n) (the error is of the mean reading).
+    The type-A uncertainty of each after-correction error is calibration.acceptance's
+    scatter: the standard deviation of the per-reading errors at that attitude over sqrt(n)
+    (the error is of the mean reading), as the stored fit's decision uses.
     """
-    qs = ("azimuth", "zenith", "toolface", "total_field", "dip")
+    qs = acceptance.QUANTITIES
     assert v.attitude_id is not None
-    _first, _angles, inverse = readings.attitudes()  # the order verify() used
-    out = []
-    for k in range(v.attitude_id.size):
-        sel = inverse == k
-        scatter: dict[str, float | None] = {}
-        for q in qs:
-            e = v.after_readings.get(q)[sel]
-            e = e[np.isfinite(e)]
-            scatter[q] = (float(np.std(e, ddof=1) / math.sqrt(e.size)) if e.size > 1
-                          else None)
-        out.append(AttitudeCheck(
+    sc = acceptance.scatter(v, readings)
+    return [
+        AttitudeCheck(
             id=int(v.attitude_id[k]),
             alpha_deg=float(v.alpha_deg[k]),
             theta_deg=float(v.theta_deg[k]),
             phi_deg=float(v.phi_deg[k]),
             before={q: _finite(v.before.get(q)[k]) for q in qs},
             after={q: _finite(v.after.get(q)[k]) for q in qs},
-            scatter=scatter,
-        ))
-    return out
+            scatter=sc[k],
+        )
+        for k in range(v.attitude_id.size)
+    ]

@@ -226,38 +226,29 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
     qs = decision.QUANTITIES
     tol = {q: float(spec[decision.SPEC_KEYS[q]]) for q in qs}
     acc = float(inp.meta["traceability"]["turntable"]["axis_accuracy_deg"])
+    rule = str(spec.get("decision_rule") or decision.DEFAULT_RULE)
+    if rule not in decision.RULES:
+        raise ReportInputError(f"{inp.source}: field 'specification.decision_rule' is "
+                               f"{rule!r} (expected one of {', '.join(decision.RULES)})")
     rows: list[dict[str, Any]] = []
-    raw_rows: list[dict[str, Any]] = []
-
-    def err(x: float | None, q: str) -> float | None:
-        if x is None or not math.isfinite(x):
-            return None
-        return _wrap180(x) if q in decision.ANGLES else float(x)
 
     for c in inp.checks:
-        before = {q: err(c.before.get(q), q) for q in qs}
-        after = {q: err(c.after.get(q), q) for q in qs}
-        u = {
-            q: (decision.expanded_uncertainty(acc if q in decision.ANGLES else 0.0,
-                                              c.scatter.get(q))
-                if after[q] is not None else None)
-            for q in qs
-        }
-        # The rule is applied to the rounded numbers the certificate shows, so a reader can
+        # The rule is applied to the rounded numbers the certificate shows (the same
+        # calibration.acceptance rows the stored fit was decided on), so a reader can
         # redo every decision from the printed table.
-        row = {
+        r = decision.row(c.id, c.after, c.scatter, acc)
+        rows.append({
             "id": int(c.id),
             "alpha_deg": numbers.angle(c.alpha_deg),
             "theta_deg": numbers.angle(c.theta_deg),
             "phi_deg": numbers.angle(c.phi_deg),
-            "before": {q: _opt(before[q], q) for q in qs},
-            "after": {q: _opt(after[q], q) for q in qs},
-            "u_k2": {q: _opt(u[q], q) for q in qs},
-        }
-        rows.append(row)
-        raw_rows.append(row)
-    found = decision.findings(raw_rows, tol)
-    failing = {(f.attitude, f.quantity) for f in found}
+            "before": {q: _opt(_wrap180(c.before.get(q)) if q in decision.ANGLES
+                               else c.before.get(q), q) for q in qs},
+            "after": dict(r.after),
+            "u_k2": dict(r.u_k2),
+        })
+    dec = decision.decide(rows, tol, rule)
+    failing = {(f.attitude, f.quantity) for f in dec.findings}
     for row in rows:
         row["pass"] = not any((row["id"], q) in failing for q in qs)
     if not rows:
@@ -275,9 +266,9 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
             "source": str(spec.get("source", "probe model specification")),
             **{decision.SPEC_KEYS[q]: numbers.error(tol[q], decision.UNITS[q]) for q in qs},
         },
-        "decision_rule": {"name": decision.RULE_NAME, "text": decision.RULE_TEXT},
-        "verdict": "PASS" if not found else "FAIL",
-        "reasons": decision.reasons(found),
+        "decision_rule": {"key": rule, "name": dec.rule_name, "text": dec.rule_text},
+        "verdict": dec.verdict,
+        "reasons": dec.reasons(),
     }
 
 

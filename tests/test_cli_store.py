@@ -121,6 +121,7 @@ total_nt = 50000
 dip_deg = 65
 [turntable]
 profile = "turntable-tcp"
+axis_accuracy_deg = 0.01
 host = "127.0.0.1"
 port = {sim.server.port}
 [probe]
@@ -252,6 +253,7 @@ total_nt = 50000
 dip_deg = 65
 [turntable]
 profile = "turntable-tcp"
+axis_accuracy_deg = 0.01
 host = "127.0.0.1"
 port = {sim.server.port}
 speed_deg_s = 400

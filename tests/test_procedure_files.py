@@ -94,6 +94,9 @@ height_m = 150
 [field]
 {field}
 
+[turntable]
+axis_accuracy_deg = 0.01
+
 [tolerances.default]
 azimuth_deg = 0.5
 

@@ -101,6 +101,10 @@ def _describe(data: dict[str, Any]) -> str:
 def print_outcome(out: Any, stream: TextIO | None = None) -> None:
     """The result of a run: PASS/FAIL per check, or why it stopped."""
     s = stream or sys.stdout
+    if out.status == "acquired":  # every attitude recorded, the fit refused
+        s.write(f"session {out.session_id}: all {out.total} attitudes {out.error}; the data "
+                f"are kept, refit with: magbench reanalyze {out.session_id} --free ...\n")
+        return
     if out.status != "completed":
         s.write(f"session {out.session_id}: {out.status} after {out.done}/{out.total} "
                 f"attitudes{': ' + out.error if out.error else ''}; "
@@ -113,15 +117,24 @@ def print_fit(session_id: int, revision: int | None, passed: bool | None,
               summary: dict[str, Any], stream: TextIO | None = None) -> None:
     """A fit revision's decision, check by check."""
     s = stream or sys.stdout
-    verdict = "PASS" if passed else "FAIL (out of tolerance)"
+    verdict = "PASS" if passed else "FAIL"
     s.write(f"session {session_id}, fit revision {revision}: {verdict} "
             f"({summary.get('verified_on', '')}, {summary.get('n_verify_attitudes', '?')} "
             f"attitudes)\n")
+    s.write(f"  decision rule: {summary.get('decision_rule', 'not stated')}\n")
+    if not passed and summary.get("worst_finding"):
+        n = len(summary.get("findings") or [])
+        s.write(f"  FAIL because {summary['worst_finding']}"
+                f"{f' (and {n - 1} more finding(s))' if n > 1 else ''}\n")
+    found = summary.get("findings") or []
     for name, c in summary.get("checks", {}).items():
         v = c.get("max_abs")
         vs = "n/a" if v is None else f"{v:.4f}"
+        mine = [f for f in found if f.get("quantity") == name]
+        state = ("ok" if c["ok"] else "OUT" if not mine or any(
+            f.get("outside_tolerance") for f in mine) else "GUARD BAND")
         s.write(f"  {name:<12} max |error| {vs:>10} {c['unit']:<3} limit {c['limit']:g} "
-                f"{'ok' if c['ok'] else 'OUT'}\n")
+                f"{state}\n")
     after = summary.get("verification", {}).get("after", {}).get("azimuth", {})
     if after:
         s.write(f"  azimuth RMS after correction {after.get('rms', float('nan')):.4f} deg; "
