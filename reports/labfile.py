@@ -3,7 +3,8 @@
     [lab]              name, address, code (certificate-number prefix), accreditation
     [certificate]      authoriser, customer, customer_address, template (path, relative
                        to this file), specification_source
-    [turntable]        model, serial, axis_accuracy_deg, calibration
+    [turntable]        model, serial, axis_accuracy_deg (only for sessions whose bench
+                       file did not state it), calibration
     [field_reference]  description, calibration
 
 Every error names the file, the line of the key (when it is written) and what was expected.
