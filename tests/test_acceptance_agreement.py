@@ -26,6 +26,7 @@ from app import certify
 from procedures.api import resume_session
 from procedures.bench import SIM_BENCH_TOML
 from procedures.store import SessionStore
+from reports.pdf import default_template
 from tests.cert_sessions import write_lab
 from tests.store_helpers import fast_procedure_text
 
@@ -93,6 +94,11 @@ def runs(tmp_path_factory):
         cmd = [sys.executable, "-m", "app.cli", "run", "--procedure", str(d / proc),
                "--unit", f"SN-{name.upper()}", "--sim", "--quiet", "--seed", "3",
                "--db", str(folder / "s.sqlite")]
+        if name == "guard_simple":  # a lab's restyled template, named by the bench file
+            (folder / "styles").mkdir()
+            (folder / "styles" / "ours.typ").write_text(default_template().read_text().replace(
+                "= Statement of conformity", "= Statement of conformity (restyled by the lab)"))
+            bench = f'{bench}\n[certificate]\ntemplate = "styles/ours.typ"\n'
         if bench is not None:
             (folder / "bench.toml").write_text(bench)
             cmd += ["--bench", str(folder / "bench.toml")]
@@ -189,6 +195,18 @@ def test_same_probe_passes_under_the_simple_rule_and_says_so(runs):
     assert "no guard band" in cert["verification"]["decision_rule"]["text"]
     # U is still stated on the certificate, and it exceeds the zenith tolerance
     assert max(r["u_k2"]["zenith"] for r in cert["verification"]["attitudes"]) > 0.1
+
+
+def test_the_bench_files_certificate_template_styles_the_pdf(runs):
+    folder = runs["guard_simple"][0]
+    files = certify.issue(folder / "s.sqlite", 1, folder / "styled")
+    text = subprocess.run(["pdftotext", str(files.pdf), "-"], capture_output=True, text=True,
+                          check=True).stdout
+    assert "restyled by the lab" in text
+    plain = certify.issue(runs["guard_guarded"][0] / "s.sqlite", 1,
+                          runs["guard_guarded"][0] / "plain")
+    assert "restyled by the lab" not in subprocess.run(
+        ["pdftotext", str(plain.pdf), "-"], capture_output=True, text=True, check=True).stdout
 
 
 def test_clear_fail_names_the_worst_finding_outside_the_tolerance(runs):
