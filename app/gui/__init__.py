@@ -1,0 +1,1 @@
+"""The technician GUI (PySide6 + pyqtgraph): devices, live plots, procedure, results, sessions."""

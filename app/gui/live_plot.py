@@ -1,0 +1,161 @@
+"""Live plots of the probe's readings: magnetometer and accelerometer components, |T| and |g|.
+
+Readings are pushed from any thread into a lock-protected inbox; a GUI timer moves them
+into a ring buffer (10 minutes at 1000 readings/s) and redraws at most `fps` times a
+second. Each redraw decimates the visible window to min/max pairs per pixel column, so a
+frame costs the same whether the window holds a second or ten minutes.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+
+import numpy as np
+import pyqtgraph as pg
+from numpy.typing import ArrayLike
+from PySide6.QtCore import QTimer
+from PySide6.QtWidgets import QVBoxLayout, QWidget
+
+from app.gui.ring_buffer import CHANNELS, ReadingRing, peak_decimate
+
+HISTORY_S = 600.0
+MAX_RATE_HZ = 1000.0
+_COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#444444")
+
+
+class LivePlot(QWidget):
+    """Magnetometer (nT) and accelerometer (m/s^2) against time, rolling window."""
+
+    def __init__(
+        self,
+        parent: QWidget | None = None,
+        history_s: float = HISTORY_S,
+        rate_hz: float = MAX_RATE_HZ,
+        window_s: float = 60.0,
+        fps: float = 20.0,
+    ) -> None:
+        super().__init__(parent)
+        self.ring = ReadingRing(int(history_s * rate_hz))
+        self.history_s = history_s
+        self._window_s = float(window_s)
+        self._t0: float | None = None
+        self._inbox: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._lock = threading.Lock()
+        self._dirty = False
+        self.decimate = True  # False hands every visible reading to pyqtgraph (benchmarks)
+
+        pg.setConfigOptions(antialias=False)
+        layout = QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.mag_plot = pg.PlotWidget(name="magnetometer")
+        self.acc_plot = pg.PlotWidget(name="accelerometer")
+        self.acc_plot.setXLink(self.mag_plot)
+        self.curves: list[pg.PlotDataItem] = []
+        for plot, names, unit in (
+            (self.mag_plot, CHANNELS[0:4], "nT"),
+            (self.acc_plot, CHANNELS[4:8], "m/s²"),
+        ):
+            plot.setBackground("w")
+            plot.showGrid(x=True, y=True, alpha=0.3)
+            plot.setLabel("left", "magnetometer" if unit == "nT" else "accelerometer", units=unit)
+            plot.setLabel("bottom", "time", units="s")
+            plot.addLegend(offset=(5, 5), colCount=4)
+            item = plot.getPlotItem()
+            item.setClipToView(False)  # decimation is done here, per pixel column
+            item.setDownsampling(auto=False)
+            for name, colour in zip(names, _COLOURS, strict=True):
+                curve = plot.plot(name=name, pen=pg.mkPen(colour, width=1))
+                curve.setSkipFiniteCheck(True)
+                self.curves.append(curve)
+            layout.addWidget(plot)
+
+        self._timer = QTimer(self)
+        self._timer.setInterval(int(1000 / fps))
+        self._timer.timeout.connect(self._tick)
+        self._timer.start()
+
+    @property
+    def window_s(self) -> float:
+        """Width of the rolling window in seconds (at most the history kept)."""
+        return self._window_s
+
+    @window_s.setter
+    def window_s(self, seconds: float) -> None:
+        if not 0 < seconds <= self.history_s:
+            raise ValueError(f"window must be between 0 and {self.history_s:g} s")
+        self._window_s = float(seconds)
+        self._dirty = True
+
+    def push(self, t: ArrayLike, mag: ArrayLike, acc: ArrayLike) -> None:
+        """Queue readings from any thread: host times (s), mag (n,3) nT, acc (n,3) m/s^2."""
+        item = (
+            np.asarray(t, dtype=np.float64).reshape(-1),
+            np.asarray(mag, dtype=np.float64).reshape(-1, 3),
+            np.asarray(acc, dtype=np.float64).reshape(-1, 3),
+        )
+        with self._lock:
+            self._inbox.append(item)
+
+    def push_samples(self, samples: Sequence[object]) -> None:
+        """Queue `drivers.types.Sample`-like objects (host_time, mag, acc)."""
+        if not samples:
+            return
+        self.push(
+            [s.host_time for s in samples],  # type: ignore[attr-defined]
+            [s.mag for s in samples],  # type: ignore[attr-defined]
+            [s.acc for s in samples],  # type: ignore[attr-defined]
+        )
+
+    def clear(self) -> None:
+        """Drop every reading (a new run starts a new time axis)."""
+        with self._lock:
+            self._inbox.clear()
+        self.ring.clear()
+        self._t0 = None
+        self._dirty = True
+
+    def drain(self) -> int:
+        """Move queued readings into the ring buffer; returns how many."""
+        with self._lock:
+            inbox, self._inbox = self._inbox, []
+        n = 0
+        for t, mag, acc in inbox:
+            if self._t0 is None and t.shape[0]:
+                self._t0 = float(t[0])
+            self.ring.extend(t, mag, acc)
+            n += t.shape[0]
+        if n:
+            self._dirty = True
+        return n
+
+    def _tick(self) -> None:
+        self.drain()
+        if self._dirty and self.isVisible():
+            self.redraw()
+
+    def _pixel_width(self) -> int:
+        vb = self.mag_plot.getPlotItem().getViewBox()
+        return max(int(vb.width()), 100)
+
+    def redraw(self) -> None:
+        """Decimate the visible window to the plot's pixel width and hand it to the curves."""
+        self._dirty = False
+        t, v = self.ring.window(self._window_s)
+        if t.shape[0] == 0:
+            for curve in self.curves:
+                curve.setData([], [])
+            return
+        t_rel = t - (self._t0 if self._t0 is not None else t[0])
+        if self.decimate:
+            td, vd = peak_decimate(t_rel, v, self._pixel_width())
+        else:
+            td, vd = t_rel, v
+        for i, curve in enumerate(self.curves):
+            curve.setData(td, vd[i])
+        last = float(t_rel[-1])
+        self.mag_plot.setXRange(max(0.0, last - self._window_s), max(last, 1e-3), padding=0)
+
+    def stop(self) -> None:
+        """Stop the redraw timer (the widget is going away)."""
+        self._timer.stop()

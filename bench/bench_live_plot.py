@@ -1,0 +1,93 @@
+"""Redraw time of the live plot per frame with 10 minutes of 1000 readings/s history.
+
+Offscreen Qt. Each frame: 50 ms worth of new readings (50) arrive, are drained into the
+ring buffer, the visible window is decimated and the widget is repainted synchronously.
+Printed side by side in one run: the full 10-minute window, the default 60 s window, and
+the same 10-minute window handed to pyqtgraph undecimated (what the decimation saves).
+Target: under 30 ms a frame.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+from PySide6.QtWidgets import QApplication  # noqa: E402
+
+from app.gui.live_plot import LivePlot  # noqa: E402
+
+RATE = 1000
+HISTORY_S = 600
+FRAMES = 60
+BATCH = 50  # readings per frame at 20 frames/s
+
+
+def synthetic(n: int, t0: float, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Readings that look like a tumble: slowly turning field plus noise."""
+    t = t0 + np.arange(n) / RATE
+    a = 0.01 * t
+    mag = np.c_[30000 * np.cos(a), 30000 * np.sin(a), 40000 + 0 * t] + rng.normal(0, 5, (n, 3))
+    acc = np.c_[9.8 * np.sin(a), 0 * t, 9.8 * np.cos(a)] + rng.normal(0, 0.002, (n, 3))
+    return t, mag, acc
+
+
+def run(window_s: float, decimate: bool, app: QApplication) -> list[float]:
+    rng = np.random.default_rng(1)
+    plot = LivePlot(window_s=window_s)
+    plot.stop()  # frames are driven here, not by the widget's timer
+    plot.resize(1280, 720)
+    plot.show()
+    app.processEvents()
+    n = RATE * HISTORY_S
+    t, mag, acc = synthetic(n, 0.0, rng)
+    plot.push(t, mag, acc)
+    plot.drain()
+    assert len(plot.ring) == n
+    plot.decimate = decimate
+    times = []
+    t_next = t[-1] + 1 / RATE
+    for _ in range(FRAMES):
+        tb, mb, ab = synthetic(BATCH, t_next, rng)
+        t_next = tb[-1] + 1 / RATE
+        start = time.perf_counter()
+        plot.push(tb, mb, ab)
+        plot.drain()
+        plot.redraw()
+        plot.repaint()
+        times.append(time.perf_counter() - start)
+    plot.close()
+    plot.deleteLater()
+    app.processEvents()
+    return times
+
+
+def main() -> int:
+    app = QApplication.instance() or QApplication([])
+    print(f"live plot, {HISTORY_S} s of history at {RATE} readings/s, 1280x720, {FRAMES} frames")
+    print(f"{'case':<34} {'median ms':>10} {'p95 ms':>8} {'max ms':>8}")
+    rows = []
+    for label, window, dec in (
+        ("10 min window, min/max decimation", 600.0, True),
+        ("60 s window, min/max decimation", 60.0, True),
+        ("10 min window, no decimation", 600.0, False),
+    ):
+        ts = sorted(x * 1e3 for x in run(window, dec, app))
+        med, p95, worst = statistics.median(ts), ts[int(0.95 * (len(ts) - 1))], ts[-1]
+        rows.append((label, med, worst))
+        print(f"{label:<34} {med:>10.2f} {p95:>8.2f} {worst:>8.2f}")
+    ratio = rows[2][1] / rows[0][1]
+    print(f"decimation speed-up (median, 10 min window): {ratio:.1f}x")
+    ok = rows[0][2] < 30.0 and rows[1][2] < 30.0
+    print(f"target < 30 ms per frame (worst frame, decimated): {'met' if ok else 'MISSED'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
