@@ -147,6 +147,8 @@ class LivePlot(QWidget):
                 curve.setData([], [])
             return
         t_rel = t - (self._t0 if self._t0 is not None else t[0])
+        td: np.ndarray
+        vd: np.ndarray
         if self.decimate:
             td, vd = peak_decimate(t_rel, v, self._pixel_width())
         else:
