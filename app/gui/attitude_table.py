@@ -1,0 +1,120 @@
+"""The table of a procedure's attitudes, filled in as each one is moved to, settled, recorded."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from PySide6.QtCore import QAbstractTableModel, QModelIndex, QPersistentModelIndex, Qt
+from PySide6.QtGui import QBrush, QColor
+
+# The life of one attitude in a run, in order; "failed" ends an attempt early.
+STATES = ("pending", "moving", "settling", "recording", "done", "failed")
+_STATE_COLOURS = {
+    "moving": "#fff3c4",
+    "settling": "#fde2b0",
+    "recording": "#d8ecff",
+    "done": "#d6f2d6",
+    "failed": "#f8d0d0",
+}
+COLUMNS = ("#", "role", "α cmd", "θ cmd", "φ cmd", "α", "θ", "φ", "state", "settle", "readings")
+
+_Index = QModelIndex | QPersistentModelIndex
+
+
+@dataclass
+class AttitudeRow:
+    """One planned attitude and what has happened to it so far (angles in degrees)."""
+
+    idx: int
+    role: str
+    commanded: tuple[float, float, float]
+    actual: tuple[float, float, float] | None = None
+    state: str = "pending"
+    settle: str = ""
+    n_readings: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class AttitudeTableModel(QAbstractTableModel):
+    """Qt model over AttitudeRow objects; the view repaints only the rows that change."""
+
+    def __init__(self, parent: Any = None) -> None:
+        super().__init__(parent)
+        self.rows: list[AttitudeRow] = []
+        self._by_idx: dict[int, int] = {}
+
+    def set_plan(self, plan: list[Any]) -> None:
+        """Start over with `plan`: objects with idx, role, alpha_deg, theta_deg, phi_deg."""
+        self.beginResetModel()
+        self.rows = [
+            AttitudeRow(
+                idx=int(p.idx),
+                role=str(getattr(p, "role", "")),
+                commanded=(float(p.alpha_deg), float(p.theta_deg), float(p.phi_deg)),
+            )
+            for p in plan
+        ]
+        self._by_idx = {r.idx: i for i, r in enumerate(self.rows)}
+        self.endResetModel()
+
+    def update(self, idx: int, **changes: Any) -> None:
+        """Change fields of the row for plan index `idx` (state, actual, settle, n_readings)."""
+        row = self._by_idx.get(idx)
+        if row is None:
+            return  # an event for an attitude not in this plan: nothing to show
+        if "state" in changes and changes["state"] not in STATES:
+            raise ValueError(f"unknown attitude state {changes['state']!r}")
+        self.rows[row] = replace(self.rows[row], **changes)
+        self.dataChanged.emit(self.index(row, 0), self.index(row, len(COLUMNS) - 1))
+
+    def row_of(self, idx: int) -> int | None:
+        """Table row that shows plan index `idx`."""
+        return self._by_idx.get(idx)
+
+    def count(self, state: str) -> int:
+        """How many attitudes are in `state`."""
+        return sum(1 for r in self.rows if r.state == state)
+
+    # --- QAbstractTableModel ---------------------------------------------------------
+    def rowCount(self, parent: _Index = QModelIndex()) -> int:  # noqa: B008, N802
+        return 0 if parent.isValid() else len(self.rows)
+
+    def columnCount(self, parent: _Index = QModelIndex()) -> int:  # noqa: B008, N802
+        return 0 if parent.isValid() else len(COLUMNS)
+
+    def headerData(  # noqa: N802
+        self, section: int, orientation: Qt.Orientation, role: int = Qt.ItemDataRole.DisplayRole
+    ) -> Any:
+        if role == Qt.ItemDataRole.DisplayRole and orientation == Qt.Orientation.Horizontal:
+            return COLUMNS[section]
+        return None
+
+    def data(self, index: _Index, role: int = Qt.ItemDataRole.DisplayRole) -> Any:
+        if not index.isValid():
+            return None
+        r = self.rows[index.row()]
+        col = index.column()
+        if role == Qt.ItemDataRole.DisplayRole:
+            return self._text(r, col)
+        if role == Qt.ItemDataRole.BackgroundRole and r.state in _STATE_COLOURS:
+            return QBrush(QColor(_STATE_COLOURS[r.state]))
+        if role == Qt.ItemDataRole.TextAlignmentRole and col not in (1, 8, 9):
+            return int(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+        return None
+
+    @staticmethod
+    def _text(r: AttitudeRow, col: int) -> str:
+        if col == 0:
+            return str(r.idx + 1)
+        if col == 1:
+            return r.role
+        if 2 <= col <= 4:
+            return f"{r.commanded[col - 2]:.1f}"
+        if 5 <= col <= 7:
+            return "" if r.actual is None else f"{r.actual[col - 5]:.3f}"
+        if col == 8:
+            return r.state
+        if col == 9:
+            return r.settle
+        return str(r.n_readings) if r.n_readings else ""

@@ -1,0 +1,171 @@
+"""Results of a fit: parameters with k=2 uncertainties, residuals, azimuth error, PASS/FAIL."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pyqtgraph as pg
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import (
+    QGridLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QTableWidget,
+    QTableWidgetItem,
+    QVBoxLayout,
+    QWidget,
+)
+
+
+@dataclass
+class ParameterRow:
+    """One fitted quantity as shown: value and expanded (k=2) uncertainty in `unit`."""
+
+    triad: str
+    name: str
+    value: float
+    u_k2: float | None
+    unit: str
+    digits: int = 4
+
+
+@dataclass
+class ResultSummary:
+    """What the results panel shows, in display units (degrees, nT, m/s^2)."""
+
+    session: str
+    revision: int | None
+    passed: bool | None
+    decision: str
+    parameters: list[ParameterRow] = field(default_factory=list)
+    # residuals per reading after correction: |v3 - v3_expected|
+    mag_residual_nt: list[float] = field(default_factory=list)
+    acc_residual: list[float] = field(default_factory=list)
+    # azimuth error per verification attitude, before and after correction (deg)
+    az_before_deg: list[float] = field(default_factory=list)
+    az_after_deg: list[float] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def _rms(x: list[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x else float("nan")
+
+
+class ResultsPanel(QWidget):
+    """Fit summary with uncertainties, residual plot, azimuth error before/after, verdict."""
+
+    certificate_requested = Signal()
+
+    def __init__(self, parent: QWidget | None = None) -> None:
+        super().__init__(parent)
+        outer = QVBoxLayout(self)
+        head = QHBoxLayout()
+        self.verdict = QLabel("no result yet")
+        self.verdict.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.verdict.setMinimumWidth(140)
+        self._style_verdict(None)
+        self.title = QLabel("")
+        self.decision = QLabel("")
+        self.decision.setWordWrap(True)
+        left = QVBoxLayout()
+        left.addWidget(self.title)
+        left.addWidget(self.decision)
+        head.addWidget(self.verdict)
+        head.addLayout(left, 1)
+        self.certificate_button = QPushButton("Generate certificate…")
+        self.certificate_button.setEnabled(False)
+        self.certificate_button.clicked.connect(self.certificate_requested)
+        head.addWidget(self.certificate_button)
+        outer.addLayout(head)
+
+        grid = QGridLayout()
+        self.table = QTableWidget(0, 4)
+        self.table.setHorizontalHeaderLabels(["triad", "parameter", "value", "± (k=2)"])
+        self.table.verticalHeader().setVisible(False)
+        self.table.horizontalHeader().setStretchLastSection(True)
+        grid.addWidget(self.table, 0, 0, 2, 1)
+
+        self.az_plot = pg.PlotWidget()
+        self.az_plot.setBackground("w")
+        self.az_plot.setTitle("azimuth error per verification attitude", color="k")
+        self.az_plot.setLabel("left", "azimuth error", units="°")
+        self.az_plot.setLabel("bottom", "attitude")
+        self.az_plot.addLegend(offset=(5, 5))
+        self.az_plot.showGrid(y=True, alpha=0.3)
+        self.res_plot = pg.PlotWidget()
+        self.res_plot.setBackground("w")
+        self.res_plot.setTitle("residuals after correction", color="k")
+        self.res_plot.setLabel("left", "magnetometer", units="nT")
+        self.res_plot.setLabel("bottom", "reading")
+        self.res_plot.showGrid(y=True, alpha=0.3)
+        grid.addWidget(self.az_plot, 0, 1)
+        grid.addWidget(self.res_plot, 1, 1)
+        grid.setColumnStretch(0, 1)
+        grid.setColumnStretch(1, 1)
+        box = QGroupBox("Fit")
+        box.setLayout(grid)
+        outer.addWidget(box, 1)
+        self.stats = QLabel("")
+        outer.addWidget(self.stats)
+        self.summary: ResultSummary | None = None
+
+    def _style_verdict(self, passed: bool | None) -> None:
+        colour = {True: "#2e9d3a", False: "#d01b1b", None: "#888888"}[passed]
+        self.verdict.setStyleSheet(
+            f"background:{colour}; color:white; font-size:22px; font-weight:bold;"
+            "padding:8px; border-radius:6px;"
+        )
+
+    def clear(self) -> None:
+        """Show nothing: a new run has started."""
+        self.summary = None
+        self.verdict.setText("no result yet")
+        self._style_verdict(None)
+        self.title.setText("")
+        self.decision.setText("")
+        self.table.setRowCount(0)
+        self.az_plot.clear()
+        self.res_plot.clear()
+        self.stats.setText("")
+        self.certificate_button.setEnabled(False)
+
+    def show_result(self, s: ResultSummary) -> None:
+        """Display a fit's summary."""
+        self.clear()
+        self.summary = s
+        verdict = {True: "PASS", False: "FAIL", None: "NOT VERIFIED"}[s.passed]
+        self.verdict.setText(verdict)
+        self._style_verdict(s.passed)
+        rev = f", revision {s.revision}" if s.revision is not None else ""
+        self.title.setText(f"<b>Session {s.session}{rev}</b>")
+        self.decision.setText(s.decision + ("\n" + "\n".join(s.notes) if s.notes else ""))
+        self.table.setRowCount(len(s.parameters))
+        for i, p in enumerate(s.parameters):
+            u = "" if p.u_k2 is None else f"{p.u_k2:.{p.digits}g} {p.unit}".strip()
+            for j, text in enumerate((p.triad, p.name, f"{p.value:.{p.digits}g} {p.unit}", u)):
+                item = QTableWidgetItem(text.strip())
+                item.setFlags(item.flags() & ~Qt.ItemFlag.ItemIsEditable)
+                self.table.setItem(i, j, item)
+        self.table.resizeColumnsToContents()
+        if s.az_before_deg:
+            x = np.arange(1, len(s.az_before_deg) + 1)
+            self.az_plot.plot(
+                x, s.az_before_deg, pen=None, symbol="o", symbolBrush="#d62728", name="before"
+            )
+        if s.az_after_deg:
+            x = np.arange(1, len(s.az_after_deg) + 1)
+            self.az_plot.plot(
+                x, s.az_after_deg, pen=None, symbol="s", symbolBrush="#1f77b4", name="after"
+            )
+        if s.mag_residual_nt:
+            self.res_plot.plot(s.mag_residual_nt, pen=pg.mkPen("#1f77b4"))
+        self.stats.setText(
+            f"azimuth error RMS: before {_rms(s.az_before_deg):.3f}°, "
+            f"after {_rms(s.az_after_deg):.3f}°   "
+            f"max after: {max((abs(v) for v in s.az_after_deg), default=float('nan')):.3f}°   "
+            f"magnetometer residual RMS: {_rms(s.mag_residual_nt):.1f} nT"
+        )
+        self.certificate_button.setEnabled(True)
