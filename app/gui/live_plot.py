@@ -9,7 +9,8 @@ frame costs the same whether the window holds a second or ten minutes.
 from __future__ import annotations
 
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
@@ -43,7 +44,11 @@ class LivePlot(QWidget):
         self._inbox: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._lock = threading.Lock()
         self._dirty = False
-        self.decimate = True  # False hands every visible reading to pyqtgraph (benchmarks)
+        self.decimate = True
+        # optional: called each frame for [(host_time, mag3, acc3), ...] (e.g. RunBridge)
+        self.feed: Callable[[], list[tuple[float, Any, Any]]] | None = (
+            None  # False hands every visible reading to pyqtgraph (benchmarks)
+        )
 
         pg.setConfigOptions(antialias=False)
         layout = QVBoxLayout(self)
@@ -119,6 +124,16 @@ class LivePlot(QWidget):
         """Move queued readings into the ring buffer; returns how many."""
         with self._lock:
             inbox, self._inbox = self._inbox, []
+        if self.feed is not None:
+            rows = self.feed()
+            if rows:
+                inbox.append(
+                    (
+                        np.fromiter((r[0] for r in rows), dtype=np.float64, count=len(rows)),
+                        np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 3),
+                        np.array([r[2] for r in rows], dtype=np.float64).reshape(-1, 3),
+                    )
+                )
         n = 0
         for t, mag, acc in inbox:
             if self._t0 is None and t.shape[0]:
