@@ -105,6 +105,7 @@ class CertificateInputs:
     software_version: str
     replaces: Sequence[str] = ()
     source: str = "session metadata"
+    verified_on: str = "held-out verification attitudes"
 
 
 # (dotted field, expected type, what it should hold) for every metadata field a
@@ -253,6 +254,7 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
         for stage in ("before", "after")
     }
     return {
+        "basis": inp.verified_on,
         "attitudes": rows,
         "summary": summary,
         "specification": {
@@ -337,7 +339,10 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
             "algorithm": "sha256",
             "raw_data": str(inp.raw_data["sha256"]),
             "raw_data_method": str(inp.raw_data.get("method", "")),
-            "attitudes": {str(k): str(v) for k, v in inp.raw_data.get("attitudes", {}).items()},
+            "attitudes": {
+                str(k): {"sha256": str(v["sha256"]), "readings": [str(r) for r in v["readings"]]}
+                for k, v in inp.raw_data.get("attitudes", {}).items()
+            },
         },
     }
 
