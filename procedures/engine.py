@@ -172,7 +172,7 @@ class _Recorder(threading.Thread):
         self._bounds_t: list[float] = []
         self._bounds: list[tuple[int, str]] = []
         self._lock = threading.Lock()
-        self._stop = threading.Event()
+        self._stop_event = threading.Event()
         self.stored: queue.Queue[tuple[int, int, str, ReadingRow]] = queue.Queue()
         self.error: BaseException | None = None
         self.last_reading = time.time()
@@ -195,7 +195,7 @@ class _Recorder(threading.Thread):
 
     def run(self) -> None:
         try:
-            while not self._stop.is_set():
+            while not self._stop_event.is_set():
                 self._drain(block=True)
             self._drain(block=False)
         except BaseException as exc:  # surfaced by the engine as a fault
@@ -234,7 +234,7 @@ class _Recorder(threading.Thread):
         self.last_reading = time.time()
 
     def close(self) -> None:
-        self._stop.set()
+        self._stop_event.set()
         self.join(timeout=5)
 
 
