@@ -12,7 +12,7 @@ from app.errors import USER_ERRORS
 
 # Each module in app/commands/ has `register(subparsers)`, which adds its subcommand and
 # sets `func(args) -> int` as the handler.
-COMMANDS: list[str] = ["certificate", "verify"]
+COMMANDS: list[str] = ["certificate", "verify", "gui"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,6 +7,8 @@ import math
 from PySide6.QtGui import QFont
 from PySide6.QtWidgets import QGridLayout, QGroupBox, QLabel, QWidget
 
+from app.gui.attitude_table import format_angle
+
 AXES = (("alpha", "azimuth α"), ("theta", "zenith θ"), ("phi", "toolface φ"))
 
 
@@ -59,12 +61,14 @@ class AttitudePanel(QGroupBox):
         for i, (key, _) in enumerate(AXES):
             c = self._cmd[i] if self._cmd else None
             a = self._act[i] if self._act else None
-            self.commanded[key].setText(_fmt(c, 2))
-            self.actual[key].setText(_fmt(a, 3))
+            self.commanded[key].setText(_fmt(c, 2, key != "theta"))
+            self.actual[key].setText(_fmt(a, 3, key != "theta"))
             self.diff[key].setText(
                 "—" if c is None or a is None else f"{angle_diff_deg(a, c):+.3f}°"
             )
 
 
-def _fmt(x: float | None, digits: int) -> str:
-    return "—" if x is None or not math.isfinite(x) else f"{x:.{digits}f}°"
+def _fmt(x: float | None, digits: int, wraps: bool) -> str:
+    if x is None or not math.isfinite(x):
+        return "—"
+    return format_angle(x, digits, wraps) + "°"

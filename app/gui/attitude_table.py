@@ -22,6 +22,15 @@ COLUMNS = ("#", "role", "α cmd", "θ cmd", "φ cmd", "α", "θ", "φ", "state",
 _Index = QModelIndex | QPersistentModelIndex
 
 
+def format_angle(x: float, digits: int, wraps: bool = True) -> str:
+    """An angle for display; wrapping axes in [0, 360) so -0.0004 shows as 0.000, not 360.000."""
+    if wraps:
+        x = x % 360.0
+        if round(x, digits) >= 360.0:
+            x = 0.0
+    return f"{x:.{digits}f}"
+
+
 @dataclass
 class AttitudeRow:
     """One planned attitude and what has happened to it so far (angles in degrees)."""
@@ -112,7 +121,7 @@ class AttitudeTableModel(QAbstractTableModel):
         if 2 <= col <= 4:
             return f"{r.commanded[col - 2]:.1f}"
         if 5 <= col <= 7:
-            return "" if r.actual is None else f"{r.actual[col - 5]:.3f}"
+            return "" if r.actual is None else format_angle(r.actual[col - 5], 3, col != 6)
         if col == 8:
             return r.state
         if col == 9:

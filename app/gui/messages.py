@@ -103,6 +103,12 @@ _ADVICE: dict[str, tuple[str, str]] = {
     "OSError": ("The system reported an error", "check the cables and files, then try again"),
 }
 
+_FALLBACK = (
+    "Something unexpected went wrong",
+    "note what you were doing and tell the lab's software contact; the data recorded so "
+    "far is kept",
+)
+
 
 def explain(exc: BaseException) -> tuple[str, str]:
     """(title, action) in plain words for `exc`: its own message is kept as the detail."""
@@ -116,10 +122,32 @@ def explain(exc: BaseException) -> tuple[str, str]:
     )
 
 
+def explain_name(type_name: str) -> tuple[str, str]:
+    """(title, action) for an exception known only by its class name (engine fault events).
+
+    Names are matched exactly first; unknown names fall back on a family by suffix.
+    """
+    if type_name in _ADVICE:
+        return _ADVICE[type_name]
+    for suffix, family in (("Turntable", "TurntableError"), ("Probe", "ProbeError")):
+        if type_name.startswith(suffix):
+            return _ADVICE[family]
+    return _FALLBACK
+
+
+def user_message_for(type_name: str, detail: str) -> str:
+    """Like `user_message`, from an exception's class name and message."""
+    return _compose(explain_name(type_name), detail)
+
+
 def user_message(exc: BaseException) -> str:
     """One paragraph for a dialog or the status bar: what happened, the detail, what to do."""
-    title, action = explain(exc)
-    detail = str(exc).strip()
+    return _compose(explain(exc), str(exc))
+
+
+def _compose(advice: tuple[str, str], detail: str) -> str:
+    title, action = advice
+    detail = detail.strip()
     text = f"{title}: {action}."
     if detail and detail.lower() not in title.lower():
         text += f"\n({detail})"

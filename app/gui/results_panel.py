@@ -97,9 +97,9 @@ class ResultsPanel(QWidget):
         self.az_plot.showGrid(y=True, alpha=0.3)
         self.res_plot = pg.PlotWidget()
         self.res_plot.setBackground("w")
-        self.res_plot.setTitle("residuals after correction", color="k")
-        self.res_plot.setLabel("left", "magnetometer", units="nT")
-        self.res_plot.setLabel("bottom", "reading")
+        self.res_plot.setTitle("magnetometer residual per verification attitude", color="k")
+        self.res_plot.setLabel("left", "|residual|", units="nT")
+        self.res_plot.setLabel("bottom", "attitude")
         self.res_plot.showGrid(y=True, alpha=0.3)
         grid.addWidget(self.az_plot, 0, 1)
         grid.addWidget(self.res_plot, 1, 1)
@@ -161,7 +161,8 @@ class ResultsPanel(QWidget):
                 x, s.az_after_deg, pen=None, symbol="s", symbolBrush="#1f77b4", name="after"
             )
         if s.mag_residual_nt:
-            self.res_plot.plot(s.mag_residual_nt, pen=pg.mkPen("#1f77b4"))
+            x = np.arange(1, len(s.mag_residual_nt) + 1)
+            self.res_plot.plot(x, s.mag_residual_nt, pen=None, symbol="o", symbolBrush="#444")
         self.stats.setText(
             f"azimuth error RMS: before {_rms(s.az_before_deg):.3f}°, "
             f"after {_rms(s.az_after_deg):.3f}°   "

@@ -1,0 +1,43 @@
+"""`magbench gui [--sim] [--bench BENCH.toml] [--db PATH]`: the technician's window."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `gui` subcommand."""
+    p = subparsers.add_parser(
+        "gui",
+        help="open the technician GUI",
+        description="Open the technician's window: connect the bench, run a procedure, "
+        "watch it live, review results and sessions, issue certificates.",
+    )
+    p.add_argument("--sim", action="store_true",
+                   help="practice mode: start the simulators in-process and connect to them")
+    p.add_argument("--bench", type=Path, default=None, metavar="BENCH.toml",
+                   help="bench file (default: the built-in simulated bench)")
+    p.add_argument("--db", type=Path, default=None, metavar="PATH",
+                   help="session store (default: one file in the user's data directory)")
+    p.add_argument("--lab", type=Path, default=None, metavar="FILE",
+                   help="lab file for certificates (default: lab.toml next to the store)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the services (bench file and store are checked first), then run the window."""
+    from app.gui.services import GuiServices
+
+    services = GuiServices(db_path=args.db, bench_path=args.bench, lab_path=args.lab)
+    services.bench()  # a bad bench file is a one-line error before any window opens
+    from PySide6.QtWidgets import QApplication
+
+    from app.gui.main_window import MainWindow
+
+    app = QApplication.instance() or QApplication(["magbench"])
+    window = MainWindow(services, sim=args.sim)
+    window.show()
+    if args.sim:
+        window.connect_devices()
+    return int(app.exec())

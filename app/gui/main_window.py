@@ -1,0 +1,611 @@
+"""The technician's main window: devices, run, live plots, results, sessions.
+
+Nothing slow runs on the GUI thread. Connecting, homing, resetting, fitting and making
+certificates go through `Background`; a run goes through the engine's own worker thread
+and reaches the window only as queued signals from `RunBridge`. The Abort button is never
+disabled while a run is alive, and closing during a run asks first, then aborts (the
+engine stops the table) and closes once the engine's thread has ended.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from PySide6.QtCore import Qt, QTimer, QUrl
+from PySide6.QtGui import QAction, QCloseEvent, QDesktopServices
+from PySide6.QtWidgets import (
+    QComboBox,
+    QFileDialog,
+    QFormLayout,
+    QGroupBox,
+    QHBoxLayout,
+    QHeaderView,
+    QLabel,
+    QLineEdit,
+    QMainWindow,
+    QMessageBox,
+    QProgressBar,
+    QPushButton,
+    QSplitter,
+    QTableView,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
+
+from app.gui.attitude_panel import AttitudePanel
+from app.gui.attitude_table import AttitudeTableModel
+from app.gui.live_plot import LivePlot
+from app.gui.messages import user_message, user_message_for
+from app.gui.results_panel import ResultsPanel, ResultSummary
+from app.gui.run_bridge import RunBridge
+from app.gui.services import Devices, GuiServices, RunJob
+from app.gui.sessions_browser import SessionsBrowser
+from app.gui.status_lights import StatusLights
+from app.gui.worker import Background
+
+
+def format_eta(seconds: float) -> str:
+    """'ETA 3 min 05 s' style; '' when unknown."""
+    if not math.isfinite(seconds) or seconds < 0:
+        return ""
+    s = int(round(seconds))
+    return f"ETA {s // 60} min {s % 60:02d} s" if s >= 60 else f"ETA {s} s"
+
+
+class MainWindow(QMainWindow):
+    """magbench: connect, run, watch, review, certify."""
+
+    def __init__(self, services: GuiServices, sim: bool = False) -> None:
+        super().__init__()
+        self.services = services
+        self.sim = sim
+        self.devices: Devices | None = None
+        self.job: RunJob | None = None
+        self.last_outcome: dict[str, Any] | None = None
+        self.last_certificate: list[Path] = []
+        self.errors_shown: list[str] = []
+        self._closing = False
+        self.background = Background(self)
+        self.bridge = RunBridge(self)
+        self.setWindowTitle("magbench — calibration bench" + (" (simulated)" if sim else ""))
+        self.resize(1400, 900)
+        self._build()
+        self._wire()
+        self._set_idle()
+
+    # --- layout ------------------------------------------------------------------------
+    def _build(self) -> None:
+        central = QWidget()
+        outer = QVBoxLayout(central)
+        self.banner = QLabel("")
+        self.banner.setWordWrap(True)
+        self.banner.setStyleSheet(
+            "background:#fde4e4; color:#8a0000; border:1px solid #d01b1b; padding:8px;"
+            "font-weight:bold;"
+        )
+        self.banner.hide()
+        outer.addWidget(self.banner)
+        split = QSplitter(Qt.Orientation.Horizontal)
+        outer.addWidget(split, 1)
+        self.setCentralWidget(central)
+
+        # devices column
+        left = QWidget()
+        ll = QVBoxLayout(left)
+        box = QGroupBox("Devices")
+        bl = QVBoxLayout(box)
+        self.mode = QComboBox()
+        self.mode.addItem("Simulated bench (practice)", "sim")
+        self.mode.addItem("Bench hardware (bench file)", "bench")
+        self.mode.setCurrentIndex(0 if self.sim or self.services.bench_path is None else 1)
+        self.bench_label = QLabel(self.services.bench_label())
+        self.bench_label.setWordWrap(True)
+        bl.addWidget(self.mode)
+        bl.addWidget(self.bench_label)
+        row = QHBoxLayout()
+        self.connect_button = QPushButton("Connect")
+        self.disconnect_button = QPushButton("Disconnect")
+        row.addWidget(self.connect_button)
+        row.addWidget(self.disconnect_button)
+        bl.addLayout(row)
+        row = QHBoxLayout()
+        self.home_button = QPushButton("Home")
+        self.reset_button = QPushButton("Reset fault")
+        row.addWidget(self.home_button)
+        row.addWidget(self.reset_button)
+        bl.addLayout(row)
+        ll.addWidget(box)
+        self.lights = StatusLights()
+        ll.addWidget(self.lights, 1)
+        split.addWidget(left)
+
+        self.tabs = QTabWidget()
+        split.addWidget(self.tabs)
+        split.setStretchFactor(1, 1)
+        split.setSizes([300, 1100])
+
+        # run tab
+        run = QWidget()
+        rl = QVBoxLayout(run)
+        top = QHBoxLayout()
+        form_box = QGroupBox("Procedure")
+        form = QFormLayout(form_box)
+        self.procedure = QComboBox()
+        for name, label in self.services.procedures():
+            self.procedure.addItem(label, name)
+        self.unit = QLineEdit()
+        self.unit.setPlaceholderText("serial number on the probe's label")
+        self.operator = QLineEdit()
+        self.operator.setPlaceholderText("your name")
+        form.addRow("procedure", self.procedure)
+        form.addRow("unit serial", self.unit)
+        form.addRow("operator", self.operator)
+        buttons = QHBoxLayout()
+        self.start_button = QPushButton("Start")
+        self.pause_button = QPushButton("Pause")
+        self.resume_button = QPushButton("Resume")
+        self.abort_button = QPushButton("Abort")
+        self.abort_button.setStyleSheet(
+            "QPushButton:enabled{background:#d01b1b;color:white;font-weight:bold}"
+        )
+        for b in (self.start_button, self.pause_button, self.resume_button, self.abort_button):
+            buttons.addWidget(b)
+        form.addRow(buttons)
+        self.progress = QProgressBar()
+        self.progress.setFormat("step %v of %m")
+        self.eta = QLabel("")
+        self.run_state = QLabel("idle")
+        form.addRow("progress", self.progress)
+        form.addRow("", self.eta)
+        form.addRow("state", self.run_state)
+        top.addWidget(form_box, 1)
+        self.attitude_panel = AttitudePanel()
+        top.addWidget(self.attitude_panel, 1)
+        rl.addLayout(top)
+        lower = QSplitter(Qt.Orientation.Horizontal)
+        self.plot = LivePlot()
+        self.plot.feed = self.bridge.take_readings
+        lower.addWidget(self.plot)
+        self.table_model = AttitudeTableModel(self)
+        self.table_view = QTableView()
+        self.table_view.setModel(self.table_model)
+        self.table_view.verticalHeader().setVisible(False)
+        self.table_view.horizontalHeader().setSectionResizeMode(
+            QHeaderView.ResizeMode.ResizeToContents
+        )
+        lower.addWidget(self.table_view)
+        lower.setSizes([700, 500])
+        rl.addWidget(lower, 1)
+        self.tabs.addTab(run, "Run")
+
+        self.results = ResultsPanel()
+        self.tabs.addTab(self.results, "Results")
+        self.sessions = SessionsBrowser()
+        self.tabs.addTab(self.sessions, "Sessions")
+
+        menu = self.menuBar().addMenu("&File")
+        self.open_db_action = QAction("Open database…", self)
+        menu.addAction(self.open_db_action)
+        quit_action = QAction("Quit", self)
+        quit_action.triggered.connect(self.close)
+        menu.addAction(quit_action)
+        dev = self.menuBar().addMenu("&Devices")
+        self.sim_action = QAction("Start simulators and connect", self)
+        dev.addAction(self.sim_action)
+        self.statusBar().showMessage(f"database: {self.services.db_path}")
+
+    def _wire(self) -> None:
+        self.connect_button.clicked.connect(self.connect_devices)
+        self.disconnect_button.clicked.connect(self.disconnect_devices)
+        self.sim_action.triggered.connect(self._connect_sim)
+        self.home_button.clicked.connect(self.home)
+        self.reset_button.clicked.connect(self.reset_fault)
+        self.start_button.clicked.connect(self.start_run)
+        self.pause_button.clicked.connect(self.pause_run)
+        self.resume_button.clicked.connect(self.resume_run)
+        self.abort_button.clicked.connect(self.abort_run)
+        self.results.certificate_requested.connect(self.make_certificate)
+        self.sessions.reanalyse_requested.connect(self.reanalyse)
+        self.sessions.show_requested.connect(self.show_session)
+        self.sessions.resume_requested.connect(self.resume_session)
+        self.open_db_action.triggered.connect(self._open_db)
+        self.unit.textChanged.connect(self._update_buttons)
+        self.operator.textChanged.connect(self._update_buttons)
+        b = self.bridge
+        b.started.connect(self._on_started)
+        b.progress.connect(self._on_progress)
+        b.commanded.connect(self.attitude_panel.set_commanded)
+        b.actual.connect(self.attitude_panel.set_actual)
+        b.attitude.connect(self._on_attitude)
+        b.turntable.connect(self._on_turntable)
+        b.fault.connect(self._on_fault)
+        b.paused.connect(lambda: self._set_run_state("paused: press Resume to continue"))
+        b.resumed.connect(lambda: self._set_run_state("running"))
+        b.message.connect(lambda text: self.statusBar().showMessage(text, 10000))
+        b.finished.connect(self._on_finished)
+        self._poll = QTimer(self)
+        self._poll.setInterval(250)
+        self._poll.timeout.connect(self._poll_devices)
+        self._poll.start()
+        self.sessions.set_backend(self.services)
+
+    # --- state -------------------------------------------------------------------------
+    def running(self) -> bool:
+        """True while a run's engine thread is alive."""
+        return self.job is not None and self.job.alive()
+
+    def _set_idle(self) -> None:
+        self.lights.show_disconnected()
+        self._update_buttons()
+
+    def _update_buttons(self) -> None:
+        connected = self.devices is not None
+        running = self.running()
+        busy = self.background.busy()
+        self.connect_button.setEnabled(not connected and not busy)
+        self.sim_action.setEnabled(not connected and not busy)
+        self.mode.setEnabled(not connected)
+        self.disconnect_button.setEnabled(connected and not running)
+        self.home_button.setEnabled(connected and not running)
+        self.reset_button.setEnabled(connected and not running)
+        ready = bool(self.unit.text().strip()) and bool(self.operator.text().strip())
+        self.start_button.setEnabled(connected and not running and ready and not busy)
+        paused = running and self.job is not None and self.job.pause_requested
+        self.pause_button.setEnabled(running and not paused)
+        self.resume_button.setEnabled(running and paused)
+        self.abort_button.setEnabled(running)  # always reachable during a run
+        self.procedure.setEnabled(not running)
+        self.unit.setEnabled(not running)
+        self.operator.setEnabled(not running)
+
+    def _set_run_state(self, text: str) -> None:
+        self.run_state.setText(text)
+        self._update_buttons()
+
+    # --- errors ------------------------------------------------------------------------
+    def show_error(self, exc: BaseException | str) -> None:
+        """Explain an error in plain words with the action to take (banner + status bar)."""
+        text = exc if isinstance(exc, str) else user_message(exc)
+        self.errors_shown.append(text)
+        self.banner.setText(text)
+        self.banner.show()
+        self.statusBar().showMessage(text.split("\n")[0], 30000)
+        self._update_buttons()
+
+    def clear_error(self) -> None:
+        """Hide the error banner."""
+        self.banner.hide()
+        self.banner.setText("")
+
+    # --- devices -------------------------------------------------------------------------
+    def _connect_sim(self) -> None:
+        self.mode.setCurrentIndex(0)
+        self.connect_devices()
+
+    def connect_devices(self) -> None:
+        """Connect to the bench hardware, or start the simulators and connect to them."""
+        sim = self.mode.currentData() == "sim"
+        self.clear_error()
+        self.statusBar().showMessage("connecting…")
+        self.background.run(
+            lambda: self.services.connect(sim=sim, unit=self.unit.text().strip() or None),
+            self._connected,
+            self._device_error,
+            name="magbench-connect",
+        )
+        self._update_buttons()
+
+    def _connected(self, devices: Devices) -> None:
+        if self._closing:
+            devices.close()
+            return
+        self.devices = devices
+        self.lights.show_identity(devices.identity)
+        self.statusBar().showMessage(f"connected: {devices.description}", 10000)
+        self._update_buttons()
+
+    def _device_error(self, exc: BaseException) -> None:
+        self.show_error(exc)
+
+    def disconnect_devices(self) -> None:
+        """Close the drivers (and the simulators, if started here)."""
+        if self.devices is None or self.running():
+            return
+        devices, self.devices = self.devices, None
+        devices.close()
+        self.lights.show_disconnected()
+        self.statusBar().showMessage("disconnected", 5000)
+        self._update_buttons()
+
+    def home(self) -> None:
+        """Home the turntable (off the GUI thread)."""
+        if self.devices is None:
+            return
+        devices = self.devices
+        self.statusBar().showMessage("homing…")
+        self.background.run(
+            devices.home,
+            lambda _: self.statusBar().showMessage("homed", 5000),
+            self.show_error,
+            name="magbench-home",
+        )
+        self._update_buttons()
+
+    def reset_fault(self) -> None:
+        """Clear a latched turntable fault (after the emergency stop is released)."""
+        if self.devices is None:
+            return
+        devices = self.devices
+
+        def done(_: object) -> None:
+            self.clear_error()
+            self.statusBar().showMessage("fault cleared", 5000)
+
+        self.background.run(devices.reset, done, self.show_error, name="magbench-reset")
+
+    def _poll_devices(self) -> None:
+        devices = self.devices
+        if devices is None:
+            return
+        status = devices.last_status()
+        if status is not None:
+            self._on_turntable(status)
+        rate = self.bridge.rate_hz if self.running() else 0.0
+        self.lights.show_probe(devices.probe_stats(), rate)
+        self._update_buttons()
+
+    def _on_turntable(self, status: Any) -> None:
+        self.lights.show_turntable(status)
+        att = getattr(status, "attitude", None)
+        if att is not None:
+            self.attitude_panel.set_actual(att.alpha_deg, att.theta_deg, att.phi_deg)
+
+    # --- run -------------------------------------------------------------------------------
+    def start_run(self) -> None:
+        """Start the chosen procedure on the connected bench."""
+        if self.devices is None or self.running():
+            return
+        self.clear_error()
+        self.plot.clear()
+        self.results.clear()
+        try:
+            self.job = self.services.start_run(
+                self.devices,
+                procedure=str(self.procedure.currentData()),
+                unit=self.unit.text().strip(),
+                operator=self.operator.text().strip(),
+                bridge=self.bridge,
+            )
+        except Exception as exc:  # a bad serial, a bad procedure: explained, nothing runs
+            self.show_error(exc)
+            return
+        self._set_run_state("running")
+
+    def resume_session(self, session_id: int) -> None:
+        """Continue a stored session at its first attitude not fully recorded."""
+        if self.devices is None:
+            self.show_error("Not connected to the bench: press Connect, then Resume run again.")
+            return
+        if self.running():
+            return
+        self.clear_error()
+        self.plot.clear()
+        try:
+            self.job = self.services.resume_run(self.devices, session_id, bridge=self.bridge)
+        except Exception as exc:
+            self.show_error(exc)
+            return
+        self.tabs.setCurrentIndex(0)
+        self._set_run_state("running (resumed)")
+
+    def pause_run(self) -> None:
+        """Pause before the next move."""
+        if self.job is not None:
+            self.job.pause()
+            self._set_run_state("pausing: the table stops before the next move")
+
+    def resume_run(self) -> None:
+        """Continue a paused run."""
+        if self.job is not None:
+            self.job.resume()
+            self._set_run_state("running")
+
+    def abort_run(self) -> None:
+        """Abort: the table is stopped, everything recorded is kept, the session resumable."""
+        if self.job is not None and self.job.alive():
+            self.job.abort()
+            self._set_run_state("aborting: stopping the turntable…")
+
+    def _on_started(self, session_id: object, plan: object) -> None:
+        self.table_model.set_plan(list(plan))  # type: ignore[call-overload]
+        done = self.services.done_indices(int(session_id))  # type: ignore[call-overload]
+        for idx in done:
+            self.table_model.update(idx, state="done")
+        self.progress.setMaximum(max(1, len(self.table_model.rows)))
+        self.progress.setValue(len(done))
+        self._current_idx: int | None = None
+        self.statusBar().showMessage(f"session {session_id} started", 10000)
+
+    def _on_progress(self, done: int, total: int, eta_s: float) -> None:
+        self.progress.setMaximum(max(total, 1))
+        self.progress.setValue(done)
+        self.eta.setText(format_eta(eta_s))
+
+    def _on_attitude(self, idx: int, state: str, info: object) -> None:
+        d: dict[str, Any] = dict(info)  # type: ignore[call-overload]
+        if idx < 0:
+            idx = getattr(self, "_current_idx", None) or 0
+        else:
+            self._current_idx = idx
+        changes: dict[str, Any] = {"state": state}
+        if "actual" in d and d["actual"] is not None:
+            changes["actual"] = tuple(float(x) for x in d["actual"])
+        if state == "settling" and "state" in d:
+            spread = d.get("mag_spread_nt")
+            changes["settle"] = d["state"] + (
+                f" (spread {spread:.0f} nT)" if isinstance(spread, float) else ""
+            )
+        if state == "done":
+            st = d.get("settle") or {}
+            stable = st.get("stable")
+            secs = st.get("settle_s")
+            changes["settle"] = ("stable" if stable else "NOT stable (timeout)") + (
+                f" in {secs:.1f} s" if isinstance(secs, float) else ""
+            )
+            changes["n_readings"] = int(d.get("readings", 0))
+        self.table_model.update(idx, **changes)
+        row = self.table_model.row_of(idx)
+        if row is not None:
+            self.table_view.scrollTo(self.table_model.index(row, 0))
+
+    def _on_fault(self, info: object) -> None:
+        d: dict[str, Any] = dict(info)  # type: ignore[call-overload]
+        self.show_error(user_message_for(str(d.get("type", "")), str(d.get("error", ""))))
+
+    def _on_finished(self, outcome: object) -> None:
+        o: dict[str, Any] = dict(outcome)  # type: ignore[call-overload]
+        self.last_outcome = o
+        status = o.get("status")
+        self.statusBar().showMessage(f"run {status}", 10000)
+        if status == "completed":
+            self._set_run_state(f"complete: session {o.get('session_id')} recorded and fitted")
+        elif status == "aborted":
+            self._set_run_state(
+                f"aborted: table stopped, data kept; session {o.get('session_id')} can be "
+                "resumed from the Sessions tab"
+            )
+        elif status == "failed":
+            self._set_run_state(
+                f"stopped on a fault: session {o.get('session_id')} kept and resumable"
+            )
+        if o.get("error_exc") is not None and status != "failed":
+            self.show_error(o["error_exc"])
+        summary = o.get("summary")
+        if isinstance(summary, ResultSummary):
+            self.results.show_result(summary)
+            self.tabs.setCurrentWidget(self.results)
+        self.sessions.refresh()
+        if o.get("session_id") is not None:
+            self.sessions.select_session(int(o["session_id"]))
+        if self._closing:
+            self.close()
+
+    # --- results, sessions, certificates -------------------------------------------------
+    def show_session(self, session_id: int, revision: object = None) -> None:
+        """Show a stored fit revision in the Results tab."""
+        try:
+            summary = self.services.summary(session_id, None if revision is None else int(revision))  # type: ignore[call-overload]
+        except Exception as exc:
+            self.show_error(exc)
+            return
+        self.results.show_result(summary)
+        self.tabs.setCurrentWidget(self.results)
+
+    def reanalyse(self, session_id: int, free: tuple[str, ...], robust: bool) -> None:
+        """Refit a stored session with other options, as a new revision (off the GUI thread)."""
+        self.statusBar().showMessage(f"reanalysing session {session_id}…")
+
+        def done(revision: int) -> None:
+            self.statusBar().showMessage(
+                f"session {session_id}: new revision {revision} stored", 10000
+            )
+            self.sessions.refresh()
+            self.sessions.select_session(session_id)
+            self.show_session(session_id, revision)
+
+        self.background.run(
+            lambda: self.services.reanalyse(session_id, free, robust),
+            done,
+            self.show_error,
+            name="magbench-reanalyse",
+        )
+
+    def make_certificate(self) -> None:
+        """Generate the certificate of the shown result and open it."""
+        s = self.results.summary
+        if s is None:
+            return
+        out_dir = self.services.certificate_dir()
+        self.statusBar().showMessage("generating the certificate…")
+
+        def done(paths: list[Path]) -> None:
+            self.last_certificate = list(paths)
+            pdfs = [p for p in paths if p.suffix == ".pdf"]
+            self.statusBar().showMessage(f"certificate written: {', '.join(map(str, paths))}")
+            if pdfs and self.services.open_files:
+                QDesktopServices.openUrl(QUrl.fromLocalFile(str(pdfs[0])))
+
+        self.background.run(
+            lambda: self.services.certificate(s.session, s.revision, out_dir),
+            done,
+            self.show_error,
+            name="magbench-certificate",
+        )
+
+    def _open_db(self) -> None:
+        path, _ = QFileDialog.getOpenFileName(
+            self,
+            "Open session database",
+            str(self.services.db_path.parent),
+            "SQLite (*.sqlite *.db);;All files (*)",
+        )
+        if not path:
+            return
+        try:
+            self.services.open_db(Path(path))
+        except Exception as exc:
+            self.show_error(exc)
+            return
+        self.statusBar().showMessage(f"database: {path}")
+        self.sessions.refresh()
+
+    # --- closing -----------------------------------------------------------------------
+    def confirm(self, title: str, text: str) -> bool:
+        """Ask a yes/no question (tests replace this)."""
+        answer = QMessageBox.question(
+            self,
+            title,
+            text,
+            QMessageBox.StandardButton.Yes | QMessageBox.StandardButton.No,
+            QMessageBox.StandardButton.No,
+        )
+        return answer == QMessageBox.StandardButton.Yes
+
+    def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802
+        if self.running():
+            if not self._closing:
+                if not self.confirm(
+                    "A run is in progress",
+                    "A calibration run is in progress. Abort it, stop the turntable and "
+                    "close? Everything recorded so far is kept and the session can be "
+                    "resumed later.",
+                ):
+                    event.ignore()
+                    return
+                self._closing = True
+                self.abort_run()
+                self.setEnabled(False)
+                self.statusBar().showMessage("stopping the turntable safely, then closing…")
+            event.ignore()  # closes from _on_finished once the engine has stopped
+            return
+        self._closing = True
+        self.shutdown()
+        event.accept()
+
+    def shutdown(self, timeout: float = 30.0) -> None:
+        """Stop timers, wait for background calls, end the run, close devices."""
+        self._poll.stop()
+        self.plot.stop()
+        if self.job is not None:
+            self.job.abort()
+            self.job.join(timeout)
+        deadline = time.monotonic() + timeout
+        self.background.join_all(max(0.0, deadline - time.monotonic()))
+        if self.devices is not None:
+            devices, self.devices = self.devices, None
+            devices.close()
+        self.services.close()

@@ -1,0 +1,583 @@
+"""What the GUI does to the rest of magbench: devices, runs, the store, fits, certificates.
+
+The window never calls a driver, the store or the fitter itself; it calls this module,
+which joins `drivers`, `procedures` and `reports` the same way the CLI does. Calls here
+may block (a connection, a fit): the window makes them through `Background` or a
+`RunJob` thread, never on the GUI thread.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from app.gui.results_panel import ParameterRow, ResultSummary
+from app.gui.sessions_browser import CompareRow, SessionRow
+
+SIM_UNIT = "SIM-0001"
+
+
+@dataclass
+class Devices:
+    """A connected turntable and probe (and the simulators behind them, in practice mode)."""
+
+    turntable: Any
+    probe: Any
+    identity: Any
+    description: str
+    sim: Any = None  # drivers.sim.SimulatedBench when simulated
+    sim_options: Any = None
+    _status: Any = None
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _poller: threading.Thread | None = None
+
+    def start_polling(self, interval_s: float = 0.5) -> None:
+        """Read the turntable's status in a thread (the driver serialises its requests)."""
+        self.turntable.on_status = self._remember  # also hears the engine's own polls
+
+        def loop() -> None:
+            while not self._stop.wait(interval_s):
+                with contextlib.suppress(Exception):  # shown by the run, if it matters
+                    self.turntable.status()
+
+        self._poller = threading.Thread(target=loop, name="magbench-status-poll", daemon=True)
+        self._poller.start()
+
+    def _remember(self, status: Any) -> None:
+        self._status = status
+
+    def last_status(self) -> Any:
+        """The most recent turntable status read by anyone (None before the first)."""
+        return self._status
+
+    def probe_stats(self) -> Any:
+        """The probe reader's counters."""
+        return getattr(self.probe, "stats", None)
+
+    def home(self) -> Any:
+        """Home the turntable (blocks until homed)."""
+        return self.turntable.home()
+
+    def reset(self) -> None:
+        """Clear a latched turntable fault, and an injected e-stop in simulation."""
+        if self.sim is not None:  # in practice mode the trainee "releases" the e-stop too
+            with contextlib.suppress(Exception):
+                self.sim.turntable.clear("estop")
+        self.turntable.reset()
+        self.turntable.status()
+
+    def close(self) -> None:
+        """Stop polling, close both drivers, stop the simulators."""
+        self._stop.set()
+        if self._poller is not None:
+            self._poller.join(5)
+        for step in (self.probe.close, self.turntable.close):
+            with contextlib.suppress(Exception):
+                step()
+        if self.sim is not None:
+            self.sim.stop()
+            self.sim = None
+
+
+class RunJob:
+    """One run segment in its own thread: home if needed, engine, then fit and verify."""
+
+    def __init__(
+        self, services: GuiServices, devices: Devices, session_id: int, bridge: Any
+    ) -> None:
+        from procedures.engine import Engine
+
+        self.services = services
+        self.devices = devices
+        self.session_id = session_id
+        self.bridge = bridge
+        store = services.store
+        info = store.session(session_id)
+        proc = services.procedure_of(info)
+        from procedures.bench import Bench
+
+        bench = Bench.from_dict(info.bench)
+        self.engine = Engine(
+            store,
+            session_id,
+            devices.turntable,
+            devices.probe,
+            proc.settle,
+            proc.acquisition,
+            kinematics=bench.kinematics,
+            listeners=[bridge.listener],
+            move_timeout_s=services.move_timeout_s,
+        )
+        self.rate_hz = proc.acquisition.rate_hz
+        self.pause_requested = False
+        self._thread = threading.Thread(target=self._run, name="magbench-run", daemon=True)
+        self.outcome: dict[str, Any] | None = None
+
+    def start(self) -> RunJob:
+        """Start the thread."""
+        self._thread.start()
+        return self
+
+    def alive(self) -> bool:
+        """True until the engine has stopped and the fit (if any) is done."""
+        return self._thread.is_alive()
+
+    def pause(self) -> None:
+        """Pause before the next move."""
+        self.pause_requested = True
+        self.engine.pause()
+
+    def resume(self) -> None:
+        """Continue after a pause."""
+        self.pause_requested = False
+        self.engine.resume()
+
+    def abort(self) -> None:
+        """Abort at the engine's next check; the engine stops the table."""
+        self.pause_requested = False
+        self.engine.abort()
+
+    def join(self, timeout: float | None = None) -> None:
+        """Wait for the thread."""
+        self._thread.join(timeout)
+
+    def _run(self) -> None:
+        store = self.services.store
+        out: dict[str, Any] = {"session_id": self.session_id, "status": "failed"}
+        try:
+            self.bridge.started.emit(self.session_id, store.plan(self.session_id))
+            st = self.devices.turntable.status()
+            if not st.homed:
+                self.bridge.message.emit("homing the turntable…")
+                self.devices.turntable.home()
+            with contextlib.suppress(Exception):
+                self.devices.probe.set_rate(int(self.rate_hz))
+            outcome = self.engine.run()
+            out.update(
+                status=outcome.status, done=outcome.done, total=outcome.total, error=outcome.error
+            )
+            if outcome.status == "completed":
+                self.bridge.message.emit("fitting and verifying…")
+                out["revision"] = self.services.analyse(self.session_id, reason="run")
+                out["summary"] = self.services.summary(self.session_id, None)
+        except Exception as exc:  # before the engine ran (homing) or in the fit
+            with contextlib.suppress(Exception):
+                self.devices.turntable.stop()
+            out["error_exc"] = exc
+            out["error"] = f"{type(exc).__name__}: {exc}"
+            if out.get("status") == "completed":
+                out["status"] = "completed"  # recorded fine; the fit failed
+            else:
+                self.bridge.fault.emit({"type": type(exc).__name__, "error": str(exc)})
+        self.outcome = out
+        self.bridge.finished.emit(out)
+
+
+class GuiServices:
+    """Devices, store, procedures, fits and certificates for one GUI session."""
+
+    def __init__(
+        self,
+        db_path: Path | None = None,
+        bench_path: Path | None = None,
+        certificate_dir: Path | None = None,
+        sim_options: Any = None,
+        move_timeout_s: float = 120.0,
+        open_files: bool = True,
+        lab_path: Path | None = None,
+        procedure_files: tuple[Path, ...] = (),
+    ) -> None:
+        from procedures.store import SessionStore, default_db_path
+
+        self.db_path = Path(db_path) if db_path else default_db_path()
+        self.db_path.parent.mkdir(parents=True, exist_ok=True)
+        self.store = SessionStore(self.db_path)
+        self.bench_path = Path(bench_path) if bench_path else None
+        self._certificate_dir = certificate_dir
+        self.sim_options = sim_options
+        self.move_timeout_s = move_timeout_s
+        self.open_files = open_files
+        self.lab_path = lab_path
+        self.procedure_files = tuple(Path(p) for p in procedure_files)
+        self._bench: Any = None
+
+    # --- bench and procedures ----------------------------------------------------------
+    def bench(self) -> Any:
+        """The bench file's Bench, or the built-in simulated bench."""
+        if self._bench is None:
+            from procedures.bench import load_bench, sim_bench
+
+            self._bench = load_bench(self.bench_path) if self.bench_path else sim_bench()
+        return self._bench
+
+    def bench_label(self) -> str:
+        """One line saying which bench file is in use."""
+        return (
+            f"bench file: {self.bench_path}"
+            if self.bench_path
+            else "bench: built-in simulated bench"
+        )
+
+    def procedures(self) -> list[tuple[str, str]]:
+        """(name, label) of each built-in procedure, quickest first."""
+        from procedures.procedure import builtin_names, describe, load_procedure
+
+        rows = []
+        for name in builtin_names():
+            proc = load_procedure(name)
+            d = describe(proc)
+            n = len(proc.attitudes)
+            rows.append((n, name, f"{name}: {n} attitudes — {d.get('title', proc.title)}"))
+        rows.sort()
+        extra = []
+        for path in self.procedure_files:  # a lab's own files, after the built-ins
+            proc = load_procedure(path)
+            extra.append(
+                (
+                    str(path),
+                    f"{proc.name}: {len(proc.attitudes)} attitudes — {proc.title} ({path.name})",
+                )
+            )
+        return [(name, label) for _, name, label in rows] + extra
+
+    def procedure_of(self, info: Any) -> Any:
+        """The procedure a stored session ran, parsed from its stored text."""
+        from procedures.procedure import parse_procedure
+
+        return parse_procedure(info.procedure_text, f"session {info.id} procedure")
+
+    # --- devices ---------------------------------------------------------------------------
+    def connect(self, sim: bool, unit: str | None = None) -> Devices:
+        """Connect the drivers; with `sim`, start the simulators first (probe reports `unit`)."""
+        from drivers.probe import Probe
+        from drivers.turntable import Turntable
+
+        sim_bench = None
+        options = None
+        if sim:
+            from procedures import simbench
+
+            options = self.sim_options or simbench.SimOptions()
+            sim_bench = simbench.start(unit or SIM_UNIT, self.bench(), options)
+            tprof, pprof = sim_bench.turntable_profile, sim_bench.probe_profile
+            where = (
+                f"simulators: turntable {sim_bench.modbus_address}, probe {sim_bench.probe_path}"
+            )
+        else:
+            tprof, pprof = self._profiles()
+            where = (
+                f"turntable {tprof.host}:{tprof.port}"
+                if tprof.transport == "tcp"
+                else f"turntable {tprof.serial_port}"
+            )
+            where += f", probe {pprof.port}"
+        table = Turntable(tprof)
+        probe = Probe(pprof)
+        try:
+            table.connect()
+            probe.open()
+            identity = probe.identify()
+        except BaseException:
+            with contextlib.suppress(Exception):
+                probe.close()
+            with contextlib.suppress(Exception):
+                table.close()
+            if sim_bench is not None:
+                sim_bench.stop()
+            raise
+        devices = Devices(table, probe, identity, where, sim_bench, options)
+        devices.start_polling()
+        return devices
+
+    def _profiles(self) -> tuple[Any, Any]:
+        from drivers.profiles import load_probe_profile, load_turntable_profile, reference_profile
+
+        bench = self.bench()
+        base = self.bench_path.parent if self.bench_path else Path.cwd()
+
+        def path_of(d: dict[str, Any], default: str) -> Path:
+            p = d.get("profile") if isinstance(d, dict) else None
+            return (base / p) if p else Path(reference_profile(default))
+
+        return (
+            load_turntable_profile(path_of(bench.turntable, "turntable-tcp")),
+            load_probe_profile(path_of(bench.probe, "probe-ascii")),
+        )
+
+    # --- runs ------------------------------------------------------------------------------
+    def start_run(
+        self, devices: Devices, procedure: str, unit: str, operator: str, bridge: Any
+    ) -> RunJob:
+        """Record a new session for `unit` and start running it (serial checked first)."""
+        from procedures.analysis import software_version
+        from procedures.errors import ProceduresInputError, SerialMismatchError
+        from procedures.ordering import optimise
+        from procedures.procedure import load_procedure
+
+        if not unit:
+            raise ProceduresInputError("unit serial: enter the serial number on the probe")
+        if not operator:
+            raise ProceduresInputError("operator: enter your name")
+        ident = devices.identity
+        if str(ident.serial) != unit:
+            raise SerialMismatchError(
+                f"the probe reports serial {ident.serial}, not {unit}: nothing was recorded"
+            )
+        proc = load_procedure(procedure)
+        bench = self.bench()
+        atts = list(proc.attitudes)
+        if proc.ordering == "optimised":
+            here = devices.last_status()
+            start = here.attitude.as_tuple() if here is not None else (0.0, 0.0, 0.0)
+            order = optimise(start, [a.angles for a in atts], bench.kinematics)
+            atts = [atts[i] for i in order]
+        sim = devices.sim is not None
+        sid = self.store.create_session(
+            operator=operator,
+            unit_serial=unit,
+            probe_model=str(ident.model),
+            probe_serial=str(ident.serial),
+            probe_firmware=str(ident.firmware),
+            bench_id=bench.id,
+            bench=bench.to_dict(),
+            procedure_name=proc.name,
+            procedure_text=proc.text,
+            plan=[(a.key, a.role, a.alpha_deg, a.theta_deg, a.phi_deg) for a in atts],
+            simulated=sim,
+            sim=devices.sim_options.to_dict() if sim and devices.sim_options else None,
+            software_version=software_version(),
+        )
+        return RunJob(self, devices, sid, bridge).start()
+
+    def resume_run(self, devices: Devices, session_id: int, bridge: Any) -> RunJob:
+        """Continue a stored session at its first attitude not fully recorded."""
+        from procedures.errors import ProceduresInputError, SerialMismatchError
+
+        info = self.store.session(session_id)
+        if str(devices.identity.serial) != info.probe_serial:
+            raise SerialMismatchError(
+                f"session {session_id} is unit {info.probe_serial}, but the probe on the "
+                f"bench reports {devices.identity.serial}"
+            )
+        if self.store.next_plan_index(session_id) is None:
+            raise ProceduresInputError(f"session {session_id} is already fully recorded")
+        return RunJob(self, devices, session_id, bridge).start()
+
+    def done_indices(self, session_id: int) -> list[int]:
+        """Plan indices already fully recorded."""
+        return sorted(self.store.done(session_id))
+
+    # --- fits ------------------------------------------------------------------------------
+    def analyse(
+        self,
+        session_id: int,
+        free: tuple[str, ...] | None = None,
+        robust: str | None = None,
+        reason: str = "run",
+    ) -> int:
+        """Fit and verify a recorded session; the new revision number."""
+        from procedures.analysis import analyse
+
+        return analyse(self.store, session_id, free=free, robust=robust, reason=reason).revision
+
+    def reanalyse(self, session_id: int, free: tuple[str, ...], robust: bool) -> int:
+        """Refit with other options, stored as a new revision."""
+        return self.analyse(
+            session_id, free=free, robust="huber" if robust else None, reason="reanalysis"
+        )
+
+    def list_sessions(self) -> list[SessionRow]:
+        """Every stored session, newest first."""
+        rows = []
+        for sid in reversed(self.store.session_ids()):
+            s = self.store.summary(sid)
+            rows.append(
+                SessionRow(
+                    id=sid,
+                    created_at=s.info.created_at,
+                    unit_serial=s.info.unit_serial,
+                    operator=s.info.operator,
+                    procedure=s.info.procedure_name,
+                    status=s.status,
+                    n_done=s.n_done,
+                    n_planned=s.n_planned,
+                    revision=s.last_fit_revision,
+                    passed=s.last_fit_passed,
+                )
+            )
+        return rows
+
+    def revisions(self, session_id: int) -> list[tuple[int, dict[str, Any]]]:
+        """(revision, options) of each stored fit."""
+        return [(f.revision, f.options) for f in self.store.fits(session_id)]
+
+    def _fit(self, session_id: int, revision: int | None) -> Any:
+        fits = self.store.fits(session_id)
+        if not fits:
+            from procedures.errors import ProceduresInputError
+
+            raise ProceduresInputError(f"session {session_id} has no fit yet")
+        if revision is None:
+            return fits[-1]
+        for f in fits:
+            if f.revision == revision:
+                return f
+        from procedures.errors import ProceduresInputError
+
+        raise ProceduresInputError(f"session {session_id} has no revision {revision}")
+
+    def summary(self, session_id: int, revision: int | None) -> ResultSummary:
+        """What the results panel shows for one stored fit revision."""
+        from calibration.result import CalibrationResult
+
+        f = self._fit(session_id, revision)
+        result = CalibrationResult.from_json(f.result_json)
+        params: list[ParameterRow] = []
+        for name, triad in result.triads().items():
+            unit = "nT" if name == "magnetometer" else "m/s²"
+            for pname, est in triad.parameters().items():
+                if est.unit == "rad":
+                    params.append(
+                        ParameterRow(
+                            name, pname, math.degrees(est.value), math.degrees(est.expanded), "°", 3
+                        )
+                    )
+                elif pname.startswith("offset"):
+                    params.append(ParameterRow(name, pname, est.value, est.expanded, unit, 4))
+                else:
+                    params.append(ParameterRow(name, pname, est.value, est.expanded, "", 6))
+        for bname, q in result.bench.items():
+            if q.unit == "rad":
+                params.append(
+                    ParameterRow(
+                        "bench",
+                        bname + ("" if q.free else " (given)"),
+                        math.degrees(q.value),
+                        math.degrees(q.expanded) if q.free else None,
+                        "°",
+                        5,
+                    )
+                )
+            else:
+                params.append(
+                    ParameterRow(
+                        "bench",
+                        bname + ("" if q.free else " (given)"),
+                        q.value,
+                        q.expanded if q.free else None,
+                        q.unit,
+                        6,
+                    )
+                )
+        before: list[float] = []
+        after: list[float] = []
+        mag_res: list[float] = []
+        if f.verification_json:
+            ver = json.loads(f.verification_json)
+            for a in ver.get("attitudes", []):
+                b, c = a["before"].get("azimuth"), a["after"].get("azimuth")
+                before.append(float("nan") if b is None else float(b))
+                after.append(float("nan") if c is None else float(c))
+                r = a.get("mag_residual_nt") or []
+                if r and all(x is not None for x in r):
+                    mag_res.append(math.sqrt(sum(float(x) ** 2 for x in r)))
+        summ = f.summary or {}
+        checks = summ.get("checks", {})
+        notes = []
+        for q, c in checks.items():
+            if c.get("max_abs") is None:
+                continue
+            verdict = "ok" if c.get("ok") else "OUT OF TOLERANCE"
+            notes.append(
+                f"{q}: max |error| {c['max_abs']:.4g} {c['unit']} (limit {c['limit']:g}) {verdict}"
+            )
+        decision = (
+            f"Decision rule: {summ.get('decision_rule', 'not stated')}; "
+            f"verified on {summ.get('verified_on', '?')}; "
+            f"fit options: free={','.join(f.options.get('free', []))}"
+            + (f", robust={f.options['robust']}" if f.options.get("robust") else "")
+        )
+        return ResultSummary(
+            session=str(session_id),
+            revision=f.revision,
+            passed=f.passed,
+            decision=decision,
+            parameters=params,
+            mag_residual_nt=mag_res,
+            az_before_deg=before,
+            az_after_deg=after,
+            notes=notes,
+        )
+
+    def compare(self, session_id: int, rev_a: int, rev_b: int) -> list[CompareRow]:
+        """Every parameter of two revisions side by side (angles in degrees)."""
+        a, b = self.summary(session_id, rev_a), self.summary(session_id, rev_b)
+        key = lambda p: (p.triad, p.name.replace(" (given)", ""))  # noqa: E731
+        pa = {key(p): p for p in a.parameters}
+        pb = {key(p): p for p in b.parameters}
+        names = list(dict.fromkeys([*pa, *pb]))
+        rows = [
+            CompareRow(
+                f"{t} {n}",
+                pa[(t, n)].value if (t, n) in pa else None,
+                pb[(t, n)].value if (t, n) in pb else None,
+                (pa.get((t, n)) or pb[(t, n)]).unit,
+            )
+            for t, n in names
+        ]
+
+        def rms(x: list[float]) -> float:
+            v = [e for e in x if math.isfinite(e)]
+            return math.sqrt(sum(e * e for e in v) / len(v)) if v else math.nan
+
+        rows.append(
+            CompareRow("azimuth error RMS after", rms(a.az_after_deg), rms(b.az_after_deg), "°")
+        )
+        return rows
+
+    # --- certificates ----------------------------------------------------------------------
+    def certificate_dir(self) -> Path:
+        """Where certificates go: next to the database unless told otherwise."""
+        return self._certificate_dir or (self.db_path.parent / "certificates")
+
+    def certificate(self, session_id: str | int, revision: int | None, out_dir: Path) -> list[Path]:
+        """Issue the certificate of a fit revision (PDF, JSON, firmware files); their paths."""
+        from app.certify import issue
+
+        lab = self.lab_path
+        if lab is None and not (self.db_path.parent / "lab.toml").is_file():
+            info = self.store.session(int(session_id))
+            if info.simulated:  # practice runs certify against the example lab
+                lab = Path(__file__).resolve().parents[2] / "reports" / "example-lab.toml"
+        files = issue(self.db_path, int(session_id), out_dir, revision=revision, lab_path=lab)
+        return [files.pdf, files.json, files.header, files.coefficients]
+
+    # --- store -------------------------------------------------------------------------------
+    def open_db(self, path: Path) -> None:
+        """Switch to another session database."""
+        from procedures.store import SessionStore
+
+        store = SessionStore(path)
+        self.store.close()
+        self.store, self.db_path = store, path
+
+    def close(self) -> None:
+        """Close the store."""
+        with contextlib.suppress(Exception):
+            self.store.close()
+
+
+def wait_until(pred: Any, timeout: float, step: float = 0.02) -> bool:
+    """Poll `pred()` until true or timeout (for scripts; the GUI uses signals)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return bool(pred())
