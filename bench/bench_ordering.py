@@ -16,11 +16,15 @@ START = (0.0, 0.0, 0.0)
 
 
 def main() -> None:
-    for label, kin in (("typical bench 20 deg/s, 40 deg/s^2", Kinematics(20.0, 40.0, 0.0)),
-                       ("built-in simulated bench", sim_bench().kinematics)):
+    for label, kin in (
+        ("typical bench 20 deg/s, 40 deg/s^2", Kinematics(20.0, 40.0, 0.0)),
+        ("built-in simulated bench", sim_bench().kinematics),
+    ):
         print(f"== {label} (overhead {kin.overhead_s:g} s per move)")
-        print(f"{'procedure':<14}{'n':>4}{'written s':>12}{'optimised s':>13}{'lower bound s':>15}"
-              f"{'opt/written':>13}{'opt/bound':>11}{'solve ms':>10}")
+        print(
+            f"{'procedure':<14}{'n':>4}{'written s':>12}{'optimised s':>13}{'lower bound s':>15}"
+            f"{'opt/written':>13}{'opt/bound':>11}{'solve ms':>10}"
+        )
         for name in builtin_names():
             pts = [a.angles for a in load_procedure(name).attitudes]
             t0 = time.perf_counter()
@@ -29,8 +33,10 @@ def main() -> None:
             opt = tour_time(START, [pts[i] for i in order], kin)
             written = tour_time(START, pts, kin)
             lb = lower_bound(START, pts, kin)
-            print(f"{name:<14}{len(pts):>4}{written:>12.1f}{opt:>13.1f}{lb:>15.1f}"
-                  f"{opt / written:>13.3f}{opt / lb:>11.3f}{solve:>10.0f}")
+            print(
+                f"{name:<14}{len(pts):>4}{written:>12.1f}{opt:>13.1f}{lb:>15.1f}"
+                f"{opt / written:>13.3f}{opt / lb:>11.3f}{solve:>10.0f}"
+            )
 
 
 if __name__ == "__main__":

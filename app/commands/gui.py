@@ -33,11 +33,12 @@ def run(args: argparse.Namespace) -> int:
     services.bench()  # a bad bench file is a one-line error before any window opens
     from PySide6.QtWidgets import QApplication
 
-    from app.gui.main_window import MainWindow
+    from app.gui.main_window import MainWindow, tune_process
 
     app = QApplication.instance() or QApplication(["magbench"])
     window = MainWindow(services, sim=args.sim)
     window.show()
+    tune_process()
     if args.sim:
         window.connect_devices()
     return int(app.exec())

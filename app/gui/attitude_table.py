@@ -20,6 +20,15 @@ _STATE_COLOURS = {
 COLUMNS = ("#", "role", "α cmd", "θ cmd", "φ cmd", "α", "θ", "φ", "state", "settle", "readings")
 
 _Index = QModelIndex | QPersistentModelIndex
+_DISPLAY = Qt.ItemDataRole.DisplayRole
+_BACKGROUND = Qt.ItemDataRole.BackgroundRole
+_ALIGN = Qt.ItemDataRole.TextAlignmentRole
+_RIGHT = int(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+_BRUSHES = {state: QBrush(QColor(colour)) for state, colour in _STATE_COLOURS.items()}
+
+
+def _brush(state: str) -> QBrush | None:
+    return _BRUSHES.get(state)
 
 
 def format_angle(x: float, digits: int, wraps: bool = True) -> str:
@@ -52,6 +61,10 @@ class AttitudeTableModel(QAbstractTableModel):
         super().__init__(parent)
         self.rows: list[AttitudeRow] = []
         self._by_idx: dict[int, int] = {}
+        # what each cell shows, computed once per change: a view asks data() for ten
+        # roles of every visible cell on each repaint, and those calls run in Python
+        self._texts: list[tuple[str, ...]] = []
+        self._brushes: list[QBrush | None] = []
 
     def set_plan(self, plan: list[Any]) -> None:
         """Start over with `plan`: objects with idx, role, alpha_deg, theta_deg, phi_deg."""
@@ -65,6 +78,8 @@ class AttitudeTableModel(QAbstractTableModel):
             for p in plan
         ]
         self._by_idx = {r.idx: i for i, r in enumerate(self.rows)}
+        self._texts = [self._render(r) for r in self.rows]
+        self._brushes = [_brush(r.state) for r in self.rows]
         self.endResetModel()
 
     def update(self, idx: int, **changes: Any) -> None:
@@ -75,6 +90,8 @@ class AttitudeTableModel(QAbstractTableModel):
         if "state" in changes and changes["state"] not in STATES:
             raise ValueError(f"unknown attitude state {changes['state']!r}")
         self.rows[row] = replace(self.rows[row], **changes)
+        self._texts[row] = self._render(self.rows[row])
+        self._brushes[row] = _brush(self.rows[row].state)
         self.dataChanged.emit(self.index(row, 0), self.index(row, len(COLUMNS) - 1))
 
     def row_of(self, idx: int) -> int | None:
@@ -100,17 +117,17 @@ class AttitudeTableModel(QAbstractTableModel):
         return None
 
     def data(self, index: _Index, role: int = Qt.ItemDataRole.DisplayRole) -> Any:
-        if not index.isValid():
-            return None
-        r = self.rows[index.row()]
-        col = index.column()
-        if role == Qt.ItemDataRole.DisplayRole:
-            return self._text(r, col)
-        if role == Qt.ItemDataRole.BackgroundRole and r.state in _STATE_COLOURS:
-            return QBrush(QColor(_STATE_COLOURS[r.state]))
-        if role == Qt.ItemDataRole.TextAlignmentRole and col not in (1, 8, 9):
-            return int(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+        if role == _DISPLAY:
+            return self._texts[index.row()][index.column()]
+        if role == _BACKGROUND:
+            return self._brushes[index.row()]
+        if role == _ALIGN and index.column() not in (1, 8, 9):
+            return _RIGHT
         return None
+
+    @classmethod
+    def _render(cls, r: AttitudeRow) -> tuple[str, ...]:
+        return tuple(cls._text(r, col) for col in range(len(COLUMNS)))
 
     @staticmethod
     def _text(r: AttitudeRow, col: int) -> str:

@@ -8,6 +8,7 @@ frame costs the same whether the window holds a second or ten minutes.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -15,8 +16,8 @@ from typing import Any
 import numpy as np
 import pyqtgraph as pg
 from numpy.typing import ArrayLike
-from PySide6.QtCore import QTimer
-from PySide6.QtWidgets import QVBoxLayout, QWidget
+from PySide6.QtCore import Qt, QTimer
+from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from app.gui.ring_buffer import CHANNELS, ReadingRing, peak_decimate
 
@@ -34,7 +35,7 @@ class LivePlot(QWidget):
         history_s: float = HISTORY_S,
         rate_hz: float = MAX_RATE_HZ,
         window_s: float = 60.0,
-        fps: float = 20.0,
+        fps: float = 15.0,
     ) -> None:
         super().__init__(parent)
         self.ring = ReadingRing(int(history_s * rate_hz))
@@ -44,6 +45,8 @@ class LivePlot(QWidget):
         self._inbox: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._lock = threading.Lock()
         self._dirty = False
+        self._x_range = (0.0, 0.0)
+        self._y_top = [0.0, 0.0]
         self.decimate = True
         # optional: called each frame for [(host_time, mag3, acc3), ...] (e.g. RunBridge)
         self.feed: Callable[[], list[tuple[float, Any, Any]]] | None = (
@@ -65,15 +68,26 @@ class LivePlot(QWidget):
             plot.showGrid(x=True, y=True, alpha=0.3)
             plot.setLabel("left", "magnetometer" if unit == "nT" else "accelerometer", units=unit)
             plot.setLabel("bottom", "time", units="s")
-            plot.addLegend(offset=(5, 5), colCount=4)
             item = plot.getPlotItem()
             item.setClipToView(False)  # decimation is done here, per pixel column
             item.setDownsampling(auto=False)
+            item.hideButtons()
+            item.enableAutoRange(x=False, y=False)
             for name, colour in zip(names, _COLOURS, strict=True):
                 curve = plot.plot(name=name, pen=pg.mkPen(colour, width=1))
                 curve.setSkipFiniteCheck(True)
                 self.curves.append(curve)
-            layout.addWidget(plot)
+            # the legend is a plain label outside the plot: pyqtgraph's LegendItem is
+            # re-measured on every paint, a large share of a frame
+            legend = QLabel(
+                "  ".join(
+                    f'<span style="color:{c}">&#9644; {n}</span>'
+                    for n, c in zip(names, _COLOURS, strict=True)
+                )
+            )
+            legend.setTextFormat(Qt.TextFormat.RichText)
+            layout.addWidget(legend)
+            layout.addWidget(plot, 1)
 
         self._timer = QTimer(self)
         self._timer.setInterval(int(1000 / fps))
@@ -90,6 +104,7 @@ class LivePlot(QWidget):
         if not 0 < seconds <= self.history_s:
             raise ValueError(f"window must be between 0 and {self.history_s:g} s")
         self._window_s = float(seconds)
+        self._x_range = (0.0, 0.0)
         self._dirty = True
 
     def push(self, t: ArrayLike, mag: ArrayLike, acc: ArrayLike) -> None:
@@ -118,6 +133,8 @@ class LivePlot(QWidget):
             self._inbox.clear()
         self.ring.clear()
         self._t0 = None
+        self._x_range = (0.0, 0.0)
+        self._y_top = [0.0, 0.0]
         self._dirty = True
 
     def drain(self) -> int:
@@ -170,8 +187,53 @@ class LivePlot(QWidget):
             td, vd = t_rel, v
         for i, curve in enumerate(self.curves):
             curve.setData(td, vd[i])
-        last = float(t_rel[-1])
-        self.mag_plot.setXRange(max(0.0, last - self._window_s), max(last, 1e-3), padding=0)
+        self._scroll_to(float(t_rel[-1]))
+        self._scale_to(float(vd[3].max()), float(vd[7].max()))
+
+    def _scale_to(self, t_max: float, g_max: float) -> None:
+        """Symmetric y ranges of about 1.15 |T| and 1.15 |g|, changed only in steps.
+
+        Every component lies within +-|vector|, so these ranges hold every curve; they move
+        only when the magnitude leaves a band around the range, so the axes (and the
+        technician's eye) are not rescaled every frame.
+        """
+        for i, (plot, top) in enumerate(((self.mag_plot, t_max), (self.acc_plot, g_max))):
+            if not math.isfinite(top) or top <= 0:
+                continue
+            current = self._y_top[i]
+            if current and top * 1.02 <= current <= top * 1.4:
+                continue
+            self._y_top[i] = top * 1.15
+            plot.setYRange(-self._y_top[i], self._y_top[i], padding=0)
+
+    def _scroll_to(self, last: float) -> None:
+        """Keep the newest reading in view, moving the axis in steps of a tenth of the window.
+
+        A range that moves every frame makes both time axes regenerate their ticks and
+        labels every frame; stepping keeps the axes' cached drawing most of the time.
+        """
+        lo, hi = self._x_range
+        width = self._window_s
+        if lo <= last <= hi and hi - lo == width + width / 10:
+            return
+        hi = max(last, width) + width / 10
+        self._x_range = (hi - width - width / 10, hi)
+        self.mag_plot.setXRange(*self._x_range, padding=0)
+
+    def warm_up(self) -> None:
+        """Draw one frame of typical readings offscreen, then forget them.
+
+        The first frame at a new scale builds glyph caches and tick layouts (tens of ms);
+        doing it when the window opens keeps that out of the first run.
+        """
+        t = np.linspace(0.0, 1.0, 200)
+        mag = np.c_[50000.0 * np.cos(t), 50000.0 * np.sin(t), 0 * t]
+        acc = np.c_[9.8 * np.sin(t), 9.8 * np.cos(t), 0 * t]
+        self.push(t, mag, acc)
+        self.drain()
+        self.redraw()
+        self.grab()
+        self.clear()
 
     def stop(self) -> None:
         """Stop the redraw timer (the widget is going away)."""

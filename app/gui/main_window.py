@@ -9,7 +9,9 @@ engine stops the table) and closes once the engine's thread has ended.
 
 from __future__ import annotations
 
+import gc
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -56,6 +58,20 @@ def format_eta(seconds: float) -> str:
     return f"ETA {s // 60} min {s % 60:02d} s" if s >= 60 else f"ETA {s} s"
 
 
+def tune_process() -> None:
+    """Process-wide settings for a GUI that shares its interpreter with a run's threads.
+
+    The engine, recorder, probe reader (and in practice mode the simulators) share the GIL
+    with the GUI thread: handing it over every 1 ms instead of Python's default 5 ms keeps
+    painting from queueing behind them. Freezing what exists after start-up (Qt, numpy,
+    pyqtgraph objects) keeps full garbage collections, which stop every thread, short:
+    one took 52 ms in bench/bench_event_loop.py before this.
+    """
+    sys.setswitchinterval(0.001)
+    gc.collect()
+    gc.freeze()
+
+
 class MainWindow(QMainWindow):
     """magbench: connect, run, watch, review, certify."""
 
@@ -69,6 +85,7 @@ class MainWindow(QMainWindow):
         self.last_certificate: list[Path] = []
         self.errors_shown: list[str] = []
         self._closing = False
+        self._preparing = False  # a session is being recorded, its engine not yet started
         self.background = Background(self)
         self.bridge = RunBridge(self)
         self.setWindowTitle("magbench — calibration bench" + (" (simulated)" if sim else ""))
@@ -76,6 +93,7 @@ class MainWindow(QMainWindow):
         self._build()
         self._wire()
         self._set_idle()
+        self.plot.warm_up()
 
     # --- layout ------------------------------------------------------------------------
     def _build(self) -> None:
@@ -174,9 +192,9 @@ class MainWindow(QMainWindow):
         self.table_view = QTableView()
         self.table_view.setModel(self.table_model)
         self.table_view.verticalHeader().setVisible(False)
-        self.table_view.horizontalHeader().setSectionResizeMode(
-            QHeaderView.ResizeMode.ResizeToContents
-        )
+        # fixed widths, set once per plan: ResizeToContents would measure every row on
+        # every update, tens of ms per attitude on the GUI thread
+        self.table_view.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
         lower.addWidget(self.table_view)
         lower.setSizes([700, 500])
         rl.addWidget(lower, 1)
@@ -244,7 +262,7 @@ class MainWindow(QMainWindow):
 
     def _update_buttons(self) -> None:
         connected = self.devices is not None
-        running = self.running()
+        running = self.running() or self._preparing
         busy = self.background.busy()
         self.connect_button.setEnabled(not connected and not busy)
         self.sim_action.setEnabled(not connected and not busy)
@@ -366,24 +384,45 @@ class MainWindow(QMainWindow):
 
     # --- run -------------------------------------------------------------------------------
     def start_run(self) -> None:
-        """Start the chosen procedure on the connected bench."""
-        if self.devices is None or self.running():
+        """Start the chosen procedure on the connected bench.
+
+        Loading the procedure, optimising its order and recording the session happen off
+        the GUI thread (the order optimisation of a 72-attitude plan takes a while).
+        """
+        if self.devices is None or self.running() or self.background.busy():
             return
         self.clear_error()
         self.plot.clear()
         self.results.clear()
-        try:
-            self.job = self.services.start_run(
-                self.devices,
-                procedure=str(self.procedure.currentData()),
-                unit=self.unit.text().strip(),
-                operator=self.operator.text().strip(),
-                bridge=self.bridge,
-            )
-        except Exception as exc:  # a bad serial, a bad procedure: explained, nothing runs
-            self.show_error(exc)
-            return
+        devices = self.devices
+        procedure = str(self.procedure.currentData())
+        unit, operator = self.unit.text().strip(), self.operator.text().strip()
+        self.tabs.setCurrentIndex(0)
+        self._preparing = True
+        self._set_run_state("preparing the session…")
+        self.background.run(
+            lambda: self.services.start_run(
+                devices, procedure=procedure, unit=unit, operator=operator, bridge=self.bridge
+            ),
+            self._job_started,
+            self._start_failed,
+            name="magbench-prepare-run",
+        )
+        self._update_buttons()
+
+    def _job_started(self, job: RunJob) -> None:
+        self._preparing = False
+        self.job = job
         self._set_run_state("running")
+        if self._closing:  # the window was closed while the session was being prepared
+            job.abort()
+
+    def _start_failed(self, exc: BaseException) -> None:
+        self._preparing = False
+        self._set_run_state("idle")
+        self.show_error(exc)  # a bad serial, a bad procedure: explained, nothing runs
+        if self._closing:
+            self.close()
 
     def resume_session(self, session_id: int) -> None:
         """Continue a stored session at its first attitude not fully recorded."""
@@ -394,13 +433,18 @@ class MainWindow(QMainWindow):
             return
         self.clear_error()
         self.plot.clear()
-        try:
-            self.job = self.services.resume_run(self.devices, session_id, bridge=self.bridge)
-        except Exception as exc:
-            self.show_error(exc)
-            return
+        self.results.clear()
+        devices = self.devices
         self.tabs.setCurrentIndex(0)
-        self._set_run_state("running (resumed)")
+        self._preparing = True
+        self._set_run_state("preparing the session…")
+        self.background.run(
+            lambda: self.services.resume_run(devices, session_id, bridge=self.bridge),
+            self._job_started,
+            self._start_failed,
+            name="magbench-prepare-resume",
+        )
+        self._update_buttons()
 
     def pause_run(self) -> None:
         """Pause before the next move."""
@@ -422,11 +466,14 @@ class MainWindow(QMainWindow):
 
     def _on_started(self, session_id: object, plan: object) -> None:
         self.table_model.set_plan(list(plan))  # type: ignore[call-overload]
+        self.table_view.resizeColumnsToContents()
+        self.table_view.setColumnWidth(9, 170)  # settle text grows later
         done = self.services.done_indices(int(session_id))  # type: ignore[call-overload]
         for idx in done:
             self.table_model.update(idx, state="done")
-        self.progress.setMaximum(max(1, len(self.table_model.rows)))
-        self.progress.setValue(len(done))
+        n = len(self.table_model.rows)
+        # QProgressBar.setValue repaints synchronously: not in the same turn as the reset
+        QTimer.singleShot(0, lambda: self._on_progress(len(done), n, float("nan")))
         self._current_idx: int | None = None
         self.statusBar().showMessage(f"session {session_id} started", 10000)
 
@@ -459,7 +506,7 @@ class MainWindow(QMainWindow):
             changes["n_readings"] = int(d.get("readings", 0))
         self.table_model.update(idx, **changes)
         row = self.table_model.row_of(idx)
-        if row is not None:
+        if row is not None and state == "moving":  # once per attitude
             self.table_view.scrollTo(self.table_model.index(row, 0))
 
     def _on_fault(self, info: object) -> None:
@@ -468,7 +515,6 @@ class MainWindow(QMainWindow):
 
     def _on_finished(self, outcome: object) -> None:
         o: dict[str, Any] = dict(outcome)  # type: ignore[call-overload]
-        self.last_outcome = o
         status = o.get("status")
         self.statusBar().showMessage(f"run {status}", 10000)
         if status == "completed":
@@ -484,13 +530,23 @@ class MainWindow(QMainWindow):
             )
         if o.get("error_exc") is not None and status != "failed":
             self.show_error(o["error_exc"])
+        # The rest in three turns of the event loop, so that filling the results, painting
+        # them and re-reading the sessions list never add up to one long stall.
+        QTimer.singleShot(0, lambda: self._finish_results(o))
+
+    def _finish_results(self, o: dict[str, Any]) -> None:
         summary = o.get("summary")
-        if isinstance(summary, ResultSummary):
-            self.results.show_result(summary)
-            self.tabs.setCurrentWidget(self.results)
-        self.sessions.refresh()
-        if o.get("session_id") is not None:
-            self.sessions.select_session(int(o["session_id"]))
+        if isinstance(summary, ResultSummary) and not self._closing:
+            self.results.show_result(summary)  # filled while its tab is hidden
+            QTimer.singleShot(0, lambda: self.tabs.setCurrentWidget(self.results))
+        QTimer.singleShot(0, lambda: self._finish_sessions(o))
+
+    def _finish_sessions(self, o: dict[str, Any]) -> None:
+        if not self._closing:
+            self.sessions.refresh()
+            if o.get("session_id") is not None:
+                self.sessions.select_session(int(o["session_id"]))
+        self.last_outcome = o
         if self._closing:
             self.close()
 
@@ -576,7 +632,7 @@ class MainWindow(QMainWindow):
         return answer == QMessageBox.StandardButton.Yes
 
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802
-        if self.running():
+        if self.running() or self._preparing:
             if not self._closing:
                 if not self.confirm(
                     "A run is in progress",

@@ -90,10 +90,14 @@ class ResultsPanel(QWidget):
 
         self.az_plot = pg.PlotWidget()
         self.az_plot.setBackground("w")
-        self.az_plot.setTitle("azimuth error per verification attitude", color="k")
+        # legend in the title: pyqtgraph's LegendItem costs tens of ms per item added
+        self.az_plot.setTitle(
+            'azimuth error per verification attitude: <span style="color:#d62728">'
+            '&#9679; before</span> <span style="color:#1f77b4">&#9632; after</span>',
+            color="k",
+        )
         self.az_plot.setLabel("left", "azimuth error", units="°")
         self.az_plot.setLabel("bottom", "attitude")
-        self.az_plot.addLegend(offset=(5, 5))
         self.az_plot.showGrid(y=True, alpha=0.3)
         self.res_plot = pg.PlotWidget()
         self.res_plot.setBackground("w")

@@ -36,6 +36,8 @@ class Light(QWidget):
         """Switch the lamp to `state`."""
         if state not in _COLOURS:
             raise ValueError(f"unknown light state {state!r}")
+        if state == self.state and self._lamp.styleSheet():
+            return  # a style sheet change re-polishes the widget: only when it changes
         self.state = state
         self._lamp.setStyleSheet(
             f"background:{_COLOURS[state]}; border:1px solid #555; border-radius:7px;"
@@ -140,7 +142,9 @@ class StatusLights(QWidget):
         self.checksum.setText(str(bad))
         self.reconnects.setText(str(int(getattr(stats, "reconnects", 0) or 0)))
         for label, value in ((self.lost, lost), (self.checksum, bad)):
-            label.setStyleSheet("color:#d01b1b; font-weight:bold" if value else "")
+            style = "color:#d01b1b; font-weight:bold" if value else ""
+            if label.styleSheet() != style:
+                label.setStyleSheet(style)
 
 
 def _flag(obj: Any, *names: str) -> bool:

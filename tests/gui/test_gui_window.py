@@ -56,6 +56,7 @@ def start(qtbot: Any, w: MainWindow) -> None:
     w.procedure.setCurrentIndex(w.procedure.findData(str(FAST)))
     qtbot.waitUntil(w.start_button.isEnabled, timeout=5000)
     qtbot.mouseClick(w.start_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: w.running() or bool(w.errors_shown), timeout=10_000)
     assert w.running(), w.errors_shown
 
 
@@ -64,8 +65,7 @@ def done_rows(w: MainWindow) -> int:
 
 
 def wait_finished(qtbot: Any, w: MainWindow) -> dict[str, Any]:
-    qtbot.waitUntil(lambda: w.last_outcome is not None and not w.running(),
-                    timeout=RUN_TIMEOUT_MS)
+    qtbot.waitUntil(lambda: w.last_outcome is not None and not w.running(), timeout=RUN_TIMEOUT_MS)
     assert w.last_outcome is not None
     return w.last_outcome
 
@@ -74,8 +74,9 @@ def store_of(w: MainWindow) -> SessionStore:
     return w.services.store
 
 
-def test_full_calibration_by_clicks_to_certificate(qtbot: Any, window: MainWindow,
-                                                   tmp_path: Path) -> None:
+def test_full_calibration_by_clicks_to_certificate(
+    qtbot: Any, window: MainWindow, tmp_path: Path
+) -> None:
     w = window
     connect(qtbot, w)
     start(qtbot, w)
@@ -102,8 +103,11 @@ def test_full_calibration_by_clicks_to_certificate(qtbot: Any, window: MainWindo
     assert s is not None and s.revision == 1
     names = {(p.triad, p.name) for p in s.parameters}
     assert ("magnetometer", "misalignment_xy") in names
-    assert all(p.u_k2 is not None and p.u_k2 > 0 for p in s.parameters
-               if p.triad != "bench" or "(given)" not in p.name)
+    assert all(
+        p.u_k2 is not None and p.u_k2 > 0
+        for p in s.parameters
+        if p.triad != "bench" or "(given)" not in p.name
+    )
     assert len(s.az_after_deg) == 4  # the held-out attitudes
     rms = lambda x: (sum(v * v for v in x) / len(x)) ** 0.5  # noqa: E731
     assert rms(s.az_after_deg) < 0.3 < rms(s.az_before_deg)  # the fit fixed the azimuth
@@ -113,18 +117,19 @@ def test_full_calibration_by_clicks_to_certificate(qtbot: Any, window: MainWindo
     # certificate, by click
     assert w.results.certificate_button.isEnabled()
     qtbot.mouseClick(w.results.certificate_button, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: bool(w.last_certificate) or len(w.errors_shown) > 0,
-                    timeout=60_000)
+    qtbot.waitUntil(lambda: bool(w.last_certificate) or len(w.errors_shown) > 0, timeout=60_000)
     assert not w.errors_shown, w.errors_shown
     pdf = next(p for p in w.last_certificate if p.suffix == ".pdf")
     assert pdf.is_file() and pdf.parent == tmp_path / "certificates"
-    text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True,
-                          check=True).stdout
+    text = subprocess.run(
+        ["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True
+    ).stdout
     assert UNIT in text and "PASS" in text.upper()
 
 
-def test_pause_holds_before_the_next_move_and_resume_finishes(qtbot: Any,
-                                                              window: MainWindow) -> None:
+def test_pause_holds_before_the_next_move_and_resume_finishes(
+    qtbot: Any, window: MainWindow
+) -> None:
     w = window
     connect(qtbot, w)
     start(qtbot, w)
@@ -150,8 +155,9 @@ def test_pause_holds_before_the_next_move_and_resume_finishes(qtbot: Any,
     assert "pause" in kinds and "resume" in kinds
 
 
-def test_abort_stops_the_table_keeps_data_and_resume_completes(qtbot: Any,
-                                                               window: MainWindow) -> None:
+def test_abort_stops_the_table_keeps_data_and_resume_completes(
+    qtbot: Any, window: MainWindow
+) -> None:
     w = window
     connect(qtbot, w)
     start(qtbot, w)
@@ -175,6 +181,7 @@ def test_abort_stops_the_table_keeps_data_and_resume_completes(qtbot: Any,
     assert w.sessions.resume_button.isEnabled()
     w.last_outcome = None
     qtbot.mouseClick(w.sessions.resume_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(w.running, timeout=10_000)
     out = wait_finished(qtbot, w)
     assert out["status"] == "completed", out
     complete = [idx for _, idx, c in store.attempts(sid) if c]
@@ -183,7 +190,8 @@ def test_abort_stops_the_table_keeps_data_and_resume_completes(qtbot: Any,
 
 
 def test_emergency_stop_is_explained_and_reset_then_resume_recovers(
-        qtbot: Any, window: MainWindow) -> None:
+    qtbot: Any, window: MainWindow
+) -> None:
     w = window
     connect(qtbot, w)
     start(qtbot, w)
@@ -193,8 +201,7 @@ def test_emergency_stop_is_explained_and_reset_then_resume_recovers(
     out = wait_finished(qtbot, w)
     assert out["status"] == "failed"
     assert w.banner.isVisible()
-    assert "Turntable emergency stop is active: release it, then press Reset" in \
-        w.banner.text()
+    assert "Turntable emergency stop is active: release it, then press Reset" in w.banner.text()
     qtbot.waitUntil(lambda: w.lights.estop.state == "bad", timeout=5000)
     assert "resumable" in w.run_state.text()
     sid = out["session_id"]
@@ -204,13 +211,15 @@ def test_emergency_stop_is_explained_and_reset_then_resume_recovers(
     qtbot.waitUntil(lambda: w.lights.estop.state == "off", timeout=5000)
     w.last_outcome = None
     w.resume_session(sid)
+    qtbot.waitUntil(w.running, timeout=10_000)
     out = wait_finished(qtbot, w)
     assert out["status"] == "completed", out
     assert len(store_of(w).done(sid)) == 16
 
 
-def test_reanalysis_stores_a_new_revision_and_compares(qtbot: Any, window: MainWindow,
-                                                       monkeypatch: Any) -> None:
+def test_reanalysis_stores_a_new_revision_and_compares(
+    qtbot: Any, window: MainWindow, monkeypatch: Any
+) -> None:
     w = window
     connect(qtbot, w)
     start(qtbot, w)
@@ -228,8 +237,9 @@ def test_reanalysis_stores_a_new_revision_and_compares(qtbot: Any, window: MainW
     monkeypatch.setattr("app.gui.sessions_browser.ReanalyseDialog.exec", choose)
     qtbot.mouseClick(w.sessions.reanalyse_button, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: len(store_of(w).fits(sid)) == 2, timeout=30_000)
-    qtbot.waitUntil(lambda: w.results.summary is not None and w.results.summary.revision == 2,
-                    timeout=10_000)
+    qtbot.waitUntil(
+        lambda: w.results.summary is not None and w.results.summary.revision == 2, timeout=10_000
+    )
     fits = store_of(w).fits(sid)
     assert fits[0].options["free"] == ["dip", "alpha0"]
     assert fits[1].options["free"] == ["dip"] and fits[1].options["robust"] == "huber"
@@ -247,14 +257,16 @@ def test_reanalysis_stores_a_new_revision_and_compares(qtbot: Any, window: MainW
     assert table.item(i, 1).text() != "—" and table.item(i, 2).text() != "—"
 
 
-def test_wrong_serial_is_refused_before_anything_is_recorded(qtbot: Any,
-                                                             window: MainWindow) -> None:
+def test_wrong_serial_is_refused_before_anything_is_recorded(
+    qtbot: Any, window: MainWindow
+) -> None:
     w = window
     connect(qtbot, w)
     w.unit.clear()
     qtbot.keyClicks(w.unit, "SN-OTHER")
     w.procedure.setCurrentIndex(w.procedure.findData(str(FAST)))
     qtbot.mouseClick(w.start_button, Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(lambda: bool(w.errors_shown), timeout=10_000)
     assert not w.running()
     assert "not the unit entered" in w.banner.text() and UNIT in w.banner.text()
     assert store_of(w).session_ids() == []
