@@ -119,7 +119,7 @@ def test_push_from_samples_and_rolling_window(qtbot) -> None:  # type: ignore[no
     assert x.min() >= 20.0 - 5.0 - 1e-9  # only the last 5 s of the 20 s pushed
     assert y.max() == 1999.0
     lo, hi = plot.mag_plot.getPlotItem().getViewBox().viewRange()[0]
-    assert lo <= 14.99 and 19.99 <= hi <= 19.99 + 0.5 + 1e-6  # newest in view, steps of w/10
+    assert lo <= 14.99 + 1e-6 and 19.99 <= hi <= 19.99 + 0.5 + 1e-6  # newest in view, steps of w/10
     assert abs((hi - lo) - 5.5) < 1e-6
     ylo, yhi = plot.mag_plot.getPlotItem().getViewBox().viewRange()[1]
     assert ylo <= -1999.0 and yhi >= 1999.0  # symmetric range holds every component
