@@ -124,7 +124,7 @@ def test_push_from_samples_and_rolling_window(qtbot) -> None:  # type: ignore[no
     ylo, yhi = plot.mag_plot.getPlotItem().getViewBox().viewRange()[1]
     assert ylo <= -1999.0 and yhi >= 1999.0  # symmetric range holds every component
     # a reading beyond the view moves the axis by a step, not the whole window
-    plot.push([120.5], [[5.0, 0.0, 0.0]], [[0.0, 0.0, 9.8]])
+    plot.push([220.5], [[5.0, 0.0, 0.0]], [[0.0, 0.0, 9.8]])  # 120.5 s after the first
     plot.drain()
     plot.redraw()
     lo2, hi2 = plot.mag_plot.getPlotItem().getViewBox().viewRange()[0]
