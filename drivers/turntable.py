@@ -8,6 +8,7 @@ always sends stop first. Limits are checked before anything is sent.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -36,6 +37,10 @@ from drivers.registers import bit, decode_angle, encode_angle
 from drivers.types import Attitude, TurntableStatus
 
 AXES = ("alpha", "theta", "phi")
+
+# pymodbus logs every timeout at ERROR; the driver raises its own exception for those, so
+# keep pymodbus quiet unless the application configures logging itself.
+logging.getLogger("pymodbus").addHandler(logging.NullHandler())
 
 
 class Turntable:
@@ -100,6 +105,8 @@ class Turntable:
                                  f"{self.profile.timeout_s:g} s ({_short(exc)})") from None
             except OSError as exc:
                 raise NoResponse(f"turntable: line error on {what} ({exc})") from None
+        if rr is None:   # sent with no_response_expected
+            return None
         if rr.isError():
             code = int(getattr(rr, "exception_code", 0) or 0)
             raise ModbusExceptionError(
@@ -174,15 +181,18 @@ class Turntable:
                 f"(limit {self.profile.heartbeat_timeout_s:g} s): controller not updating")
 
     def check_heartbeat(self) -> None:
-        """Raise HeartbeatFrozen if the heartbeat does not move within the profile's limit."""
-        deadline = time.monotonic() + self.profile.heartbeat_timeout_s
+        """Watch the heartbeat for up to the profile's limit; raise HeartbeatFrozen if it
+        does not move."""
+        p = self.profile
+        t0 = time.monotonic()
         first = self.status().heartbeat
-        while time.monotonic() < deadline:
-            time.sleep(self.profile.poll_interval_s)
+        while time.monotonic() - t0 <= p.heartbeat_timeout_s:
+            time.sleep(p.poll_interval_s)
             if self.status().heartbeat != first:
                 return
-        self._hb_changed = min(self._hb_changed, deadline - self.profile.heartbeat_timeout_s)
-        self.status()
+        raise HeartbeatFrozen(
+            f"turntable: heartbeat stuck at {first} for {time.monotonic() - t0:.2f} s "
+            f"(limit {p.heartbeat_timeout_s:g} s): controller not updating")
 
     def raise_for_fault(self, st: TurntableStatus) -> None:
         """Turn a status word's fault into its exception."""
@@ -215,6 +225,21 @@ class Turntable:
             raise TargetOutOfLimits(f"turntable: speed {deg_s} deg/s outside 0..{top:g}")
         self._write(self.profile.holding["speed"], self._angle_words(deg_s), "set speed")
 
+    @property
+    def speed_deg_s(self) -> float:
+        """The controller's speed limit for every axis, deg/s (read back from it)."""
+        p = self.profile
+        client = self._client
+        if client is None:
+            raise NoResponse("turntable: not connected (call connect() first)")
+        rr = self._call("read speed", client.read_holding_registers, p.holding["speed"],
+                        count=2)
+        return decode_angle(list(rr.registers), p.angle_encoding, p.word_order, p.angle_scale)
+
+    @speed_deg_s.setter
+    def speed_deg_s(self, value: float) -> None:
+        self.set_speed(value)
+
     def check_target(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
         """Raise TargetOutOfLimits if a target lies outside the profile's limits."""
         for ax, value in zip(self.profile.axes, (alpha_deg, theta_deg, phi_deg), strict=True):
@@ -242,6 +267,8 @@ class Turntable:
 
     def wait_in_position(self, timeout: float | None = None) -> Attitude:
         """Wait for the move started by start_move() to end in position, or raise."""
+        if self._target is None:
+            raise MoveTimeout("turntable: no move to wait for (call start_move() first)")
         with self._guard():
             return self._wait(self._target, timeout or self.profile.move_timeout_s, "move")
 
@@ -281,7 +308,7 @@ class Turntable:
         except (TurntableError, KeyboardInterrupt) as exc:
             # A silent controller gets its stop without waiting for an answer, so the
             # caller hears of the failure within the profile's timeout.
-            with contextlib.suppress(TurntableError, AttributeError):
+            with contextlib.suppress(TurntableError):
                 self.stop(wait=not isinstance(exc, NoResponse))
             raise
 

@@ -61,10 +61,12 @@ def test_bad_checksums_are_counted_and_skipped(bench, probe):
     bench.probe.inject("bad_checksum", 0.2)
     probe.start()
     got = probe.collect(n=300)
-    bench.probe.inject("bad_checksum", 0.0)
-    assert probe.stats.checksum_errors > 20
-    # every bad frame is a missing seq: checksum errors show up as lost frames
-    assert probe.stats.lost_frames >= probe.stats.checksum_errors - 1
+    bench.probe.clear("bad_checksum")
+    probe.collect(n=20)
+    probe.stop()        # the ACK comes after every frame sent: the counts are final
+    assert bench.probe.frames_corrupted > 20
+    assert probe.stats.checksum_errors == bench.probe.frames_corrupted
+    assert probe.stats.lost_frames == bench.probe.frames_corrupted   # each is a seq gap
     assert all(math.hypot(*s.mag) == pytest.approx(50000.0, abs=1) for s in got)
 
 
@@ -85,11 +87,11 @@ def test_dropped_frames_are_counted_exactly(bench, probe):
     bench.probe.inject("drop", 0.1)
     probe.collect(n=300)
     bench.probe.clear("drop")
-    probe.collect(n=20)
-    first, last = probe.stats.last_seq - probe.stats.frames - probe.stats.lost_frames + 1, \
-        probe.stats.last_seq
-    assert probe.stats.lost_frames > 10
-    assert probe.stats.frames + probe.stats.lost_frames == last - first + 1
+    probe.collect(n=20)   # a frame after the last drop reveals its gap
+    probe.stop()
+    assert bench.probe.frames_dropped > 10
+    assert probe.stats.lost_frames == bench.probe.frames_dropped
+    assert probe.stats.checksum_errors == 0
 
 
 def _fault_during_collect(bench, probe, fault, exc_type):
@@ -131,7 +133,10 @@ def test_silent_probe_raises_and_reconnects(bench, probe):
 
 
 def test_unplugged_probe_raises_and_reconnects_after_replug(bench, probe):
+    heard: list[Exception] = []
+    probe.fault_callbacks.append(heard.append)
     exc = _fault_during_collect(bench, probe, "unplug", ProbeDisconnected)
+    assert heard and heard[0] is exc      # a queue reader hears of it at the same moment
     assert "lost" in str(exc)
     bench.probe.clear("unplug")
     more = probe.collect(n=20, timeout=3)
@@ -151,20 +156,78 @@ def test_no_reply_and_nak(bench, probe):
         probe.set_rate(5000)
 
 
-def test_probe_fault_during_a_move_stops_the_turntable(bench, probe):
-    """The guard a run engine uses: any driver fault inside it sends the table stop."""
+@pytest.mark.parametrize("fault, exc_type", [("unplug", ProbeDisconnected),
+                                             ("silence", ProbeSilent)])
+def test_probe_fault_during_a_move_stops_the_turntable(bench, probe, fault, exc_type):
+    """The guard a run engine uses: a probe fault while the table moves sends stop, the
+    error comes within twice the silence timeout, and the samples taken are kept."""
     with Turntable(bench.turntable_profile) as t:
         t.home()
         probe.start()
-        with pytest.raises(ProbeDisconnected), stop_on_fault(t):
+        with pytest.raises(exc_type) as err, stop_on_fault(t):
             bench.turntable.log.entries.clear()
             t.start_move(180, 100, 180)
-            bench.probe.inject("unplug")
+            time.sleep(0.2)
+            t0 = time.monotonic()
+            bench.probe.inject(fault)
             probe.collect(duration=5)
+        assert time.monotonic() - t0 <= 2 * bench.probe_profile.silence_timeout_s
         assert bench.turntable.log.names()[-2:] == ["move", "stop"]
+        kept = err.value.samples
+        assert kept and len(kept) + probe.samples.qsize() == probe.stats.frames
 
 
 def test_opening_a_missing_port_is_a_clear_error():
     prof = load_probe_profile(reference_profile("probe-ascii"))
     with pytest.raises(ProbeDisconnected, match="cannot open /nonexistent/tty"):
         Probe(prof, port="/nonexistent/tty").open()
+
+
+def test_probe_over_a_pyserial_url(tmp_path):
+    """Any pyserial URL works as the port: here a probe behind a TCP serial server."""
+    import socket
+
+    def xor_frame(body: bytes) -> bytes:
+        x = 0
+        for b in body:
+            x ^= b
+        return b"$" + body + b"*" + f"{x:02X}".encode() + b"\r\n"
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    port = srv.getsockname()[1]
+    seen: list[bytes] = []
+
+    def device() -> None:
+        conn, _ = srv.accept()
+        with conn:
+            buf = b""
+            while b"\r\n" not in buf:
+                buf += conn.recv(100)
+            seen.append(buf)
+            conn.sendall(xor_frame(b"ACK,START") + xor_frame(b"MAG,9,90,1,2,3,4,5,6,7")
+                         + xor_frame(b"MAG,10,100,1,2,3,4,5,6,7"))
+            time.sleep(0.5)
+
+    th = threading.Thread(target=device)
+    th.start()
+    prof = load_probe_profile(reference_profile("probe-ascii"))
+    with Probe(prof, port=f"socket://127.0.0.1:{port}") as probe:
+        probe.start()
+        got = probe.collect(n=2)
+    th.join()
+    srv.close()
+    assert seen == [xor_frame(b"CMD,START")]
+    assert [s.seq for s in got] == [9, 10] and got[1].mag == (1.0, 2.0, 3.0)
+
+
+def test_world_faster_than_real_time_speeds_up_the_probe_clock():
+    prof = dataclasses.replace(load_probe_profile(reference_profile("probe-ascii")),
+                               baud=921600)   # 400 frames per real second need the line
+    with start_simulated_bench(time_scale=4.0, probe_profile=prof) as b, \
+            Probe(b.probe_profile) as probe:
+        probe.start()
+        got = probe.collect(n=200)
+    host = got[-1].host_time - got[0].host_time
+    probe_s = (got[-1].t_ms - got[0].t_ms) / 1000.0
+    assert probe_s == pytest.approx(199 / 100)           # 100 Hz on the probe's clock
+    assert probe_s / host == pytest.approx(4.0, rel=0.25)
