@@ -14,12 +14,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from app import __version__
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
+from procedures.analysis import readings_for, reference_of
 from procedures.bench import Bench
 from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
 from reports import (
@@ -70,40 +69,6 @@ def _iso(t: float) -> str:
     return datetime.fromtimestamp(t, UTC).isoformat(timespec="seconds")
 
 
-def session_readings(
-    store: SessionStore, session_id: int, role: str
-) -> tuple[Readings | None, list[float]]:
-    """The acquisition readings of a session's completed attitudes of one role.
-
-    Commanded angles from the plan; attitude_id is the plan index. Also returns every
-    temperature the probe reported at those attitudes.
-    """
-    alpha: list[float] = []
-    theta: list[float] = []
-    phi: list[float] = []
-    mag: list[tuple[float, float, float]] = []
-    acc: list[tuple[float, float, float]] = []
-    temp: list[float] = []
-    att: list[int] = []
-    for entry, _done, rows in store.acquisition(session_id):
-        if entry.role != role:
-            continue
-        for r in rows:
-            alpha.append(entry.alpha_deg)
-            theta.append(entry.theta_deg)
-            phi.append(entry.phi_deg)
-            mag.append(r.mag)
-            acc.append(r.acc)
-            temp.append(r.temp_c)
-            att.append(entry.idx)
-    if not alpha:
-        return None, temp
-    return (
-        Readings.from_degrees(alpha, theta, phi, np.array(mag), np.array(acc), temp, att),
-        temp,
-    )
-
-
 def attitude_digests(lines: Iterable[str]) -> dict[str, dict[str, Any]]:
     """Per plan index: SHA-256 of that attitude's raw-data lines, and a short digest of
     each of its readings (so a check can name the reading that changed).
@@ -152,9 +117,10 @@ def reading_changes(then: Mapping[str, Any], now: Mapping[str, Any]) -> list[str
     return out
 
 
-def verification_of(readings: Readings, result: CalibrationResult) -> Verification:
-    """Verification at the given readings' attitudes, against the fit's own reference."""
-    return verify(readings, result, result.reference)
+def verification_of(readings: Readings, result: CalibrationResult, bench: Bench) -> Verification:
+    """Verification at the given readings' attitudes against the bench's reference (as
+    procedures.analysis does when it stores a fit)."""
+    return verify(readings, result, reference_of(bench))
 
 
 def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:
@@ -177,16 +143,21 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
             )
         fit = match[0]
     result = CalibrationResult.from_json(fit.result_json, f"session {sid} fit {fit.revision}")
-    fit_readings, temps = session_readings(store, sid, "fit")
+    fit_readings = readings_for(store, sid, "fit")
     if fit_readings is None:
-        raise ReportInputError(f"session {sid}: no completed fit attitudes to certify")
-    verify_readings, vtemps = session_readings(store, sid, "verify")
-    temps = temps + vtemps
+        raise ReportInputError(
+            f"session {sid}: no completed fit attitudes to certify (a verification-only "
+            "session is certified through the session that fitted the probe)"
+        )
+    verify_readings = readings_for(store, sid, "verify")
+    temps = [float(t) for r in (fit_readings, verify_readings) if r is not None
+             for t in (r.temp_c if r.temp_c is not None else [])]
     # Recomputed from the stored readings (deterministic, so it equals what the fit step
     # stored); held-out attitudes when the procedure has them, else the fit attitudes.
     verified_on = "held-out verification attitudes" if verify_readings is not None else (
         "the fit attitudes (the procedure has no held-out attitudes)")
-    verification = verification_of(verify_readings or fit_readings, result)
+    bench = Bench.from_dict(info.bench)
+    verification = verification_of(verify_readings or fit_readings, result, bench)
     events = store.events(sid)
     starts = [e[0] for e in events if e[1] == "start"]
     lines = list(store.raw_lines(sid))
@@ -196,7 +167,7 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
     ]
     return SessionRecord(
         info=info,
-        bench=Bench.from_dict(info.bench),
+        bench=bench,
         plan=store.plan(sid),
         fits=fits,
         fit=fit,
@@ -215,40 +186,6 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
 
 
 # ------------------------------------------------------------------ building the inputs
-def _finite(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def checks(v: Verification, readings: Readings) -> list[content.AttitudeCheck]:
-    """Per-attitude checks from a calibration.verify.Verification.
-
-    The type-A uncertainty of each after-correction error is the standard deviation of the
-    per-reading errors at that attitude over sqrt(n) (the error is of the mean reading).
-    """
-    qs = ("azimuth", "zenith", "toolface")
-    assert v.attitude_id is not None
-    _first, _angles, inverse = readings.attitudes()  # the order verify() used
-    out = []
-    for k in range(v.attitude_id.size):
-        sel = inverse == k
-        scatter: dict[str, float | None] = {}
-        for q in qs:
-            e = v.after_readings.get(q)[sel]
-            e = e[np.isfinite(e)]
-            scatter[q] = (float(np.std(e, ddof=1) / math.sqrt(e.size)) if e.size > 1
-                          else None)
-        out.append(content.AttitudeCheck(
-            id=int(v.attitude_id[k]),
-            alpha_deg=float(v.alpha_deg[k]),
-            theta_deg=float(v.theta_deg[k]),
-            phi_deg=float(v.phi_deg[k]),
-            before={q: _finite(v.before.get(q)[k]) for q in qs},
-            after={q: _finite(v.after.get(q)[k]) for q in qs},
-            scatter_deg=scatter,
-        ))
-    return out
-
-
 def _field_text(rec: SessionRecord) -> str:
     f = rec.bench.field
     if f.source == "measured":
@@ -344,6 +281,8 @@ def session_meta(
             "azimuth_deg": tol.azimuth_deg,
             "zenith_deg": tol.zenith_deg,
             "toolface_deg": tol.toolface_deg,
+            "total_field_nt": tol.total_field_nt,
+            "dip_deg": tol.dip_deg,
         },
     }
 
@@ -368,7 +307,9 @@ def certificate_inputs(
         accelerometer=(None if res.accelerometer is None
                        else assemble.triad_input(res.accelerometer)),
         fit=assemble.fit_input(res, rec.fit_readings),
-        checks=checks(rec.verification, rec.verify_readings or rec.fit_readings),
+        checks=assemble.attitude_checks(
+            rec.verification, rec.verify_readings or rec.fit_readings
+        ),
         revisions=[_revision(f) for f in rec.fits],
         raw_data={"sha256": rec.raw_digest,
                   "method": RAW_DATA_METHOD.format(fmt=rec.raw_format),
@@ -381,10 +322,15 @@ def certificate_inputs(
 
 
 def _revision(f: FitRevision) -> dict[str, Any]:
-    s = f.summary
-    note = s.get("note") or ", ".join(
-        f"{k}={v}" for k, v in sorted(f.options.items()) if v not in (None, "", [], ())
-    ) or "default fit"
+    o = f.options
+    parts = [str(o.get("reason") or "fit")]
+    if o.get("free") is not None:
+        parts.append("free: " + (", ".join(o["free"]) or "none"))
+    if o.get("robust"):
+        parts.append(f"robust: {o['robust']}")
+    if o.get("mode"):
+        parts.append(str(o["mode"]))
+    note = str(f.summary.get("note") or "; ".join(parts))
     out: dict[str, Any] = {"revision": f.revision, "created": f.created_at, "note": note}
     try:
         r = CalibrationResult.from_json(f.result_json)
@@ -435,10 +381,10 @@ def issue(
     now: datetime | None = None,
 ) -> IssuedFiles:
     """Build, number, seal and write a certificate for a session's fit revision."""
-    lab_file = find_lab_file(lab_path, db)
-    lab = labfile.load(lab_file)
     if not Path(db).is_file():
         raise ReportInputError(f"--db {db}: no session store there")
+    lab_file = find_lab_file(lab_path, db)
+    lab = labfile.load(lab_file)
     with SessionStore(db, create=False) as store:
         rec = load_session(store, session, revision)
     meta = session_meta(rec, lab, customer, authoriser)
@@ -448,7 +394,11 @@ def issue(
                        if lab.get("certificate", {}).get("template") else None)
     issued_at = (now or datetime.now(UTC)).isoformat(timespec="seconds")
     reg_path = register_path or register.default_path(db)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ReportInputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") \
+            from None
     with register.CertificateRegister(reg_path) as reg:
         replaces = [i.number for i in reg.issued_for(rec.info.uid)]
         number = reg.reserve(str(lab["lab"]["code"]), rec.info.uid, rec.fit.revision)
@@ -461,14 +411,20 @@ def issue(
         files = IssuedFiles(
             number=number,
             verdict=cert["verification"]["verdict"],
-            json=jsonfile.write(cert, stem.with_suffix(".json")),
+            json=stem.with_suffix(".json"),
             pdf=stem.with_suffix(".pdf"),
             header=out_dir / f"{number}_coefficients.h",
             coefficients=out_dir / f"{number}_coefficients.txt",
         )
-        files.pdf.write_bytes(pdf_bytes)
-        files.header.write_text(firmware.c_header(cert), encoding="utf-8")
-        files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
+        try:
+            jsonfile.write(cert, files.json)
+            files.pdf.write_bytes(pdf_bytes)
+            files.header.write_text(firmware.c_header(cert), encoding="utf-8")
+            files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
+        except OSError as exc:  # the number stays void in the register, never reused
+            raise ReportInputError(
+                f"--out {out_dir}: cannot write {number}'s files ({exc.strerror})"
+            ) from None
         reg.mark_issued(number, cert["digests"]["content"])
     return files
 
@@ -481,6 +437,7 @@ class CheckReport:
     number: str
     passed: list[str] = field(default_factory=list)
     altered: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def intact(self) -> bool:
@@ -512,10 +469,11 @@ _MISSING = object()
 
 
 def differences(stated: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
-    """Every leaf where two certificates differ, as 'path: stated X, expected Y'."""
+    """Every leaf where two certificates differ, as 'path: stated X, expected Y', in the
+    certificate's own order (results before the fit details and verification)."""
     a, b = _flatten(dict(stated)), _flatten(dict(expected))
     out = []
-    for key in sorted(set(a) | set(b)):
+    for key in [*a, *(k for k in b if k not in a)]:
         va, vb = a.get(key, _MISSING), b.get(key, _MISSING)
         if va != vb or type(va) is not type(vb):
             out.append(f"{key}: certificate says {_show(va)}, the session gives {_show(vb)}")
@@ -542,6 +500,8 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
           limit: int = 12) -> CheckReport:
     """Recompute a certificate's digests and content from the session store and compare."""
     cert = jsonfile.load(cert_path)
+    if not Path(db).is_file():
+        raise ReportInputError(f"--db {db}: no session store there")
     number = cert["certificate"]["number"]
     rep = CheckReport(number)
     stated = cert["digests"]["content"]
@@ -566,8 +526,8 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
             )
         else:
             rep.passed.append(f"register {reg_path}: {number} issued with this digest")
-    if not Path(db).is_file():
-        raise ReportInputError(f"--db {db}: no session store there")
+    else:
+        rep.notes.append(f"no certificate register at {reg_path}: issue record not checked")
     with SessionStore(db, create=False) as store:
         uid = cert["certificate"]["session"]
         rec = load_session(store, uid, cert["certificate"]["fit_revision"])
