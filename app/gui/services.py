@@ -157,8 +157,11 @@ class RunJob:
                 self.bridge.message.emit("homing the turntable…")
                 self.devices.turntable.home()
             with contextlib.suppress(Exception):
-                self.devices.probe.set_rate(int(self.rate_hz))
-            outcome = self.engine.run()
+                self.devices.probe.set_rate(int(round(self.rate_hz)))
+            from procedures.api import _session_lock  # the CLI's lock: one recorder per session
+
+            with _session_lock(store, self.session_id):
+                outcome = self.engine.run()
             out.update(
                 status=outcome.status, done=outcome.done, total=outcome.total, error=outcome.error
             )
@@ -296,19 +299,15 @@ class GuiServices:
         return devices
 
     def _profiles(self) -> tuple[Any, Any]:
-        from drivers.profiles import load_probe_profile, load_turntable_profile, reference_profile
+        """The bench file's device profiles, resolved as `magbench run` resolves them."""
+        from drivers.profiles import load_probe_profile, load_turntable_profile
+        from procedures.api import _profile_path  # one resolution rule for CLI and GUI
 
         bench = self.bench()
-        base = self.bench_path.parent if self.bench_path else Path.cwd()
-
-        def path_of(d: dict[str, Any], default: str) -> Path:
-            p = d.get("profile") if isinstance(d, dict) else None
-            return (base / p) if p else Path(reference_profile(default))
-
-        return (
-            load_turntable_profile(path_of(bench.turntable, "turntable-tcp")),
-            load_probe_profile(path_of(bench.probe, "probe-ascii")),
-        )
+        tt = str(bench.turntable.get("profile", "turntable-tcp"))
+        pr = str(bench.probe.get("profile", "probe-ascii"))
+        return (load_turntable_profile(_profile_path(tt, bench, "turntable")),
+                load_probe_profile(_profile_path(pr, bench, "probe")))
 
     # --- runs ------------------------------------------------------------------------------
     def start_run(
