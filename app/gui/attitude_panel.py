@@ -15,7 +15,8 @@ AXES = (("alpha", "azimuth α"), ("theta", "zenith θ"), ("phi", "toolface φ"))
 def angle_diff_deg(actual: float, commanded: float) -> float:
     """actual - commanded wrapped to (-180, 180]: 359.9 against 0 is -0.1, not 359.9."""
     d = (actual - commanded + 180.0) % 360.0 - 180.0
-    return 180.0 if d == -180.0 else d
+    d = 180.0 if d == -180.0 else d
+    return 0.0 if abs(d) < 5e-4 else d  # no "-0.000"
 
 
 class AttitudePanel(QGroupBox):
@@ -64,7 +65,7 @@ class AttitudePanel(QGroupBox):
             self.commanded[key].setText(_fmt(c, 2, key != "theta"))
             self.actual[key].setText(_fmt(a, 3, key != "theta"))
             self.diff[key].setText(
-                "—" if c is None or a is None else f"{angle_diff_deg(a, c):+.3f}°"
+                "—" if c is None or a is None else f"{angle_diff_deg(a, c) + 0.0:+.3f}°"
             )
 
 

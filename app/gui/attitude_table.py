@@ -9,13 +9,14 @@ from PySide6.QtCore import QAbstractTableModel, QModelIndex, QPersistentModelInd
 from PySide6.QtGui import QBrush, QColor
 
 # The life of one attitude in a run, in order; "failed" ends an attempt early.
-STATES = ("pending", "moving", "settling", "recording", "done", "failed")
+STATES = ("pending", "moving", "settling", "recording", "done", "failed", "interrupted")
 _STATE_COLOURS = {
     "moving": "#fff3c4",
     "settling": "#fde2b0",
     "recording": "#d8ecff",
     "done": "#d6f2d6",
     "failed": "#f8d0d0",
+    "interrupted": "#e4e4e4",
 }
 COLUMNS = ("#", "role", "α cmd", "θ cmd", "φ cmd", "α", "θ", "φ", "state", "settle", "readings")
 
@@ -97,6 +98,10 @@ class AttitudeTableModel(QAbstractTableModel):
     def row_of(self, idx: int) -> int | None:
         """Table row that shows plan index `idx`."""
         return self._by_idx.get(idx)
+
+    def in_progress(self) -> list[int]:
+        """Plan indices of attitudes being moved to, settled or recorded."""
+        return [r.idx for r in self.rows if r.state in ("moving", "settling", "recording")]
 
     def count(self, state: str) -> int:
         """How many attitudes are in `state`."""

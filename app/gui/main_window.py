@@ -196,7 +196,7 @@ class MainWindow(QMainWindow):
         # every update, tens of ms per attitude on the GUI thread
         self.table_view.horizontalHeader().setSectionResizeMode(QHeaderView.ResizeMode.Interactive)
         lower.addWidget(self.table_view)
-        lower.setSizes([700, 500])
+        lower.setSizes([560, 660])
         rl.addWidget(lower, 1)
         self.tabs.addTab(run, "Run")
 
@@ -467,7 +467,12 @@ class MainWindow(QMainWindow):
     def _on_started(self, session_id: object, plan: object) -> None:
         self.table_model.set_plan(list(plan))  # type: ignore[call-overload]
         self.table_view.resizeColumnsToContents()
-        self.table_view.setColumnWidth(9, 170)  # settle text grows later
+        digits = self.table_view.fontMetrics().horizontalAdvance("360.000") + 12
+        for col in (5, 6, 7):  # actual angles arrive later: room for them now
+            self.table_view.setColumnWidth(col, digits)
+        self.table_view.setColumnWidth(
+            9, self.table_view.fontMetrics().horizontalAdvance("stable in 10.0 s") + 12
+        )
         done = self.services.done_indices(int(session_id))  # type: ignore[call-overload]
         for idx in done:
             self.table_model.update(idx, state="done")
@@ -516,6 +521,12 @@ class MainWindow(QMainWindow):
     def _on_finished(self, outcome: object) -> None:
         o: dict[str, Any] = dict(outcome)  # type: ignore[call-overload]
         status = o.get("status")
+        for idx in self.table_model.in_progress():  # its readings are kept, not used
+            self.table_model.update(
+                idx,
+                state="failed" if status == "failed" else "interrupted",
+                settle="re-acquired on resume",
+            )
         self.statusBar().showMessage(f"run {status}", 10000)
         if status == "completed":
             self._set_run_state(f"complete: session {o.get('session_id')} recorded and fitted")

@@ -156,6 +156,7 @@ class RunJob:
             if not st.homed:
                 self.bridge.message.emit("homing the turntable…")
                 self.devices.turntable.home()
+                self.bridge.message.emit("turntable homed")
             with contextlib.suppress(Exception):
                 self.devices.probe.set_rate(int(round(self.rate_hz)))
             from procedures.api import _session_lock  # the CLI's lock: one recorder per session
@@ -306,8 +307,10 @@ class GuiServices:
         bench = self.bench()
         tt = str(bench.turntable.get("profile", "turntable-tcp"))
         pr = str(bench.probe.get("profile", "probe-ascii"))
-        return (load_turntable_profile(_profile_path(tt, bench, "turntable")),
-                load_probe_profile(_profile_path(pr, bench, "probe")))
+        return (
+            load_turntable_profile(_profile_path(tt, bench, "turntable")),
+            load_probe_profile(_profile_path(pr, bench, "probe")),
+        )
 
     # --- runs ------------------------------------------------------------------------------
     def start_run(
