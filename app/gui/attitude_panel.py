@@ -15,8 +15,7 @@ AXES = (("alpha", "azimuth α"), ("theta", "zenith θ"), ("phi", "toolface φ"))
 def angle_diff_deg(actual: float, commanded: float) -> float:
     """actual - commanded wrapped to (-180, 180]: 359.9 against 0 is -0.1, not 359.9."""
     d = (actual - commanded + 180.0) % 360.0 - 180.0
-    d = 180.0 if d == -180.0 else d
-    return 0.0 if abs(d) < 5e-4 else d  # no "-0.000"
+    return 180.0 if d == -180.0 else d
 
 
 class AttitudePanel(QGroupBox):
@@ -65,8 +64,13 @@ class AttitudePanel(QGroupBox):
             self.commanded[key].setText(_fmt(c, 2, key != "theta"))
             self.actual[key].setText(_fmt(a, 3, key != "theta"))
             self.diff[key].setText(
-                "—" if c is None or a is None else f"{angle_diff_deg(a, c) + 0.0:+.3f}°"
+                "—" if c is None or a is None else _signed(angle_diff_deg(a, c))
             )
+
+
+def _signed(d: float) -> str:
+    text = f"{d:+.3f}°"
+    return "+0.000°" if text == "-0.000°" else text  # a rounding sign says nothing
 
 
 def _fmt(x: float | None, digits: int, wraps: bool) -> str:
