@@ -23,6 +23,7 @@ COMMANDS: list[str] = [
     "procedures",
     "certificate",
     "verify",
+    "gui",
 ]
 
 
