@@ -482,12 +482,16 @@ class SessionStore:
     def resolve(self, ref: str | int) -> int:
         """A session's id from its id or uid (or a unique uid prefix of at least 6)."""
         text = str(ref).strip()
+        rows: list[Any] = []
         if text.isdigit():
             rows = self._query("SELECT id FROM sessions WHERE id=?", (int(text),))
-        elif len(text) >= 6:
+        # A uid is hex, so a prefix may be all digits: fall back to it when no id matches.
+        if not rows and len(text) >= 6:
             rows = self._query("SELECT id FROM sessions WHERE uid LIKE ?", (text + "%",))
-        else:
-            rows = []
+            if len(rows) > 1:
+                raise UnknownSessionError(
+                    f"session {text!r} is ambiguous in {self.path}: {len(rows)} uids start "
+                    "with it; give more of the uid")
         if len(rows) != 1:
             raise UnknownSessionError(f"no session {text!r} in {self.path}")
         return int(rows[0][0])

@@ -102,6 +102,23 @@ def test_unknown_session(tmp_path):
     assert store.resolve(uid[:8]) == 1
 
 
+def test_a_uid_prefix_of_digits_only_still_finds_its_session(tmp_path):
+    # uids are hex: about one in 40 starts with eight decimal digits.
+    store = SessionStore(tmp_path / "s.sqlite")
+    digit_prefixed: list[tuple[int, str]] = []
+    for _ in range(3000):  # P(none of 3000) ~ 1e-31
+        sid = new_session(store)
+        uid = store.session(sid).uid
+        if uid[:8].isdigit():
+            digit_prefixed.append((sid, uid))
+            if len(digit_prefixed) >= 2 and sid >= 7:
+                break
+    assert digit_prefixed
+    for sid, uid in digit_prefixed:
+        assert store.resolve(uid[:8]) == sid
+    assert store.resolve("7") == 7  # a short number is still an id
+
+
 def test_corrupted_file_is_one_clear_error(tmp_path):
     path = tmp_path / "bad.sqlite"
     path.write_bytes(b"this is not sqlite at all" * 100)
