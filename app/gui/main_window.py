@@ -672,6 +672,7 @@ class MainWindow(QMainWindow):
             self.job.join(timeout)
         deadline = time.monotonic() + timeout
         self.background.join_all(max(0.0, deadline - time.monotonic()))
+        self.services.stop_runs(max(0.0, deadline - time.monotonic()))
         if self.devices is not None:
             devices, self.devices = self.devices, None
             devices.close()

@@ -210,6 +210,7 @@ class GuiServices:
         self.lab_path = lab_path
         self.procedure_files = tuple(Path(p) for p in procedure_files)
         self._bench: Any = None
+        self._jobs: list[RunJob] = []  # every run started, so a closing window can end them
 
     # --- bench and procedures ----------------------------------------------------------
     def bench(self) -> Any:
@@ -355,7 +356,24 @@ class GuiServices:
             sim=devices.sim_options.to_dict() if sim and devices.sim_options else None,
             software_version=software_version(),
         )
-        return RunJob(self, devices, sid, bridge).start()
+        return self._start(RunJob(self, devices, sid, bridge))
+
+    def _start(self, job: RunJob) -> RunJob:
+        self._jobs = [j for j in self._jobs if j.alive()]
+        self._jobs.append(job)
+        return job.start()
+
+    def stop_runs(self, timeout: float) -> None:
+        """Abort every run still alive and wait for its thread (up to `timeout` s in all).
+
+        A run started by a preparation that finished while the window was shutting down
+        never reached the window; this still stops it before the devices close.
+        """
+        deadline = time.monotonic() + timeout
+        for job in list(self._jobs):
+            if job.alive():
+                job.abort()
+                job.join(max(0.0, deadline - time.monotonic()))
 
     def resume_run(self, devices: Devices, session_id: int, bridge: Any) -> RunJob:
         """Continue a stored session at its first attitude not fully recorded."""
@@ -369,7 +387,7 @@ class GuiServices:
             )
         if self.store.next_plan_index(session_id) is None:
             raise ProceduresInputError(f"session {session_id} is already fully recorded")
-        return RunJob(self, devices, session_id, bridge).start()
+        return self._start(RunJob(self, devices, session_id, bridge))
 
     def done_indices(self, session_id: int) -> list[int]:
         """Plan indices already fully recorded."""

@@ -1,4 +1,5 @@
-"""GUI tests run offscreen, and every test must leave no thread of its own behind."""
+"""GUI tests run offscreen, every test must leave no thread of its own behind, and no
+test may open a modal dialog nobody answers (offscreen it would block forever)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,28 @@ from collections.abc import Iterator
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import pytest  # noqa: E402
+from PySide6.QtWidgets import QFileDialog, QMessageBox  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def no_unanswered_dialogs(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Fail, instead of hanging, a test that reaches a message box or file dialog."""
+    opened: list[str] = []
+
+    def refuse(kind: str, answer: object):  # type: ignore[no-untyped-def]
+        def dialog(*args: object, **kw: object) -> object:
+            opened.append(f"{kind}: {[a for a in args if isinstance(a, str)]}")
+            return answer
+
+        return dialog
+
+    no = QMessageBox.StandardButton.No
+    for name in ("question", "warning", "critical", "information"):
+        monkeypatch.setattr(QMessageBox, name, refuse(f"QMessageBox.{name}", no))
+    monkeypatch.setattr(QFileDialog, "getOpenFileName", refuse("QFileDialog", ("", "")))
+    monkeypatch.setattr(QFileDialog, "getSaveFileName", refuse("QFileDialog", ("", "")))
+    yield
+    assert not opened, f"unanswered modal dialogs opened: {opened}"
 
 
 @pytest.fixture(autouse=True)

@@ -36,9 +36,15 @@ def window(qtbot: Any, tmp_path: Path) -> Any:
         procedure_files=(FAST,),
     )
     w = MainWindow(services, sim=True)
-    qtbot.addWidget(w)
+    # pytest-qt closes its widgets before fixtures tear down: stop the run first, or a
+    # test failing mid-run would close the window into its "abort the run?" question,
+    # a modal dialog nobody answers offscreen: the run then hangs, past pytest-timeout.
+    qtbot.addWidget(w, before_close_func=_stop_everything)
     w.show()
     yield w
+
+
+def _stop_everything(w: MainWindow) -> None:
     w.confirm = lambda *a: True  # type: ignore[method-assign]
     w.shutdown()
 
