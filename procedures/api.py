@@ -64,7 +64,7 @@ def open_store(db: str | Path | None = None, create: bool = True) -> SessionStor
 
 
 @contextlib.contextmanager
-def _session_lock(store: SessionStore, session_id: int) -> Iterator[None]:
+def session_lock(store: SessionStore, session_id: int) -> Iterator[None]:
     """One process records a session at a time (released by the OS if it is killed)."""
     path = store.path.with_name(f"{store.path.name}.session-{session_id}.lock")
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -93,7 +93,8 @@ class _Devices:
                     f()
 
 
-def _profile_path(value: str, bench: Bench, kind: str) -> Path:
+def profile_path(value: str, bench: Bench, kind: str) -> Path:
+    """A bench file's device profile: next to the bench file, as given, or a reference one."""
     from drivers.profiles import reference_profile
 
     p = Path(value)
@@ -124,13 +125,13 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) 
         simb = simbench.start(unit, bench, sim, seed)
         tprof, pprof, port = simb.turntable_profile, simb.probe_profile, None
     else:
-        tprof = load_turntable_profile(_profile_path(
+        tprof = load_turntable_profile(profile_path(
             str(bench.turntable.get("profile", "turntable-tcp")), bench, "turntable"))
         overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
                      if k in bench.turntable}
         if overrides:
             tprof = dataclasses.replace(tprof, **overrides)
-        pprof = load_probe_profile(_profile_path(
+        pprof = load_probe_profile(profile_path(
             str(bench.probe.get("profile", "probe-ascii")), bench, "probe"))
         port = bench.probe.get("port")
     dev = _Devices(Turntable(tprof), Probe(pprof, port), simb)
@@ -155,16 +156,76 @@ def _device_errors() -> Iterator[None]:
         raise RunFailed(str(exc)) from exc
 
 
-def _prepare_table(turntable: Any) -> tuple[float, float, float]:
-    """Clear a latched fault and home if needed; the table's attitude afterwards."""
-    st = turntable.status()
-    if st.fault and not st.estop:
-        turntable.reset()
+def check_serial(probe: Any, expected: str, what: str) -> Any:
+    """The probe's identity, refused (SerialMismatchError) unless its serial is `expected`."""
+    with _device_errors():
+        ident = probe.identify()
+    if str(ident.serial) != expected:
+        raise SerialMismatchError(
+            f"the probe on the bench reports serial {ident.serial!r}, {what} {expected!r}; "
+            f"nothing was recorded")
+    return ident
+
+
+def ready_bench(turntable: Any, probe: Any, procedure: Procedure,
+                on_message: Callable[[str], None] | None = None) -> tuple[float, float, float]:
+    """Set the probe's rate, clear a latched (not e-stop) fault, home if needed; the attitude.
+
+    Blocks while the table homes: call it off a GUI thread. Driver errors are RunFailed.
+    """
+    say = on_message or (lambda _msg: None)
+    with _device_errors():
+        probe.set_rate(int(round(procedure.acquisition.rate_hz)))
         st = turntable.status()
-    if not st.homed:
-        turntable.home()
-    a, t, p = turntable.attitude().as_tuple()
+        if st.fault and not st.estop:
+            say("clearing the turntable's latched fault…")
+            turntable.reset()
+            st = turntable.status()
+        if not st.homed:
+            say("homing the turntable…")
+            turntable.home()
+            say("turntable homed")
+        a, t, p = turntable.attitude().as_tuple()
     return (float(a), float(t), float(p))
+
+
+def prepare_session(
+    store: SessionStore,
+    turntable: Any,
+    probe: Any,
+    bench: Bench,
+    procedure: Procedure,
+    unit: str,
+    *,
+    operator: str | None = None,
+    sim: SimOptions | None = None,
+    on_message: Callable[[str], None] | None = None,
+    unit_label: str = "--unit",
+) -> int:
+    """Check the serial, ready the bench, order the plan and record a new session; its id.
+
+    The one set-up shared by `run_calibration` and the GUI: nothing is recorded unless the
+    probe reports `unit`; the plan is ordered from the table's attitude after homing; a
+    simulated session records its options and the unit's true parameters (`truth`).
+    `unit_label` names where `unit` came from in the mismatch error; `on_message` hears
+    "homing the turntable…" and the like (from the calling thread).
+    """
+    ident = check_serial(probe, unit, f"not {unit_label}")
+    start = ready_bench(turntable, probe, procedure, on_message)
+    atts = list(procedure.attitudes)
+    if procedure.ordering == "optimised":
+        atts = [atts[i] for i in optimise(start, [a.angles for a in atts], bench.kinematics)]
+    sim_rec = None
+    if sim is not None:
+        sim_rec = {**sim.to_dict(), "truth": unit_truth(unit).to_dict()}
+    return store.create_session(
+        operator=operator or os.environ.get("USER", "unknown"),
+        unit_serial=unit, probe_model=ident.model, probe_serial=ident.serial,
+        probe_firmware=ident.firmware, bench_id=bench.id, bench=bench.to_dict(),
+        procedure_name=procedure.name, procedure_text=procedure.text,
+        plan=[(a.key, a.role, *a.angles) for a in atts],
+        simulated=sim is not None, sim=sim_rec, software_version=software_version(),
+    )
 
 
 def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
@@ -209,34 +270,14 @@ def run_calibration(
     store = db if isinstance(db, SessionStore) else open_store(db)
     dev = _connect(b, unit, sim_opt, seed)
     try:
-        with _device_errors():
-            ident = dev.probe.identify()
-        if ident.serial != unit:
-            raise SerialMismatchError(
-                f"the probe on the bench reports serial {ident.serial!r}, not --unit {unit!r}; "
-                f"nothing was recorded")
-        with _device_errors():
-            dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
-            start = _prepare_table(dev.turntable)
-        atts = list(proc.attitudes)
-        if proc.ordering == "optimised":
-            atts = [atts[i] for i in optimise(start, [a.angles for a in atts], b.kinematics)]
-        sim_rec = None
-        if sim_opt is not None:
-            sim_rec = {**sim_opt.to_dict(), "truth": unit_truth(unit).to_dict()}
-        sid = store.create_session(
-            operator=operator or os.environ.get("USER", "unknown"),
-            unit_serial=unit, probe_model=ident.model, probe_serial=ident.serial,
-            probe_firmware=ident.firmware, bench_id=b.id, bench=b.to_dict(),
-            procedure_name=proc.name, procedure_text=proc.text,
-            plan=[(a.key, a.role, *a.angles) for a in atts],
-            simulated=sim_opt is not None, sim=sim_rec, software_version=software_version(),
-        )
+        sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
+                              operator=operator, sim=sim_opt)
+        n_planned = len(store.plan(sid))
         for listener in listeners:
             listener(Event("session", {"id": sid, "uid": store.session(sid).uid,
                                        "unit": unit, "procedure": proc.name,
-                                       "attitudes": len(atts)}))
-        with _session_lock(store, sid):
+                                       "attitudes": n_planned}))
+        with session_lock(store, sid):
             engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
                             b.kinematics, listeners)
             out = _drive(engine, on_engine)
@@ -288,7 +329,7 @@ def resume_session(
             f"session {sid} is complete; nothing to resume (magbench reanalyze {sid} refits)")
     proc = parse_procedure(info.procedure_text, f"<session {sid} procedure>")
     b = Bench.from_dict(info.bench)
-    with _session_lock(store, sid):
+    with session_lock(store, sid):
         todo = store.next_plan_index(sid)
         if todo is None:  # recorded but never fitted (killed during the fit)
             n = len(store.plan(sid))
@@ -297,15 +338,8 @@ def resume_session(
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
         dev = _connect(b, info.unit_serial, sim_opt, seed)
         try:
-            with _device_errors():
-                ident = dev.probe.identify()
-            if ident.serial != info.unit_serial:
-                raise SerialMismatchError(
-                    f"the probe on the bench reports serial {ident.serial!r}, but session "
-                    f"{sid} is unit {info.unit_serial!r}; nothing was recorded")
-            with _device_errors():
-                dev.probe.set_rate(int(round(proc.acquisition.rate_hz)))
-                _prepare_table(dev.turntable)
+            check_serial(dev.probe, info.unit_serial, f"but session {sid} is unit")
+            ready_bench(dev.turntable, dev.probe, proc)
             for listener in listeners:
                 listener(Event("session", {"id": sid, "uid": info.uid, "unit": info.unit_serial,
                                            "procedure": info.procedure_name,

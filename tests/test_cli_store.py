@@ -196,7 +196,7 @@ def test_locked_store_is_one_line_and_exit_2(ran, tmp_path):
 
 
 def test_a_session_being_recorded_cannot_be_resumed_twice(tmp_path, capsys):
-    from procedures.api import _session_lock
+    from procedures.api import session_lock
     from procedures.bench import sim_bench
     from tests.store_helpers import fast_procedure
 
@@ -207,7 +207,7 @@ def test_a_session_being_recorded_cannot_be_resumed_twice(tmp_path, capsys):
         probe_firmware="1", bench_id="SIM-1", bench=sim_bench().to_dict(),
         procedure_name=proc.name,
         procedure_text=proc.text, plan=[(a.key, a.role, *a.angles) for a in proc.attitudes])
-    with _session_lock(store, sid):  # as a running `magbench run` holds it
+    with session_lock(store, sid):  # as a running `magbench run` holds it
         rc = main(["resume", str(sid), "--db", str(store.path)])
     assert rc == 2
     assert f"session {sid} is being recorded by another magbench process" in \

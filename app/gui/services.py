@@ -86,7 +86,7 @@ class Devices:
 
 
 class RunJob:
-    """One run segment in its own thread: home if needed, engine, then fit and verify."""
+    """One run segment in its own thread: engine, then fit and verify (bench readied first)."""
 
     def __init__(
         self, services: GuiServices, devices: Devices, session_id: int, bridge: Any
@@ -114,7 +114,6 @@ class RunJob:
             listeners=[bridge.listener],
             move_timeout_s=services.move_timeout_s,
         )
-        self.rate_hz = proc.acquisition.rate_hz
         self.pause_requested = False
         self._thread = threading.Thread(target=self._run, name="magbench-run", daemon=True)
         self.outcome: dict[str, Any] | None = None
@@ -152,16 +151,11 @@ class RunJob:
         out: dict[str, Any] = {"session_id": self.session_id, "status": "failed"}
         try:
             self.bridge.started.emit(self.session_id, store.plan(self.session_id))
-            st = self.devices.turntable.status()
-            if not st.homed:
-                self.bridge.message.emit("homing the turntable…")
-                self.devices.turntable.home()
-                self.bridge.message.emit("turntable homed")
-            with contextlib.suppress(Exception):
-                self.devices.probe.set_rate(int(round(self.rate_hz)))
-            from procedures.api import _session_lock  # the CLI's lock: one recorder per session
+            # the bench was readied (fault cleared, homed, probe rate set) by start_run or
+            # resume_run, through procedures.api as `magbench run` does
+            from procedures.api import session_lock  # the CLI's lock: one recorder per session
 
-            with _session_lock(store, self.session_id):
+            with session_lock(store, self.session_id):
                 outcome = self.engine.run()
             out.update(
                 status=outcome.status, done=outcome.done, total=outcome.total, error=outcome.error
@@ -170,7 +164,7 @@ class RunJob:
                 self.bridge.message.emit("fitting and verifying…")
                 out["revision"] = self.services.analyse(self.session_id, reason="run")
                 out["summary"] = self.services.summary(self.session_id, None)
-        except Exception as exc:  # before the engine ran (homing) or in the fit
+        except Exception as exc:  # before the engine ran or in the fit
             with contextlib.suppress(Exception):
                 self.devices.turntable.stop()
             out["error_exc"] = exc
@@ -303,58 +297,44 @@ class GuiServices:
     def _profiles(self) -> tuple[Any, Any]:
         """The bench file's device profiles, resolved as `magbench run` resolves them."""
         from drivers.profiles import load_probe_profile, load_turntable_profile
-        from procedures.api import _profile_path  # one resolution rule for CLI and GUI
+        from procedures.api import profile_path  # one resolution rule for CLI and GUI
 
         bench = self.bench()
         tt = str(bench.turntable.get("profile", "turntable-tcp"))
         pr = str(bench.probe.get("profile", "probe-ascii"))
         return (
-            load_turntable_profile(_profile_path(tt, bench, "turntable")),
-            load_probe_profile(_profile_path(pr, bench, "probe")),
+            load_turntable_profile(profile_path(tt, bench, "turntable")),
+            load_probe_profile(profile_path(pr, bench, "probe")),
         )
 
     # --- runs ------------------------------------------------------------------------------
     def start_run(
         self, devices: Devices, procedure: str, unit: str, operator: str, bridge: Any
     ) -> RunJob:
-        """Record a new session for `unit` and start running it (serial checked first)."""
-        from procedures.analysis import software_version
-        from procedures.errors import ProceduresInputError, SerialMismatchError
-        from procedures.ordering import optimise
+        """Record a new session for `unit` and start running it (serial checked first).
+
+        Blocks while the table homes: the window calls it through `Background`.
+        """
+        from procedures.api import prepare_session
+        from procedures.errors import ProceduresInputError
         from procedures.procedure import load_procedure
 
         if not unit:
             raise ProceduresInputError("unit serial: enter the serial number on the probe")
         if not operator:
             raise ProceduresInputError("operator: enter your name")
-        ident = devices.identity
-        if str(ident.serial) != unit:
-            raise SerialMismatchError(
-                f"the probe reports serial {ident.serial}, not {unit}: nothing was recorded"
-            )
         proc = load_procedure(procedure)
-        bench = self.bench()
-        atts = list(proc.attitudes)
-        if proc.ordering == "optimised":
-            here = devices.last_status()
-            start = here.attitude.as_tuple() if here is not None else (0.0, 0.0, 0.0)
-            order = optimise(start, [a.angles for a in atts], bench.kinematics)
-            atts = [atts[i] for i in order]
-        sim = devices.sim is not None
-        sid = self.store.create_session(
+        sid = prepare_session(
+            self.store,
+            devices.turntable,
+            devices.probe,
+            self.bench(),
+            proc,
+            unit,
             operator=operator,
-            unit_serial=unit,
-            probe_model=str(ident.model),
-            probe_serial=str(ident.serial),
-            probe_firmware=str(ident.firmware),
-            bench_id=bench.id,
-            bench=bench.to_dict(),
-            procedure_name=proc.name,
-            procedure_text=proc.text,
-            plan=[(a.key, a.role, a.alpha_deg, a.theta_deg, a.phi_deg) for a in atts],
-            simulated=sim,
-            sim=devices.sim_options.to_dict() if sim and devices.sim_options else None,
-            software_version=software_version(),
+            sim=devices.sim_options if devices.sim is not None else None,
+            on_message=bridge.message.emit,
+            unit_label="the unit entered",
         )
         return self._start(RunJob(self, devices, sid, bridge))
 
@@ -376,17 +356,20 @@ class GuiServices:
                 job.join(max(0.0, deadline - time.monotonic()))
 
     def resume_run(self, devices: Devices, session_id: int, bridge: Any) -> RunJob:
-        """Continue a stored session at its first attitude not fully recorded."""
-        from procedures.errors import ProceduresInputError, SerialMismatchError
+        """Continue a stored session at its first attitude not fully recorded.
+
+        Blocks while the table homes: the window calls it through `Background`.
+        """
+        from procedures.api import check_serial, ready_bench
+        from procedures.errors import ProceduresInputError
 
         info = self.store.session(session_id)
-        if str(devices.identity.serial) != info.probe_serial:
-            raise SerialMismatchError(
-                f"session {session_id} is unit {info.probe_serial}, but the probe on the "
-                f"bench reports {devices.identity.serial}"
-            )
         if self.store.next_plan_index(session_id) is None:
             raise ProceduresInputError(f"session {session_id} is already fully recorded")
+        check_serial(devices.probe, info.unit_serial, f"but session {session_id} is unit")
+        ready_bench(
+            devices.turntable, devices.probe, self.procedure_of(info), bridge.message.emit
+        )
         return self._start(RunJob(self, devices, session_id, bridge))
 
     def done_indices(self, session_id: int) -> list[int]:
