@@ -21,7 +21,7 @@ from calibration.error_model import (
     correction_jacobian,
     physical_jacobian,
 )
-from calibration.errors import CalibrationInputError
+from calibration.errors import CalibrationInputError, parse_json
 from calibration.reference import FieldReference
 
 FloatArray = NDArray[np.float64]
@@ -358,10 +358,4 @@ class CalibrationResult:
     @classmethod
     def from_json(cls, text: str, where: str = "result") -> CalibrationResult:
         """Parse JSON text (``where`` names the source in error messages)."""
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise CalibrationInputError(
-                f"{where}: line {exc.lineno}: not JSON ({exc.msg})"
-            ) from None
-        return cls.from_dict(d, where)
+        return cls.from_dict(parse_json(text, where), where)

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calibration.error_model import TriadParams
-from calibration.errors import CalibrationInputError
+from calibration.errors import CalibrationInputError, parse_json
 from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.reference import FieldReference
@@ -91,13 +91,7 @@ class ProbeTruth:
     @classmethod
     def from_json(cls, text: str, where: str = "truth") -> ProbeTruth:
         """Parse JSON text."""
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise CalibrationInputError(
-                f"{where}: line {exc.lineno}: not JSON ({exc.msg})"
-            ) from None
-        return cls.from_dict(d, where)
+        return cls.from_dict(parse_json(text, where), where)
 
     @classmethod
     def ideal(cls) -> ProbeTruth:
