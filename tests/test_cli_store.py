@@ -102,15 +102,11 @@ def test_resume_of_a_complete_session_is_refused(ran, capsys):
     assert "session 1 is complete; nothing to resume" in capsys.readouterr().err
 
 
-def test_serial_mismatch_stops_before_anything_is_recorded(tmp_path, capsys):
-    """A bench file pointing at a running bench whose probe is another unit."""
-    from drivers.sim import ProbeIdentityData, start_simulated_bench
-
-    with start_simulated_bench(identity=ProbeIdentityData(serial="OTHER-7")) as sim:
-        bench = tmp_path / "bench.toml"
-        bench.write_text(f"""
+def bench_on(sim, bench_id: str, turntable_extra: str = "", tail: str = "") -> str:
+    """A bench file pointing at a running simulated bench (real TCP port and pty)."""
+    return (f"""
 [bench]
-id = "B-T"
+id = "{bench_id}"
 lab = "test lab"
 [location]
 latitude_deg = 55.7
@@ -124,10 +120,19 @@ profile = "turntable-tcp"
 axis_accuracy_deg = 0.01
 host = "127.0.0.1"
 port = {sim.server.port}
-[probe]
+""" + turntable_extra + f"""[probe]
 profile = "probe-ascii"
 port = "{sim.probe_path}"
-""")
+""" + tail)
+
+
+def test_serial_mismatch_stops_before_anything_is_recorded(tmp_path, capsys):
+    """A bench file pointing at a running bench whose probe is another unit."""
+    from drivers.sim import ProbeIdentityData, start_simulated_bench
+
+    with start_simulated_bench(identity=ProbeIdentityData(serial="OTHER-7")) as sim:
+        bench = tmp_path / "bench.toml"
+        bench.write_text(bench_on(sim, "B-T"))
         db = tmp_path / "s.sqlite"
         before = sim.world.attitude()
         rc = main(["run", "--procedure", "quick-12", "--unit", "SN-1", "--bench", str(bench),
@@ -240,30 +245,9 @@ def test_run_with_a_bench_file_on_devices_it_does_not_start(tmp_path, capsys):
     with start_simulated_bench(probe.sample, identity=ProbeIdentityData(serial="SN-BENCH"),
                                config=TurntableSimConfig(speed_scale=20.0)) as sim:
         bench = tmp_path / "bench.toml"
-        bench.write_text(f"""
-[bench]
-id = "B-REAL"
-lab = "test lab"
-[location]
-latitude_deg = 55.7
-longitude_deg = 37.6
-[field]
-source = "measured"
-total_nt = 50000
-dip_deg = 65
-[turntable]
-profile = "turntable-tcp"
-axis_accuracy_deg = 0.01
-host = "127.0.0.1"
-port = {sim.server.port}
-speed_deg_s = 400
-accel_deg_s2 = 24000
-[probe]
-profile = "probe-ascii"
-port = "{sim.probe_path}"
-[tolerances."MB-3"]
-azimuth_deg = 0.2
-""")
+        bench.write_text(bench_on(sim, "B-REAL", turntable_extra="speed_deg_s = 400\n"
+                                    "accel_deg_s2 = 24000\n",
+                                    tail='[tolerances."MB-3"]\nazimuth_deg = 0.2\n'))
         db = tmp_path / "s.sqlite"
         rc = main(["run", "--procedure", str(proc), "--unit", "SN-BENCH", "--bench", str(bench),
                    "--db", str(db), "--quiet"])
