@@ -8,16 +8,11 @@ always sends stop first. Limits are checked before anything is sent.
 from __future__ import annotations
 
 import contextlib
-import logging
 import math
 import threading
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
-
-from pymodbus.client import ModbusSerialClient, ModbusTcpClient
-from pymodbus.exceptions import ModbusException
-from pymodbus.framer import FramerType
 
 from drivers.errors import (
     EmergencyStop,
@@ -32,15 +27,12 @@ from drivers.errors import (
     TurntableError,
     TurntableFault,
 )
+from drivers.modbus_link import Client, call, make_client, where
 from drivers.profiles import TurntableProfile
 from drivers.registers import bit, decode_angle, encode_angle
 from drivers.types import Attitude, TurntableStatus
 
 AXES = ("alpha", "theta", "phi")
-
-# pymodbus logs every timeout at ERROR; the driver raises its own exception for those, so
-# keep pymodbus quiet unless the application configures logging itself.
-logging.getLogger("pymodbus").addHandler(logging.NullHandler())
 
 
 class Turntable:
@@ -48,7 +40,7 @@ class Turntable:
 
     def __init__(self, profile: TurntableProfile) -> None:
         self.profile = profile
-        self._client: ModbusTcpClient | ModbusSerialClient | None = None
+        self._client: Client | None = None
         self._lock = threading.RLock()
         self._hb_value: int | None = None
         self._hb_changed = 0.0
@@ -60,21 +52,10 @@ class Turntable:
     def connect(self) -> Turntable:
         """Open the Modbus link, check the controller answers, and set the profile speed."""
         p = self.profile
-        attempts = p.retries + 1
-        per_try = p.timeout_s / attempts   # the profile's timeout covers all retries
-        if p.transport == "tcp":
-            self._client = ModbusTcpClient(p.host, port=p.port, timeout=per_try,
-                                           retries=p.retries, reconnect_delay=0.05,
-                                           reconnect_delay_max=0.5)
-        else:
-            self._client = ModbusSerialClient(p.serial_port, framer=FramerType.RTU,
-                                              baudrate=p.baud, parity=p.parity,
-                                              stopbits=p.stopbits, bytesize=p.bytesize,
-                                              timeout=per_try, retries=p.retries)
+        self._client = make_client(p)
         if not self._client.connect():
-            where = f"{p.host}:{p.port}" if p.transport == "tcp" else p.serial_port
             self._client = None
-            raise NoResponse(f"turntable: cannot connect to {where}")
+            raise NoResponse(f"turntable: cannot connect to {where(p)}")
         self.status()
         self.set_speed(p.speed_deg_s)
         return self
@@ -97,22 +78,8 @@ class Turntable:
         if self._client is None:
             raise NoResponse("turntable: not connected (call connect() first)")
         with self._lock:
-            try:
-                rr = fn(*args, device_id=self.profile.device_id, **kw)
-            except ModbusException as exc:
-                # ModbusIOException (silence) and ConnectionException (refused, closed)
-                raise NoResponse(f"turntable: no answer to {what} within "
-                                 f"{self.profile.timeout_s:g} s ({_short(exc)})") from None
-            except OSError as exc:
-                raise NoResponse(f"turntable: line error on {what} ({exc})") from None
-        if rr is None:   # sent with no_response_expected
-            return None
-        if rr.isError():
-            code = int(getattr(rr, "exception_code", 0) or 0)
-            raise ModbusExceptionError(
-                f"turntable: Modbus exception {code} ({_EXC_NAMES.get(code, 'unknown')}) "
-                f"in reply to {what}", code)
-        return rr
+            return call(self.profile, "turntable", what, fn, *args, no_response=NoResponse,
+                        modbus_exception=ModbusExceptionError, **kw)
 
     def _write(self, address: int, values: list[int], what: str) -> None:
         client = self._client
@@ -350,13 +317,3 @@ def _span(inputs: Any) -> tuple[int, int]:
     lo = min(inputs.values())
     hi = max(addr + (2 if key.startswith("actual_") else 1) for key, addr in inputs.items())
     return lo, hi - lo
-
-
-def _short(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    return text[:120]
-
-
-_EXC_NAMES = {1: "illegal function", 2: "illegal data address", 3: "illegal data value",
-              4: "device failure", 5: "acknowledge", 6: "device busy",
-              10: "gateway path unavailable", 11: "gateway target failed to respond"}
