@@ -10,7 +10,7 @@ from typing import Any
 
 
 class DriverError(Exception):
-    """Any failure of a turntable or probe driver."""
+    """Any failure of a turntable, chamber or probe driver."""
 
 
 class ProfileError(DriverError):
@@ -77,6 +77,56 @@ class TargetOutOfLimits(TurntableError):
 
 class MoveTimeout(TurntableError):
     """A move or homing did not reach position within its timeout."""
+
+
+# --- thermal chamber -----------------------------------------------------------------
+# Every message ends with what to do, as the turntable's do: the run engine stops the table
+# and puts the heater in its safe state; the technician needs to know what to clear.
+
+
+class ChamberError(DriverError):
+    """A thermal chamber failure."""
+
+
+class ChamberNoResponse(ChamberError):
+    """The chamber controller did not answer a Modbus request (silent, wrong id, unplugged)."""
+
+
+class ChamberModbusException(ChamberError):
+    """The chamber controller answered a request with a Modbus exception response."""
+
+    def __init__(self, message: str, exception_code: int) -> None:
+        self.exception_code = exception_code
+        super().__init__(message)
+
+
+class ChamberFault(ChamberError):
+    """The controller reports a fault in its status bits; `air_c` is its last air reading
+    (None when the sensor is broken)."""
+
+    def __init__(self, message: str, air_c: float | None = None) -> None:
+        self.air_c = air_c
+        super().__init__(message)
+
+
+class ChamberAlarm(ChamberFault):
+    """The controller's alarm is latched (deviation, door, an external contact)."""
+
+
+class SensorBreak(ChamberFault):
+    """The controller's air sensor is open or shorted: its process value is meaningless."""
+
+
+class OverTemperatureTrip(ChamberFault):
+    """The over-temperature protection tripped: heater off, latched until reset_alarm()."""
+
+
+class ChamberHeartbeatFrozen(ChamberError):
+    """The chamber controller's heartbeat register stopped counting: it is hung."""
+
+
+class SetpointOutOfRange(ChamberError):
+    """A setpoint or ramp limit lies outside the profile's rated range (nothing was sent)."""
 
 
 # --- probe ---------------------------------------------------------------------------

@@ -17,7 +17,8 @@ from typing import Any, Literal
 
 from drivers.errors import ProfileError
 
-REFERENCE_PROFILES = ("turntable-tcp", "turntable-rtu", "probe-ascii", "probe-binary")
+REFERENCE_PROFILES = ("turntable-tcp", "turntable-rtu", "probe-ascii", "probe-binary",
+                      "chamber-tcp", "chamber-rtu")
 
 # Units the probe may report in, and the factor to the driver's units (nT, m/s^2).
 MAG_UNITS = {"nT": 1.0, "uT": 1000.0, "mG": 100.0, "G": 100000.0}
@@ -117,6 +118,52 @@ class ProbeProfile:
     def acc_factor(self) -> float:
         """Multiply a raw accelerometer reading by this to get m/s^2."""
         return ACC_UNITS[self.acc_unit]
+
+
+# --- thermal chamber ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ChamberProfile:
+    """Everything a chamber driver needs to know about one temperature controller.
+
+    Values (setpoint, ramp, air, working setpoint, heater output) share one encoding:
+    a signed int16 of `value_scale` counts per unit, or a float32 in two registers.
+    """
+
+    path: str
+    name: str
+    driver: str   # key of drivers.chamber.CHAMBER_DRIVERS
+    transport: Literal["tcp", "rtu"]
+    host: str
+    port: int
+    serial_port: str
+    baud: int
+    parity: str
+    stopbits: int
+    bytesize: int
+    device_id: int
+    value_encoding: Literal["int16", "float32"]
+    value_scale: float   # counts per deg C (and per deg C/min, per %) when int16
+    word_order: Literal["big", "little"]
+    holding: Mapping[str, int]
+    inputs: Mapping[str, int]
+    modes: Mapping[str, int]
+    commands: Mapping[str, int]
+    status_bits: Mapping[str, int]
+    min_c: float           # the chamber's rated range: setpoints outside are refused
+    max_c: float
+    max_ramp_c_min: float
+    sensor_break_c: float  # what the air reads when the sensor is broken
+    timeout_s: float
+    retries: int
+    poll_interval_s: float
+    heartbeat_timeout_s: float
+
+    @property
+    def value_width(self) -> int:
+        """Registers one value takes (1 for int16, 2 for float32)."""
+        return 1 if self.value_encoding == "int16" else 2
 
 
 # --- validation ----------------------------------------------------------------------
@@ -351,4 +398,74 @@ def load_probe_profile(path: str | Path) -> ProbeProfile:
         max_line=r.get("framing", "max_line", int, default=256, min=32, max=4096),
     )
     r.check_unknown()
+    return profile
+
+
+CHAMBER_HOLDING_KEYS = ("setpoint", "ramp_rate", "mode", "command")
+CHAMBER_INPUT_KEYS = ("air", "working_setpoint", "heater_output", "status", "heartbeat")
+CHAMBER_VALUE_KEYS = {"holding": ("setpoint", "ramp_rate"),
+                      "input": ("air", "working_setpoint", "heater_output")}
+CHAMBER_MODE_KEYS = ("off", "auto")
+CHAMBER_COMMAND_KEYS = ("reset_alarm",)
+CHAMBER_STATUS_KEYS = ("at_setpoint", "ramping", "alarm", "sensor_break", "over_temperature")
+
+
+def load_chamber_profile(path: str | Path) -> ChamberProfile:
+    """Read and validate a thermal chamber profile TOML file."""
+    r = _read(path, "chamber")
+    transport = r.get("transport", "type", str, choices=("tcp", "rtu"))
+    tcp = transport == "tcp"
+    encoding = r.get("encoding", "value", str, choices=("int16", "float32"))
+    scale = r.get("encoding", "scale", float, positive=True) if encoding == "int16" else 1.0
+    min_c = r.get("range", "min_c", float, min=-273.15)
+    profile = ChamberProfile(
+        path=r.path,
+        name=r.get("device", "name", str, default=Path(r.path).stem),
+        driver=r.get("device", "driver", str, default="modbus-pid"),
+        transport=transport,
+        host=r.get("transport", "host", str) if tcp else "",
+        port=r.get("transport", "port", int, min=0, max=65535) if tcp else 0,
+        serial_port=r.get("transport", "serial_port", str) if not tcp else "",
+        baud=r.get("transport", "baud", int, positive=True) if not tcp else 0,
+        parity=r.get("transport", "parity", str, default="N", choices=("N", "E", "O")),
+        stopbits=r.get("transport", "stopbits", int, default=1, choices=(1, 2)),
+        bytesize=r.get("transport", "bytesize", int, default=8, choices=(7, 8)),
+        device_id=r.get("transport", "device_id", int, min=0, max=247),
+        value_encoding=encoding,
+        value_scale=scale,
+        word_order=r.get("encoding", "word_order", str, default="big",
+                         choices=("big", "little")),
+        holding=r.int_map("holding", 0, 65535, CHAMBER_HOLDING_KEYS),
+        inputs=r.int_map("input", 0, 65535, CHAMBER_INPUT_KEYS),
+        modes=r.int_map("modes", 0, 65535, CHAMBER_MODE_KEYS),
+        commands=r.int_map("commands", 1, 65535, CHAMBER_COMMAND_KEYS),
+        status_bits=r.int_map("status_bits", 0, 15, CHAMBER_STATUS_KEYS),
+        min_c=min_c,
+        max_c=r.get("range", "max_c", float, min=min_c),
+        max_ramp_c_min=r.get("range", "max_ramp_c_min", float, positive=True),
+        sensor_break_c=r.get("encoding", "sensor_break_c", float),
+        timeout_s=r.get("timing", "timeout_s", float, positive=True),
+        retries=r.get("timing", "retries", int, min=0, max=10),
+        poll_interval_s=r.get("timing", "poll_interval_s", float, positive=True),
+        heartbeat_timeout_s=r.get("timing", "heartbeat_timeout_s", float, positive=True),
+    )
+    r.known |= {("transport", k) for k in ("host", "port", "serial_port", "baud")}
+    if encoding == "float32":
+        r.known.add(("encoding", "scale"))
+    r.check_unknown()
+    if encoding == "int16":
+        top = 32767 / scale
+        for key in ("min_c", "max_c", "max_ramp_c_min"):
+            value = getattr(profile, key)
+            if abs(value) > top:
+                raise r.fail("range", key, f"{value:g} does not fit an int16 at scale "
+                             f"{scale:g} (at most {top:g})")
+    # A two-register value must not cover another register of the same table.
+    for section, table in (("holding", profile.holding), ("input", profile.inputs)):
+        for key in CHAMBER_VALUE_KEYS[section]:
+            span = range(table[key], table[key] + profile.value_width)
+            for other, addr in table.items():
+                if other != key and addr in span:
+                    raise r.fail(section, key, f"overlaps {section}.{other} "
+                                 f"(a {encoding} value takes {profile.value_width} registers)")
     return profile
