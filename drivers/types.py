@@ -1,4 +1,4 @@
-"""Plain values the drivers hand out: attitudes, turntable status, probe samples."""
+"""Plain values the drivers hand out: attitudes, turntable and chamber status, probe samples."""
 
 from __future__ import annotations
 
@@ -66,3 +66,33 @@ class ProbeStats:
     garbage_bytes: int = 0
     bytes_read: int = 0
     last_seq: int | None = field(default=None)
+
+
+@dataclass(frozen=True)
+class ChamberStatus:
+    """One read of a thermal chamber controller's inputs: temperatures deg C, heater %.
+
+    `air_c` is None when the controller reports a broken sensor (its reading is then a
+    sentinel, not a temperature).
+    """
+
+    air_c: float | None
+    working_setpoint_c: float
+    heater_pct: float   # negative while cooling
+    at_setpoint: bool
+    ramping: bool
+    alarm: bool
+    sensor_break: bool
+    over_temperature: bool
+    heartbeat: int
+    raw_status: int = 0
+
+
+@dataclass(frozen=True)
+class ChamberSettings:
+    """What the chamber controller was told: setpoint deg C, ramp limit deg C/min (0: none),
+    mode name ('off', 'auto', or 'unknown(N)')."""
+
+    setpoint_c: float
+    ramp_c_min: float
+    mode: str
