@@ -1,9 +1,11 @@
-"""Simulators that speak the reference wire protocols: the turntable as a real pymodbus
-server (TCP on loopback or RTU over a pty pair) and the probe on a pty, sharing one
-`World` so the probe sees the turntable's actual attitude.
+"""Simulators that speak the reference wire protocols: the turntable and the thermal
+chamber as real pymodbus servers (TCP on loopback or RTU over a pty pair) and the probe on
+a pty, sharing one `World` so the probe sees the turntable's actual attitude and the
+chamber's effect on its temperature.
 
-`start_simulated_bench(source)` starts both in this process (threads) and returns where
-they listen; use it as a context manager, or call `stop()`.
+`start_simulated_bench(source)` starts them in this process (threads) and returns where
+they listen; use it as a context manager, or call `stop()`. The chamber starts only when
+asked (`chamber=True` or a chamber profile).
 """
 
 from __future__ import annotations
@@ -13,22 +15,42 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from drivers.profiles import (
+    ChamberProfile,
     ProbeProfile,
     TurntableProfile,
+    load_chamber_profile,
     load_probe_profile,
     load_turntable_profile,
     reference_profile,
 )
-from drivers.sim.modbus_server import ModbusTurntableServer
-from drivers.sim.probe_sim import ProbeIdentityData, ProbeSimulator, Source, ideal_source
+from drivers.sim.chamber_sim import (
+    CHAMBER_FAULTS,
+    ChamberSimConfig,
+    ChamberSimulator,
+    ThermalState,
+)
+from drivers.sim.modbus_server import ModbusSimServer, ModbusTurntableServer
+from drivers.sim.probe_sim import (
+    ProbeIdentityData,
+    ProbeSimulator,
+    Source,
+    ThermalSource,
+    ideal_source,
+)
 from drivers.sim.turntable_sim import TurntableSimConfig, TurntableSimulator
 from drivers.sim.world import World
 
 __all__ = [
+    "CHAMBER_FAULTS",
+    "ChamberSimConfig",
+    "ChamberSimulator",
+    "ModbusSimServer",
     "ModbusTurntableServer",
     "ProbeIdentityData",
     "ProbeSimulator",
     "SimulatedBench",
+    "ThermalSource",
+    "ThermalState",
     "TurntableSimConfig",
     "TurntableSimulator",
     "World",
@@ -39,7 +61,8 @@ __all__ = [
 
 @dataclass
 class SimulatedBench:
-    """A running pair of simulators and the profiles a driver uses to reach them."""
+    """Running simulators and the profiles a driver uses to reach them (the chamber's
+    three fields are None when no chamber was asked for)."""
 
     world: World
     turntable: TurntableSimulator
@@ -47,6 +70,9 @@ class SimulatedBench:
     probe: ProbeSimulator
     turntable_profile: TurntableProfile   # points at the running server
     probe_profile: ProbeProfile           # points at the probe's pty link
+    chamber: ChamberSimulator | None = None
+    chamber_server: ModbusSimServer | None = None
+    chamber_profile: ChamberProfile | None = None   # points at the chamber's server
 
     @property
     def modbus_address(self) -> str:
@@ -54,14 +80,21 @@ class SimulatedBench:
         return self.server.address
 
     @property
+    def chamber_address(self) -> str:
+        """The chamber's 'host:port' (tcp) or pty path (rtu); '' without a chamber."""
+        return self.chamber_server.address if self.chamber_server is not None else ""
+
+    @property
     def probe_path(self) -> str:
         """Stable path of the probe's pty (a link that survives a simulated replug)."""
         return self.probe.path
 
     def stop(self) -> None:
-        """Stop both simulators, their threads, loops and ptys."""
+        """Stop every simulator, their threads, loops and ptys."""
         self.probe.stop()
         self.server.stop()
+        if self.chamber_server is not None:
+            self.chamber_server.stop()
 
     def __enter__(self) -> SimulatedBench:
         return self
@@ -70,18 +103,23 @@ class SimulatedBench:
         self.stop()
 
 
-def start_simulated_bench(source: Source | None = None, *, seed: int = 0,
+def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed: int = 0,
                           turntable_profile: TurntableProfile | str | Path | None = None,
                           probe_profile: ProbeProfile | str | Path | None = None,
                           transport: str | None = None, host: str = "127.0.0.1",
                           port: int = 0, time_scale: float = 1.0,
                           config: TurntableSimConfig | None = None,
                           faults: dict[str, float] | None = None,
-                          identity: ProbeIdentityData | None = None) -> SimulatedBench:
-    """Start the turntable and probe simulators in this process (port 0: any free port).
+                          identity: ProbeIdentityData | None = None,
+                          chamber: bool | ChamberProfile | str | Path = False,
+                          chamber_config: ChamberSimConfig | None = None,
+                          chamber_transport: str | None = None,
+                          chamber_faults: tuple[str, ...] = ()) -> SimulatedBench:
+    """Start the turntable and probe simulators in this process (port 0: any free port),
+    and the thermal chamber too when `chamber` is True or a chamber profile.
 
     `faults` maps probe or turntable fault names to a rate (probe) or anything (table)
-    to inject from the start.
+    to inject from the start; `chamber_faults` names chamber faults to inject.
     """
     tprof = _turntable(turntable_profile)
     pprof = _probe(probe_profile)
@@ -103,12 +141,46 @@ def start_simulated_bench(source: Source | None = None, *, seed: int = 0,
                                     baud=tprof.baud or 115200)
     pprof = dataclasses.replace(pprof, port=probe.path)
     bench = SimulatedBench(world, table, server, probe, tprof, pprof)
+    if chamber is not False:
+        try:
+            _start_chamber(bench, chamber, chamber_config, chamber_transport, host, seed)
+        except BaseException:
+            bench.stop()
+            raise
+        assert bench.chamber is not None
+        for name in chamber_faults:
+            bench.chamber.inject(name)
+    elif chamber_faults:
+        bench.stop()
+        raise ValueError("chamber_faults given without a chamber")
     for name, rate in (faults or {}).items():
         if name in ("garbage", "bad_checksum", "drop", "silence", "unplug"):
             probe.inject(name, rate)
         else:
             table.inject(name)
     return bench
+
+
+def _start_chamber(bench: SimulatedBench, chamber: bool | ChamberProfile | str | Path,
+                   config: ChamberSimConfig | None, transport: str | None, host: str,
+                   seed: int) -> None:
+    """Start the chamber simulator and its server on the bench's world (port: any free)."""
+    if isinstance(chamber, ChamberProfile):
+        cprof = chamber
+    elif isinstance(chamber, bool):
+        cprof = load_chamber_profile(reference_profile("chamber-tcp"))
+    else:
+        cprof = load_chamber_profile(chamber)
+    sim = ChamberSimulator(cprof, bench.world, config, seed=seed)
+    baud = cprof.baud or 19200
+    server = ModbusSimServer(sim, transport=transport or cprof.transport, host=host, port=0,
+                             baud=baud, name="chamber").start()
+    if server.transport == "tcp":
+        cprof = dataclasses.replace(cprof, transport="tcp", host=host, port=server.port)
+    else:
+        cprof = dataclasses.replace(cprof, transport="rtu", serial_port=server.serial_path,
+                                    baud=baud)
+    bench.chamber, bench.chamber_server, bench.chamber_profile = sim, server, cprof
 
 
 def _turntable(p: TurntableProfile | str | Path | None) -> TurntableProfile:

@@ -1,5 +1,6 @@
-"""A real pymodbus server in front of a `TurntableSimulator`: TCP on loopback, or RTU
-over a pseudo-terminal pair, on its own asyncio loop in a background thread."""
+"""A real pymodbus server in front of a register-mapped simulator (the turntable's or the
+chamber's): TCP on loopback, or RTU over a pseudo-terminal pair, on its own asyncio loop
+in a background thread."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import collections
 import logging
 import threading
 import time
-from typing import Any
+from collections.abc import Collection, Mapping
+from typing import Any, Protocol
 
 from pymodbus.constants import ExcCodes
 from pymodbus.exceptions import NoSuchIdException
@@ -18,16 +20,41 @@ from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from drivers.sim.pty_pair import NullModem
-from drivers.sim.turntable_sim import TurntableSimulator
 
 READ_INPUT, READ_HOLDING = 4, 3
 
 
-class ModbusTurntableServer:
-    """Serve a turntable simulator over Modbus TCP (`transport='tcp'`) or RTU on a pty."""
+class RegisterMap(Protocol):
+    """The part of a device profile the server needs."""
 
-    def __init__(self, sim: TurntableSimulator, transport: str = "tcp",
-                 host: str = "127.0.0.1", port: int = 0, baud: int = 115200) -> None:
+    @property
+    def device_id(self) -> int: ...
+    @property
+    def holding(self) -> Mapping[str, int]: ...
+    @property
+    def inputs(self) -> Mapping[str, int]: ...
+
+
+class RegisterDevice(Protocol):
+    """A simulated controller: its profile, holding image, input image and faults."""
+
+    @property
+    def profile(self) -> RegisterMap: ...
+    @property
+    def faults(self) -> Collection[str]: ...
+    @property
+    def hr(self) -> list[int]: ...
+
+    def input_registers(self) -> list[int]: ...
+    def write_holding(self, address: int, values: list[int]) -> list[int]: ...
+
+
+class ModbusSimServer:
+    """Serve a simulated controller over Modbus TCP (`transport='tcp'`) or RTU on a pty."""
+
+    def __init__(self, sim: RegisterDevice, transport: str = "tcp",
+                 host: str = "127.0.0.1", port: int = 0, baud: int = 115200,
+                 name: str = "turntable") -> None:
         if transport not in ("tcp", "rtu"):
             raise ValueError(f"transport must be 'tcp' or 'rtu', got {transport!r}")
         self.sim = sim
@@ -35,6 +62,7 @@ class ModbusTurntableServer:
         self.host = host
         self.port = port
         self.baud = baud
+        self.name = name                 # for messages and the thread's name
         self.serial_path = ""            # the client's end of the pty pair (rtu)
         self._modem: NullModem | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -131,16 +159,17 @@ class ModbusTurntableServer:
             loop.close()
 
     # --- life cycle ----------------------------------------------------------------
-    def start(self) -> ModbusTurntableServer:
+    def start(self) -> ModbusSimServer:
         """Start serving; returns once the server listens (port known for TCP)."""
         if self.transport == "rtu":
             self._modem = NullModem()
             self.serial_path = self._modem.path_b
-        self._thread = threading.Thread(target=self._run, name="modbus-sim", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=f"modbus-sim-{self.name}",
+                                        daemon=True)
         self._thread.start()
         if not self._ready.wait(10) or self._error:
             self.stop()
-            raise RuntimeError(f"simulated turntable did not start: {self._error}")
+            raise RuntimeError(f"simulated {self.name} did not start: {self._error}")
         return self
 
     def stop(self) -> None:
@@ -169,8 +198,12 @@ class ModbusTurntableServer:
         """Where a client connects: 'host:port' (tcp) or the pty path (rtu)."""
         return f"{self.host}:{self.port}" if self.transport == "tcp" else self.serial_path
 
-    def __enter__(self) -> ModbusTurntableServer:
+    def __enter__(self) -> ModbusSimServer:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+# The name the turntable's callers know it by.
+ModbusTurntableServer = ModbusSimServer

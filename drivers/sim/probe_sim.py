@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import inspect
 import os
 import random
 import select
@@ -31,6 +32,10 @@ Vec3 = tuple[float, float, float]
 # source(alpha_deg, theta_deg, phi_deg, t_s) -> (mag3 nT, acc3 m/s^2, temp_c); mag3 and acc3
 # may be any indexable of three floats (a tuple, a numpy array).
 Source = Callable[[float, float, float, float], tuple[Any, Any, float]]
+# A source that takes a fifth argument, the probe's true temperature in deg C from the
+# world's chamber, is given it whenever a chamber simulator is attached to the world (a
+# four-argument source keeps reporting its own temperature).
+ThermalSource = Callable[[float, float, float, float, float], tuple[Any, Any, float]]
 PROBE_FAULTS = ("garbage", "bad_checksum", "drop", "silence", "unplug")
 
 # Decimal places per field in ASCII frames: 0.1 nT, 1e-5 m/s^2, 0.01 degC.
@@ -51,8 +56,8 @@ def ideal_source(total_nt: float = 50000.0, dip_deg: float = 65.0,
     """A perfect triad pair: case-frame field and gravity, no errors (for tests and demos)."""
     import math
 
-    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float
-               ) -> tuple[Vec3, Vec3, float]:
+    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float,
+               probe_temp_c: float | None = None) -> tuple[Vec3, Vec3, float]:
         a, th, ph, d = (math.radians(x) for x in (alpha_deg, theta_deg, phi_deg, dip_deg))
         b0 = (total_nt * math.cos(d), 0.0, total_nt * math.sin(d))
         # v3 = Cz(phi) Cy(theta) Cz(alpha) v0 (docs/protocols.md frames, passive rotations)
@@ -64,7 +69,7 @@ def ideal_source(total_nt: float = 50000.0, dip_deg: float = 65.0,
         gx = -g * math.sin(th) * math.cos(ph)
         gy = g * math.sin(th) * math.sin(ph)
         gz = g * math.cos(th)
-        return (x, y, z), (gx, gy, gz), temp_c
+        return (x, y, z), (gx, gy, gz), temp_c if probe_temp_c is None else probe_temp_c
 
     return source
 
@@ -72,13 +77,15 @@ def ideal_source(total_nt: float = 50000.0, dip_deg: float = 65.0,
 class ProbeSimulator:
     """The probe end of a pty, reachable at a stable link path that survives a replug."""
 
-    def __init__(self, source: Source | None = None, profile: ProbeProfile | None = None,
+    def __init__(self, source: Source | ThermalSource | None = None,
+                 profile: ProbeProfile | None = None,
                  world: World | None = None, identity: ProbeIdentityData | None = None,
                  seed: int = 0, link_dir: str | None = None) -> None:
         if profile is None:
             profile = load_probe_profile(reference_profile("probe-ascii"))
         self.profile = profile
-        self.source = source or ideal_source()
+        self.source: Source | ThermalSource = source or ideal_source()
+        self._thermal_for: tuple[object, bool] = (None, False)   # (source, takes temp)
         self.error: BaseException | None = None   # what stopped the stream, if anything
         self.world = world or World()
         self.identity = identity or ProbeIdentityData()
@@ -211,6 +218,17 @@ class ProbeSimulator:
                         self._streaming = False
                 self._flush()
 
+    def _sample(self, t: float) -> tuple[Any, Any, float]:
+        """The source's reading at world time t, given the probe's temperature if the world
+        has a chamber and the source takes it."""
+        fn: Callable[..., tuple[Any, Any, float]] = self.source
+        if self._thermal_for[0] is not fn:
+            self._thermal_for = (fn, _takes_temperature(fn))
+        temp = self.world.probe_temp_c(t) if self._thermal_for[1] else None
+        if temp is None:
+            return fn(*self.world.attitude(t), t)
+        return fn(*self.world.attitude(t), t, temp)
+
     def _read_commands(self, master: int) -> None:
         try:
             data = os.read(master, 4096)
@@ -284,7 +302,7 @@ class ProbeSimulator:
             if "drop" in faults and self.rng.random() < faults["drop"]:
                 self.frames_dropped += 1
                 continue
-            mag, acc, temp = self.source(*self.world.attitude(t), t)
+            mag, acc, temp = self._sample(t)
             named = {"mx": mag[0] * mag_k, "my": mag[1] * mag_k, "mz": mag[2] * mag_k,
                      "ax": acc[0] * acc_k, "ay": acc[1] * acc_k, "az": acc[2] * acc_k,
                      "temp_c": temp}
@@ -330,3 +348,14 @@ class ProbeSimulator:
         del self._out[:written]
         self._bucket -= written
         self.bytes_sent += written
+
+
+def _takes_temperature(fn: Callable[..., Any]) -> bool:
+    """Whether `fn` names a fifth positional parameter (the probe's temperature); a bare
+    *args is not taken as one, so a wrapper written for four arguments keeps working."""
+    try:
+        params = list(inspect.signature(fn).parameters.values())
+    except (TypeError, ValueError):
+        return False
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 5

@@ -1,5 +1,6 @@
-"""The one simulated world both simulators share: a clock and the turntable's actual
-attitude, so the probe sees exactly where the turntable is."""
+"""The one simulated world the simulators share: a clock, the turntable's actual attitude
+and (when a chamber simulator is attached) the probe's temperature, so the probe sees
+exactly where the turntable is and how warm the chamber has made it."""
 
 from __future__ import annotations
 
@@ -14,6 +15,12 @@ class AttitudeProvider(Protocol):
     def actual_at(self, t: float) -> tuple[float, float, float]: ...
 
 
+class ThermalProvider(Protocol):
+    """Anything that knows the probe's temperature at a world time (the chamber simulator)."""
+
+    def probe_temp_at(self, t: float) -> float: ...
+
+
 class World:
     """Shared clock (seconds, optionally faster than real time) and actual attitude."""
 
@@ -25,6 +32,7 @@ class World:
         self._t0 = time.monotonic()
         self._static = attitude_deg
         self._provider: AttitudeProvider | None = None
+        self._thermal: ThermalProvider | None = None
         self.lock = threading.RLock()
 
     def now(self) -> float:
@@ -48,3 +56,19 @@ class World:
         if self._provider is None:
             return self._static
         return self._provider.actual_at(self.now() if t is None else t)
+
+    def attach_thermal(self, provider: ThermalProvider) -> None:
+        """Let a chamber simulator own the probe's temperature from now on."""
+        self._thermal = provider
+
+    @property
+    def has_thermal(self) -> bool:
+        """True when a chamber simulator sets the probe's temperature."""
+        return self._thermal is not None
+
+    def probe_temp_c(self, t: float | None = None) -> float | None:
+        """The probe's true temperature, deg C, at world time `t` (default now); None when
+        no chamber is attached (the probe's source then says its own temperature)."""
+        if self._thermal is None:
+            return None
+        return self._thermal.probe_temp_at(self.now() if t is None else t)
