@@ -6,12 +6,16 @@ from __future__ import annotations
 import dataclasses
 import struct
 
+import pytest
 from chamber_helpers import float32_profile
+from hypothesis import given
+from hypothesis import strategies as st
 from scripted_device import ScriptedDevice
 from test_protocol_bytes import modbus_crc
 
 from drivers.chamber import Chamber
 from drivers.profiles import load_chamber_profile, reference_profile
+from drivers.registers import decode_value, encode_value
 
 
 def words(*regs: int) -> bytes:
@@ -40,12 +44,13 @@ def test_status_read_setpoint_ramp_and_safe_bytes_int16():
         seen = []
         c.on_status = seen.append
         c.connect()
-        (st,) = seen
-        assert st.air_c is not None and abs(st.air_c + 12.3) < 1e-9
-        assert abs(st.working_setpoint_c + 10.0) < 1e-9 and abs(st.heater_pct + 45.6) < 1e-9
-        assert (st.ramping, st.alarm, st.at_setpoint, st.sensor_break,
-                st.over_temperature) == (True, True, False, False, False)
-        assert st.heartbeat == 513
+        (status,) = seen
+        assert status.air_c is not None and abs(status.air_c + 12.3) < 1e-9
+        assert abs(status.working_setpoint_c + 10.0) < 1e-9
+        assert abs(status.heater_pct + 45.6) < 1e-9
+        assert (status.ramping, status.alarm, status.at_setpoint, status.sensor_break,
+                status.over_temperature) == (True, True, False, False, False)
+        assert status.heartbeat == 513
         c.set_setpoint(-25.5)
         c.set_ramp(2.5)
         c.reset_alarm()
@@ -73,3 +78,26 @@ def test_float32_setpoint_is_two_registers_high_word_first_and_sentinel_is_a_bre
         assert seen[0].sensor_break and seen[0].air_c is None
         c.set_setpoint(150.25)
         c.close()
+
+
+@given(st.floats(min_value=-3276.8, max_value=3276.7, allow_nan=False))
+def test_int16_tenths_round_trip_to_within_half_a_count(value):
+    (word,) = encode_value(value, "int16", scale=10.0)
+    assert 0 <= word <= 0xFFFF
+    assert abs(decode_value([word], "int16", scale=10.0) - value) <= 0.05 + 1e-9
+
+
+@given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False),
+       st.sampled_from(["big", "little"]))
+def test_float32_round_trips_to_float32_precision_in_either_word_order(value, order):
+    regs = encode_value(value, "float32", order)
+    assert len(regs) == 2
+    back = decode_value(regs, "float32", order)
+    assert abs(back - value) <= 1e-7 * max(1.0, abs(value))
+
+
+@given(st.floats(min_value=3276.8, max_value=1e9) | st.floats(min_value=-1e9,
+                                                               max_value=-3276.86))
+def test_a_value_an_int16_cannot_hold_is_refused_not_wrapped(value):
+    with pytest.raises(ValueError, match="does not fit an int16"):
+        encode_value(value, "int16", scale=10.0)
