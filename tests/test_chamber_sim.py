@@ -173,8 +173,11 @@ def test_without_a_chamber_the_world_has_no_probe_temperature():
     with start_simulated_bench() as b:
         assert b.chamber is None and b.chamber_address == ""
         assert b.world.probe_temp_c() is None and not b.world.has_thermal
+    # refused before anything starts
     with pytest.raises(ValueError, match="without a chamber"):
         start_simulated_bench(chamber_faults=("alarm",))
+    with pytest.raises(ValueError, match="unknown chamber fault 'fire'; expected one of alarm"):
+        start_simulated_bench(chamber=True, chamber_faults=("fire",))
 
 
 def test_reference_profile_serves_over_rtu_with_int16_values():

@@ -113,7 +113,7 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
                           identity: ProbeIdentityData | None = None,
                           chamber: bool | ChamberProfile | str | Path = False,
                           chamber_config: ChamberSimConfig | None = None,
-                          chamber_transport: str | None = None,
+                          chamber_transport: str | None = None, chamber_port: int = 0,
                           chamber_faults: tuple[str, ...] = ()) -> SimulatedBench:
     """Start the turntable and probe simulators in this process (port 0: any free port),
     and the thermal chamber too when `chamber` is True or a chamber profile.
@@ -121,6 +121,12 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
     `faults` maps probe or turntable fault names to a rate (probe) or anything (table)
     to inject from the start; `chamber_faults` names chamber faults to inject.
     """
+    if chamber_faults and chamber is False:
+        raise ValueError("chamber_faults given without a chamber")
+    for name in chamber_faults:
+        if name not in CHAMBER_FAULTS:
+            raise ValueError(f"unknown chamber fault {name!r}; expected one of "
+                             + ", ".join(CHAMBER_FAULTS))
     tprof = _turntable(turntable_profile)
     pprof = _probe(probe_profile)
     world = World(time_scale=time_scale)
@@ -143,16 +149,14 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
     bench = SimulatedBench(world, table, server, probe, tprof, pprof)
     if chamber is not False:
         try:
-            _start_chamber(bench, chamber, chamber_config, chamber_transport, host, seed)
+            _start_chamber(bench, chamber, chamber_config, chamber_transport, host,
+                           chamber_port, seed)
         except BaseException:
             bench.stop()
             raise
         assert bench.chamber is not None
         for name in chamber_faults:
             bench.chamber.inject(name)
-    elif chamber_faults:
-        bench.stop()
-        raise ValueError("chamber_faults given without a chamber")
     for name, rate in (faults or {}).items():
         if name in ("garbage", "bad_checksum", "drop", "silence", "unplug"):
             probe.inject(name, rate)
@@ -163,8 +167,8 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
 
 def _start_chamber(bench: SimulatedBench, chamber: bool | ChamberProfile | str | Path,
                    config: ChamberSimConfig | None, transport: str | None, host: str,
-                   seed: int) -> None:
-    """Start the chamber simulator and its server on the bench's world (port: any free)."""
+                   port: int, seed: int) -> None:
+    """Start the chamber simulator and its server on the bench's world (port 0: any free)."""
     if isinstance(chamber, ChamberProfile):
         cprof = chamber
     elif isinstance(chamber, bool):
@@ -173,8 +177,8 @@ def _start_chamber(bench: SimulatedBench, chamber: bool | ChamberProfile | str |
         cprof = load_chamber_profile(chamber)
     sim = ChamberSimulator(cprof, bench.world, config, seed=seed)
     baud = cprof.baud or 19200
-    server = ModbusSimServer(sim, transport=transport or cprof.transport, host=host, port=0,
-                             baud=baud, name="chamber").start()
+    server = ModbusSimServer(sim, transport=transport or cprof.transport, host=host,
+                             port=port, baud=baud, name="chamber").start()
     if server.transport == "tcp":
         cprof = dataclasses.replace(cprof, transport="tcp", host=host, port=server.port)
     else:
