@@ -155,10 +155,11 @@ def test_the_probe_simulator_reports_the_chamber_probe_temperature():
         assert samples[-1].temp_c > samples[0].temp_c   # still warming
 
 
-def test_a_four_argument_source_keeps_its_own_temperature_next_to_a_chamber():
+def test_a_source_without_probe_temp_c_keeps_its_own_temperature_next_to_a_chamber():
     fixed = ideal_source(temp_c=31.5)
 
-    def legacy(alpha: float, theta: float, phi: float, t: float):
+    def legacy(alpha: float, theta: float, phi: float, t: float, n: int = 1):
+        assert n == 1   # a fifth parameter of another meaning is never handed a temperature
         return fixed(alpha, theta, phi, t)
 
     with start_simulated_bench(legacy, chamber=True, time_scale=1.0) as b, \

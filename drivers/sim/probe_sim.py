@@ -21,7 +21,7 @@ import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from drivers.framing import StreamParser, ascii_frame, binary_frame
 from drivers.profiles import ProbeProfile, load_probe_profile, reference_profile
@@ -32,10 +32,18 @@ Vec3 = tuple[float, float, float]
 # source(alpha_deg, theta_deg, phi_deg, t_s) -> (mag3 nT, acc3 m/s^2, temp_c); mag3 and acc3
 # may be any indexable of three floats (a tuple, a numpy array).
 Source = Callable[[float, float, float, float], tuple[Any, Any, float]]
-# A source that takes a fifth argument, the probe's true temperature in deg C from the
-# world's chamber, is given it whenever a chamber simulator is attached to the world (a
-# four-argument source keeps reporting its own temperature).
-ThermalSource = Callable[[float, float, float, float, float], tuple[Any, Any, float]]
+# A source with a parameter named `probe_temp_c` is given the probe's true temperature
+# (deg C, from the world's chamber) whenever a chamber simulator is attached to the world;
+# any other source keeps reporting its own temperature.
+
+
+class ThermalSource(Protocol):
+    """source(alpha_deg, theta_deg, phi_deg, t_s, probe_temp_c=...) -> (mag3, acc3, temp_c)."""
+
+    def __call__(self, alpha_deg: float, theta_deg: float, phi_deg: float, t: float, /, *,
+                 probe_temp_c: float) -> tuple[Any, Any, float]: ...
+
+
 PROBE_FAULTS = ("garbage", "bad_checksum", "drop", "silence", "unplug")
 
 # Decimal places per field in ASCII frames: 0.1 nT, 1e-5 m/s^2, 0.01 degC.
@@ -220,14 +228,14 @@ class ProbeSimulator:
 
     def _sample(self, t: float) -> tuple[Any, Any, float]:
         """The source's reading at world time t, given the probe's temperature if the world
-        has a chamber and the source takes it."""
+        has a chamber and the source asks for it."""
         fn: Callable[..., tuple[Any, Any, float]] = self.source
         if self._thermal_for[0] is not fn:
             self._thermal_for = (fn, _takes_temperature(fn))
         temp = self.world.probe_temp_c(t) if self._thermal_for[1] else None
         if temp is None:
             return fn(*self.world.attitude(t), t)
-        return fn(*self.world.attitude(t), t, temp)
+        return fn(*self.world.attitude(t), t, probe_temp_c=temp)
 
     def _read_commands(self, master: int) -> None:
         try:
@@ -351,11 +359,11 @@ class ProbeSimulator:
 
 
 def _takes_temperature(fn: Callable[..., Any]) -> bool:
-    """Whether `fn` names a fifth positional parameter (the probe's temperature); a bare
-    *args is not taken as one, so a wrapper written for four arguments keeps working."""
+    """Whether `fn` has a parameter named probe_temp_c (by name, so that a source whose
+    fifth parameter means something else is never handed a temperature)."""
     try:
-        params = list(inspect.signature(fn).parameters.values())
+        params = inspect.signature(fn).parameters
     except (TypeError, ValueError):
         return False
-    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    return len(positional) >= 5
+    p = params.get("probe_temp_c")
+    return p is not None and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
