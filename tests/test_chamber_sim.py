@@ -97,6 +97,20 @@ def test_air_settles_at_setpoint_in_the_time_its_lag_implies_and_the_probe_lags(
     assert abs(d2 / d1 - math.exp(-(t2 - t1) / CFG.probe_tau_s)) < 0.03
 
 
+def test_the_probe_temperature_of_a_moment_ago_is_what_it_was_then(rig):
+    # the probe simulator asks about frame times a Modbus read may have integrated past
+    world, sim, c = rig
+    c.set_ramp(0.0)
+    c.set_setpoint(150.0)
+    c.set_mode("auto")
+    then = {t: p for t, _, p in run(world, c, 1200.0, every=10.0, sim=sim)}
+    assert sim.world.now() == 1200.0
+    for t in (600.0, 905.0, 1195.0):
+        expect = then[t] if t in then else (then[t - 5.0] + then[t + 5.0]) / 2
+        assert abs(sim.probe_temp_at(t) - expect) < 0.01
+    assert sim.probe_temp_at(600.0) < sim.probe_temp_at(1200.0) - 5.0
+
+
 def test_sensor_noise_is_about_its_configured_size(rig):
     world, sim, c = rig
     c.set_ramp(0.0)

@@ -17,6 +17,8 @@ Modbus exception reply. `drivers.sim.modbus_server` puts it behind a real pymodb
 
 from __future__ import annotations
 
+import bisect
+import collections
 import math
 import random
 import threading
@@ -83,6 +85,10 @@ class ChamberSimulator:
         self._probe = amb
         self._wsp = amb
         self._heater = 0.0
+        # (t, probe) at recent step ends: the probe simulator asks about frame times that
+        # a Modbus read may already have integrated past
+        self._history: collections.deque[tuple[float, float]] = collections.deque(
+            [(self._t, amb)], maxlen=4096)
         self.alarm = False
         self.tripped = False
         self._frozen_inputs: list[int] | None = None
@@ -195,6 +201,7 @@ class ChamberSimulator:
             dt = min(c.step_s, now - self._t)
             self._step(dt)
             self._t += dt
+            self._history.append((self._t, self._probe))
 
     def _step(self, dt: float) -> None:
         c = self.config
@@ -230,8 +237,15 @@ class ChamberSimulator:
     def probe_temp_at(self, t: float) -> float:
         """The probe's true temperature at world time `t` (for the probe simulator)."""
         with self.lock:
-            self._advance(t)
-            return self._probe
+            if t >= self._t:
+                self._advance(t)
+                return self._probe
+            times = [h[0] for h in self._history]
+            i = bisect.bisect_left(times, t)
+            if i == 0:
+                return self._history[0][1]
+            (t0, p0), (t1, p1) = self._history[i - 1], self._history[i]
+            return p0 + (p1 - p0) * (t - t0) / (t1 - t0) if t1 > t0 else p1
 
     def state(self) -> ThermalState:
         """The true state now (no sensor noise)."""
