@@ -17,7 +17,6 @@ Modbus exception reply. `drivers.sim.modbus_server` puts it behind a real pymodb
 
 from __future__ import annotations
 
-import bisect
 import collections
 import math
 import random
@@ -240,12 +239,14 @@ class ChamberSimulator:
             if t >= self._t:
                 self._advance(t)
                 return self._probe
-            times = [h[0] for h in self._history]
-            i = bisect.bisect_left(times, t)
-            if i == 0:
-                return self._history[0][1]
-            (t0, p0), (t1, p1) = self._history[i - 1], self._history[i]
-            return p0 + (p1 - p0) * (t - t0) / (t1 - t0) if t1 > t0 else p1
+            # scan back from the newest step: the time asked about is nearly always recent
+            h = self._history
+            for i in range(len(h) - 1, 0, -1):
+                t0, p0 = h[i - 1]
+                if t0 <= t:
+                    t1, p1 = h[i]
+                    return p0 + (p1 - p0) * (t - t0) / (t1 - t0) if t1 > t0 else p1
+            return h[0][1]
 
     def state(self) -> ThermalState:
         """The true state now (no sensor noise)."""
