@@ -58,13 +58,8 @@ class SimOptions:
                    tuple((str(a), float(b)) for a, b in d.get("faults", [])))
 
 
-def start(serial: str, bench: Bench, options: SimOptions | None = None,
-          seed: int | None = None) -> Any:
-    """Start the simulators for a unit; returns a drivers.sim.SimulatedBench."""
-    from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
-
-    opt = options or SimOptions()
-    rng = np.random.default_rng(seed)
+def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator) -> Any:
+    """The readings of unit `serial` on `bench`: a drivers.sim Source."""
     probe = SyntheticProbe(
         unit_truth(serial),
         noise=Noise(opt.mag_noise_nt, opt.acc_noise_ms2),
@@ -78,6 +73,17 @@ def start(serial: str, bench: Bench, options: SimOptions | None = None,
         mag, acc, temp = probe.sample(alpha_deg, theta_deg, phi_deg, t)
         return (tuple(map(float, mag)), tuple(map(float, acc)), float(temp))
 
+    return source
+
+
+def start(serial: str, bench: Bench, options: SimOptions | None = None,
+          seed: int | None = None) -> Any:
+    """Start the simulators for a unit; returns a drivers.sim.SimulatedBench."""
+    from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
+
+    opt = options or SimOptions()
+    rng = np.random.default_rng(seed)
+    source = _source(serial, bench, opt, rng)
     return start_simulated_bench(
         source,
         seed=int(rng.integers(1 << 31)),
@@ -85,3 +91,25 @@ def start(serial: str, bench: Bench, options: SimOptions | None = None,
         faults=dict(opt.faults) or None,
         identity=ProbeIdentityData(model=opt.model, serial=serial, firmware=opt.firmware),
     )
+
+
+def serial_of(sim: Any) -> str:
+    """The serial number the running simulated probe reports."""
+    return str(sim.probe.identity.serial)
+
+
+def set_unit(sim: Any, serial: str, bench: Bench, options: SimOptions | None = None,
+             seed: int | None = None) -> None:
+    """Put unit `serial` on a running simulated bench: its identity and its true errors.
+
+    Practice mode connects before the trainee types a serial; the simulated probe then
+    becomes whatever unit they enter, as a real probe on the bench would be that unit.
+    The turntable keeps running (and stays homed). The probe reads its source and
+    identity afresh for every frame and every ID reply, so swapping both is enough.
+    """
+    from drivers.sim import ProbeIdentityData
+
+    opt = options or SimOptions()
+    sim.probe.source = _source(serial, bench, opt, np.random.default_rng(seed))
+    sim.probe.identity = ProbeIdentityData(model=opt.model, serial=serial,
+                                           firmware=opt.firmware)

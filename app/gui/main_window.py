@@ -48,6 +48,11 @@ from app.gui.services import Devices, GuiServices, RunJob
 from app.gui.sessions_browser import SessionsBrowser
 from app.gui.status_lights import StatusLights
 from app.gui.worker import Background
+from procedures import simbench
+
+#: the procedure the list opens on: a calibration with a fit, not the quickest entry
+#: (which is "verification", no fit at all)
+DEFAULT_PROCEDURE = "standard-36"
 
 
 def format_eta(seconds: float) -> str:
@@ -85,6 +90,7 @@ class MainWindow(QMainWindow):
         self.last_certificate: list[Path] = []
         self.errors_shown: list[str] = []
         self._closing = False
+        self._ask_before_closing = True  # False once a signal asked the process to end
         self._preparing = False  # a session is being recorded, its engine not yet started
         self.background = Background(self)
         self.bridge = RunBridge(self)
@@ -155,6 +161,7 @@ class MainWindow(QMainWindow):
         self.procedure = QComboBox()
         for name, label in self.services.procedures():
             self.procedure.addItem(label, name)
+        self.procedure.setCurrentIndex(max(0, self.procedure.findData(DEFAULT_PROCEDURE)))
         self.unit = QLineEdit()
         self.unit.setPlaceholderText("serial number on the probe's label")
         self.operator = QLineEdit()
@@ -400,18 +407,36 @@ class MainWindow(QMainWindow):
         self.tabs.setCurrentIndex(0)
         self._preparing = True
         self._set_run_state("preparing the session…")
-        self.background.run(
-            lambda: self.services.start_run(
+
+        def prepare() -> RunJob:
+            self._practice_unit(devices, unit)
+            return self.services.start_run(
                 devices, procedure=procedure, unit=unit, operator=operator, bridge=self.bridge
-            ),
+            )
+
+        self.background.run(
+            prepare,
             self._job_started,
             self._start_failed,
             name="magbench-prepare-run",
         )
         self._update_buttons()
 
+    def _practice_unit(self, devices: Devices, unit: str | None) -> None:
+        """In practice mode, make the simulated probe the unit `unit` (off the GUI thread).
+
+        The simulators start when the window connects, usually before a serial is typed;
+        a trainee's probe must then report the serial they enter, not a default one.
+        """
+        if devices.sim is None or not unit or simbench.serial_of(devices.sim) == unit:
+            return
+        simbench.set_unit(devices.sim, unit, self.services.bench(), devices.sim_options)
+        devices.identity = devices.probe.identify()
+
     def _job_started(self, job: RunJob) -> None:
         self._preparing = False
+        if self.devices is not None:
+            self.lights.show_identity(self.devices.identity)
         self.job = job
         self._set_run_state("running")
         if self._closing:  # the window was closed while the session was being prepared
@@ -438,8 +463,14 @@ class MainWindow(QMainWindow):
         self.tabs.setCurrentIndex(0)
         self._preparing = True
         self._set_run_state("preparing the session…")
+        unit = next((r.unit_serial for r in self.sessions.rows if r.id == session_id), None)
+
+        def prepare() -> RunJob:
+            self._practice_unit(devices, unit)
+            return self.services.resume_run(devices, session_id, bridge=self.bridge)
+
         self.background.run(
-            lambda: self.services.resume_run(devices, session_id, bridge=self.bridge),
+            prepare,
             self._job_started,
             self._start_failed,
             name="magbench-prepare-resume",
@@ -642,10 +673,19 @@ class MainWindow(QMainWindow):
         )
         return answer == QMessageBox.StandardButton.Yes
 
+    def close_without_asking(self) -> None:
+        """Close as if "Yes" was answered: a run is aborted (table stopped, data kept).
+
+        For SIGTERM and Ctrl+C in the terminal that started the GUI: nobody may be at the
+        screen to answer a question.
+        """
+        self._ask_before_closing = False
+        self.close()
+
     def closeEvent(self, event: QCloseEvent) -> None:  # noqa: N802
         if self.running() or self._preparing:
             if not self._closing:
-                if not self.confirm(
+                if self._ask_before_closing and not self.confirm(
                     "A run is in progress",
                     "A calibration run is in progress. Abort it, stop the turntable and "
                     "close? Everything recorded so far is kept and the session can be "

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pyqtgraph as pg
@@ -19,6 +21,8 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from reports import numbers
+
 
 @dataclass
 class ParameterRow:
@@ -29,7 +33,7 @@ class ParameterRow:
     value: float
     u_k2: float | None
     unit: str
-    digits: int = 4
+    digits: int = 4  # significant digits where no uncertainty sets the rounding
 
 
 @dataclass
@@ -48,6 +52,37 @@ class ResultSummary:
     az_before_deg: list[float] = field(default_factory=list)
     az_after_deg: list[float] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+
+
+def parameter_texts(p: ParameterRow) -> tuple[str, str]:
+    """The value and '± (k=2)' cells, rounded as the certificate rounds them.
+
+    reports.numbers: U to two significant digits and the value to U's decimal place; a
+    quantity without U (given, not fitted) at coefficient resolution. A non-finite
+    number (a failed fit) is shown as it is rather than refused.
+    """
+    unit = f" {p.unit}" if p.unit else ""
+    if not math.isfinite(p.value) or (p.u_k2 is not None and not math.isfinite(p.u_k2)):
+        u = "" if p.u_k2 is None else f"{p.u_k2:g}{unit}"
+        return f"{p.value:g}{unit}", u
+    if p.u_k2 is None:
+        return numbers.text(numbers.coefficient(p.value)) + unit, ""
+    value, u_k2 = numbers.with_uncertainty(p.value, p.u_k2)
+    return numbers.text(value) + unit, numbers.text(u_k2) + unit
+
+
+class AttitudeAxis(pg.AxisItem):
+    """An axis of attitude numbers: ticks at whole numbers only (no 'attitude 1.5')."""
+
+    def tickValues(self, minVal: float, maxVal: float, size: float) -> list[Any]:  # noqa: N802, N803
+        levels = []
+        for spacing, values in super().tickValues(minVal, maxVal, size):
+            if spacing >= 1 and float(spacing).is_integer():
+                levels.append((spacing, [v for v in values if float(v).is_integer()]))
+        if not levels:  # zoomed in below one attitude per tick: each whole number
+            lo, hi = math.ceil(minVal), math.floor(maxVal)
+            levels = [(1.0, [float(v) for v in range(lo, hi + 1)])]
+        return levels
 
 
 def _rms(x: list[float]) -> float:
@@ -88,7 +123,7 @@ class ResultsPanel(QWidget):
         self.table.horizontalHeader().setStretchLastSection(True)
         grid.addWidget(self.table, 0, 0, 2, 1)
 
-        self.az_plot = pg.PlotWidget()
+        self.az_plot = pg.PlotWidget(axisItems={"bottom": AttitudeAxis("bottom")})
         self.az_plot.setBackground("w")
         # legend in the title: pyqtgraph's LegendItem costs tens of ms per item added
         self.az_plot.setTitle(
@@ -99,7 +134,7 @@ class ResultsPanel(QWidget):
         self.az_plot.setLabel("left", "azimuth error", units="°")
         self.az_plot.setLabel("bottom", "attitude")
         self.az_plot.showGrid(y=True, alpha=0.3)
-        self.res_plot = pg.PlotWidget()
+        self.res_plot = pg.PlotWidget(axisItems={"bottom": AttitudeAxis("bottom")})
         self.res_plot.setBackground("w")
         self.res_plot.setTitle("magnetometer residual per verification attitude", color="k")
         self.res_plot.setLabel("left", "|residual|", units="nT")
@@ -148,8 +183,8 @@ class ResultsPanel(QWidget):
         self.decision.setText(s.decision + ("\n" + "\n".join(s.notes) if s.notes else ""))
         self.table.setRowCount(len(s.parameters))
         for i, p in enumerate(s.parameters):
-            u = "" if p.u_k2 is None else f"{p.u_k2:.{p.digits}g} {p.unit}".strip()
-            for j, text in enumerate((p.triad, p.name, f"{p.value:.{p.digits}g} {p.unit}", u)):
+            value, u = parameter_texts(p)
+            for j, text in enumerate((p.triad, p.name, value, u)):
                 item = QTableWidgetItem(text.strip())
                 item.setFlags(item.flags() & ~Qt.ItemFlag.ItemIsEditable)
                 self.table.setItem(i, j, item)

@@ -8,6 +8,9 @@ the real engine and store (an SQLite file in tmp_path), and must leave no thread
 
 from __future__ import annotations
 
+import json
+import math
+import re
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -17,7 +20,11 @@ from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QDialog
 
 from app.gui.main_window import MainWindow
+from app.gui.results_panel import ResultsPanel
 from app.gui.services import GuiServices
+from drivers.profiles import reference_profile
+from procedures import simbench
+from procedures.bench import SIM_BENCH_TOML, sim_bench
 from procedures.simbench import SimOptions
 from procedures.store import SessionStore
 
@@ -131,6 +138,34 @@ def test_full_calibration_by_clicks_to_certificate(
         ["pdftotext", str(pdf), "-"], capture_output=True, text=True, check=True
     ).stdout
     assert UNIT in text and "PASS" in text.upper()
+    # every number of the results table reads as the certificate writes it
+    cert = json.loads(next(p for p in w.last_certificate if p.suffix == ".json").read_text())
+    compared = 0
+    for triad in ("magnetometer", "accelerometer"):
+        for name, (value, u_k2) in _certificate_parameters(cert["results"][triad]).items():
+            shown = _shown(w.results, triad, name)
+            # the same rounded numbers (tolerance: a conversion's last bit, not rounding)
+            assert all(math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-15)
+                       for a, b in zip(shown, (value, u_k2), strict=True)), (triad, name, shown)
+            compared += 1
+    assert compared == 24
+
+
+def _certificate_parameters(triad: dict[str, Any]) -> dict[str, tuple[float, float]]:
+    """The certificate's {value, u_k2} under the fit's parameter names."""
+    out = {f"sensitivity_{e['axis']}": e for e in triad["sensitivity"]}
+    out |= {f"offset_{e['axis']}": e for e in triad["offset"]}
+    out |= {f"misalignment_{e['name'][0]}{e['name'][-1]}": e for e in triad["misalignment_deg"]}
+    return {k: (float(e["value"]), float(e["u_k2"])) for k, e in out.items()}
+
+
+def _shown(panel: ResultsPanel, triad: str, name: str) -> tuple[float, float]:
+    """The value and U a technician reads in the results table (numbers, units dropped)."""
+    t = panel.table
+    for i in range(t.rowCount()):
+        if t.item(i, 0).text() == triad and t.item(i, 1).text() == name:
+            return float(t.item(i, 2).text().split()[0]), float(t.item(i, 3).text().split()[0])
+    raise AssertionError(f"no row {triad} {name}")
 
 
 def test_pause_holds_before_the_next_move_and_resume_finishes(
@@ -263,10 +298,38 @@ def test_reanalysis_stores_a_new_revision_and_compares(
     assert table.item(i, 1).text() != "—" and table.item(i, 2).text() != "—"
 
 
+@pytest.fixture
+def hardware_window(qtbot: Any, tmp_path: Path) -> Any:
+    """The window in bench-hardware mode, its bench file's profiles pointing at simulators
+    started apart from the window (a probe that is unit UNIT whatever is typed)."""
+    sim = simbench.start(UNIT, sim_bench(), SimOptions(speed_scale=30.0))
+    try:
+        tt = Path(reference_profile("turntable-tcp")).read_text(encoding="utf-8")
+        (tmp_path / "table.toml").write_text(
+            re.sub(r"(?m)^port = \d+", f"port = {sim.turntable_profile.port}", tt),
+            encoding="utf-8")
+        pr = Path(reference_profile("probe-ascii")).read_text(encoding="utf-8")
+        (tmp_path / "probe.toml").write_text(
+            re.sub(r'(?m)^port = "[^"]*"', f'port = "{sim.probe_path}"', pr), encoding="utf-8")
+        bench = SIM_BENCH_TOML.replace("[turntable]\n", '[turntable]\nprofile = "table.toml"\n')
+        (tmp_path / "bench.toml").write_text(
+            bench + '\n[probe]\nprofile = "probe.toml"\n', encoding="utf-8")
+        services = GuiServices(
+            db_path=tmp_path / "sessions.sqlite", bench_path=tmp_path / "bench.toml",
+            open_files=False, procedure_files=(FAST,))
+        w = MainWindow(services, sim=False)
+        qtbot.addWidget(w, before_close_func=_stop_everything)
+        w.show()
+        yield w
+    finally:
+        sim.stop()
+
+
 def test_wrong_serial_is_refused_before_anything_is_recorded(
-    qtbot: Any, window: MainWindow
+    qtbot: Any, hardware_window: MainWindow
 ) -> None:
-    w = window
+    w = hardware_window
+    assert w.mode.currentData() == "bench"
     connect(qtbot, w)
     w.unit.clear()
     qtbot.keyClicks(w.unit, "SN-OTHER")
