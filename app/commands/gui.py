@@ -34,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from PySide6.QtWidgets import QApplication
 
     from app.gui.main_window import MainWindow, tune_process
+    from app.gui.quit_signals import closing_on_signals
 
     app = QApplication.instance() or QApplication(["magbench"])
     window = MainWindow(services, sim=args.sim)
@@ -41,4 +42,6 @@ def run(args: argparse.Namespace) -> int:
     tune_process()
     if args.sim:
         window.connect_devices()
-    return int(app.exec())
+    # SIGTERM or Ctrl+C: the window closes as on "Yes, abort" (table stopped, data kept)
+    with closing_on_signals(window, window.close_without_asking):
+        return int(app.exec())
