@@ -14,7 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+from app.commands.sim import check_serial, check_speed_scale, load_truth
+from app.errors import UserError
 from drivers.probe import Probe
 from drivers.profiles import load_probe_profile, reference_profile
 
@@ -32,6 +36,7 @@ def start_sim(*extra: str) -> tuple[subprocess.Popen[str], dict[str, str]]:
             info["modbus"] = line.split()[3]
         elif line.startswith("probe:"):
             info["probe"] = line.split()[1]
+            info["serial"] = line.rsplit("serial ", 1)[-1].strip()
         elif line.startswith("Ctrl+C"):
             break
     return proc, info
@@ -175,3 +180,108 @@ def test_sim_over_rtu_prints_a_pty_the_rtu_driver_can_use():
         assert att.theta_deg == pytest.approx(30.0, abs=0.01)
     finally:
         stop_sim(proc)
+
+
+def test_serial_option_is_what_the_probe_reports():
+    proc, info = start_sim("--serial", "SN-20431/B")
+    try:
+        prof = load_probe_profile(reference_profile("probe-ascii"))
+        with Probe(prof, port=info["probe"]) as probe:
+            ident = probe.identify()
+    finally:
+        stop_sim(proc)
+    assert ident.serial == "SN-20431/B"
+    assert info["serial"] == "SN-20431/B"  # and the start-up lines say so
+
+
+def _sim_error(*args: str, cwd: Path = ROOT) -> str:
+    """stderr of a `magbench sim` that must refuse its options: one line, exit 2."""
+    out = subprocess.run([sys.executable, "-m", "app.cli", "sim", "--port", "0", *args],
+                         cwd=cwd, capture_output=True, text=True, timeout=20)
+    assert out.returncode == 2, (out.returncode, out.stdout, out.stderr)
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1, \
+        out.stderr
+    assert out.stdout == ""  # refused before anything listens
+    return out.stderr.strip()
+
+
+@pytest.mark.parametrize("serial", ["", "SN\n1", "SN,1", "S" * 33])
+def test_bad_serial_is_one_line_exit_2(serial: str):
+    err = _sim_error("--serial", serial)
+    assert err.startswith("magbench: error: --serial: expected 1 to 32 printable ASCII")
+    assert repr(serial) in err
+
+
+@pytest.mark.parametrize("serial", [
+    "", "SN 1", "SN\n1", "SN\r", "SN\tX", "SN,1", "SN*1", "$SN", "é-1", "S" * 33, "\x00",
+    "\x1b[31m", "SN\u2028"])
+def test_serial_rule_refuses_what_a_probe_reply_or_a_file_cannot_carry(serial: str):
+    with pytest.raises(UserError, match=r"^--serial: expected 1 to 32 printable ASCII"):
+        check_serial(serial)
+
+
+@given(st.text(alphabet=st.characters(min_codepoint=0x21, max_codepoint=0x7E,
+                                      exclude_characters=",*$"), min_size=1, max_size=32))
+def test_serial_rule_accepts_every_printable_ascii_serial(serial: str):
+    assert check_serial(serial) == serial
+
+
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan", "-1"])
+def test_speed_scale_out_of_range_is_one_line_exit_2(value: str):
+    err = _sim_error(f"--speed-scale={value}")  # "=": argparse reads "-inf" as an option
+    assert err.startswith("magbench: error: --speed-scale: expected a number > 0 and <= 1000")
+
+
+@pytest.mark.parametrize("value", [float("inf"), float("nan"), 0.0, -1.0, 1e308, 1000.5])
+def test_speed_scale_rule(value: float):
+    with pytest.raises(UserError, match=r"^--speed-scale: expected a number > 0 and <= 1000"):
+        check_speed_scale(value)
+    assert check_speed_scale(1000.0) == 1000.0 and check_speed_scale(1e-3) == 1e-3
+
+
+def test_negative_seed_is_one_line_exit_2():
+    assert _sim_error("--seed", "-1") == "magbench: error: --seed: expected an integer >= 0, got -1"
+
+
+def _truth(**extra: object) -> dict[str, object]:
+    return {"schema": "magbench.probe-truth", "version": 1,
+            "magnetometer": {"matrix": np.eye(3).tolist(), "offset": [0.0, 0.0, 0.0]},
+            "accelerometer": {"matrix": np.eye(3).tolist(), "offset": [0.0, 0.0, 0.0]},
+            **extra}
+
+
+NAN_MATRIX = {"matrix": [[float("nan"), 0, 0], [0, 1, 0], [0, 0, 1]], "offset": [0, 0, 0]}
+
+
+@pytest.mark.parametrize("doc, field", [
+    (_truth(magnetometer=NAN_MATRIX), "magnetometer.matrix"),
+    (_truth(noise={"acc_ms2": float("inf")}), "noise.acc_ms2"),
+    (_truth(alpha0_deg=float("nan")), "alpha0_deg"),
+])
+def test_non_finite_truth_file_is_one_line_exit_2(tmp_path: Path, doc: dict[str, object],
+                                                  field: str):
+    path = tmp_path / "truth.json"
+    path.write_text(json.dumps(doc))  # json writes NaN / Infinity, which Python reads back
+    err = _sim_error("--unit-truth", str(path))
+    assert err.startswith(f"magbench: error: {path}: ") and field in err, err
+
+
+@pytest.mark.parametrize("doc, field", [
+    (_truth(magnetometer=NAN_MATRIX), "magnetometer.matrix"),
+    (_truth(accelerometer={"matrix": np.eye(3).tolist(), "offset": [0, 0, float("inf")]}),
+     "accelerometer.offset"),
+    (_truth(noise={"mag_nt": float("nan")}), "noise.mag_nt"),
+    (_truth(drift={"mag_offset_per_c": [0, float("nan"), 0]}), "drift.mag_offset_per_c"),
+    (_truth(field={"total_nt": float("inf")}), "field.total_nt"),
+    (_truth(field={"dip_deg": float("nan")}), "field.dip_deg"),
+    (_truth(field={"dip_deg": 90.0}), "dip_deg"),
+    (_truth(alpha0_deg=float("-inf")), "alpha0_deg"),
+])
+def test_non_finite_truth_is_refused_naming_file_and_field(tmp_path: Path,
+                                                          doc: dict[str, object], field: str):
+    path = tmp_path / "truth.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(UserError) as err:
+        load_truth(path, seed=0)
+    assert str(err.value).startswith(f"{path}: ") and field in str(err.value)
+    assert "\n" not in str(err.value)

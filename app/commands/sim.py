@@ -1,11 +1,17 @@
 """`magbench sim`: start the simulated turntable (Modbus) and probe (pty) and print where
 they listen, until Ctrl+C. The probe's readings come from `calibration.synthetic` with the
-truth given by `--unit-truth` (docs/simulators.md describes the file)."""
+truth given by `--unit-truth` (docs/simulators.md describes the file); it answers ID with
+the serial number given by `--serial`.
+
+Every option and every number of the truth file is checked here, where it enters: a
+mistake is one line naming the option or the file's field, exit code 2.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import threading
@@ -19,7 +25,16 @@ from calibration.errors import CalibrationInputError
 from calibration.reference import FieldReference
 from calibration.synthetic import Drift, Noise, ProbeTruth, SyntheticProbe
 from drivers.profiles import load_probe_profile, load_turntable_profile, reference_profile
-from drivers.sim import TurntableSimConfig, start_simulated_bench
+from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
+
+#: the serial number the simulated probe reports without --serial
+DEFAULT_SERIAL = ProbeIdentityData().serial
+#: --serial: at most this many characters (a label's serial, not a sentence)
+SERIAL_MAX_CHARS = 32
+#: characters a serial cannot hold: the ID reply's separators ($ID,<model>,<serial>,...*HH)
+SERIAL_SEPARATORS = ",*$"
+#: --speed-scale: the simulated table at most this many times its profile's speeds
+SPEED_SCALE_MAX = 1000.0
 
 
 def register(subparsers: Any) -> None:
@@ -41,8 +56,36 @@ def register(subparsers: Any) -> None:
     p.add_argument("--probe-profile", metavar="FILE", type=Path,
                    help="probe profile (default: the reference probe-ascii.toml)")
     p.add_argument("--speed-scale", type=float, default=1.0,
-                   help="multiply the table's speeds and accelerations (default 1)")
+                   help="multiply the table's speeds and accelerations "
+                        f"(default 1, at most {SPEED_SCALE_MAX:g})")
+    p.add_argument("--serial", metavar="SN", default=DEFAULT_SERIAL,
+                   help="serial number the simulated probe reports "
+                        f"(default {DEFAULT_SERIAL})")
     p.set_defaults(func=run)
+
+
+def check_serial(value: str) -> str:
+    """A serial number as the probe would report it, or a UserError naming the rule.
+
+    Printable ASCII without spaces or the ID reply's separators, 1 to SERIAL_MAX_CHARS
+    characters. Kept in this one function so that the shared identifier rule can replace
+    it without touching its callers.
+    """
+    ok = (0 < len(value) <= SERIAL_MAX_CHARS
+          and all("!" <= c <= "~" and c not in SERIAL_SEPARATORS for c in value))
+    if not ok:
+        raise UserError(
+            f"--serial: expected 1 to {SERIAL_MAX_CHARS} printable ASCII characters without "
+            f"spaces or any of {' '.join(SERIAL_SEPARATORS)}, got {value!r}")
+    return value
+
+
+def check_speed_scale(value: float) -> float:
+    """--speed-scale: finite, > 0 and at most SPEED_SCALE_MAX."""
+    if not (math.isfinite(value) and 0 < value <= SPEED_SCALE_MAX):
+        raise UserError(f"--speed-scale: expected a number > 0 and <= {SPEED_SCALE_MAX:g}, "
+                        f"got {value:g}")
+    return value
 
 
 def load_truth(path: Path, seed: int) -> SyntheticProbe:
@@ -60,6 +103,11 @@ def load_truth(path: Path, seed: int) -> SyntheticProbe:
         truth = ProbeTruth.from_dict(doc, where)
     except CalibrationInputError as exc:
         raise UserError(str(exc)) from None
+    for name, triad in (("magnetometer", truth.mag), ("accelerometer", truth.acc)):
+        for part, values in (("matrix", triad.matrix), ("offset", triad.offset)):
+            if not np.isfinite(values).all():
+                raise UserError(f"{where}: {name}.{part}: expected finite numbers, got "
+                                f"{values.tolist()}")
     noise = Noise(**_numbers(doc.get("noise", {}), where, "noise",
                              {"mag_nt", "acc_ms2", "temp_c"}, vector=False))
     drift = None
@@ -69,10 +117,14 @@ def load_truth(path: Path, seed: int) -> SyntheticProbe:
                                   "mag_scale_per_c", "acc_offset_per_c", "acc_scale_per_c"},
                                  vector=True))
     ref = _numbers(doc.get("field", {}), where, "field", {"total_nt", "dip_deg"}, vector=False)
-    reference = FieldReference(ref.get("total_nt", 50000.0), ref.get("dip_deg", 65.0))
+    try:
+        reference = FieldReference(ref.get("total_nt", 50000.0), ref.get("dip_deg", 65.0))
+    except CalibrationInputError as exc:
+        raise UserError(f"{where}: {exc}") from None
     alpha0 = doc.get("alpha0_deg", 0.0)
-    if not isinstance(alpha0, int | float) or isinstance(alpha0, bool):
-        raise UserError(f"{where}: alpha0_deg: expected a number, got {alpha0!r}")
+    if not isinstance(alpha0, int | float) or isinstance(alpha0, bool) \
+            or not math.isfinite(alpha0):
+        raise UserError(f"{where}: alpha0_deg: expected a finite number, got {alpha0!r}")
     return SyntheticProbe(truth, noise=noise, drift=drift, rng=np.random.default_rng(seed),
                           reference=reference, alpha0_deg=float(alpha0))
 
@@ -89,6 +141,11 @@ def _numbers(d: Any, where: str, name: str, keys: set[str], vector: bool) -> dic
         is_vec = (vector and isinstance(value, list) and len(value) == 3
                   and all(isinstance(v, int | float) and not isinstance(v, bool)
                           for v in value))
+        if is_num or is_vec:  # JSON's NaN and Infinity are numbers to Python, not here
+            is_num = is_num and math.isfinite(value)
+            is_vec = is_vec and all(math.isfinite(v) for v in value)
+            if not (is_num or is_vec):
+                raise UserError(f"{where}: {name}.{key}: expected finite numbers, got {value!r}")
         if not (is_num or is_vec):
             want = "a number or a list of 3 numbers" if vector else "a number"
             raise UserError(f"{where}: {name}.{key}: expected {want}, got {value!r}")
@@ -100,13 +157,15 @@ def _numbers(d: Any, where: str, name: str, keys: set[str], vector: bool) -> dic
 
 def run(args: argparse.Namespace) -> int:
     """Start both simulators, print their addresses, serve until Ctrl+C or SIGTERM."""
+    serial = check_serial(args.serial)
+    speed_scale = check_speed_scale(args.speed_scale)
+    if args.seed < 0:
+        raise UserError(f"--seed: expected an integer >= 0, got {args.seed}")
     tprof = load_turntable_profile(args.turntable_profile
                                    or reference_profile("turntable-tcp"))
     pprof = load_probe_profile(args.probe_profile or reference_profile("probe-ascii"))
     synthetic = load_truth(args.unit_truth, args.seed) if args.unit_truth else \
         SyntheticProbe(ProbeTruth.ideal(), rng=np.random.default_rng(args.seed))
-    if not args.speed_scale > 0:
-        raise UserError(f"--speed-scale: expected a number > 0, got {args.speed_scale}")
     port = tprof.port if args.port is None else args.port
     if not 0 <= port <= 65535:
         raise UserError(f"--port: expected 0..65535, got {port}")
@@ -114,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
         bench = start_simulated_bench(
             synthetic.sample, seed=args.seed, turntable_profile=tprof, probe_profile=pprof,
             transport=args.transport, host=args.host, port=port,
-            config=TurntableSimConfig(speed_scale=args.speed_scale))
+            config=TurntableSimConfig(speed_scale=speed_scale),
+            identity=ProbeIdentityData(serial=serial))
     except RuntimeError as exc:
         raise UserError(f"cannot start the simulated turntable on {args.host}:{port} "
                         f"({exc})") from None
@@ -124,7 +184,8 @@ def run(args: argparse.Namespace) -> int:
         tp = bench.turntable_profile
         kind = "Modbus TCP" if args.transport == "tcp" else "Modbus RTU"
         print(f"turntable: {kind} {bench.modbus_address} device id {tp.device_id}")
-        print(f"probe: {bench.probe_path} ({pprof.framing}, {pprof.baud} baud)")
+        print(f"probe: {bench.probe_path} ({pprof.framing}, {pprof.baud} baud), "
+              f"serial {serial}")
         print("Ctrl+C to stop", flush=True)
         try:
             while not done.wait(0.2):
