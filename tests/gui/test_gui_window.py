@@ -366,3 +366,25 @@ def test_closing_during_a_run_asks_then_stops_the_table(qtbot: Any, window: Main
     sid = w.last_outcome["session_id"]
     with SessionStore(w.services.db_path) as store:
         assert store.next_plan_index(sid) is not None  # kept, resumable
+
+
+def test_closing_on_a_signal_during_a_run_asks_nothing_and_stops_the_table(
+    qtbot: Any, window: MainWindow
+) -> None:
+    """SIGTERM / Ctrl+C (app.gui.quit_signals) end here: nobody may be there to answer."""
+    w = window
+    connect(qtbot, w)
+    start(qtbot, w)
+    qtbot.waitUntil(lambda: done_rows(w) >= 2, timeout=RUN_TIMEOUT_MS)
+    asked: list[str] = []
+    w.confirm = lambda title, text: asked.append(text) or False  # type: ignore[method-assign]
+    assert w.devices is not None
+    sim = w.devices.sim
+    w.close_without_asking()
+    qtbot.waitUntil(lambda: not w.isVisible(), timeout=30_000)
+    assert not asked
+    assert w.last_outcome is not None and w.last_outcome["status"] == "aborted"
+    assert any("stop" in what for _, what in sim.turntable.log.entries)
+    assert w.devices is None
+    with SessionStore(w.services.db_path) as store:
+        assert store.next_plan_index(w.last_outcome["session_id"]) is not None
