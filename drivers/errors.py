@@ -79,6 +79,10 @@ class MoveTimeout(TurntableError):
     """A move or homing did not reach position within its timeout."""
 
 
+class MoveInterrupted(TurntableError):
+    """A move or homing was cut short by `Turntable.interrupt()` (the table was stopped)."""
+
+
 # --- probe ---------------------------------------------------------------------------
 
 

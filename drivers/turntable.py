@@ -25,6 +25,7 @@ from drivers.errors import (
     HeartbeatFrozen,
     LimitReached,
     ModbusExceptionError,
+    MoveInterrupted,
     MoveTimeout,
     NoResponse,
     NotHomed,
@@ -55,6 +56,8 @@ class Turntable:
         self._in_span = _span(profile.inputs)
         self.on_status: Callable[[TurntableStatus], None] | None = None
         self._target: tuple[float, float, float] | None = None
+        # Set by interrupt() from another thread: the move in progress ends, none starts.
+        self._interrupted = threading.Event()
 
     # --- connection ----------------------------------------------------------------
     def connect(self) -> Turntable:
@@ -71,6 +74,7 @@ class Turntable:
                                               baudrate=p.baud, parity=p.parity,
                                               stopbits=p.stopbits, bytesize=p.bytesize,
                                               timeout=per_try, retries=p.retries)
+        self._interrupted.clear()
         if not self._client.connect():
             where = f"{p.host}:{p.port}" if p.transport == "tcp" else p.serial_port
             self._client = None
@@ -252,6 +256,7 @@ class Turntable:
     def start_move(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
         """Check limits, write the target and command the move; returns without waiting."""
         self.check_target(alpha_deg, theta_deg, phi_deg)
+        self._refuse_if_interrupted("move")
         p = self.profile
         target = (float(alpha_deg), float(theta_deg), float(phi_deg))
         keys = ("target_alpha", "target_theta", "target_phi")
@@ -280,6 +285,7 @@ class Turntable:
 
     def home(self, timeout: float | None = None) -> Attitude:
         """Home every axis and wait until the controller reports homed and at rest."""
+        self._refuse_if_interrupted("homing")
         with self._guard():
             self.raise_for_fault(self.status())
             self._command("home")
@@ -295,6 +301,23 @@ class Turntable:
         if client is not None:
             self._call("command stop", client.write_register, p.holding["command"],
                        p.commands["stop"], no_response_expected=True)
+
+    def interrupt(self) -> None:
+        """Stop the table now, from any thread: a move or homing being waited for raises
+        MoveInterrupted at its next poll, and every later move or homing is refused until
+        `connect()` (an operator's Ctrl-C must not be followed by another move)."""
+        self._interrupted.set()
+        try:
+            self.stop()
+        except TurntableError:
+            # Silent or closed line: one more try without waiting for the answer.
+            with contextlib.suppress(TurntableError):
+                self.stop(wait=False)
+            raise
+
+    def _refuse_if_interrupted(self, what: str) -> None:
+        if self._interrupted.is_set():
+            raise MoveInterrupted(f"turntable: {what} refused: the table was interrupted")
 
     def reset(self) -> None:
         """Clear a latched fault (after the emergency stop is released)."""
@@ -322,6 +345,11 @@ class Turntable:
         while True:
             st = self.status()
             self.raise_for_fault(st)
+            if self._interrupted.is_set():
+                att = st.attitude
+                raise MoveInterrupted(
+                    f"turntable: {what} interrupted; stopped at alpha={att.alpha_deg:.3f} "
+                    f"theta={att.theta_deg:.3f} phi={att.phi_deg:.3f}")
             if target is None:
                 if st.homed and st.in_position and not st.moving:
                     return st.attitude

@@ -229,16 +229,38 @@ def prepare_session(
 
 
 def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
-    """Run the engine in its worker thread; Ctrl-C aborts (table stopped, data kept)."""
+    """Run the engine in its worker thread until it ends; SIGINT or SIGTERM aborts it.
+
+    A signal stops the table at once (a move is cut short), the recorder stores every
+    reading taken and the session stays resumable; more signals while stopping change
+    nothing (they never interrupt the wait, see procedures/interrupt.py).
+    """
+    import sys
+
+    from drivers.errors import DriverError
+    from procedures.interrupt import stop_requests
+
     if on_engine is not None:
         on_engine(engine)
-    engine.start()
-    try:
-        while (out := engine.wait(0.1)) is None:
-            pass
-    except KeyboardInterrupt:
+    signals: list[str] = []
+
+    def request_stop(name: str) -> None:
+        signals.append(name)
         engine.abort()
-        out = engine.wait()
+
+    with stop_requests(request_stop):
+        engine.start()
+        table_stopped = False
+        while (out := engine.wait(0.1)) is None:
+            if signals and not table_stopped:
+                table_stopped = True
+                print(f"magbench: {signals[0]}: stopping the table; every reading taken "
+                      f"is kept", file=sys.stderr, flush=True)
+                interrupt = getattr(engine.turntable, "interrupt", engine.turntable.stop)
+                try:
+                    interrupt()
+                except DriverError as exc:  # the engine stops it too on its way out
+                    print(f"magbench: {exc}", file=sys.stderr, flush=True)
     return out
 
 

@@ -409,8 +409,13 @@ class Engine:
                             "commanded": list(target), "attempt": self._attempt,
                             "estimated_move_s": None if here is None else
                             move_time(here, target, self.kinematics)}))
-                        actual = _angles(self.turntable.move_to(*target,
-                                                                timeout=self.move_timeout_s))
+                        try:
+                            actual = _angles(self.turntable.move_to(
+                                *target, timeout=self.move_timeout_s))
+                        except Exception:
+                            if self._abort.is_set():  # the abort cut the move short
+                                raise Aborted("aborted by the operator") from None
+                            raise
                         here = actual
                         self._publish(Event("moved", {"idx": step.entry.idx,
                                                       "actual": list(actual)}))

@@ -26,10 +26,12 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench resume`."""
     from procedures.api import resume_session
+    from procedures.interrupt import sigterm_as_interrupt
 
     progress, listeners = listeners_for(args)
     try:
-        out = resume_session(args.session, db=args.db, listeners=listeners, seed=args.seed)
+        with sigterm_as_interrupt():  # SIGTERM while homing ends as Ctrl-C does
+            out = resume_session(args.session, db=args.db, listeners=listeners, seed=args.seed)
     finally:
         progress.close()
         for listener in listeners[1:]:

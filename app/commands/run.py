@@ -58,12 +58,14 @@ def listeners_for(args: argparse.Namespace) -> tuple[Progress, list[Any]]:
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench run`."""
     from procedures.api import run_calibration
+    from procedures.interrupt import sigterm_as_interrupt
 
     progress, listeners = listeners_for(args)
     try:
-        out = run_calibration(args.procedure, args.unit, bench=args.bench, sim=args.sim,
-                              db=args.db, operator=args.operator, listeners=listeners,
-                              seed=args.seed)
+        with sigterm_as_interrupt():  # SIGTERM while homing ends as Ctrl-C does
+            out = run_calibration(args.procedure, args.unit, bench=args.bench, sim=args.sim,
+                                  db=args.db, operator=args.operator, listeners=listeners,
+                                  seed=args.seed)
     finally:
         progress.close()
         for listener in listeners[1:]:

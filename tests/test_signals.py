@@ -1,0 +1,197 @@
+"""Ctrl-C (SIGINT) and SIGTERM during `magbench run` / `magbench resume`, as a technician
+meets them: the CLI in a subprocess against a `magbench sim` process started separately,
+so that after the CLI has exited the simulated table can still be asked (over Modbus)
+whether it is moving, and the store whether the session is resumable with its readings."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from drivers.profiles import load_turntable_profile, reference_profile
+from drivers.turntable import Turntable
+from procedures.store import SessionStore
+
+ROOT = Path(__file__).resolve().parents[1]
+UNIT = "SIM0001"  # the serial `magbench sim`'s probe reports
+
+
+@dataclasses.dataclass
+class Sim:
+    proc: subprocess.Popen[str]
+    port: int
+    probe: str
+
+
+@pytest.fixture
+def sim() -> Iterator[Sim]:
+    """`magbench sim` on a free port, moving fast enough for a short test and slowly
+    enough that a move lasts long enough to be interrupted (a second or more)."""
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "sim", "--port", "0",
+                             "--speed-scale", "3"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    port, probe = 0, ""
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("turntable:"):
+            port = int(line.split()[3].rsplit(":", 1)[1])
+        elif line.startswith("probe:"):
+            probe = line.split()[1]
+        elif line.startswith("Ctrl+C"):
+            break
+    try:
+        yield Sim(proc, port, probe)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
+
+
+def bench_file(tmp_path: Path, sim: Sim) -> Path:
+    path = tmp_path / "bench.toml"
+    path.write_text(f"""
+[bench]
+id = "B-SIG"
+lab = "test lab"
+[location]
+latitude_deg = 55.7
+longitude_deg = 37.6
+[field]
+source = "measured"
+total_nt = 50000
+dip_deg = 65
+[turntable]
+profile = "turntable-tcp"
+axis_accuracy_deg = 0.01
+host = "127.0.0.1"
+port = {sim.port}
+[probe]
+profile = "probe-ascii"
+port = "{sim.probe}"
+""")
+    return path
+
+
+def table(sim: Sim) -> Turntable:
+    prof = load_turntable_profile(reference_profile("turntable-tcp"))
+    return Turntable(dataclasses.replace(prof, port=sim.port))
+
+
+def events(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # the line being written
+            break
+    return out
+
+
+def start(cmd: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "app.cli", *cmd], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_mid_move(proc: subprocess.Popen[str], log: Path, recorded_before: int) -> dict:
+    """Block until the run has recorded more attitudes than `recorded_before` and has just
+    commanded the next move; that move's `attitude` event."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        ev = [e for e in events(log) if e["kind"] != "reading"]  # readings flow throughout
+        n_rec = sum(e["kind"] == "recorded" for e in ev)
+        if n_rec > recorded_before and ev[-1]["kind"] == "attitude":
+            return ev[-1]
+        time.sleep(0.02)
+    raise AssertionError("the run never reached a move")
+
+
+def interrupt(proc: subprocess.Popen[str], *sigs: signal.Signals) -> tuple[str, str]:
+    for s in sigs:
+        proc.send_signal(s)
+        time.sleep(0.05)
+    out, err = proc.communicate(timeout=60)
+    return out, err
+
+
+def assert_stopped_short(sim: Sim, commanded: list[float]) -> None:
+    """The table is at rest and did not finish the interrupted move."""
+    with table(sim) as t:
+        a = t.status()
+        time.sleep(0.3)
+        b = t.status()
+    assert not a.moving and not b.moving
+    assert a.attitude.as_tuple() == pytest.approx(b.attitude.as_tuple(), abs=1e-6)
+    err = max(abs((x - y + 180.0) % 360.0 - 180.0)
+              for x, y in zip(b.attitude.as_tuple(), commanded, strict=True))
+    assert err > 1.0, "the table finished the move instead of stopping"
+
+
+def assert_resumable(db: Path, sid: int, log: Path) -> None:
+    store = SessionStore(db, create=False)
+    try:
+        assert store.status(sid) == "aborted"
+        stored = sum(e["kind"] == "reading" for e in events(log))
+        assert stored > 0
+        assert store.count_readings(sid) == stored  # every reading taken was kept
+        assert store.next_plan_index(sid) is not None
+    finally:
+        store.close()
+
+
+@pytest.mark.parametrize("sigs", [(signal.SIGINT,), (signal.SIGTERM,),
+                                  (signal.SIGINT, signal.SIGINT)],
+                         ids=["sigint", "sigterm", "sigint-twice"])
+def test_a_signal_mid_move_stops_the_table_keeps_the_data_and_says_how_to_resume(
+        tmp_path, sim, sigs):
+    bench, db, log = bench_file(tmp_path, sim), tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
+    proc = start(["run", "--procedure", "quick-12", "--unit", UNIT, "--bench", str(bench),
+                  "--db", str(db), "--events", str(log), "--quiet"])
+    moving_to = wait_mid_move(proc, log, 0)
+    out, err = interrupt(proc, *sigs)
+    assert "Traceback" not in err, err
+    assert proc.returncode == 2, (out, err)
+    sid = next(e["id"] for e in events(log) if e["kind"] == "session")
+    assert f"magbench resume {sid}" in out, out
+    assert_stopped_short(sim, moving_to["commanded"])
+    assert_resumable(db, sid, log)
+
+
+def test_resume_interrupted_by_sigterm_then_resumed_to_the_end(tmp_path, sim):
+    bench, db, log = bench_file(tmp_path, sim), tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
+    proc = start(["run", "--procedure", "quick-12", "--unit", UNIT, "--bench", str(bench),
+                  "--db", str(db), "--events", str(log), "--quiet"])
+    wait_mid_move(proc, log, 0)
+    interrupt(proc, signal.SIGINT)
+    assert proc.returncode == 2
+    sid = next(e["id"] for e in events(log) if e["kind"] == "session")
+    n_rec = sum(e["kind"] == "recorded" for e in events(log))
+
+    proc = start(["resume", str(sid), "--db", str(db), "--events", str(log), "--quiet"])
+    moving_to = wait_mid_move(proc, log, n_rec)
+    out, err = interrupt(proc, signal.SIGTERM)
+    assert "Traceback" not in err, err
+    assert proc.returncode == 2, (out, err)
+    assert f"magbench resume {sid}" in out, out
+    assert_stopped_short(sim, moving_to["commanded"])
+    assert_resumable(db, sid, log)
+
+    done = subprocess.run([sys.executable, "-m", "app.cli", "resume", str(sid), "--db",
+                           str(db), "--quiet"], cwd=ROOT, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode in (0, 1), done.stdout + done.stderr
+    store = SessionStore(db, create=False)
+    try:
+        assert store.status(sid) == "complete"
+    finally:
+        store.close()
