@@ -7,6 +7,7 @@ import json
 from typing import Any
 
 from app.commands._store_args import Progress, add_db, print_outcome
+from app.errors import UserError
 from procedures.engine import Event
 
 
@@ -36,7 +37,11 @@ class JsonlEvents:
     """A listener that appends events to a JSON-lines file (flushed per event)."""
 
     def __init__(self, path: str) -> None:
-        self.f = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
+        try:
+            self.f = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
+        except OSError as exc:
+            raise UserError(f"--events {path}: cannot write there "
+                            f"({exc.strerror or type(exc).__name__})") from None
 
     def __call__(self, e: Event) -> None:
         self.f.write(json.dumps({"t": e.time, "kind": e.kind, **e.data}) + "\n")
