@@ -29,6 +29,9 @@ from drivers.profiles import ProbeProfile
 from drivers.types import ProbeIdentity, ProbeStats, Sample
 
 SEQ_MOD = 1 << 32
+# Longest a command waits for its reply behind frames of a stream nobody here started (a
+# client killed mid-stream left the probe streaming): the frames must drain first.
+STALE_STREAM_MAX_S = 10.0
 
 
 class Probe:
@@ -55,6 +58,7 @@ class Probe:
         self._running = False
         self._streaming = False
         self._last_rx = time.monotonic()
+        self._last_data_rx = 0.0   # when the reader last parsed a data frame
         self._line_up = False
         idx = {name: i for i, name in enumerate(profile.fields)}
         self._order = [idx[k] for k in ("mx", "my", "mz", "ax", "ay", "az", "temp_c")]
@@ -72,6 +76,8 @@ class Probe:
             self._ser = self._open_port()
         except (serial.SerialException, OSError, ValueError) as exc:
             raise ProbeDisconnected(f"probe: cannot open {self.port} ({exc})") from None
+        with contextlib.suppress(serial.SerialException, OSError):
+            self._ser.reset_input_buffer()   # bytes a previous client left unread
         self._line_up = True
         self._running = True
         self._last_rx = time.monotonic()
@@ -120,7 +126,9 @@ class Probe:
             except queue.Empty:
                 break
         self._send(body)
-        deadline = time.monotonic() + self.profile.timeout_s
+        sent = time.monotonic()
+        deadline = sent + self.profile.timeout_s
+        stale_stop_sent = False
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -130,6 +138,14 @@ class Probe:
                 reply = self._replies.get(timeout=min(left, 0.05))
             except queue.Empty:
                 self.check()
+                if not self._streaming and self._last_data_rx > sent:
+                    # Frames of a stream nobody here started: our reply is queued behind
+                    # them. Stop that stream, and wait while its frames keep draining.
+                    if not stale_stop_sent:
+                        self._send("CMD,STOP")
+                        stale_stop_sent = True
+                    deadline = min(sent + STALE_STREAM_MAX_S,
+                                   max(deadline, self._last_data_rx + self.profile.timeout_s))
                 continue
             if reply.startswith("NAK"):
                 reason = reply.partition(",")[2]
@@ -243,6 +259,7 @@ class Probe:
             self._replies.put(msg)
         if not res.data:
             return
+        self._last_data_rx = time.monotonic()
         pmag, pacc = self.profile.mag_factor, self.profile.acc_factor
         o = self._order
         put = self.samples.put

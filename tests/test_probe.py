@@ -231,3 +231,42 @@ def test_world_faster_than_real_time_speeds_up_the_probe_clock():
     probe_s = (got[-1].t_ms - got[0].t_ms) / 1000.0
     assert probe_s == pytest.approx(199 / 100)           # 100 Hz on the probe's clock
     assert probe_s / host == pytest.approx(4.0, rel=0.25)
+
+
+KILLED_CLIENT = """
+import sys, time
+from drivers.probe import Probe
+from drivers.profiles import load_probe_profile, reference_profile
+p = Probe(load_probe_profile(reference_profile("probe-ascii")), sys.argv[1]).open()
+p.set_rate(500)   # more than 115200 baud carries: the probe's send buffer fills
+p.start()
+print("streaming", flush=True)
+time.sleep(60)
+"""
+
+
+def test_identify_after_a_client_was_killed_mid_stream():
+    """A client killed while streaming (no STOP sent) leaves the probe streaming with its
+    send buffer full of frames; the next client's first command must still get through."""
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    with start_simulated_bench() as b:   # the reference 115200 baud line
+        killed = subprocess.Popen([sys.executable, "-c", KILLED_CLIENT, b.probe_path],
+                                  cwd=root, stdout=subprocess.PIPE, text=True)
+        try:
+            assert killed.stdout is not None and killed.stdout.readline() == "streaming\n"
+            time.sleep(0.5)
+        finally:
+            killed.send_signal(signal.SIGKILL)
+            killed.wait(timeout=10)
+        with Probe(b.probe_profile) as probe:
+            assert probe.identify().serial == "SIM0001"
+            probe.set_rate(100)
+            probe.start()
+            got = probe.collect(n=20)
+            probe.stop()
+    assert len(got) == 20
