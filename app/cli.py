@@ -25,6 +25,7 @@ COMMANDS: list[str] = [
     "procedures",
     "certificate",
     "verify",
+    "check",
     "gui",
 ]
 

@@ -60,8 +60,9 @@ class Turntable:
         self._interrupted = threading.Event()
 
     # --- connection ----------------------------------------------------------------
-    def connect(self) -> Turntable:
-        """Open the Modbus link, check the controller answers, and set the profile speed."""
+    def connect(self, configure: bool = True) -> Turntable:
+        """Open the Modbus link, check the controller answers, and set the profile speed
+        (`configure=False`: write nothing, e.g. for a pre-flight that only looks)."""
         p = self.profile
         attempts = p.retries + 1
         per_try = p.timeout_s / attempts   # the profile's timeout covers all retries
@@ -80,7 +81,8 @@ class Turntable:
             self._client = None
             raise NoResponse(f"turntable: cannot connect to {where}")
         self.status()
-        self.set_speed(p.speed_deg_s)
+        if configure:
+            self.set_speed(p.speed_deg_s)
         return self
 
     def close(self) -> None:

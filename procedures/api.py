@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from procedures import preflight
 from procedures.analysis import FitReport, analyse, software_version
 from procedures.bench import Bench, load_bench, sim_bench
 from procedures.engine import Engine, Event, Listener, RunOutcome
@@ -112,10 +113,25 @@ def profile_path(value: str, bench: Bench, kind: str) -> Path:
         ) from None
 
 
+def device_profiles(bench: Bench) -> tuple[Any, Any, str | None]:
+    """The bench's turntable profile (with its connection overrides), probe profile and
+    probe port: what `_connect` opens and `magbench check` talks to."""
+    from drivers.profiles import load_probe_profile, load_turntable_profile
+
+    tprof = load_turntable_profile(profile_path(
+        str(bench.turntable.get("profile", "turntable-tcp")), bench, "turntable"))
+    overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
+                 if k in bench.turntable}
+    if overrides:
+        tprof = dataclasses.replace(tprof, **overrides)
+    pprof = load_probe_profile(profile_path(
+        str(bench.probe.get("profile", "probe-ascii")), bench, "probe"))
+    return tprof, pprof, bench.probe.get("port")
+
+
 def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) -> _Devices:
     """Start the simulators (sim) or open the bench's devices, turntable first."""
     from drivers.probe import Probe
-    from drivers.profiles import load_probe_profile, load_turntable_profile
     from drivers.turntable import Turntable
 
     simb = None
@@ -125,15 +141,7 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) 
         simb = simbench.start(unit, bench, sim, seed)
         tprof, pprof, port = simb.turntable_profile, simb.probe_profile, None
     else:
-        tprof = load_turntable_profile(profile_path(
-            str(bench.turntable.get("profile", "turntable-tcp")), bench, "turntable"))
-        overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
-                     if k in bench.turntable}
-        if overrides:
-            tprof = dataclasses.replace(tprof, **overrides)
-        pprof = load_probe_profile(profile_path(
-            str(bench.probe.get("profile", "probe-ascii")), bench, "probe"))
-        port = bench.probe.get("port")
+        tprof, pprof, port = device_profiles(bench)
     dev = _Devices(Turntable(tprof), Probe(pprof, port), simb)
     try:
         with _device_errors():
@@ -292,6 +300,8 @@ def run_calibration(
     store = db if isinstance(db, SessionStore) else open_store(db)
     dev = _connect(b, unit, sim_opt, seed)
     try:
+        preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
+            b, preflight.plan_of(proc), dev.turntable.profile, getattr(store, "path", None)))
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
                               operator=operator, sim=sim_opt)
         n_planned = len(store.plan(sid))
@@ -360,6 +370,11 @@ def resume_session(
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
         dev = _connect(b, info.unit_serial, sim_opt, seed)
         try:
+            done = store.done(sid)
+            preflight.require(preflight.before_moving(b, [
+                (e.key, e.role, e.alpha_deg, e.theta_deg, e.phi_deg)
+                for e in store.plan(sid) if e.idx not in done],
+                dev.turntable.profile, getattr(store, "path", None)))
             check_serial(dev.probe, info.unit_serial, f"but session {sid} is unit")
             ready_bench(dev.turntable, dev.probe, proc)
             for listener in listeners:

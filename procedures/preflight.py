@@ -1,0 +1,295 @@
+"""Pre-flight: everything that can be checked before the table moves, checked before it
+moves. `run` and `resume` refuse to start on a failed check (nothing moved, nothing
+recorded); `magbench check` prints every check, and also talks to the devices without
+moving anything.
+
+Each check is a `Check`: what was checked, whether it passed, and what was found or what
+to do about it, in one line a technician can act on.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sqlite3
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from procedures.bench import Bench
+from procedures.errors import ProceduresInputError
+from procedures.procedure import Procedure
+
+# The most attitudes one plan may hold: ordering builds an n x n move-time matrix and a
+# 2-opt pass over it, so a plan far beyond any real procedure (full-72 has 72) would run
+# out of memory or time before the first move.
+MAX_PLAN_ATTITUDES = 1000
+# Total field a bench on Earth can see, nT (the weakest ~22 uT, the strongest ~67 uT).
+FIELD_TOTAL_RANGE_NT = (20_000.0, 70_000.0)
+# Two attitudes closer than this on every axis are the same attitude, degrees.
+SAME_ATTITUDE_DEG = 1e-6
+# A probe streams at the rate asked for when it is this close, relative.
+RATE_TOLERANCE = 0.1
+
+
+@dataclass(frozen=True)
+class Check:
+    """One pre-flight check: its name, the verdict, and what was found or what to do."""
+
+    name: str
+    ok: bool
+    detail: str
+
+    def line(self) -> str:
+        """`ok    name: detail` or `FAIL  name: detail`."""
+        return f"{'ok' if self.ok else 'FAIL':<4}  {self.name}: {self.detail}"
+
+
+class PreflightFailed(ProceduresInputError):
+    """A pre-flight check failed before anything moved or was recorded."""
+
+    def __init__(self, failed: Sequence[Check]) -> None:
+        self.failed = tuple(failed)
+        text = "; ".join(f"{c.name}: {c.detail}" for c in self.failed)
+        super().__init__(f"pre-flight: {text}; nothing was moved or recorded "
+                         f"(magbench check lists every check)")
+
+
+def require(checks: Iterable[Check]) -> None:
+    """Raise PreflightFailed naming every failed check."""
+    failed = [c for c in checks if not c.ok]
+    if failed:
+        raise PreflightFailed(failed)
+
+
+# -- files: no device needed ----------------------------------------------------------------
+def field_check(bench: Bench) -> Check:
+    """The reference field can be fitted against: finite, |dip| < 90, plausible |T|."""
+    f = bench.field
+    name = f"reference field ({f.source})"
+    lo, hi = FIELD_TOTAL_RANGE_NT
+    if not (math.isfinite(f.total_nt) and math.isfinite(f.dip_deg)):
+        return Check(name, False, f"total {f.total_nt} nT, dip {f.dip_deg} deg is not a "
+                     f"number; fix [field] in {bench.source}")
+    if not abs(f.dip_deg) < 90.0:
+        return Check(name, False, f"dip {f.dip_deg:g} deg: at |dip| = 90 the field has no "
+                     f"horizontal part and no azimuth can be fitted; fix [field] in "
+                     f"{bench.source}")
+    if not lo <= f.total_nt <= hi:
+        return Check(name, False, f"total {f.total_nt:g} nT outside the {lo:g}..{hi:g} nT "
+                     f"an Earth field can have; fix [field] in {bench.source}")
+    if not (math.isfinite(f.gravity_ms2) and f.gravity_ms2 > 0):
+        return Check(name, False, f"gravity {f.gravity_ms2} m/s^2; fix [field] in "
+                     f"{bench.source}")
+    return Check(name, True, f"total {f.total_nt:.1f} nT, dip {f.dip_deg:.3f} deg")
+
+
+def size_check(plan: Sequence[tuple[str, float, float, float]]) -> Check:
+    """The plan is not empty and not beyond MAX_PLAN_ATTITUDES."""
+    n = len(plan)
+    if not 0 < n <= MAX_PLAN_ATTITUDES:
+        return Check("plan size", False, f"{n} attitudes; a plan holds 1..{MAX_PLAN_ATTITUDES}"
+                     " (use a coarser grid)")
+    return Check("plan size", True, f"{n} attitudes")
+
+
+def limits_check(plan: Sequence[tuple[str, float, float, float]], turntable_profile: Any
+                 ) -> Check:
+    """Every planned attitude within the turntable profile's axis limits."""
+    axes = turntable_profile.axes
+    where = getattr(turntable_profile, "path", "the turntable profile")
+    limits = ", ".join(f"{ax.name} {ax.min_deg:g}..{ax.max_deg:g}" for ax in axes)
+    bad = []
+    for key, *angles in plan:
+        for ax, value in zip(axes, angles, strict=True):
+            if not (math.isfinite(value) and ax.min_deg <= value <= ax.max_deg):
+                bad.append(f"{key} {ax.name}={value:g}")
+    if bad:
+        more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+        return Check("plan within the turntable's limits", False,
+                     f"{', '.join(bad[:3])}{more} deg outside {limits} deg ({where}); "
+                     f"use a procedure inside the table's limits or the right profile")
+    return Check("plan within the turntable's limits", True, f"{limits} deg")
+
+
+def duplicates_check(plan: Sequence[tuple[str, str, float, float, float]]) -> Check:
+    """No attitude twice, and no held-out (verify) attitude equal to a fit attitude."""
+    seen: list[tuple[str, str, tuple[float, float, float]]] = []
+    problems = []
+    for key, role, a, t, p in plan:
+        here = (a, t, p)
+        for k2, r2, there in seen:
+            if all(abs(_wrap(x - y)) <= SAME_ATTITUDE_DEG for x, y in zip(here, there,
+                                                                          strict=True)):
+                what = ("a held-out attitude equal to a fit attitude (not held out)"
+                        if "verify" in (role, r2) and role != r2 else "the same attitude")
+                problems.append(f"{k2} and {key} are {what}")
+                break
+        seen.append((key, role, here))
+    if problems:
+        more = f" and {len(problems) - 2} more" if len(problems) > 2 else ""
+        return Check("attitudes distinct", False, "; ".join(problems[:2]) + more
+                     + "; remove the duplicates from the procedure")
+    return Check("attitudes distinct", True, f"{len(plan)} distinct")
+
+
+def _wrap(d: float) -> float:
+    return (d + 180.0) % 360.0 - 180.0
+
+
+def store_check(path: str | Path) -> Check:
+    """The session store can be written (or created): a write transaction, rolled back."""
+    p = Path(path)
+    name = "session store writable"
+    if p.exists():
+        if not p.is_file():
+            return Check(name, False, f"{p} is not a file; give --db a store file")
+        try:
+            con = sqlite3.connect(f"file:{p}?mode=rw", uri=True, timeout=1.0)
+            try:
+                con.execute("BEGIN IMMEDIATE")
+                con.execute("ROLLBACK")
+            finally:
+                con.close()
+        except sqlite3.OperationalError as exc:
+            return Check(name, False, f"{p}: {exc}; free it or give another --db")
+        except sqlite3.DatabaseError as exc:
+            return Check(name, False, f"{p}: not a session store ({exc})")
+        return Check(name, True, str(p))
+    folder = p.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        return Check(name, False, f"{p}: cannot create it in {folder}; give another --db")
+    return Check(name, True, f"{p} (created on the first run)")
+
+
+def plan_of(procedure: Procedure) -> list[tuple[str, str, float, float, float]]:
+    """A procedure's attitudes as plan rows (key, role, alpha, theta, phi)."""
+    return [(a.key, a.role, *a.angles) for a in procedure.attitudes]
+
+
+def plan_checks(plan: Sequence[tuple[str, str, float, float, float]], turntable_profile: Any
+                ) -> list[Check]:
+    """Size, limits and duplicates of a plan (a procedure's, or a stored session's rest)."""
+    keyed = [(k, a, t, p) for k, _r, a, t, p in plan]
+    size = size_check(keyed)
+    if not size.ok:  # too big to look at pairwise
+        return [size]
+    return [size, limits_check(keyed, turntable_profile), duplicates_check(plan)]
+
+
+def before_moving(bench: Bench, plan: Sequence[tuple[str, str, float, float, float]],
+                  turntable_profile: Any, store_path: str | Path | None) -> list[Check]:
+    """Every check that needs no device: the field, the plan, the store."""
+    checks = [field_check(bench), *plan_checks(plan, turntable_profile)]
+    if store_path is not None:
+        checks.append(store_check(store_path))
+    return checks
+
+
+# -- devices: talked to, nothing moved -----------------------------------------------------
+def turntable_checks(profile: Any) -> Iterator[Check]:
+    """The turntable answers, is homed or not, has no latched fault, its heartbeat counts.
+
+    Only reads: the link is opened without writing the speed, no command is sent.
+    """
+    from drivers.errors import DriverError
+    from drivers.turntable import Turntable
+
+    where = (f"Modbus TCP {profile.host}:{profile.port}" if profile.transport == "tcp"
+             else f"Modbus RTU {profile.serial_port}") + f" device id {profile.device_id}"
+    table = Turntable(profile)
+    try:
+        table.connect(configure=False)
+    except DriverError as exc:
+        yield Check("turntable answers", False, f"{exc}; check its power, cable and the "
+                    f"[turntable] address in the bench file ({where})")
+        return
+    try:
+        yield Check("turntable answers", True, where)
+        st = table.status()
+        att = st.attitude
+        at = (f"at alpha={att.alpha_deg:.3f} theta={att.theta_deg:.3f} "
+              f"phi={att.phi_deg:.3f} deg")
+        if st.estop:
+            yield Check("turntable state", False, f"emergency stop pressed {at}; release "
+                        f"it (run then clears the fault)")
+        elif st.fault:
+            yield Check("turntable state", True, f"latched fault code {st.fault_code} {at}; "
+                        f"run clears it before homing")
+        elif st.moving:
+            yield Check("turntable state", False, f"moving {at}; wait until it is at rest "
+                        f"(another program is driving it?)")
+        else:
+            homed = "homed" if st.homed else "not homed (run homes it first)"
+            yield Check("turntable state", True, f"{homed}, at rest {at}")
+        try:
+            table.check_heartbeat()
+            yield Check("turntable heartbeat", True, "counting")
+        except DriverError as exc:
+            yield Check("turntable heartbeat", False, f"{exc}; restart the controller")
+    except DriverError as exc:
+        yield Check("turntable status", False, str(exc))
+    finally:
+        table.close()
+
+
+def probe_checks(profile: Any, port: str | None, rate_hz: float | None,
+                 unit: str | None) -> Iterator[Check]:
+    """The probe answers with its identity (the expected serial, if given) and streams at
+    the procedure's rate (one second of frames, then the stream is stopped)."""
+    from drivers.errors import DriverError
+    from drivers.probe import Probe
+
+    probe = Probe(profile, port)
+    try:
+        probe.open()
+    except DriverError as exc:
+        yield Check("probe line", False, f"{exc}; check the cable and [probe] port")
+        return
+    try:
+        try:
+            ident = probe.identify()
+        except DriverError as exc:
+            yield Check("probe identity", False, f"{exc}; check its power, baud rate and "
+                        f"profile ({profile.framing}, {profile.baud} baud)")
+            return
+        who = f"{ident.model} serial {ident.serial!r} firmware {ident.firmware}"
+        if unit is not None and ident.serial != unit:
+            yield Check("probe identity", False, f"{who}, not --unit {unit!r}; put the "
+                        f"right probe on the bench")
+        else:
+            yield Check("probe identity", True, who)
+        if rate_hz is None:
+            return
+        yield _rate_check(probe, int(round(rate_hz)))
+    finally:
+        probe.close()
+
+
+def _rate_check(probe: Any, hz: int) -> Check:
+    from drivers.errors import DriverError
+
+    name = f"probe streams at {hz} Hz"
+    try:
+        probe.set_rate(hz)
+        probe.start()
+        try:
+            got = probe.collect(duration=1.0)
+        finally:
+            probe.stop()
+    except DriverError as exc:
+        return Check(name, False, str(exc))
+    if len(got) < 2 or got[-1].t_ms <= got[0].t_ms:
+        return Check(name, False, f"{len(got)} frames in 1 s; check the profile's framing "
+                     f"and baud rate")
+    measured = (len(got) - 1) / ((got[-1].t_ms - got[0].t_ms) / 1000.0)
+    lost = probe.stats.lost_frames
+    bad = probe.stats.checksum_errors
+    detail = f"{measured:.1f} Hz received, {lost} lost, {bad} corrupted frames"
+    if abs(measured - hz) > RATE_TOLERANCE * hz or lost or bad:
+        return Check(name, False, detail + "; the line may be too slow for this rate "
+                     "(raise the baud rate or lower the procedure's rate_hz)")
+    return Check(name, True, detail)
