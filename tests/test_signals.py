@@ -5,7 +5,6 @@ whether it is moving, and the store whether the session is resumable with its re
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import signal
 import subprocess
@@ -15,74 +14,18 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from sim_process import Sim, bench_file, magbench_sim, table
 
-from drivers.profiles import load_turntable_profile, reference_profile
-from drivers.turntable import Turntable
 from procedures.store import SessionStore
 
 ROOT = Path(__file__).resolve().parents[1]
 UNIT = "SIM0001"  # the serial `magbench sim`'s probe reports
 
 
-@dataclasses.dataclass
-class Sim:
-    proc: subprocess.Popen[str]
-    port: int
-    probe: str
-
-
 @pytest.fixture
 def sim() -> Iterator[Sim]:
-    """`magbench sim` on a free port, moving fast enough for a short test and slowly
-    enough that a move lasts long enough to be interrupted (a second or more)."""
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "sim", "--port", "0",
-                             "--speed-scale", "3"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    port, probe = 0, ""
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        if line.startswith("turntable:"):
-            port = int(line.split()[3].rsplit(":", 1)[1])
-        elif line.startswith("probe:"):
-            probe = line.split()[1]
-        elif line.startswith("Ctrl+C"):
-            break
-    try:
-        yield Sim(proc, port, probe)
-    finally:
-        proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=10)
-
-
-def bench_file(tmp_path: Path, sim: Sim) -> Path:
-    path = tmp_path / "bench.toml"
-    path.write_text(f"""
-[bench]
-id = "B-SIG"
-lab = "test lab"
-[location]
-latitude_deg = 55.7
-longitude_deg = 37.6
-[field]
-source = "measured"
-total_nt = 50000
-dip_deg = 65
-[turntable]
-profile = "turntable-tcp"
-axis_accuracy_deg = 0.01
-host = "127.0.0.1"
-port = {sim.port}
-[probe]
-profile = "probe-ascii"
-port = "{sim.probe}"
-""")
-    return path
-
-
-def table(sim: Sim) -> Turntable:
-    prof = load_turntable_profile(reference_profile("turntable-tcp"))
-    return Turntable(dataclasses.replace(prof, port=sim.port))
+    with magbench_sim() as s:
+        yield s
 
 
 def events(path: Path) -> list[dict]:
@@ -154,7 +97,8 @@ def assert_resumable(db: Path, sid: int, log: Path) -> None:
                          ids=["sigint", "sigterm", "sigint-twice"])
 def test_a_signal_mid_move_stops_the_table_keeps_the_data_and_says_how_to_resume(
         tmp_path, sim, sigs):
-    bench, db, log = bench_file(tmp_path, sim), tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
+    bench = bench_file(tmp_path, sim.port, sim.probe)
+    db, log = tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
     proc = start(["run", "--procedure", "quick-12", "--unit", UNIT, "--bench", str(bench),
                   "--db", str(db), "--events", str(log), "--quiet"])
     moving_to = wait_mid_move(proc, log, 0)
@@ -168,7 +112,8 @@ def test_a_signal_mid_move_stops_the_table_keeps_the_data_and_says_how_to_resume
 
 
 def test_resume_interrupted_by_sigterm_then_resumed_to_the_end(tmp_path, sim):
-    bench, db, log = bench_file(tmp_path, sim), tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
+    bench = bench_file(tmp_path, sim.port, sim.probe)
+    db, log = tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
     proc = start(["run", "--procedure", "quick-12", "--unit", UNIT, "--bench", str(bench),
                   "--db", str(db), "--events", str(log), "--quiet"])
     wait_mid_move(proc, log, 0)

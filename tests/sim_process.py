@@ -1,0 +1,82 @@
+"""A `magbench sim` process for CLI tests, and a bench file pointing at it."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+from drivers.profiles import load_turntable_profile, reference_profile
+from drivers.turntable import Turntable
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclasses.dataclass
+class Sim:
+    proc: subprocess.Popen[str]
+    port: int
+    probe: str
+
+
+@contextlib.contextmanager
+def magbench_sim() -> Iterator[Sim]:
+    """`magbench sim` on a free port, moving fast enough for a short test and slowly
+    enough that a move lasts long enough to be interrupted (a second or more)."""
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "sim", "--port", "0",
+                             "--speed-scale", "3"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    port, probe = 0, ""
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("turntable:"):
+            port = int(line.split()[3].rsplit(":", 1)[1])
+        elif line.startswith("probe:"):
+            probe = line.split()[1]
+        elif line.startswith("Ctrl+C"):
+            break
+    try:
+        yield Sim(proc, port, probe)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
+
+
+def bench_file(tmp_path: Path, port: int, probe: str,
+               turntable_profile: str = "turntable-tcp", dip_deg: float = 65.0) -> Path:
+    """A bench file pointing at a running turntable (TCP port) and probe (pty)."""
+    path = tmp_path / "bench.toml"
+    path.write_text(f"""
+[bench]
+id = "B-SIG"
+lab = "test lab"
+[location]
+latitude_deg = 55.7
+longitude_deg = 37.6
+[field]
+source = "measured"
+total_nt = 50000
+dip_deg = {dip_deg}
+[turntable]
+profile = "{turntable_profile}"
+axis_accuracy_deg = 0.01
+host = "127.0.0.1"
+port = {port}
+[probe]
+profile = "probe-ascii"
+port = "{probe}"
+""")
+    return path
+
+
+def table(sim: Sim) -> Turntable:
+    """A driver for the simulated table (to ask it, after a CLI run, where it is)."""
+    prof = load_turntable_profile(reference_profile("turntable-tcp"))
+    return Turntable(dataclasses.replace(prof, port=sim.port))
+
+
