@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -80,3 +82,42 @@ def table(sim: Sim) -> Turntable:
     return Turntable(dataclasses.replace(prof, port=sim.port))
 
 
+
+
+def events(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # the line being written
+            break
+    return out
+
+
+def start(cmd: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "app.cli", *cmd], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_mid_move(proc: subprocess.Popen[str], log: Path, recorded_before: int) -> dict:
+    """Block until the run has recorded more attitudes than `recorded_before` and has just
+    commanded the next move; that move's `attitude` event."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        ev = [e for e in events(log) if e["kind"] != "reading"]  # readings flow throughout
+        n_rec = sum(e["kind"] == "recorded" for e in ev)
+        if n_rec > recorded_before and ev[-1]["kind"] == "attitude":
+            return ev[-1]
+        time.sleep(0.02)
+    raise AssertionError("the run never reached a move")
+
+
+def interrupt(proc: subprocess.Popen[str], *sigs: signal.Signals) -> tuple[str, str]:
+    for s in sigs:
+        proc.send_signal(s)
+        time.sleep(0.05)
+    out, err = proc.communicate(timeout=60)
+    return out, err

@@ -11,7 +11,16 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from sim_process import Sim, bench_file, magbench_sim, table
+from sim_process import (
+    Sim,
+    bench_file,
+    events,
+    interrupt,
+    magbench_sim,
+    start,
+    table,
+    wait_mid_move,
+)
 
 from drivers.profiles import reference_profile
 from drivers.sim import start_simulated_bench
@@ -137,3 +146,40 @@ def test_run_with_a_plan_outside_the_limits_is_refused_before_anything_moves(tmp
     assert after.attitude.as_tuple() == pytest.approx(before.attitude.as_tuple(), abs=1e-9)
     with SessionStore(db, create=False) as store:
         assert store.session_ids() == []
+
+
+def test_resume_with_the_rest_of_the_plan_outside_the_limits_is_refused_before_moving(
+        tmp_path, sim):
+    """A session whose remaining attitudes the table (its profile, since narrowed) cannot
+    reach: resume refuses at once instead of failing at the first such attitude, again
+    and again."""
+    import signal
+
+    profile = narrow_profile(tmp_path, 180.0)  # the reference limits, in a bench's own file
+    path = bench_file(tmp_path, sim.port, sim.probe, turntable_profile=profile.name)
+    db, log = tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
+    proc = start(["run", "--procedure", "quick-12", "--unit", "SIM0001", "--bench", str(path),
+                  "--db", str(db), "--events", str(log), "--quiet"])
+    wait_mid_move(proc, log, 0)
+    interrupt(proc, signal.SIGINT)
+    assert proc.returncode == 2
+    sid = next(e["id"] for e in events(log) if e["kind"] == "session")
+    with SessionStore(db, create=False) as store:
+        n_readings = store.count_readings(sid)
+        n_attempts = len(store.attempts(sid))
+    narrow_profile(tmp_path, 120.0)  # the same file, now theta 0..120
+    with table(sim) as t:
+        before = t.status().attitude.as_tuple()
+    for _ in range(2):  # the same answer each time, and nothing recorded
+        out = magbench("resume", str(sid), "--db", str(db), "--quiet")
+        assert out.returncode == 2, out.stdout + out.stderr
+        err = out.stderr.strip().splitlines()
+        assert len(err) == 1 and "pre-flight: plan within the turntable's limits" in err[0]
+    with table(sim) as t:
+        after = t.status()
+    assert not after.moving
+    assert after.attitude.as_tuple() == pytest.approx(before, abs=1e-9)
+    with SessionStore(db, create=False) as store:
+        assert store.count_readings(sid) == n_readings
+        assert len(store.attempts(sid)) == n_attempts
+        assert store.status(sid) == "aborted"
