@@ -101,18 +101,21 @@ def start(cmd: list[str]) -> subprocess.Popen[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def wait_mid_move(proc: subprocess.Popen[str], log: Path, recorded_before: int) -> dict:
+def wait_mid_move(proc: subprocess.Popen[str], log: Path, recorded_before: int,
+                  min_estimate_s: float = 3.0) -> dict:
     """Block until the run has recorded more attitudes than `recorded_before` and has just
-    commanded the next move; that move's `attitude` event."""
+    commanded a long move (estimated at the bench's speed, which the simulator runs 3x
+    faster: 3 s is about 1 s), so a signal sent now lands mid-move; its `attitude` event."""
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()
         ev = [e for e in events(log) if e["kind"] != "reading"]  # readings flow throughout
         n_rec = sum(e["kind"] == "recorded" for e in ev)
-        if n_rec > recorded_before and ev[-1]["kind"] == "attitude":
+        if (n_rec > recorded_before and ev[-1]["kind"] == "attitude"
+                and (ev[-1]["estimated_move_s"] or 0.0) >= min_estimate_s):
             return ev[-1]
         time.sleep(0.02)
-    raise AssertionError("the run never reached a move")
+    raise AssertionError("the run never reached a long move")
 
 
 def interrupt(proc: subprocess.Popen[str], *sigs: signal.Signals) -> tuple[str, str]:
