@@ -79,6 +79,10 @@ class MoveTimeout(TurntableError):
     """A move or homing did not reach position within its timeout."""
 
 
+class MoveInterrupted(TurntableError):
+    """A move or homing was cut short by `Turntable.interrupt()` (the table was stopped)."""
+
+
 # --- thermal chamber -----------------------------------------------------------------
 # Every message ends with what to do, as the turntable's do: the run engine stops the table
 # and puts the heater in its safe state; the technician needs to know what to clear.

@@ -20,6 +20,7 @@ from drivers.errors import (
     HeartbeatFrozen,
     LimitReached,
     ModbusExceptionError,
+    MoveInterrupted,
     MoveTimeout,
     NoResponse,
     NotHomed,
@@ -47,17 +48,22 @@ class Turntable:
         self._in_span = _span(profile.inputs)
         self.on_status: Callable[[TurntableStatus], None] | None = None
         self._target: tuple[float, float, float] | None = None
+        # Set by interrupt() from another thread: the move in progress ends, none starts.
+        self._interrupted = threading.Event()
 
     # --- connection ----------------------------------------------------------------
-    def connect(self) -> Turntable:
-        """Open the Modbus link, check the controller answers, and set the profile speed."""
+    def connect(self, configure: bool = True) -> Turntable:
+        """Open the Modbus link, check the controller answers, and set the profile speed
+        (`configure=False`: write nothing, e.g. for a pre-flight that only looks)."""
         p = self.profile
         self._client = make_client(p)
+        self._interrupted.clear()
         if not self._client.connect():
             self._client = None
             raise NoResponse(f"turntable: cannot connect to {where(p)}")
         self.status()
-        self.set_speed(p.speed_deg_s)
+        if configure:
+            self.set_speed(p.speed_deg_s)
         return self
 
     def close(self) -> None:
@@ -219,6 +225,7 @@ class Turntable:
     def start_move(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
         """Check limits, write the target and command the move; returns without waiting."""
         self.check_target(alpha_deg, theta_deg, phi_deg)
+        self._refuse_if_interrupted("move")
         p = self.profile
         target = (float(alpha_deg), float(theta_deg), float(phi_deg))
         keys = ("target_alpha", "target_theta", "target_phi")
@@ -247,6 +254,7 @@ class Turntable:
 
     def home(self, timeout: float | None = None) -> Attitude:
         """Home every axis and wait until the controller reports homed and at rest."""
+        self._refuse_if_interrupted("homing")
         with self._guard():
             self.raise_for_fault(self.status())
             self._command("home")
@@ -262,6 +270,23 @@ class Turntable:
         if client is not None:
             self._call("command stop", client.write_register, p.holding["command"],
                        p.commands["stop"], no_response_expected=True)
+
+    def interrupt(self) -> None:
+        """Stop the table now, from any thread: a move or homing being waited for raises
+        MoveInterrupted at its next poll, and every later move or homing is refused until
+        `connect()` (an operator's Ctrl-C must not be followed by another move)."""
+        self._interrupted.set()
+        try:
+            self.stop()
+        except TurntableError:
+            # Silent or closed line: one more try without waiting for the answer.
+            with contextlib.suppress(TurntableError):
+                self.stop(wait=False)
+            raise
+
+    def _refuse_if_interrupted(self, what: str) -> None:
+        if self._interrupted.is_set():
+            raise MoveInterrupted(f"turntable: {what} refused: the table was interrupted")
 
     def reset(self) -> None:
         """Clear a latched fault (after the emergency stop is released)."""
@@ -289,6 +314,11 @@ class Turntable:
         while True:
             st = self.status()
             self.raise_for_fault(st)
+            if self._interrupted.is_set():
+                att = st.attitude
+                raise MoveInterrupted(
+                    f"turntable: {what} interrupted; stopped at alpha={att.alpha_deg:.3f} "
+                    f"theta={att.theta_deg:.3f} phi={att.phi_deg:.3f}")
             if target is None:
                 if st.homed and st.in_position and not st.moving:
                     return st.attitude
