@@ -13,119 +13,37 @@ kept but excluded from the fit.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import json
+import os
 import sqlite3
 import threading
 import time
 import uuid
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import platformdirs
 
 from procedures.errors import StoreError, UnknownSessionError
-
-SCHEMA_VERSION = 1
-DIGEST_FORMAT = "magbench-raw-v1"
-
-_APPEND_ONLY = ("sessions", "plan", "attempts", "attempt_done", "readings", "events", "fits")
-
-_V1 = """
-CREATE TABLE sessions (
-    id INTEGER PRIMARY KEY,
-    uid TEXT NOT NULL UNIQUE,
-    created_at TEXT NOT NULL,
-    operator TEXT NOT NULL,
-    unit_serial TEXT NOT NULL,
-    probe_model TEXT NOT NULL,
-    probe_serial TEXT NOT NULL,
-    probe_firmware TEXT NOT NULL,
-    bench_id TEXT NOT NULL,
-    bench_json TEXT NOT NULL,
-    procedure_name TEXT NOT NULL,
-    procedure_text TEXT NOT NULL,
-    procedure_sha256 TEXT NOT NULL,
-    simulated INTEGER NOT NULL,
-    sim_json TEXT,
-    software_version TEXT NOT NULL
-);
-CREATE TABLE plan (
-    session_id INTEGER NOT NULL REFERENCES sessions(id),
-    idx INTEGER NOT NULL,
-    key TEXT NOT NULL,
-    role TEXT NOT NULL CHECK (role IN ('fit', 'verify')),
-    alpha_deg REAL NOT NULL,
-    theta_deg REAL NOT NULL,
-    phi_deg REAL NOT NULL,
-    PRIMARY KEY (session_id, idx)
-);
-CREATE TABLE attempts (
-    id INTEGER PRIMARY KEY,
-    session_id INTEGER NOT NULL REFERENCES sessions(id),
-    plan_idx INTEGER NOT NULL,
-    started_at REAL NOT NULL,
-    FOREIGN KEY (session_id, plan_idx) REFERENCES plan(session_id, idx)
-);
-CREATE TABLE attempt_done (
-    attempt_id INTEGER PRIMARY KEY REFERENCES attempts(id),
-    done_at REAL NOT NULL,
-    actual_alpha_deg REAL NOT NULL,
-    actual_theta_deg REAL NOT NULL,
-    actual_phi_deg REAL NOT NULL,
-    settle_json TEXT NOT NULL,
-    first_reading_id INTEGER NOT NULL,
-    last_reading_id INTEGER NOT NULL,
-    n_readings INTEGER NOT NULL
-);
-CREATE TABLE readings (
-    id INTEGER PRIMARY KEY,
-    attempt_id INTEGER NOT NULL REFERENCES attempts(id),
-    phase TEXT NOT NULL,
-    host_time REAL NOT NULL,
-    seq INTEGER NOT NULL,
-    t_ms INTEGER NOT NULL,
-    mx REAL NOT NULL, my REAL NOT NULL, mz REAL NOT NULL,
-    ax REAL NOT NULL, ay REAL NOT NULL, az REAL NOT NULL,
-    temp_c REAL NOT NULL
-);
-CREATE INDEX readings_attempt ON readings(attempt_id, phase);
-CREATE TABLE events (
-    id INTEGER PRIMARY KEY,
-    session_id INTEGER NOT NULL REFERENCES sessions(id),
-    host_time REAL NOT NULL,
-    kind TEXT NOT NULL,
-    attempt_id INTEGER REFERENCES attempts(id),
-    data_json TEXT NOT NULL
-);
-CREATE INDEX events_session ON events(session_id, id);
-CREATE TABLE fits (
-    id INTEGER PRIMARY KEY,
-    session_id INTEGER NOT NULL REFERENCES sessions(id),
-    revision INTEGER NOT NULL,
-    created_at TEXT NOT NULL,
-    options_json TEXT NOT NULL,
-    result_json TEXT NOT NULL,
-    verification_json TEXT,
-    passed INTEGER,
-    summary_json TEXT NOT NULL,
-    UNIQUE (session_id, revision)
-);
-""" + "".join(
-    f"""
-CREATE TRIGGER {t}_no_update BEFORE UPDATE ON {t}
-BEGIN SELECT RAISE(ABORT, 'append-only table {t}: rows are never changed'); END;
-CREATE TRIGGER {t}_no_delete BEFORE DELETE ON {t}
-BEGIN SELECT RAISE(ABORT, 'append-only table {t}: rows are never deleted'); END;
-"""
-    for t in _APPEND_ONLY
+from procedures.store import digest
+from procedures.store.interface import Store
+from procedures.store.migrations import MIGRATIONS, split_sql
+from procedures.store.rows import (
+    AttemptDone,
+    AttemptRecord,
+    FitRevision,
+    PlanEntry,
+    RawData,
+    ReadingRow,
+    SessionFile,
+    SessionInfo,
+    SessionSummary,
+    StoredReading,
 )
-
-# (version, description, SQL); a new schema version appends here and never edits a row.
-MIGRATIONS: list[tuple[int, str, str]] = [(1, "initial schema", _V1)]
 
 
 def default_db_path() -> Path:
@@ -133,120 +51,86 @@ def default_db_path() -> Path:
     return Path(platformdirs.user_data_dir("magbench")) / "sessions.sqlite"
 
 
+def _check_existing(path: Path) -> None:
+    """Refuse, untouched, a path that is not an existing non-empty file."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        raise StoreError(f"session store {path} does not exist") from None
+    except OSError as exc:
+        raise StoreError(f"session store {path}: {exc.strerror}") from None
+    if not path.is_file():
+        raise StoreError(f"session store {path} is not a file")
+    if st.st_size == 0:
+        raise StoreError(f"session store {path} is an empty (0-byte) file, not a magbench "
+                         "session store (nothing was changed)")
+
+
 def _now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
-
-
-@dataclass(frozen=True)
-class PlanEntry:
-    """One planned attitude of a session, in run order (angles in degrees)."""
-
-    idx: int
-    key: str
-    role: str
-    alpha_deg: float
-    theta_deg: float
-    phi_deg: float
-
-
-@dataclass(frozen=True)
-class ReadingRow:
-    """One raw probe reading as stored."""
-
-    host_time: float
-    seq: int
-    t_ms: int
-    mag: tuple[float, float, float]
-    acc: tuple[float, float, float]
-    temp_c: float
-
-
-@dataclass(frozen=True)
-class AttemptDone:
-    """The record that completes one attempt at an attitude."""
-
-    attempt_id: int
-    plan_idx: int
-    actual: tuple[float, float, float]
-    settle: dict[str, Any]
-    first_reading_id: int
-    last_reading_id: int
-    n_readings: int
-
-
-@dataclass(frozen=True)
-class FitRevision:
-    """One stored fit of a session (revisions count up from 1, never overwritten)."""
-
-    revision: int
-    created_at: str
-    options: dict[str, Any]
-    result_json: str
-    verification_json: str | None
-    passed: bool | None
-    summary: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class SessionInfo:
-    """A session's identity and metadata (the row in `sessions`)."""
-
-    id: int
-    uid: str
-    created_at: str
-    operator: str
-    unit_serial: str
-    probe_model: str
-    probe_serial: str
-    probe_firmware: str
-    bench_id: str
-    bench: dict[str, Any]
-    procedure_name: str
-    procedure_text: str
-    procedure_sha256: str
-    simulated: bool
-    sim: dict[str, Any] | None
-    software_version: str
-
-
-@dataclass(frozen=True)
-class SessionSummary:
-    """What `magbench sessions` lists for one session."""
-
-    info: SessionInfo
-    status: str
-    n_planned: int
-    n_done: int
-    n_readings: int
-    last_fit_revision: int | None
-    last_fit_passed: bool | None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 class SessionStore:
     """An SQLite session store in one file (WAL); safe to share between threads."""
 
     def __init__(self, path: str | Path, timeout: float = 5.0, create: bool = True) -> None:
+        """Open (or, with `create`, make) the store at `path`.
+
+        With `create=False` (every read command) a missing or empty file is refused and
+        never initialised: only an existing magbench store is opened.
+        """
         self.path = Path(path)
         self.timeout = timeout
         self._lock = threading.RLock()
-        if not create and not self.path.exists():
-            raise StoreError(f"session store {self.path} does not exist")
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise StoreError(f"session store {self.path}: cannot create its folder: {exc}") from exc
+        if not create:
+            _check_existing(self.path)
+        else:
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise StoreError(
+                    f"session store {self.path}: cannot create its folder: {exc}") from exc
         with self._errors():
+            # mode=rw: a read command must not create the file if it vanished meanwhile.
+            uri = f"{Path(os.path.abspath(self.path)).as_uri()}?mode={'rwc' if create else 'rw'}"
             self._db = sqlite3.connect(
-                str(self.path), timeout=timeout, check_same_thread=False, isolation_level=None
+                uri, uri=True, timeout=timeout, check_same_thread=False, isolation_level=None
             )
             self._db.execute("PRAGMA foreign_keys = ON")
-            self._migrate()
+            self._migrate(create)
             mode = self._db.execute("PRAGMA journal_mode = WAL").fetchone()[0]
             if str(mode).lower() != "wal":
                 raise StoreError(f"session store {self.path}: cannot switch to WAL (got {mode})")
             # WAL + NORMAL: a committed transaction survives a killed process.
             self._db.execute("PRAGMA synchronous = NORMAL")
+
+    @property
+    def identity(self) -> str:
+        """The store's file, resolved (symlinks, relative paths): the same however typed."""
+        return os.path.realpath(self.path)
+
+    @contextlib.contextmanager
+    def lock_session(self, session_id: int) -> Iterator[None]:
+        """One process records a session at a time (released by the OS if it is killed).
+
+        The lock file is named after the resolved path of the store, so a second process
+        reaching the same file through a symlink or a relative path finds the same lock.
+        """
+        lock = Path(f"{self.identity}.session-{session_id}.lock")
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise StoreError(f"session {session_id}: cannot create the lock file {lock}: "
+                             f"{exc.strerror}") from exc
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise StoreError(f"session {session_id} is being recorded by another magbench "
+                                 f"process (lock {lock})") from None
+            yield
+        finally:
+            os.close(fd)
 
     # -- plumbing ---------------------------------------------------------------------
     @contextlib.contextmanager
@@ -287,9 +171,12 @@ class SessionStore:
         with self._lock, self._errors():
             return list(self._db.execute(sql, params).fetchall())
 
-    def _migrate(self) -> None:
+    def _migrate(self, create: bool) -> None:
         db = self._db
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if not tables and not create:
+            raise StoreError(f"session store {self.path} is an empty SQLite file, not a "
+                             "magbench session store (nothing was changed)")
         if tables and "schema_migrations" not in tables:
             raise StoreError(
                 f"session store {self.path} is an SQLite file but not a magbench session store"
@@ -316,7 +203,7 @@ class SessionStore:
             for version, description, sql in MIGRATIONS:
                 if version <= current:
                     continue
-                for stmt in _split_sql(sql):
+                for stmt in split_sql(sql):
                     db.execute(stmt)
                 db.execute(
                     "INSERT INTO schema_migrations VALUES (?, ?, ?)",
@@ -360,8 +247,10 @@ class SessionStore:
         simulated: bool = False,
         sim: dict[str, Any] | None = None,
         software_version: str = "",
+        files: Sequence[SessionFile] = (),
     ) -> int:
-        """Record a new session with its plan (key, role, alpha, theta, phi in degrees)."""
+        """Record a new session with its plan (key, role, alpha, theta, phi in degrees)
+        and the files it is run with (device profiles), in one transaction."""
         sha = hashlib.sha256(procedure_text.encode("utf-8")).hexdigest()
         with self._tx() as db:
             cur = db.execute(
@@ -392,6 +281,10 @@ class SessionStore:
                 "INSERT INTO plan VALUES (?,?,?,?,?,?,?)",
                 [(sid, i, k, r, float(a), float(t), float(p)) for i, (k, r, a, t, p) in
                  enumerate(plan)],
+            )
+            db.executemany(
+                "INSERT INTO session_files VALUES (?,?,?,?,?,?)",
+                [(sid, i, f.kind, f.source, f.sha256, f.text) for i, f in enumerate(files)],
             )
         return sid
 
@@ -487,7 +380,9 @@ class SessionStore:
             rows = self._query("SELECT id FROM sessions WHERE id=?", (int(text),))
         # A uid is hex, so a prefix may be all digits: fall back to it when no id matches.
         if not rows and len(text) >= 6:
-            rows = self._query("SELECT id FROM sessions WHERE uid LIKE ?", (text + "%",))
+            # substr, not LIKE: '%' and '_' in what the user typed are not wildcards.
+            rows = self._query("SELECT id FROM sessions WHERE substr(uid, 1, ?) = ?",
+                               (len(text), text))
             if len(rows) > 1:
                 raise UnknownSessionError(
                     f"session {text!r} is ambiguous in {self.path}: {len(rows)} uids start "
@@ -666,58 +561,58 @@ class SessionStore:
         )
 
     # -- digest -----------------------------------------------------------------------
-    def raw_lines(self, session_id: int) -> Iterator[str]:
-        """The canonical serialisation of a session's raw data, one record per line.
+    def session_files(self, session_id: int) -> list[SessionFile]:
+        """The files a session was run with, as stored at `run` (none before schema 2)."""
+        return [
+            SessionFile(kind=r[0], source=r[1], sha256=r[2], text=r[3])
+            for r in self._query(
+                "SELECT kind, source, sha256, text FROM session_files WHERE session_id=? "
+                "ORDER BY idx",
+                (session_id,),
+            )
+        ]
 
-        Floats are written with repr() (shortest text that round-trips the stored
-        float64), fields joined by '|'. Covers the session's identity, the plan, every
-        attempt (complete or not) and every reading; not events or fits.
-        """
-        s = self.session(session_id)
-        bench_sha = hashlib.sha256(json.dumps(s.bench, sort_keys=True).encode()).hexdigest()
-        yield DIGEST_FORMAT
-        yield "|".join(("session", s.uid, s.unit_serial, s.probe_model, s.probe_serial,
-                        s.probe_firmware, s.procedure_sha256, bench_sha))
-        for p in self.plan(session_id):
-            yield "|".join(("plan", str(p.idx), p.key, p.role, repr(p.alpha_deg),
-                            repr(p.theta_deg), repr(p.phi_deg)))
-        for r in self._query(
-            "SELECT a.id, a.plan_idx, a.started_at, d.actual_alpha_deg, d.actual_theta_deg, "
-            "d.actual_phi_deg, d.first_reading_id, d.last_reading_id, d.n_readings "
-            "FROM attempts a LEFT JOIN attempt_done d ON d.attempt_id = a.id "
-            "WHERE a.session_id=? ORDER BY a.id",
-            (session_id,),
-        ):
-            yield "|".join(["attempt", *(repr(v) for v in r)])
-        with self._lock, self._errors():
-            cur = self._db.execute(
-                "SELECT r.* FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+    def raw_data(self, session_id: int) -> RawData:
+        """The rows the raw digest covers: identity, plan, every attempt, every reading."""
+        info = self.session(session_id)
+        attempts = [
+            AttemptRecord(
+                attempt_id=int(r[0]), plan_idx=int(r[1]), started_at=float(r[2]),
+                actual=None if r[3] is None else (float(r[3]), float(r[4]), float(r[5])),
+                first_reading_id=None if r[6] is None else int(r[6]),
+                last_reading_id=None if r[7] is None else int(r[7]),
+                n_readings=None if r[8] is None else int(r[8]),
+            )
+            for r in self._query(
+                "SELECT a.id, a.plan_idx, a.started_at, d.actual_alpha_deg, d.actual_theta_deg, "
+                "d.actual_phi_deg, d.first_reading_id, d.last_reading_id, d.n_readings "
+                "FROM attempts a LEFT JOIN attempt_done d ON d.attempt_id = a.id "
+                "WHERE a.session_id=? ORDER BY a.id",
+                (session_id,),
+            )
+        ]
+        readings = [
+            StoredReading(int(r[0]), int(r[1]), str(r[2]), ReadingRow(
+                float(r[3]), int(r[4]), int(r[5]), (float(r[6]), float(r[7]), float(r[8])),
+                (float(r[9]), float(r[10]), float(r[11])), float(r[12])))
+            for r in self._query(
+                "SELECT r.id, r.attempt_id, r.phase, r.host_time, r.seq, r.t_ms, "
+                "r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
+                "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
                 "WHERE a.session_id=? ORDER BY r.id",
                 (session_id,),
             )
-            rows = cur.fetchall()
-        for row in rows:
-            yield "|".join(["reading", *(repr(v) for v in row)])
+        ]
+        return RawData(info, self.plan(session_id), attempts, readings)
+
+    def raw_lines(self, session_id: int) -> Iterator[str]:
+        """The canonical serialisation of a session's raw data (procedures.store.digest)."""
+        return digest.canonical_lines(self.raw_data(session_id))
 
     def raw_digest(self, session_id: int) -> str:
         """SHA-256 (hex) of the canonical serialisation of a session's raw data."""
-        h = hashlib.sha256()
-        for line in self.raw_lines(session_id):
-            h.update(line.encode("utf-8"))
-            h.update(b"\n")
-        return h.hexdigest()
+        return digest.raw_digest(self.raw_data(session_id))
 
 
-def _split_sql(script: str) -> list[str]:
-    """Split a migration script into statements (triggers keep their inner ';')."""
-    out: list[str] = []
-    buf = ""
-    for line in script.splitlines(keepends=True):
-        buf += line
-        if sqlite3.complete_statement(buf):
-            if buf.strip():
-                out.append(buf.strip())
-            buf = ""
-    if buf.strip():
-        out.append(buf.strip())
-    return out
+if TYPE_CHECKING:  # mypy checks that the SQLite store is a complete `Store`
+    _conforms: Store = SessionStore(":memory:")

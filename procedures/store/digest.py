@@ -1,0 +1,95 @@
+"""The canonical serialisation of a session's raw data, and its SHA-256 (the raw digest).
+
+A certificate records this digest; `magbench verify` recomputes it from the store, so the
+text must never change for data already certified. It is built from typed rows (any
+backend returns the same rows), never from a backend's column order:
+
+    magbench-raw-v1
+    session|uid|unit serial|probe model|probe serial|probe firmware|procedure sha|bench sha
+    plan|idx|key|role|alpha|theta|phi                       (each planned attitude)
+    attempt|id|plan idx|started|alpha|theta|phi|first|last|n (every attempt, in id order)
+    reading|id|attempt id|'phase'|host time|seq|t_ms|mx|my|mz|ax|ay|az|temp  (id order)
+
+Floats are written with repr() (the shortest text that round-trips the float64), integers
+in decimal, an incomplete attempt's missing fields as ``None``, the phase as repr() of the
+text (quoted). Text fields are escaped (`escape`) so no field can hold a '|' or a line
+break: a key or serial cannot forge a field or a line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import unicodedata
+from collections.abc import Iterator
+
+from procedures.store.rows import RawData
+
+DIGEST_FORMAT = "magbench-raw-v1"
+
+# Characters a text field may not hold as-is: the field separator, the escape itself,
+# and every control or line/paragraph separator character (str.splitlines breaks on some).
+_SPECIAL = frozenset("|%")
+
+
+def _needs_escape(c: str) -> bool:
+    return c in _SPECIAL or unicodedata.category(c) in ("Cc", "Zl", "Zp")
+
+
+def escape(text: str) -> str:
+    """Percent-encode (UTF-8 bytes, upper-case hex) '%', '|' and control/line-break chars.
+
+    Every other character is kept, so an ordinary identifier (letters, digits, '-', '_',
+    '.', spaces) is unchanged; the encoding is reversible, so two texts never collide.
+    """
+    if not any(_needs_escape(c) for c in text):
+        return text
+    return "".join(
+        "".join(f"%{b:02X}" for b in c.encode("utf-8")) if _needs_escape(c) else c
+        for c in text
+    )
+
+
+def bench_sha256(bench: dict[str, object]) -> str:
+    """The digest of a stored bench description (its JSON with sorted keys)."""
+    return hashlib.sha256(json.dumps(bench, sort_keys=True).encode()).hexdigest()
+
+
+def _num(v: float | int | None) -> str:
+    return repr(v)
+
+
+def canonical_lines(raw: RawData) -> Iterator[str]:
+    """The canonical text of a session's raw data, one record per line (no newlines)."""
+    s = raw.session
+    yield DIGEST_FORMAT
+    yield "|".join(["session", *map(escape, (
+        s.uid, s.unit_serial, s.probe_model, s.probe_serial, s.probe_firmware,
+        s.procedure_sha256, bench_sha256(s.bench)))])
+    for p in raw.plan:
+        yield "|".join(("plan", str(int(p.idx)), escape(p.key), escape(p.role),
+                        _num(float(p.alpha_deg)), _num(float(p.theta_deg)),
+                        _num(float(p.phi_deg))))
+    for a in raw.attempts:
+        actual: tuple[float | None, ...] = (
+            (None, None, None) if a.actual is None else tuple(float(x) for x in a.actual))
+        yield "|".join(["attempt", _num(int(a.attempt_id)), _num(int(a.plan_idx)),
+                        _num(float(a.started_at)), *map(_num, actual),
+                        _num(a.first_reading_id), _num(a.last_reading_id),
+                        _num(a.n_readings)])
+    for r in raw.readings:
+        x = r.reading
+        yield "|".join(["reading", _num(int(r.id)), _num(int(r.attempt_id)),
+                        escape(repr(str(r.phase))), _num(float(x.host_time)),
+                        _num(int(x.seq)), _num(int(x.t_ms)),
+                        *(_num(float(v)) for v in x.mag), *(_num(float(v)) for v in x.acc),
+                        _num(float(x.temp_c))])
+
+
+def raw_digest(raw: RawData) -> str:
+    """SHA-256 (hex) of the canonical text, each line followed by a newline."""
+    h = hashlib.sha256()
+    for line in canonical_lines(raw):
+        h.update(line.encode("utf-8"))
+        h.update(b"\n")
+    return h.hexdigest()
