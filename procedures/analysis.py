@@ -19,7 +19,7 @@ import numpy as np
 
 from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
-from procedures.store import SessionStore
+from procedures.store import Store
 
 DEFAULT_FREE = ("dip", "alpha0")
 
@@ -48,7 +48,7 @@ class FitReport:
     verification_json: str | None
 
 
-def readings_for(store: SessionStore, session_id: int, role: str) -> Any:
+def readings_for(store: Store, session_id: int, role: str) -> Any:
     """calibration Readings of a session's complete attitudes with a role (None if none)."""
     from calibration.readings import Readings
 
@@ -109,7 +109,7 @@ def _clean(x: Any) -> Any:
 
 
 def analyse(
-    store: SessionStore,
+    store: Store,
     session_id: int,
     free: tuple[str, ...] | None = None,
     robust: str | None = None,
@@ -179,7 +179,7 @@ def analyse(
     return FitReport(session_id, rev, passed, summary, result_json, ver_json)
 
 
-def _stored_calibration(store: SessionStore, serial: str, not_session: int) -> tuple[str, dict]:
+def _stored_calibration(store: Store, serial: str, not_session: int) -> tuple[str, dict]:
     """The latest fitted calibration (JSON text) of a unit in the store, and where from."""
     for sid in reversed(store.session_ids()):
         if sid == not_session or store.session(sid).unit_serial != serial:

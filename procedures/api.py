@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
 import os
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,12 +28,11 @@ from procedures.errors import (
     ProceduresInputError,
     RunFailed,
     SerialMismatchError,
-    StoreError,
 )
 from procedures.ordering import optimise
 from procedures.procedure import Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
-from procedures.store import SessionStore, default_db_path
+from procedures.store import SessionStore, Store, default_db_path
 
 
 @dataclass(frozen=True)
@@ -63,20 +62,10 @@ def open_store(db: str | Path | None = None, create: bool = True) -> SessionStor
     return SessionStore(default_db_path() if db is None else db, create=create)
 
 
-@contextlib.contextmanager
-def session_lock(store: SessionStore, session_id: int) -> Iterator[None]:
-    """One process records a session at a time (released by the OS if it is killed)."""
-    path = store.path.with_name(f"{store.path.name}.session-{session_id}.lock")
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise StoreError(f"session {session_id} is being recorded by another magbench "
-                             f"process ({path})") from None
-        yield
-    finally:
-        os.close(fd)
+def session_lock(store: Store, session_id: int) -> AbstractContextManager[None]:
+    """One process records a session at a time, however it reached the store (the
+    store locks on its own identity: for a file, its resolved path)."""
+    return store.lock_session(session_id)
 
 
 @dataclass

@@ -35,7 +35,7 @@ from procedures.bench import Kinematics
 from procedures.errors import ProceduresError, RunFailed
 from procedures.ordering import move_time
 from procedures.procedure import Acquisition, SettleRule
-from procedures.store import PlanEntry, ReadingRow, SessionStore
+from procedures.store import PlanEntry, ReadingRow, Store
 
 log = logging.getLogger(__name__)
 
@@ -164,7 +164,7 @@ def _angles(att: Any) -> tuple[float, float, float]:
 class _Recorder(threading.Thread):
     """Drains the probe queue and commits readings, tagged by the phase at their host time."""
 
-    def __init__(self, store: SessionStore, probe: ProbeLike, publish: Listener) -> None:
+    def __init__(self, store: Store, probe: ProbeLike, publish: Listener) -> None:
         super().__init__(name="magbench-recorder", daemon=True)
         self.store = store
         self.probe = probe
@@ -176,6 +176,8 @@ class _Recorder(threading.Thread):
         self.stored: queue.Queue[tuple[int, int, str, ReadingRow]] = queue.Queue()
         self.error: BaseException | None = None
         self.last_reading = time.time()
+        # True while a batch waits on the store: silence then is the store's, not the probe's.
+        self.storing = False
 
     def phase(self, attempt_id: int, phase: str, at: float | None = None) -> float:
         """Readings with host time from `at` (now) on belong to this attempt and phase."""
@@ -223,7 +225,12 @@ class _Recorder(threading.Thread):
                 continue
             groups.setdefault(tag[0], []).append((tag[1], row))
         for attempt_id, rows in groups.items():
-            ids = self.store.add_readings(attempt_id, rows)
+            self.storing = True
+            try:
+                ids = self.store.add_readings(attempt_id, rows)
+            finally:
+                self.last_reading = time.time()  # before `storing` drops: no false silence
+                self.storing = False
             for rid, (phase, row) in zip(ids, rows, strict=True):
                 self.stored.put((rid, attempt_id, phase, row))
                 self.publish(Event("reading", {
@@ -243,7 +250,7 @@ class Engine:
 
     def __init__(
         self,
-        store: SessionStore,
+        store: Store,
         session_id: int,
         turntable: TurntableLike,
         probe: ProbeLike,
@@ -351,7 +358,7 @@ class Engine:
             now = time.time()
             if now >= deadline:
                 return None
-            if now - self._recorder.last_reading > self.silence_s:
+            if now - self._recorder.last_reading > self.silence_s and not self._recorder.storing:
                 raise RunFailed(f"the probe sent no readings for {self.silence_s:g} s "
                                 f"while {what}")
             try:

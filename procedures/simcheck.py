@@ -17,7 +17,7 @@ import numpy as np
 from procedures.analysis import readings_for
 from procedures.bench import Bench
 from procedures.errors import ProceduresInputError
-from procedures.store import SessionStore
+from procedures.store import Store
 
 
 def _rms(x: Any) -> float:
@@ -26,7 +26,7 @@ def _rms(x: Any) -> float:
     return float(np.sqrt(np.mean(a**2))) if a.size else math.nan
 
 
-def heldout_vs_noise_floor(store: SessionStore, session_id: int,
+def heldout_vs_noise_floor(store: Store, session_id: int,
                            revision: int | None = None) -> dict[str, Any]:
     """Azimuth/zenith/toolface RMS on held-out attitudes: fitted, truth, and their ratio."""
     from calibration.result import CalibrationResult

@@ -171,6 +171,14 @@ class SessionStore:
         with self._lock, self._errors():
             return list(self._db.execute(sql, params).fetchall())
 
+    def _json(self, text: Any) -> Any:
+        """A stored JSON column; unreadable JSON means a damaged file, said as such."""
+        try:
+            return json.loads(text)
+        except (TypeError, ValueError) as exc:
+            raise StoreError(f"session store {self.path} is corrupted or not a magbench "
+                             f"database (a stored JSON field cannot be read: {exc})") from None
+
     def _migrate(self, create: bool) -> None:
         db = self._db
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
@@ -405,9 +413,9 @@ class SessionStore:
         return SessionInfo(
             id=r[0], uid=r[1], created_at=r[2], operator=r[3], unit_serial=r[4],
             probe_model=r[5], probe_serial=r[6], probe_firmware=r[7], bench_id=r[8],
-            bench=json.loads(r[9]), procedure_name=r[10], procedure_text=r[11],
+            bench=self._json(r[9]), procedure_name=r[10], procedure_text=r[11],
             procedure_sha256=r[12], simulated=bool(r[13]),
-            sim=None if r[14] is None else json.loads(r[14]), software_version=r[15],
+            sim=None if r[14] is None else self._json(r[14]), software_version=r[15],
         )
 
     def session_ids(self) -> list[int]:
@@ -438,7 +446,7 @@ class SessionStore:
             # The engine never re-acquires a finished entry; keep the first if it ever did.
             out.setdefault(int(r[1]), AttemptDone(
                 attempt_id=r[0], plan_idx=r[1], actual=(r[2], r[3], r[4]),
-                settle=json.loads(r[5]), first_reading_id=r[6], last_reading_id=r[7],
+                settle=self._json(r[5]), first_reading_id=r[6], last_reading_id=r[7],
                 n_readings=r[8],
             ))
         return out
@@ -502,7 +510,7 @@ class SessionStore:
     def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]:
         """A session's events in order: (host time, kind, attempt id, data)."""
         return [
-            (r[0], r[1], r[2], json.loads(r[3]))
+            (r[0], r[1], r[2], self._json(r[3]))
             for r in self._query(
                 "SELECT host_time, kind, attempt_id, data_json FROM events WHERE session_id=? "
                 "ORDER BY id",
@@ -514,9 +522,9 @@ class SessionStore:
         """Every fit revision of a session, oldest first."""
         return [
             FitRevision(
-                revision=r[0], created_at=r[1], options=json.loads(r[2]), result_json=r[3],
+                revision=r[0], created_at=r[1], options=self._json(r[2]), result_json=r[3],
                 verification_json=r[4], passed=None if r[5] is None else bool(r[5]),
-                summary=json.loads(r[6]),
+                summary=self._json(r[6]),
             )
             for r in self._query(
                 "SELECT revision, created_at, options_json, result_json, verification_json, "
