@@ -222,14 +222,15 @@ def _describe(kind: type, rule: Mapping[str, Any]) -> str:
     return noun
 
 
-def _read(path: str | Path, kind: str) -> _Reader:
+def _read(path: str | Path, kind: str, text: str | None = None) -> _Reader:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProfileError(path, "", "no such file") from None
-    except OSError as exc:
-        raise ProfileError(path, "", f"cannot read ({exc.strerror})") from None
+    if text is None:  # else `text` is the file's content, read earlier (and stored)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ProfileError(path, "", "no such file") from None
+        except OSError as exc:
+            raise ProfileError(path, "", f"cannot read ({exc.strerror})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -256,9 +257,9 @@ STATUS_KEYS = ("homed", "moving", "in_position", "fault", "estop", "limit")
 FAULT_KEYS = ("target_out_of_range", "following_error", "limit", "not_homed", "estop")
 
 
-def load_turntable_profile(path: str | Path) -> TurntableProfile:
-    """Read and validate a turntable profile TOML file."""
-    r = _read(path, "turntable")
+def load_turntable_profile(path: str | Path, text: str | None = None) -> TurntableProfile:
+    """Read and validate a turntable profile TOML file (or `text`, its content)."""
+    r = _read(path, "turntable", text)
     transport = r.get("transport", "type", str, choices=("tcp", "rtu"))
     tcp = transport == "tcp"
     axes = []
@@ -321,9 +322,9 @@ def load_turntable_profile(path: str | Path) -> TurntableProfile:
     return profile
 
 
-def load_probe_profile(path: str | Path) -> ProbeProfile:
-    """Read and validate a probe profile TOML file."""
-    r = _read(path, "probe")
+def load_probe_profile(path: str | Path, text: str | None = None) -> ProbeProfile:
+    """Read and validate a probe profile TOML file (or `text`, its content)."""
+    r = _read(path, "probe", text)
     framing = r.get("framing", "type", str, choices=("ascii", "binary"))
     checksum = r.get("framing", "checksum", str,
                      choices=("xor8",) if framing == "ascii" else ("crc16-ccitt-false",))
@@ -352,3 +353,13 @@ def load_probe_profile(path: str | Path) -> ProbeProfile:
     )
     r.check_unknown()
     return profile
+
+
+def turntable_profile_from_text(text: str, source: str) -> TurntableProfile:
+    """A turntable profile from its TOML text; errors name `source` (where it came from)."""
+    return load_turntable_profile(source, text)
+
+
+def probe_profile_from_text(text: str, source: str) -> ProbeProfile:
+    """A probe profile from its TOML text; errors name `source` (where it came from)."""
+    return load_probe_profile(source, text)

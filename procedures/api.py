@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager
@@ -32,7 +33,7 @@ from procedures.errors import (
 from procedures.ordering import optimise
 from procedures.procedure import Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
-from procedures.store import SessionStore, Store, default_db_path
+from procedures.store import SessionFile, SessionStore, Store, default_db_path
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ class _Devices:
     turntable: Any
     probe: Any
     sim: Any = None
+    files: list[SessionFile] = dataclasses.field(default_factory=list)  # profiles used
+    notices: list[str] = dataclasses.field(default_factory=list)  # e.g. a profile changed
 
     def close(self) -> None:
         for f in (getattr(self.probe, "close", None), getattr(self.turntable, "close", None),
@@ -101,29 +104,73 @@ def profile_path(value: str, bench: Bench, kind: str) -> Path:
         ) from None
 
 
-def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) -> _Devices:
-    """Start the simulators (sim) or open the bench's devices, turntable first."""
+def profile_file(bench: Bench, kind: str) -> SessionFile:
+    """The bench's `kind` ("turntable", "probe") profile as found now: resolved path,
+    text and SHA-256, as `run` stores it with the session."""
+    default = {"turntable": "turntable-tcp", "probe": "probe-ascii"}[kind]
+    path = profile_path(str(getattr(bench, kind).get("profile", default)), bench, kind)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProceduresInputError(f"{path}: cannot read the {kind} profile ({exc})") from None
+    return SessionFile(f"{kind}-profile", str(path.resolve()), _sha256(text), text)
+
+
+def stored_profile(files: Sequence[SessionFile], kind: str) -> tuple[SessionFile | None, str]:
+    """The `kind` profile a session was run with, and a line saying how the file on disk
+    at its recorded path compares (changed, gone or the same); (None, "") if not stored."""
+    f = next((x for x in files if x.kind == f"{kind}-profile"), None)
+    if f is None:
+        return None, ""
+    try:
+        now = _sha256(Path(f.source).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        now = None
+    disk = ("is gone from disk" if now is None else "is unchanged on disk" if now == f.sha256
+            else f"has changed on disk since the run (sha256 {now[:12]}, stored {f.sha256[:12]})")
+    return f, (f"{kind} profile {f.source} {disk}; using the copy stored with the session")
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
+             stored: Sequence[SessionFile] | None = None) -> _Devices:
+    """Start the simulators (sim) or open the bench's devices, turntable first.
+
+    `stored`: the files a session was run with (resume): each profile is built from its
+    stored text, not re-read relative to the current directory; a session recorded
+    before profiles were stored falls back to reading them.
+    """
     from drivers.probe import Probe
-    from drivers.profiles import load_probe_profile, load_turntable_profile
+    from drivers.profiles import probe_profile_from_text, turntable_profile_from_text
     from drivers.turntable import Turntable
 
     simb = None
+    files: list[SessionFile] = []
+    notices: list[str] = []
     if sim is not None:
         from procedures import simbench
 
         simb = simbench.start(unit, bench, sim, seed)
         tprof, pprof, port = simb.turntable_profile, simb.probe_profile, None
     else:
-        tprof = load_turntable_profile(profile_path(
-            str(bench.turntable.get("profile", "turntable-tcp")), bench, "turntable"))
+        for kind in ("turntable", "probe"):
+            f, notice = stored_profile(stored or (), kind)
+            if f is None:
+                f = profile_file(bench, kind)
+            else:
+                notices.append(notice)
+            files.append(f)
+        tprof = turntable_profile_from_text(files[0].text, files[0].source)
         overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
                      if k in bench.turntable}
         if overrides:
             tprof = dataclasses.replace(tprof, **overrides)
-        pprof = load_probe_profile(profile_path(
-            str(bench.probe.get("profile", "probe-ascii")), bench, "probe"))
+        pprof = probe_profile_from_text(files[1].text, files[1].source)
         port = bench.probe.get("port")
-    dev = _Devices(Turntable(tprof), Probe(pprof, port), simb)
+    dev = _Devices(Turntable(tprof), Probe(pprof, port), simb, files, notices)
     try:
         with _device_errors():
             dev.turntable.connect()
@@ -190,6 +237,7 @@ def prepare_session(
     sim: SimOptions | None = None,
     on_message: Callable[[str], None] | None = None,
     unit_label: str = "--unit",
+    files: Sequence[SessionFile] = (),
 ) -> int:
     """Check the serial, ready the bench, order the plan and record a new session; its id.
 
@@ -214,6 +262,7 @@ def prepare_session(
         procedure_name=procedure.name, procedure_text=procedure.text,
         plan=[(a.key, a.role, *a.angles) for a in atts],
         simulated=sim is not None, sim=sim_rec, software_version=software_version(),
+        files=files,
     )
 
 
@@ -260,7 +309,7 @@ def run_calibration(
     dev = _connect(b, unit, sim_opt, seed)
     try:
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
-                              operator=operator, sim=sim_opt)
+                              operator=operator, sim=sim_opt, files=dev.files)
         n_planned = len(store.plan(sid))
         for listener in listeners:
             listener(Event("session", {"id": sid, "uid": store.session(sid).uid,
@@ -325,8 +374,12 @@ def resume_session(
             return _finish(store, sid, RunOutcome("completed", sid, n, n), None, None,
                            listeners)
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
-        dev = _connect(b, info.unit_serial, sim_opt, seed)
+        dev = _connect(b, info.unit_serial, sim_opt, seed, store.session_files(sid))
         try:
+            for notice in dev.notices:  # which profile text the resumed run uses, and why
+                store.add_event(sid, "notice", {"message": notice})
+                for listener in listeners:
+                    listener(Event("notice", {"message": notice}))
             check_serial(dev.probe, info.unit_serial, f"but session {sid} is unit")
             ready_bench(dev.turntable, dev.probe, proc)
             for listener in listeners:

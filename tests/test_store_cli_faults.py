@@ -5,8 +5,8 @@ store is reached, and a store locked mid-run is reported as locked."""
 
 from __future__ import annotations
 
+import contextlib
 import os
-import shutil
 import sqlite3
 import subprocess
 import sys
@@ -171,7 +171,7 @@ def test_a_store_locked_mid_run_is_reported_as_locked_not_as_a_silent_probe(tmp_
         deadline = time.time() + 60
         while time.time() < deadline:  # wait until readings are being recorded
             if db.exists():
-                with __import__("contextlib").suppress(sqlite3.Error):
+                with contextlib.suppress(sqlite3.Error):
                     if _recorded(db)[1] > 50:
                         break
             time.sleep(0.1)

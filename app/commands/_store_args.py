@@ -40,6 +40,10 @@ class Progress:
         self.t0 = time.time()
 
     def __call__(self, e: Event) -> None:
+        if e.kind == "notice":  # said even when quiet: it is about what the run uses
+            with self.lock:
+                self._line(str(e.data.get("message", "")))
+            return
         if self.quiet:
             return
         with self.lock:
