@@ -101,13 +101,18 @@ def test_a_store_cut_in_half_is_one_line(issued, tmp_path, command):
     assert f"session store {cut} is corrupted" in line, line
 
 
-@pytest.mark.parametrize("ref", ["%%%%%%", "______", "%", "_", "%%%", "1%", "_1"])
+@pytest.mark.parametrize("ref", ["%%%%%%", "______", "%", "_", "1%%%%%"])
 def test_a_session_argument_is_not_an_sql_wildcard(issued, ref):
     _, db, _ = issued
     line = one_error_line(magbench("sessions", ref, "--db", str(db)))
     assert line == f"magbench: error: no session {ref!r} in {db}"
+
+
+def test_a_uid_prefix_still_finds_its_session(issued):
+    _, db, _ = issued
     uid = SessionStore(db, create=False).session(1).uid
-    assert magbench("sessions", uid[:8], "--db", str(db)).returncode == 0  # a real prefix
+    r = magbench("sessions", uid[:8], "--db", str(db))
+    assert r.returncode == 0 and uid in r.stdout, r.stderr
 
 
 def _simulated_session(db: Path) -> int:

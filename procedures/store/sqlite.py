@@ -500,7 +500,9 @@ class SessionStore:
         """Each stored reading's id mapped to a hash of its content (for crash checks)."""
         out: dict[int, str] = {}
         for row in self._query(
-            "SELECT r.* FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+            "SELECT r.id, r.attempt_id, r.phase, r.host_time, r.seq, r.t_ms, "
+            "r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
+            "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
             "WHERE a.session_id=? ORDER BY r.id",
             (session_id,),
         ):
