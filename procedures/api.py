@@ -119,7 +119,7 @@ def profile_file(bench: Bench, kind: str) -> SessionFile:
 
 def stored_profile(files: Sequence[SessionFile], kind: str) -> tuple[SessionFile | None, str]:
     """The `kind` profile a session was run with, and a line saying how the file on disk
-    at its recorded path compares (changed, gone or the same); (None, "") if not stored."""
+    at its recorded path differs (changed or gone; "" if the same); (None, "") if not stored."""
     f = next((x for x in files if x.kind == f"{kind}-profile"), None)
     if f is None:
         return None, ""
@@ -127,7 +127,9 @@ def stored_profile(files: Sequence[SessionFile], kind: str) -> tuple[SessionFile
         now = _sha256(Path(f.source).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError):
         now = None
-    disk = ("is gone from disk" if now is None else "is unchanged on disk" if now == f.sha256
+    if now == f.sha256:  # nothing worth a word: the stored copy is what is on disk
+        return f, ""
+    disk = ("is gone from disk" if now is None
             else f"has changed on disk since the run (sha256 {now[:12]}, stored {f.sha256[:12]})")
     return f, (f"{kind} profile {f.source} {disk}; using the copy stored with the session")
 
@@ -147,7 +149,7 @@ def device_files(bench: Bench, stored: Sequence[SessionFile] | None = None
         f, notice = stored_profile(stored or (), kind)
         if f is None:
             f = profile_file(bench, kind)
-        else:
+        elif notice:
             notices.append(notice)
         files.append(f)
     return files, notices

@@ -14,12 +14,8 @@ import pytest
 from sim_process import (
     Sim,
     bench_file,
-    events,
-    interrupt,
     magbench_sim,
-    start,
     table,
-    wait_mid_move,
 )
 
 from drivers.profiles import reference_profile
@@ -150,24 +146,31 @@ def test_run_with_a_plan_outside_the_limits_is_refused_before_anything_moves(tmp
 
 def test_resume_with_the_rest_of_the_plan_outside_the_limits_is_refused_before_moving(
         tmp_path, sim):
-    """A session whose remaining attitudes the table (its profile, since narrowed) cannot
-    reach: resume refuses at once instead of failing at the first such attitude, again
-    and again."""
-    import signal
+    """A session whose remaining attitudes the table (the profile stored with it) cannot
+    reach, as a magbench without the pre-flight could record: resume refuses at once
+    instead of failing at the first such attitude, again and again."""
+    import hashlib
 
-    profile = narrow_profile(tmp_path, 180.0)  # the reference limits, in a bench's own file
+    from procedures.bench import load_bench
+    from procedures.procedure import load_procedure
+    from procedures.store import SessionFile
+
+    profile = narrow_profile(tmp_path, 120.0)  # theta 0..120; quick-12 goes beyond
     path = bench_file(tmp_path, sim.port, sim.probe, turntable_profile=profile.name)
-    db, log = tmp_path / "s.sqlite", tmp_path / "ev.jsonl"
-    proc = start(["run", "--procedure", "quick-12", "--unit", "SIM0001", "--bench", str(path),
-                  "--db", str(db), "--events", str(log), "--quiet"])
-    wait_mid_move(proc, log, 0)
-    interrupt(proc, signal.SIGINT)
-    assert proc.returncode == 2
-    sid = next(e["id"] for e in events(log) if e["kind"] == "session")
-    with SessionStore(db, create=False) as store:
-        n_readings = store.count_readings(sid)
-        n_attempts = len(store.attempts(sid))
-    narrow_profile(tmp_path, 120.0)  # the same file, now theta 0..120
+    db = tmp_path / "s.sqlite"
+    proc = load_procedure("quick-12")
+    assert any(a.angles[1] > 120.0 for a in proc.attitudes)
+    files = [SessionFile(f"{kind}-profile", str(f), hashlib.sha256(f.read_bytes()).hexdigest(),
+                         f.read_text()) for kind, f in
+             (("turntable", profile), ("probe", Path(reference_profile("probe-ascii"))))]
+    with SessionStore(db) as store:
+        sid = store.create_session(
+            operator="test", unit_serial="SIM0001", probe_model="SIM", probe_serial="SIM0001",
+            probe_firmware="1", bench_id="sim", bench=load_bench(path).to_dict(),
+            procedure_name=proc.name, procedure_text=proc.text,
+            plan=[(a.key, a.role, *a.angles) for a in proc.attitudes], files=files)
+        n_readings, n_attempts = store.count_readings(sid), len(store.attempts(sid))
+        status = store.status(sid)
     with table(sim) as t:
         before = t.status().attitude.as_tuple()
     for _ in range(2):  # the same answer each time, and nothing recorded
@@ -182,4 +185,4 @@ def test_resume_with_the_rest_of_the_plan_outside_the_limits_is_refused_before_m
     with SessionStore(db, create=False) as store:
         assert store.count_readings(sid) == n_readings
         assert len(store.attempts(sid)) == n_attempts
-        assert store.status(sid) == "aborted"
+        assert store.status(sid) == status
