@@ -11,7 +11,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from app.certify import check, issue
+from procedures.certify import check, issue
 
 EXAMPLE_LAB = Path(__file__).resolve().parents[1] / "reports" / "example-lab.toml"
 

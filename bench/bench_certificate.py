@@ -18,7 +18,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from cert_sessions import record_session, write_lab  # noqa: E402
 
-from app.certify import check, issue  # noqa: E402
+from procedures.certify import check, issue  # noqa: E402
 
 
 def main() -> int:

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from app import certify
+from procedures import certify
 from procedures.api import resume_session
 from procedures.bench import SIM_BENCH_TOML
 from procedures.store import SessionStore

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from cert_sessions import record_session, write_lab
 
-from app.certify import issue
+from procedures.certify import issue
 from reports import digest, jsonfile
 
 # poppler-utils and gcc come from scripts/system-deps.sh; without them these tests fail

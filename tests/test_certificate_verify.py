@@ -174,3 +174,13 @@ def test_a_missing_store_is_named(bench, capsys):
         code, _, err = run(capsys, *argv, "--db", str(tmp / "nope.sqlite"))
         assert code == 2 and err.strip() == f"magbench: error: --db {tmp / 'nope.sqlite'}: " \
             "no session store there"
+
+
+def test_a_session_without_a_fit_names_the_command_that_fits_it(tmp_path, capsys):
+    write_lab(tmp_path)
+    db = tmp_path / "s.sqlite"
+    sid = record_session(db, per_attitude=2, n_verify=0, fits=0)
+    code, _, err = run(capsys, "certificate", str(sid), "--db", str(db),
+                       "--out", str(tmp_path / "o"))
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert f"run `magbench reanalyze {sid}` first" in err

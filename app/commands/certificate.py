@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Issue the certificate and say where its files are."""
-    from app.certify import issue
+    from procedures.certify import issue
 
     db = args.db or default_db_path()
     files = issue(db, args.session, args.out, revision=args.revision, lab_path=args.lab,

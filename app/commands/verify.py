@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print what was checked; exit 1 when anything was altered."""
-    from app.certify import check
+    from procedures.certify import check
 
     rep = check(args.certificate, args.db or default_db_path(), args.register)
     if rep.intact:

@@ -551,7 +551,7 @@ class GuiServices:
 
     def certificate(self, session_id: str | int, revision: int | None, out_dir: Path) -> list[Path]:
         """Issue the certificate of a fit revision (PDF, JSON, firmware files); their paths."""
-        from app.certify import issue
+        from procedures.certify import issue
 
         lab = self.lab_path
         if lab is None and not (self.db_path.parent / "lab.toml").is_file():

@@ -1,7 +1,8 @@
-"""Glue between the session store and the certificate: issue one, or check one against it.
+"""Certification: issue a session's certificate through the register, or check one.
 
 reports/ never opens the store (docs/architecture.md); this module reads a session, its
-fit revision and its raw data, and hands plain data to reports.
+fit revision and its raw data, chooses each metadata field's source, and hands plain data
+to reports. The CLI (app/commands/certificate.py, verify.py) and the GUI only adapt it.
 """
 
 from __future__ import annotations
@@ -14,11 +15,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from app import __version__
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
-from procedures.analysis import readings_for, reference_of
+from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
 from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
 from reports import (
@@ -130,7 +130,7 @@ def load_session(store: SessionStore, ref: str | int, revision: int | None) -> S
     fits = store.fits(sid)
     if not fits:
         raise ReportInputError(
-            f"session {sid} in {store.path} has no fit yet: run `magbench fit {sid}` first"
+            f"session {sid} in {store.path} has no fit yet: run `magbench reanalyze {sid}` first"
         )
     if revision is None:
         fit = fits[-1]
@@ -319,7 +319,7 @@ def certificate_inputs(
         raw_data={"sha256": rec.raw_digest,
                   "method": RAW_DATA_METHOD.format(fmt=rec.raw_format),
                   "attitudes": rec.attitude_digests},
-        software_version=__version__,
+        software_version=software_version(),
         replaces=tuple(replaces),
         source=source,
         verified_on=rec.verified_on,
