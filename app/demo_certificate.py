@@ -26,8 +26,8 @@ def certificate_step(db: Path, session: int | str, out_dir: Path) -> int:
     for p in (files.pdf, files.json, files.header, files.coefficients):
         print(f"  {p}")
     rep = check(files.json, db)
-    print(f"magbench verify {files.json.name}: {'intact' if rep.intact else 'ALTERED'}")
-    return 0 if rep.intact else 1
+    print(f"magbench verify {files.json.name}: {rep.verdict}")
+    return rep.exit_code
 
 
 def main(out_dir: Path = Path("demo-out")) -> int:

@@ -16,6 +16,7 @@ from calibration.readings import Readings
 from calibration.readings_csv import parse_readings_csv
 from calibration.reference import STANDARD_GRAVITY, FieldReference
 from calibration.result import CalibrationResult
+from procedures.outputs import check_output, write_atomic
 
 
 def load_readings(path: str | Path) -> Readings:
@@ -30,13 +31,16 @@ def load_readings(path: str | Path) -> Readings:
     return parse_readings_csv(text, source=str(p))
 
 
-def save_result(result: CalibrationResult, path: str | Path) -> None:
-    """Write RESULT.json (docs/result-json.md)."""
-    p = Path(path)
-    try:
-        p.write_text(result.to_json() + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise CalibrationInputError(f"{p}: cannot write ({exc.strerror or exc})") from None
+def _inputs(readings: Iterable[str | Path]) -> list[tuple[str, str | Path]]:
+    return [("the readings file being fitted", r) for r in readings]
+
+
+def save_result(
+    result: CalibrationResult, path: str | Path, inputs: Iterable[str | Path] = ()
+) -> None:
+    """Write RESULT.json (docs/result-json.md) atomically; never over one of `inputs`
+    (the readings it was fitted from), a session store or a register."""
+    write_atomic(path, result.to_json() + "\n", _inputs(inputs))
 
 
 def load_result(path: str | Path) -> CalibrationResult:
@@ -67,6 +71,8 @@ def fit_file(
     free = parse_free(free)  # option mistakes before the file's
     if robust is not None and robust not in ROBUST_CHOICES:
         raise CalibrationInputError(f"robust: unknown loss {robust!r}")
+    if out is not None:  # refused before the fit, not after it
+        check_output(out, _inputs([readings_csv]))
     readings = load_readings(readings_csv)
     result = fit(
         readings,
@@ -77,5 +83,5 @@ def fit_file(
         source=str(readings_csv),
     )
     if out is not None:
-        save_result(result, out)
+        save_result(result, out, inputs=[readings_csv])
     return result

@@ -20,6 +20,7 @@ from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
 from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
+from procedures.outputs import check_output, same_file, store_files, write_atomic
 from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
 from reports import (
     assemble,
@@ -373,6 +374,14 @@ def find_lab_file(lab: Path | None, db: Path) -> Path:
     )
 
 
+def _register_path(db: Path, register_path: Path | None) -> Path:
+    reg = register_path or register.default_path(db)
+    if same_file(reg, db):
+        raise ReportInputError(f"--register {reg}: is the session store {db}; a register "
+                               "is a file of its own")
+    return reg
+
+
 def issue(
     db: Path,
     session: str | int,
@@ -385,10 +394,14 @@ def issue(
     template: Path | None = None,
     now: datetime | None = None,
 ) -> IssuedFiles:
-    """Build, number, seal and write a certificate for a session's fit revision."""
+    """Build, number, seal and write a certificate for a session's fit revision.
+
+    Each file is written atomically and never over an existing file, the store, the
+    register, the lab file or the template (procedures.outputs)."""
     if not Path(db).is_file():
         raise ReportInputError(f"--db {db}: no session store there")
     lab_file = find_lab_file(lab_path, db)
+    reg_path = _register_path(db, register_path)
     lab = labfile.load(lab_file)
     with SessionStore(db, create=False) as store:
         rec = load_session(store, session, revision)
@@ -400,7 +413,12 @@ def issue(
         "template")
     tpl = template or (Path(tpl_text) if tpl_text else None)
     issued_at = (now or datetime.now(UTC)).isoformat(timespec="seconds")
-    reg_path = register_path or register.default_path(db)
+    protected: list[tuple[str, str | Path]] = [
+        *(("the session store", p) for p in store_files(db)),
+        *(("the certificate register", p) for p in store_files(reg_path)),
+        ("the lab file", lab_file),
+        *([("the certificate template", tpl)] if tpl is not None else []),
+    ]
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -413,7 +431,9 @@ def issue(
             certificate_inputs(rec, meta, number, issued_at, replaces, source)
         ))
         jsonfile.validate(cert, f"certificate {number}")
-        pdf_bytes = pdf.render(cert, tpl)
+        pdf_bytes = pdf.render(cert, tpl)  # shows the content digest, so rendered first
+        cert["digests"]["pdf_sha256"] = digest.sha256_hex(pdf_bytes)
+        jsonfile.validate(cert, f"certificate {number}")
         stem = out_dir / number
         files = IssuedFiles(
             number=number,
@@ -423,33 +443,60 @@ def issue(
             header=out_dir / f"{number}_coefficients.h",
             coefficients=out_dir / f"{number}_coefficients.txt",
         )
-        try:
-            jsonfile.write(cert, files.json)
-            files.pdf.write_bytes(pdf_bytes)
-            files.header.write_text(firmware.c_header(cert), encoding="utf-8")
-            files.coefficients.write_text(firmware.coefficient_file(cert), encoding="utf-8")
-        except OSError as exc:  # the number stays void in the register, never reused
-            raise ReportInputError(
-                f"--out {out_dir}: cannot write {number}'s files ({exc.strerror})"
-            ) from None
-        reg.mark_issued(number, cert["digests"]["content"])
+        outputs: list[tuple[Path, str | bytes]] = [
+            (files.json, jsonfile.dumps(cert)), (files.pdf, pdf_bytes),
+            (files.header, firmware.c_header(cert)),
+            (files.coefficients, firmware.coefficient_file(cert))]
+        for path, _ in outputs:  # all refused before any is written
+            check_output(path, protected, exclusive=True)
+        # A failure from here on leaves the number void in the register, never reused.
+        for path, data in outputs:
+            write_atomic(path, data, protected, exclusive=True)
+        reg.mark_issued(number, cert["digests"]["content"], cert["digests"]["pdf_sha256"])
     return files
 
 
 # ---------------------------------------------------------------------------- checking
 @dataclass
 class CheckReport:
-    """What `magbench verify` found: one line per check, and every difference."""
+    """What `magbench verify` found: one line per check, every difference, and what could
+    not be checked (then the certificate is not reported intact)."""
 
     number: str
     passed: list[str] = field(default_factory=list)
     altered: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    unchecked: list[str] = field(default_factory=list)
 
     @property
     def intact(self) -> bool:
-        """True when nothing was found altered."""
+        """True when nothing was found altered (see `complete` for what was checked)."""
         return not self.altered
+
+    @property
+    def complete(self) -> bool:
+        """True when every check could be made."""
+        return not self.unchecked
+
+    @property
+    def verdict(self) -> str:
+        """'ALTERED', 'NOT FULLY CHECKED' or 'intact' (only when fully checked)."""
+        if self.altered:
+            return "ALTERED"
+        return "intact" if self.complete else "NOT FULLY CHECKED"
+
+    @property
+    def exit_code(self) -> int:
+        """VERIFY_INTACT, VERIFY_ALTERED or VERIFY_INCOMPLETE."""
+        if self.altered:
+            return VERIFY_ALTERED
+        return VERIFY_INTACT if self.complete else VERIFY_INCOMPLETE
+
+
+# magbench verify's exit codes (2 is every command's user error, app/cli.py)
+VERIFY_INTACT = 0
+VERIFY_ALTERED = 1
+VERIFY_INCOMPLETE = 3
 
 
 def _flatten(data: Any, prefix: str = "") -> dict[str, Any]:
@@ -503,9 +550,68 @@ def _meta_from_certificate(cert: Mapping[str, Any], rec: SessionRecord) -> dict[
     return meta
 
 
+def _check_register(rep: CheckReport, cert: Mapping[str, Any], reg_path: Path) -> str | None:
+    """The register's checks; returns the PDF digest it recorded (None if none)."""
+    number = cert["certificate"]["number"]
+    stated = cert["digests"]["content"]
+    if not reg_path.is_file():
+        rep.unchecked.append(
+            f"no certificate register at {reg_path}: whether {number} was issued, and with "
+            "this content, was not checked (a resealed edit of customer, authoriser, "
+            "accreditation or dates would go unseen); pass --register FILE")
+        return None
+    with register.CertificateRegister(reg_path, readonly=True) as reg:
+        known = reg.issued(number)
+        reserved = known is not None or reg.reserved(number)
+    if known is None and reserved:
+        rep.altered.append(f"{number} was reserved but never issued by the register "
+                           f"{reg_path} (its issue failed: the number is void)")
+    elif known is None:
+        rep.unchecked.append(
+            f"{number} is not in the register {reg_path}: whether it was issued, and with "
+            "this content, was not checked (is this the lab's register? pass --register)")
+    elif known.content_sha256 != stated:
+        rep.altered.append(
+            f"{number}: the register {reg_path} recorded content digest "
+            f"{known.content_sha256} at issue, the certificate states {stated}"
+        )
+    else:
+        rep.passed.append(f"register {reg_path}: {number} issued with this digest")
+    return None if known is None else known.pdf_sha256
+
+
+def _check_pdf(rep: CheckReport, cert: Mapping[str, Any], pdf_path: Path,
+               registered: str | None, named: bool) -> None:
+    stated = cert["digests"].get("pdf_sha256")
+    if stated is None and registered is None:
+        rep.notes.append("issued before magbench recorded the PDF's digest: the PDF was "
+                         "not checked (the JSON is the certificate's record)")
+        return
+    if registered is not None and stated != registered:
+        rep.altered.append(f"digests.pdf_sha256: the certificate states {stated}, the "
+                           f"register recorded {registered} at issue")
+    expected = registered or stated
+    if not pdf_path.is_file():
+        if named:
+            raise ReportInputError(f"--pdf {pdf_path}: no such file")
+        rep.unchecked.append(f"no PDF at {pdf_path}: the PDF was not checked (pass --pdf FILE)")
+        return
+    try:
+        actual = digest.sha256_hex(pdf_path.read_bytes())
+    except OSError as exc:
+        raise ReportInputError(f"{pdf_path}: cannot read ({exc.strerror})") from None
+    if actual == expected:
+        rep.passed.append(f"PDF {pdf_path} is the one issued ({actual[:16]}...)")
+    else:
+        rep.altered.append(f"{pdf_path}: PDF altered: its SHA-256 is {actual}, issued "
+                           f"{expected}")
+
+
 def check(cert_path: Path, db: Path, register_path: Path | None = None,
-          limit: int = 12) -> CheckReport:
-    """Recompute a certificate's digests and content from the session store and compare."""
+          limit: int = 12, pdf_path: Path | None = None) -> CheckReport:
+    """Recompute a certificate's digests and content from the session store and compare;
+    check the register's issue record and the PDF (`pdf_path`, default: the .pdf next to
+    the JSON). What could not be checked is listed in `unchecked`, never passed over."""
     cert = jsonfile.load(cert_path)
     if not Path(db).is_file():
         raise ReportInputError(f"--db {db}: no session store there")
@@ -520,21 +626,9 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
             f"{cert_path}: content altered: its SHA-256 is {actual}, the certificate states "
             f"{stated}"
         )
-    reg_path = register_path or register.default_path(db)
-    if reg_path.is_file():
-        with register.CertificateRegister(reg_path) as reg:
-            known = reg.issued(number)
-        if known is None:
-            rep.altered.append(f"{number} was never issued by the register {reg_path}")
-        elif known.content_sha256 != stated:
-            rep.altered.append(
-                f"{number}: the register {reg_path} recorded content digest "
-                f"{known.content_sha256} at issue, the certificate states {stated}"
-            )
-        else:
-            rep.passed.append(f"register {reg_path}: {number} issued with this digest")
-    else:
-        rep.notes.append(f"no certificate register at {reg_path}: issue record not checked")
+    registered_pdf = _check_register(rep, cert, _register_path(db, register_path))
+    _check_pdf(rep, cert, pdf_path or Path(cert_path).with_suffix(".pdf"), registered_pdf,
+               named=pdf_path is not None)
     with SessionStore(db, create=False) as store:
         uid = cert["certificate"]["session"]
         rec = load_session(store, uid, cert["certificate"]["fit_revision"])
@@ -570,7 +664,8 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
     body["digests"] = {k: v for k, v in cert["digests"].items() if k != "content"}
     rebuilt["digests"].pop("content", None)
     diffs = [d for d in differences(body, rebuilt)
-             if not d.startswith(("digests.raw_data", "digests.attitudes", "software.version"))]
+             if not d.startswith(("digests.raw_data", "digests.attitudes", "digests.pdf_sha256",
+                                  "software.version"))]
     if not diffs:
         rep.passed.append(
             f"content matches session {rec.info.id} fit revision {rec.fit.revision} "

@@ -3,8 +3,10 @@
 Canonical JSON: UTF-8, keys sorted, no whitespace (separators ``,`` and ``:``), floats as
 Python's ``repr`` (the shortest decimal that reads back to the same double), non-ASCII
 characters as themselves. The content digest covers the whole certificate except the
-``digests.content`` field that holds it. Every number in a certificate has already been
-rounded (reports.numbers), so parsing and re-serialising a certificate gives the same bytes.
+``digests.content`` field that holds it and ``digests.pdf_sha256`` (the PDF shows the
+content digest, so its own digest can only be taken after; the register records it).
+Every number in a certificate has already been rounded (reports.numbers), so parsing and
+re-serialising a certificate gives the same bytes.
 """
 
 from __future__ import annotations
@@ -14,6 +16,9 @@ import hashlib
 import json
 from collections.abc import Mapping
 from typing import Any
+
+# digests fields outside the content digest (see the module docstring)
+UNSEALED = ("content", "pdf_sha256")
 
 
 def canonical_json(data: Any) -> bytes:
@@ -29,10 +34,11 @@ def sha256_hex(data: bytes) -> str:
 
 
 def content_digest(cert: Mapping[str, Any]) -> str:
-    """SHA-256 of the certificate without its own ``digests.content`` field."""
+    """SHA-256 of the certificate without its ``digests.content`` and ``pdf_sha256``."""
     body = copy.deepcopy(dict(cert))
     digests = dict(body.get("digests", {}))
-    digests.pop("content", None)
+    for k in UNSEALED:
+        digests.pop(k, None)
     body["digests"] = digests
     return sha256_hex(canonical_json(body))
 

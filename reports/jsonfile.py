@@ -50,15 +50,25 @@ def write(cert: dict[str, Any], path: Path) -> Path:
 def load(path: Path) -> dict[str, Any]:
     """Read and validate a certificate JSON file; errors name the file, line or field."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise SchemaError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise SchemaError(
+            f"{path}: line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); a certificate JSON is UTF-8"
+        ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise SchemaError(
             f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})"
         ) from None
+    except RecursionError:
+        raise SchemaError(f"{path}: not a certificate (JSON nested too deeply)") from None
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise SchemaError(f"{path}: expected a JSON object (a certificate), got {kind}")

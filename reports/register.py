@@ -6,6 +6,10 @@ processes never take the same one) before the certificate is built, because the 
 part of the content the digest covers; it is marked *issued* with that digest once the
 files are written. A reserved number whose certificate failed stays void and is never
 handed out again. Triggers make both tables append-only.
+
+Versions (``PRAGMA user_version``): 0 the first; 1 adds ``issued.pdf_sha256`` (the SHA-256
+of the PDF issued, NULL for certificates issued before). A register is migrated when it is
+opened for writing; opened read-only (``verify``) it is read as it is.
 """
 
 from __future__ import annotations
@@ -43,6 +47,9 @@ CREATE TRIGGER IF NOT EXISTS issued_no_delete BEFORE DELETE ON issued
 BEGIN SELECT RAISE(ABORT, 'issued certificates are never deleted'); END;
 """
 
+REGISTER_VERSION = 1
+_MIGRATIONS = {1: "ALTER TABLE issued ADD COLUMN pdf_sha256 TEXT"}
+
 _LAB_CODE = re.compile(r"^[A-Z0-9][A-Z0-9-]{0,15}$")
 
 
@@ -55,6 +62,7 @@ class Issued:
     fit_revision: int
     content_sha256: str
     issued_at: str
+    pdf_sha256: str | None = None  # None: issued before the register recorded it
 
 
 def format_number(lab: str, seq: int) -> str:
@@ -70,16 +78,47 @@ def default_path(db: Path) -> Path:
 class CertificateRegister:
     """The file that hands out certificate numbers and remembers what was issued."""
 
-    def __init__(self, path: str | Path, timeout: float = 10.0) -> None:
+    def __init__(self, path: str | Path, timeout: float = 10.0, readonly: bool = False) -> None:
         self.path = Path(path)
+        self.readonly = readonly
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(str(self.path), timeout=timeout, isolation_level=None)
-            self._db.executescript(_SCHEMA)
+            if readonly:  # verify: never creates, migrates or writes a register
+                uri = self.path.resolve().as_uri() + "?mode=ro"
+                self._db = sqlite3.connect(uri, uri=True, timeout=timeout,
+                                           isolation_level=None)
+                self._version()
+            else:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._db = sqlite3.connect(str(self.path), timeout=timeout,
+                                           isolation_level=None)
+                self._db.executescript(_SCHEMA)
+                self._migrate()
         except sqlite3.DatabaseError as exc:
             raise RegisterError(f"certificate register {self.path}: {exc}") from None
         except OSError as exc:
             raise RegisterError(f"certificate register {self.path}: {exc}") from None
+
+    def _version(self) -> int:
+        (v,) = self._db.execute("PRAGMA user_version").fetchone()
+        if int(v) > REGISTER_VERSION:
+            raise RegisterError(f"certificate register {self.path}: version {v} is newer "
+                                f"than this magbench's ({REGISTER_VERSION}); update magbench")
+        return int(v)
+
+    def _migrate(self) -> None:
+        self._db.execute("BEGIN IMMEDIATE")  # one process migrates; the others then see it
+        try:
+            for v in range(self._version() + 1, REGISTER_VERSION + 1):
+                self._db.execute(_MIGRATIONS[v])
+                self._db.execute(f"PRAGMA user_version = {v}")
+        except BaseException:
+            self._db.execute("ROLLBACK")
+            raise
+        self._db.execute("COMMIT")
+
+    def _has_pdf(self) -> bool:
+        return any(r[1] == "pdf_sha256"
+                   for r in self._db.execute("PRAGMA table_info(issued)").fetchall())
 
     def close(self) -> None:
         """Close the file."""
@@ -116,35 +155,47 @@ class CertificateRegister:
             raise RegisterError(f"certificate register {self.path}: {exc}") from None
         return number
 
-    def mark_issued(self, number: str, content_sha256: str) -> None:
-        """Record that `number` went out with this content digest."""
+    def mark_issued(self, number: str, content_sha256: str,
+                    pdf_sha256: str | None = None) -> None:
+        """Record that `number` went out with this content digest (and this PDF)."""
         try:
             self._db.execute(
-                "INSERT INTO issued VALUES (?,?,?)", (number, content_sha256, _now())
+                "INSERT INTO issued (number, content_sha256, issued_at, pdf_sha256) "
+                "VALUES (?,?,?,?)", (number, content_sha256, _now(), pdf_sha256)
             )
         except sqlite3.IntegrityError:
             raise RegisterError(
                 f"certificate register {self.path}: {number} was already issued"
             ) from None
 
+    def _select(self) -> str:
+        pdf = "i.pdf_sha256" if self._has_pdf() else "NULL"
+        return ("SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at, "
+                f"{pdf} FROM issued i JOIN numbers n ON n.number = i.number ")
+
     def issued(self, number: str) -> Issued | None:
         """What was issued under a number, or None."""
-        row = self._db.execute(
-            "SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at "
-            "FROM issued i JOIN numbers n ON n.number = i.number WHERE i.number=?",
-            (number,),
-        ).fetchone()
-        return None if row is None else Issued(row[0], row[1], int(row[2]), row[3], row[4])
+        try:
+            row = self._db.execute(self._select() + "WHERE i.number=?", (number,)).fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise RegisterError(f"certificate register {self.path}: {exc}") from None
+        return None if row is None else Issued(row[0], row[1], int(row[2]), row[3], row[4],
+                                               row[5])
+
+    def reserved(self, number: str) -> bool:
+        """True when the register handed out `number` (issued or void)."""
+        try:
+            row = self._db.execute("SELECT 1 FROM numbers WHERE number=?", (number,)).fetchone()
+        except sqlite3.DatabaseError as exc:
+            raise RegisterError(f"certificate register {self.path}: {exc}") from None
+        return row is not None
 
     def issued_for(self, session: str) -> list[Issued]:
         """Every certificate issued for a session, oldest first."""
         rows = self._db.execute(
-            "SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at "
-            "FROM issued i JOIN numbers n ON n.number = i.number WHERE n.session=? "
-            "ORDER BY n.lab, n.seq",
-            (session,),
+            self._select() + "WHERE n.session=? ORDER BY n.lab, n.seq", (session,)
         ).fetchall()
-        return [Issued(r[0], r[1], int(r[2]), r[3], r[4]) for r in rows]
+        return [Issued(r[0], r[1], int(r[2]), r[3], r[4], r[5]) for r in rows]
 
 
 def _now() -> str:

@@ -11,6 +11,8 @@ from typing import Any
 
 from app.commands._store_args import add_db
 from procedures.errors import ProceduresInputError
+from procedures.outputs import check_output, store_files, write_atomic
+from reports.register import default_path as default_register
 
 
 def register(subparsers: Any) -> None:
@@ -57,10 +59,16 @@ def run(args: argparse.Namespace) -> int:
     if args.csv is None and args.truth is None:
         raise ProceduresInputError("export: give --csv FILE (and/or --truth FILE)")
     store = open_store(args.db, create=False)
+    protected = _protected(store.path)
+    truth_protected = protected + ([("the --csv output", args.csv)] if args.csv else [])
+    if args.csv is not None:  # both refused before either is written
+        check_output(args.csv, protected)
+    if args.truth is not None:
+        check_output(args.truth, truth_protected)
     sid = store.resolve(args.session)
     if args.csv is not None:
         text = export_csv(store, sid, args.role)
-        _write(args.csv, text)
+        write_atomic(args.csv, text, protected)
         print(f"session {sid}: {text.count(chr(10)) - 1} readings written to {args.csv}")
     if args.truth is not None:
         info = store.session(sid)
@@ -72,13 +80,13 @@ def run(args: argparse.Namespace) -> int:
                          "acc_ms2": info.sim["acc_noise_ms2"]},
                "field": {"total_nt": field["total_nt"], "dip_deg": field["dip_deg"]},
                "alpha0_deg": info.sim["alpha0_deg"]}
-        _write(args.truth, json.dumps(doc, indent=2) + "\n")
+        write_atomic(args.truth, json.dumps(doc, indent=2) + "\n", truth_protected)
         print(f"session {sid}: simulated probe truth written to {args.truth}")
     return 0
 
 
-def _write(path: Path, text: str) -> None:
-    try:
-        path.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise ProceduresInputError(f"{path}: cannot write: {exc.strerror}") from None
+def _protected(db: Path) -> list[tuple[str, str | Path]]:
+    """What an export must never overwrite: the store it reads and its register."""
+    out: list[tuple[str, str | Path]] = [("the session store", p) for p in store_files(db)]
+    out += [("the certificate register", p) for p in store_files(default_register(db))]
+    return out

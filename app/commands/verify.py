@@ -13,35 +13,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "verify",
         help="check a certificate against its session: intact or altered, and what",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Recompute a certificate's content digest, its session's raw-data "
-        "digest and its content from the session store, and say intact (exit 0) or "
-        "altered, and what (exit 1).",
+        "digest and its content from the session store, check its issue record in the "
+        "certificate register and its PDF, and say what was checked and what was altered."
+        "\n\nexit codes:\n"
+        "  0  intact: every check was made and nothing is altered\n"
+        "  1  ALTERED: the certificate, its PDF or its session's data changed since issue\n"
+        "  2  a mistake in the command (a missing or unreadable file)\n"
+        "  3  NOT FULLY CHECKED: nothing found altered, but the register or the PDF\n"
+        "     could not be checked (each is named)",
     )
     p.add_argument("certificate", type=Path, metavar="CERT.json")
     p.add_argument("--db", type=Path, default=None, help="session store")
     p.add_argument("--register", type=Path, default=None, metavar="FILE",
                    help="certificate-number register (default: certificates.sqlite next to "
-                   "the session store; skipped when absent)")
+                   "the session store)")
+    p.add_argument("--pdf", type=Path, default=None, metavar="FILE",
+                   help="the certificate's PDF (default: the .pdf next to CERT.json)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print what was checked; exit 1 when anything was altered."""
+    """Print what was checked; the exit code says intact, altered or not fully checked."""
     from procedures.certify import check
 
-    rep = check(args.certificate, args.db or default_db_path(), args.register)
-    if rep.intact:
-        print(f"{rep.number}: intact")
-        for line in rep.passed:
-            print(f"  ok: {line}")
-        for line in rep.notes:
-            print(f"  note: {line}")
-        return 0
-    print(f"{rep.number}: ALTERED")
+    rep = check(args.certificate, args.db or default_db_path(), args.register,
+                pdf_path=args.pdf)
+    print(f"{rep.number}: {rep.verdict}")
     for line in rep.altered:
         print(f"  {line}")
+    for line in rep.unchecked:
+        print(f"  not checked: {line}")
     for line in rep.passed:
         print(f"  ok: {line}")
     for line in rep.notes:
         print(f"  note: {line}")
-    return 1
+    return rep.exit_code
