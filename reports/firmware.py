@@ -2,10 +2,13 @@
 
 Both write each coefficient as the certificate's own string (reports.numbers), so the
 header, the coefficient file, the JSON and the PDF agree character for character.
+Identifiers (serial, model, firmware, number) are escaped wherever they are written, so
+whatever a probe or a store holds yields one line per record and a header that compiles.
 """
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -19,7 +22,7 @@ _TRIADS = (("magnetometer", "MAG"), ("accelerometer", "ACC"))
 def _c_string(s: str) -> str:
     out = []
     for ch in s:
-        if ch in '"\\':
+        if ch in '"\\?':  # '?' too: "??/" is a trigraph (a backslash) in strict C
             out.append("\\" + ch)
         elif " " <= ch <= "~":
             out.append(ch)
@@ -33,7 +36,10 @@ def _c_float(x: float) -> str:
 
 
 def _c_comment(s: str) -> str:
-    return s.replace("*/", "* /")
+    """Text inside a one-line ``/* */`` comment: control characters as JSON escapes (a
+    newline would start a line of its own), no comment delimiters, no trigraphs."""
+    one_line = json.dumps(s, ensure_ascii=False)[1:-1]
+    return one_line.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
 
 
 def _guard(serial: str) -> str:
@@ -82,6 +88,18 @@ def c_header(cert: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+_BARE = re.compile(r'^[!-~]+$')  # printable ASCII without spaces
+
+
+def text_value(s: str) -> str:
+    """An identifier in the coefficient file: as it is when plain printable ASCII without
+    spaces, quotes, backslashes or '#'; otherwise a JSON string literal ("..." with \\n,
+    \\", \\uXXXX escapes), so a value is always one token on its own line."""
+    if _BARE.match(s) and not any(c in s for c in '"\\#'):
+        return s
+    return json.dumps(s)
+
+
 def _values(xs: Sequence[float]) -> str:
     return " ".join(numbers.text(x) for x in xs)
 
@@ -94,9 +112,9 @@ def coefficient_file(cert: Mapping[str, Any]) -> str:
     lines = [
         f"# magbench coefficients, format {FORMAT_VERSION}: v = M (raw - o), M row-major",
         f"format {FORMAT_VERSION}",
-        f"certificate {c['number']}",
-        f"model {item['model']}",
-        f"serial {item['serial']}",
+        f"certificate {text_value(c['number'])}",
+        f"model {text_value(item['model'])}",
+        f"serial {text_value(item['serial'])}",
         f"content_sha256 {dig['content']}",
         f"raw_data_sha256 {dig['raw_data']}",
     ]
