@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from cert_sessions import record_session, write_lab
 
 from app.cli import main
 from reports import digest
+from reports.register import CertificateRegister
 
 
 @pytest.fixture()
@@ -184,3 +188,146 @@ def test_a_session_without_a_fit_names_the_command_that_fits_it(tmp_path, capsys
                        "--out", str(tmp_path / "o"))
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert f"run `magbench reanalyze {sid}` first" in err
+
+
+# --- verify is honest: what it could not check is said, and never reported intact -------
+REPO = Path(__file__).resolve().parents[1]
+
+
+def cli(*argv: object) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "app.cli", *map(str, argv)], cwd=REPO,
+                          capture_output=True, text=True, timeout=300)
+
+
+def reseal(cert: Path, edit) -> None:
+    c = json.loads(cert.read_text(encoding="utf-8"))
+    edit(c)
+    cert.write_text(json.dumps(digest.seal(c), indent=2, ensure_ascii=False), encoding="utf-8")
+
+
+def test_without_the_register_a_resealed_customer_edit_is_not_reported_intact(bench):
+    tmp, db, cert, number = bench
+    (tmp / "certificates.sqlite").rename(tmp / "elsewhere.sqlite")
+    reseal(cert, lambda c: c["customer"].update(name="Someone Else Ltd"))
+    r = cli("verify", cert, "--db", db)
+    assert r.returncode == 3, r.stdout
+    assert r.stdout.splitlines()[0] == f"{number}: NOT FULLY CHECKED"
+    assert "intact" not in r.stdout
+    assert "not checked: no certificate register at" in r.stdout
+
+
+def test_a_certificate_missing_from_the_register_is_not_reported_intact(bench):
+    tmp, db, cert, number = bench
+    other = tmp / "other-lab.sqlite"
+    CertificateRegister(other).close()
+    reseal(cert, lambda c: c["people"].update(authoriser="A. Forger"))
+    r = cli("verify", cert, "--db", db, "--register", other)
+    assert r.returncode == 3, r.stdout
+    assert f"not checked: {number} is not in the register {other}" in r.stdout
+    assert "intact" not in r.stdout
+
+
+def test_a_void_number_is_altered(bench, capsys):
+    tmp, db, cert, number = bench
+    bad_tpl = tmp / "bad.typ"
+    bad_tpl.write_text("#let x = (\n")
+    code, _, _ = run(capsys, "certificate", "1", "--db", str(db), "--out", str(tmp / "o"),
+                     "--template", str(bad_tpl))
+    assert code == 2
+    void = f"TCL-{int(number.split('-')[1]) + 1:06d}"
+    reseal(cert, lambda c: c["certificate"].update(number=void))
+    r = cli("verify", cert, "--db", db)
+    assert r.returncode == 1
+    assert f"{void} was reserved but never issued" in r.stdout
+
+
+def test_a_changed_pdf_is_caught(bench):
+    _, db, cert, number = bench
+    pdf = cert.with_suffix(".pdf")
+    assert cli("verify", cert, "--db", db).returncode == 0  # the PDF is checked
+    pdf.write_bytes(pdf.read_bytes().replace(b"/Producer", b"/Producex", 1) + b"%\n")
+    r = cli("verify", cert, "--db", db)
+    assert r.returncode == 1, r.stdout
+    assert r.stdout.splitlines()[0] == f"{number}: ALTERED"
+    assert f"{pdf}: PDF altered" in r.stdout
+
+
+def test_a_pdf_digest_changed_in_the_json_is_caught_by_the_register(bench):
+    _, db, cert, _ = bench
+    c = json.loads(cert.read_text())
+    c["digests"]["pdf_sha256"] = "0" * 64
+    cert.write_text(json.dumps(c, indent=2))
+    r = cli("verify", cert, "--db", db)
+    assert r.returncode == 1
+    assert "digests.pdf_sha256: the certificate states 000" in r.stdout
+
+
+def test_a_missing_pdf_is_not_checked_and_a_named_missing_pdf_is_an_error(bench):
+    tmp, db, cert, _ = bench
+    cert.with_suffix(".pdf").rename(tmp / "moved.pdf")
+    r = cli("verify", cert, "--db", db)
+    assert r.returncode == 3 and "not checked: no PDF at" in r.stdout
+    assert cli("verify", cert, "--db", db, "--pdf", tmp / "moved.pdf").returncode == 0
+    r = cli("verify", cert, "--db", db, "--pdf", tmp / "nope.pdf")
+    assert r.returncode == 2 and r.stderr.strip() == \
+        f"magbench: error: --pdf {tmp / 'nope.pdf'}: no such file"
+
+
+@pytest.mark.parametrize("damage", ["latin-1", "truncated", "empty", "binary"])
+def test_an_unreadable_certificate_file_is_one_line(bench, damage):
+    tmp, db, cert, _ = bench
+    text = cert.read_bytes()
+    bad = tmp / f"{damage}.json"
+    bad.write_bytes({
+        "latin-1": text.replace(b'"Example Drilling Ltd"', '"Bohrtechnik Müller"'.encode(
+            "latin-1")),
+        "truncated": text[: len(text) // 2],
+        "empty": b"",
+        "binary": bytes(range(256)),
+    }[damage])
+    r = cli("verify", bad, "--db", db)
+    assert r.returncode == 2, r.stdout
+    assert r.stderr.startswith(f"magbench: error: {bad}") and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+OLD_REGISTER = """
+CREATE TABLE numbers (lab TEXT NOT NULL, seq INTEGER NOT NULL, number TEXT NOT NULL UNIQUE,
+    session TEXT NOT NULL, fit_revision INTEGER NOT NULL, reserved_at TEXT NOT NULL,
+    PRIMARY KEY (lab, seq));
+CREATE TABLE issued (number TEXT PRIMARY KEY REFERENCES numbers(number),
+    content_sha256 TEXT NOT NULL, issued_at TEXT NOT NULL);
+"""
+
+
+def test_a_certificate_issued_before_pdf_digests_still_verifies(bench):
+    """As main's code issued them: no digests.pdf_sha256, a register of version 0."""
+    tmp, db, cert, number = bench
+    c = json.loads(cert.read_text())
+    del c["digests"]["pdf_sha256"]  # outside the content digest: the seal still holds
+    cert.write_text(json.dumps(c, indent=2))
+    reg = tmp / "certificates.sqlite"
+    con = sqlite3.connect(reg)
+    numbers = con.execute("SELECT * FROM numbers").fetchall()
+    issued = con.execute("SELECT number, content_sha256, issued_at FROM issued").fetchall()
+    con.close()
+    reg.unlink()
+    con = sqlite3.connect(reg)
+    con.executescript(OLD_REGISTER)
+    con.executemany("INSERT INTO numbers VALUES (?,?,?,?,?,?)", numbers)
+    con.executemany("INSERT INTO issued VALUES (?,?,?)", issued)
+    con.commit()
+    con.close()
+    r = cli("verify", cert, "--db", db)
+    assert r.returncode == 0, r.stdout
+    assert r.stdout.splitlines()[0] == f"{number}: intact"
+    assert "the PDF was not checked" in r.stdout
+    con = sqlite3.connect(reg)
+    assert con.execute("PRAGMA user_version").fetchone() == (0,)  # verify only reads
+    con.close()
+    # The next certificate migrates the register; the old one still verifies.
+    assert cli("certificate", 1, "--db", db, "--out", tmp / "new").returncode == 0
+    assert cli("verify", cert, "--db", db).returncode == 0
+    con = sqlite3.connect(reg)
+    assert con.execute("PRAGMA user_version").fetchone() == (1,)
+    con.close()
