@@ -57,6 +57,7 @@ def record_session(
     model: str = "MB-SIM-1",
     n_verify: int = 12,
     fits: int = 1,
+    key_prefix: str = "",
 ) -> int:
     """Record a simulated session (36 fit + n_verify held-out attitudes) and fit it."""
     rng = np.random.default_rng(seed)
@@ -65,8 +66,9 @@ def record_session(
     probe = SyntheticProbe(random_truth(rng), Noise(mag_nt=mag_noise_nt, acc_ms2=0.002,
                                                     temp_c=0.05),
                            rng=rng, reference=ref, alpha0_deg=3.0)
-    plan = [(f"fit-{i}", "fit", *map(float, row)) for i, row in enumerate(standard_36())]
-    plan += [(f"verify-{i}", "verify", *map(float, row))
+    plan = [(f"{key_prefix}fit-{i}", "fit", *map(float, row))
+            for i, row in enumerate(standard_36())]
+    plan += [(f"{key_prefix}verify-{i}", "verify", *map(float, row))
              for i, row in enumerate(heldout_36()[:n_verify])]
     with SessionStore(db) as store:
         sid = store.create_session(

@@ -5,8 +5,11 @@ gives the serial back byte for byte."""
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from cert_sessions import record_session, write_lab
@@ -20,7 +23,8 @@ HOSTILE = 'SN-1\nmag_M 9 9 9 9 9 9 9 9 9\r\nmag_o 1 2 3|x */ #define X "q" ??/ Ã
 def issued(tmp_path_factory):
     d = tmp_path_factory.mktemp("hostile")
     write_lab(d)
-    sid = record_session(d / "s.sqlite", per_attitude=2, n_verify=6, serial=HOSTILE)
+    sid = record_session(d / "s.sqlite", per_attitude=2, n_verify=6, serial=HOSTILE,
+                         key_prefix=HOSTILE)
     return d, issue(d / "s.sqlite", sid, d / "out")
 
 
@@ -67,3 +71,17 @@ def test_the_json_holds_the_serial_and_the_certificate_verifies(issued):
     assert cert["item"]["serial"] == HOSTILE
     rep = check(files.json, d / "s.sqlite")
     assert rep.altered == [] and rep.unchecked == [] and rep.exit_code == 0
+
+
+def test_the_exported_csv_has_one_record_per_reading_whatever_the_attitude_keys(issued):
+    d, _ = issued
+    out = d / "export.csv"
+    r = subprocess.run([sys.executable, "-m", "app.cli", "export", "1", "--db", d / "s.sqlite",
+                        "--csv", out], cwd=Path(__file__).resolve().parents[1],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with out.open(newline="", encoding="utf-8") as f:
+        header, *rows = list(csv.reader(f))
+    assert len(rows) == (36 + 6) * 2 and {len(row) for row in rows} == {len(header)}
+    keys = [row[header.index("key")] for row in rows]
+    assert keys[0] == HOSTILE + "fit-0" and keys[-1] == HOSTILE + "verify-5"
