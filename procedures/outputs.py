@@ -60,6 +60,20 @@ def _is_sqlite(path: str) -> bool:
         return False
 
 
+def _is_certificate(path: str) -> bool:
+    # A certificate JSON names its schema first (reports.jsonfile writes it so).
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    if b'"$schema"' not in head:
+        return False
+    from reports.jsonfile import schema  # only then: the schema file is the one source
+
+    return str(schema()["$id"]).encode("utf-8") in head
+
+
 def check_output(
     path: str | Path,
     protected: Iterable[tuple[str, str | Path]] = (),
@@ -67,8 +81,8 @@ def check_output(
     exclusive: bool = False,
 ) -> Path:
     """The real path to write `path` to, or OutputRefused (one line) when it would destroy
-    something: one of the `protected` (what, path) pairs, a SQLite database, a folder, or
-    (with `exclusive`) any existing file."""
+    something: one of the `protected` (what, path) pairs, a SQLite database, a certificate
+    JSON, a folder, or (with `exclusive`) any existing file."""
     real = Path(os.path.realpath(path))  # through symlinks, also dangling ones
     for what, q in protected:
         if same_file(real, q):
@@ -80,6 +94,9 @@ def check_output(
         if _is_sqlite(str(real)):
             raise OutputRefused(f"{path}: is a SQLite database (a session store or a "
                                 "certificate register?); refusing to write over it")
+        if _is_certificate(str(real)):
+            raise OutputRefused(f"{path}: is a calibration certificate; refusing to write "
+                                "over it")
         if exclusive:
             raise OutputRefused(f"{path}: already exists; refusing to write over it")
     return real

@@ -151,3 +151,11 @@ def test_an_exclusive_write_never_replaces_a_file(tmp_path):
     with pytest.raises(outputs.OutputRefused, match="already exists"):
         outputs.write_atomic(out, "again\n", exclusive=True)
     assert out.read_text() == "issued\n"
+
+
+def test_export_over_an_issued_certificate_is_refused(store):
+    d, db = store
+    cert = next((d / "cert").glob("*.json"))
+    before = snapshot(cert)
+    refused(cli("export", 1, "--csv", cert, "--db", db), cert)
+    assert snapshot(cert) == before

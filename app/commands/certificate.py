@@ -15,7 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="issue a calibration certificate (PDF, JSON, C header, coefficient file)",
         description="Issue a calibration certificate for a session's fit revision: a PDF "
         "for people, a JSON file for machines (schema certificate-v1) and coefficient "
-        "files for firmware. Each takes the lab's next certificate number.",
+        "files for firmware. Each takes the lab's next certificate number. Files are "
+        "written atomically and never over an existing file, the store or the register.",
     )
     p.add_argument("session", metavar="SESSION", help="session id or uid")
     p.add_argument("--db", type=Path, default=None, help="session store (default: %(default)s)")
