@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from reports import decision, digest, labfile, numbers
+from reports import decision, digest, firmware, labfile, numbers
 from reports.errors import ReportInputError
 from reports.register import CertificateRegister
 
@@ -163,3 +163,43 @@ def test_every_schema_field_is_documented_and_the_example_lab_file_is_valid():
             assert f"`{name}" in doc, name
     lab = labfile.load(Path("reports/example-lab.toml"))
     assert lab["lab"]["code"] == "MBDEMO"
+
+
+# --- identifiers in the firmware files: any text, one token, read back exactly -----------
+def _c_literal_bytes(lit: str) -> bytes:
+    """What a C compiler makes of a string literal of the escapes _c_string uses."""
+    assert lit[0] == lit[-1] == '"'
+    body, out, i = lit[1:-1], bytearray(), 0
+    while i < len(body):
+        ch = body[i]
+        assert ch >= " " and ch <= "~" and ch != '"', repr(ch)  # nothing raw in the source
+        if ch != "\\":
+            assert body[i:i + 2] != "??", "a trigraph"
+            out += ch.encode("ascii")
+            i += 1
+        elif body[i + 1] in '"\\?':
+            out += body[i + 1].encode("ascii")
+            i += 2
+        else:
+            out.append(int(body[i + 1:i + 4], 8))
+            i += 4
+    return bytes(out)
+
+
+@given(st.text())
+def test_any_identifier_is_one_token_in_the_coefficient_file(s):
+    v = firmware.text_value(s)
+    assert v and (v.startswith('"') or not any(c.isspace() for c in v))
+    assert "\n" not in v and "\r" not in v and not v.startswith("#")
+    assert (json.loads(v) if v.startswith('"') else v) == s
+
+
+@given(st.text())
+def test_any_identifier_is_a_c_string_literal_that_reads_back(s):
+    assert _c_literal_bytes(firmware._c_string(s)) == s.encode("utf-8")
+
+
+@given(st.text())
+def test_any_identifier_stays_inside_a_one_line_c_comment(s):
+    c = firmware._c_comment(s)
+    assert not any(x in c for x in ("*/", "/*", "??", "\n", "\r"))
