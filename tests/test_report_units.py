@@ -166,6 +166,9 @@ def test_every_schema_field_is_documented_and_the_example_lab_file_is_valid():
 
 
 # --- identifiers in the firmware files: any text, one token, read back exactly -----------
+# any text, and text made of the characters that break each format
+identifiers = st.text() | st.text(st.sampled_from('?/*"\\#| \n\r\t\x00\x7fü0a'))
+
 def _c_literal_bytes(lit: str) -> bytes:
     """What a C compiler makes of a string literal of the escapes _c_string uses."""
     assert lit[0] == lit[-1] == '"'
@@ -186,7 +189,7 @@ def _c_literal_bytes(lit: str) -> bytes:
     return bytes(out)
 
 
-@given(st.text())
+@given(identifiers)
 def test_any_identifier_is_one_token_in_the_coefficient_file(s):
     v = firmware.text_value(s)
     assert v and (v.startswith('"') or not any(c.isspace() for c in v))
@@ -194,12 +197,12 @@ def test_any_identifier_is_one_token_in_the_coefficient_file(s):
     assert (json.loads(v) if v.startswith('"') else v) == s
 
 
-@given(st.text())
+@given(identifiers)
 def test_any_identifier_is_a_c_string_literal_that_reads_back(s):
     assert _c_literal_bytes(firmware._c_string(s)) == s.encode("utf-8")
 
 
-@given(st.text())
+@given(identifiers)
 def test_any_identifier_stays_inside_a_one_line_c_comment(s):
     c = firmware._c_comment(s)
     assert not any(x in c for x in ("*/", "/*", "??", "\n", "\r"))
