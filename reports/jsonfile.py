@@ -1,4 +1,5 @@
-"""Writing and reading certificate JSON files, validated against certificate-v1.json."""
+"""Certificate JSON text and files, validated against certificate-v1.json (files are
+written by procedures.certify through procedures.outputs, atomically)."""
 
 from __future__ import annotations
 
@@ -38,13 +39,6 @@ def validate(cert: dict[str, Any], source: str = "certificate") -> None:
 def dumps(cert: dict[str, Any]) -> str:
     """The certificate as indented, human-readable JSON text."""
     return json.dumps(cert, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
-
-
-def write(cert: dict[str, Any], path: Path) -> Path:
-    """Validate and write a certificate JSON file."""
-    validate(cert, str(path))
-    path.write_text(dumps(cert), encoding="utf-8")
-    return path
 
 
 def load(path: Path) -> dict[str, Any]:
