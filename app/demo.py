@@ -71,7 +71,10 @@ def bench_demo(out_dir: str = "demo-out", unit: str = "DEMO-0001") -> int:
                   f"{a['fitted_rms_deg']:.4f} deg vs noise floor (true calibration) "
                   f"{a['floor_rms_deg']:.4f} deg, ratio {a['ratio']:.3f}")
         csv_path = out / f"{unit}-readings.csv"
-        csv_path.write_text(export_csv(store, result.session_id), encoding="utf-8")
+        from procedures.outputs import store_files, write_atomic
+
+        write_atomic(csv_path, export_csv(store, result.session_id),
+                     [("the session store", p) for p in store_files(db)])
         print(f"readings exported to {csv_path}; list sessions with: "
               f"magbench sessions --db {db}")
         print()

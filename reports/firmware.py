@@ -88,14 +88,15 @@ def c_header(cert: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-_BARE = re.compile(r'^[!-~]+$')  # printable ASCII without spaces
+# printable ASCII without spaces; fullmatch, as "$" would let a final newline through
+_BARE = re.compile(r"[!-~]+")
 
 
 def text_value(s: str) -> str:
     """An identifier in the coefficient file: as it is when plain printable ASCII without
     spaces, quotes, backslashes or '#'; otherwise a JSON string literal ("..." with \\n,
     \\", \\uXXXX escapes), so a value is always one token on its own line."""
-    if _BARE.match(s) and not any(c in s for c in '"\\#'):
+    if _BARE.fullmatch(s) and not any(c in s for c in '"\\#'):
         return s
     return json.dumps(s)
 

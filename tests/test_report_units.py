@@ -8,7 +8,7 @@ import multiprocessing as mp
 import sqlite3
 
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from reports import decision, digest, firmware, labfile, numbers
@@ -190,6 +190,7 @@ def _c_literal_bytes(lit: str) -> bytes:
 
 
 @given(identifiers)
+@example("SN-1\n")  # a final newline once slipped through as a bare value
 def test_any_identifier_is_one_token_in_the_coefficient_file(s):
     v = firmware.text_value(s)
     assert v and (v.startswith('"') or not any(c.isspace() for c in v))
