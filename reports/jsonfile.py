@@ -1,4 +1,5 @@
-"""Writing and reading certificate JSON files, validated against certificate-v1.json."""
+"""Certificate JSON text and files, validated against certificate-v1.json (files are
+written by procedures.certify through procedures.outputs, atomically)."""
 
 from __future__ import annotations
 
@@ -40,25 +41,28 @@ def dumps(cert: dict[str, Any]) -> str:
     return json.dumps(cert, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def write(cert: dict[str, Any], path: Path) -> Path:
-    """Validate and write a certificate JSON file."""
-    validate(cert, str(path))
-    path.write_text(dumps(cert), encoding="utf-8")
-    return path
-
-
 def load(path: Path) -> dict[str, Any]:
     """Read and validate a certificate JSON file; errors name the file, line or field."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        raw = Path(path).read_bytes()
     except OSError as exc:
         raise SchemaError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise SchemaError(
+            f"{path}: line {line}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); a certificate JSON is UTF-8"
+        ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise SchemaError(
             f"{path}: line {exc.lineno}, column {exc.colno}: not valid JSON ({exc.msg})"
         ) from None
+    except RecursionError:
+        raise SchemaError(f"{path}: not a certificate (JSON nested too deeply)") from None
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise SchemaError(f"{path}: expected a JSON object (a certificate), got {kind}")
