@@ -35,6 +35,7 @@ from calibration.result import (
     ResidualStats,
     TriadResult,
 )
+from calibration.text import fixed
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -247,8 +248,8 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
     else:
         dip, a0 = tri.bench_values(x)
         at = (
-            f" at the fitted dip {math.degrees(dip):.2f} deg and alpha0 "
-            f"{math.degrees(math.remainder(a0, 2 * math.pi)):.2f} deg"
+            f" at the fitted dip {fixed(math.degrees(dip))} deg and alpha0 "
+            f"{fixed(math.degrees(math.remainder(a0, 2 * math.pi)))} deg"
             if tri.name == "magnetometer"
             else ""
         )

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -206,7 +208,13 @@ def test_equatorial_field_along_the_tilt_axis_is_refused_after_the_fit():
     with pytest.raises(NotIdentifiableError) as info:
         fit(probe.readings(standard_36(), 2), field)
     assert "magnetometer sensitivity z" in info.value.parameters
-    assert "at the fitted dip 0.00 deg and alpha0 90.00 deg" in str(info.value)
+    # The fitted dip is zero up to rounding: its sign depends on the BLAS kernel, and a
+    # person must never read "-0.00". Parse the numbers, compare with tolerances.
+    shown = re.search(r"at the fitted dip (\S+) deg and alpha0 (\S+) deg", str(info.value))
+    assert shown is not None, str(info.value)
+    assert not shown.group(1).startswith("-0.00")
+    assert float(shown.group(1)) == pytest.approx(0.0, abs=0.01)
+    assert float(shown.group(2)) == pytest.approx(90.0, abs=0.01)
     assert "more azimuths" in str(info.value)
     # Close to it (alpha0 84 deg) the fit still finds the truth.
     truth, probe = probe_for(10, alpha0_deg=84.0, field=field)
