@@ -6,12 +6,12 @@ result = fit_file("readings.csv", total_nt=50_000, dip_deg=65, out="result.json"
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from pathlib import Path
 
 from calibration.errors import CalibrationInputError
 from calibration.fit import ROBUST_CHOICES, fit, parse_free
+from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 from calibration.readings import Readings
 from calibration.readings_csv import parse_readings_csv
 from calibration.reference import STANDARD_GRAVITY, FieldReference
@@ -60,10 +60,12 @@ def fit_file(
     out: str | Path | None = None,
 ) -> CalibrationResult:
     """Fit the readings in a CSV file; write the result to ``out`` when given."""
-    for name, v in (("total_nt", total_nt), ("dip_deg", dip_deg), ("gravity", gravity)):
-        if not math.isfinite(v):
-            raise CalibrationInputError(f"{name}: expected a finite number, got {v}")
-    reference = FieldReference(float(total_nt), float(dip_deg), float(gravity))
+    reference = FieldReference(
+        TOTAL_FIELD_NT.check(total_nt, "total_nt"),
+        DIP_DEG.check(dip_deg, "dip_deg"),
+        GRAVITY_MS2.check(gravity, "gravity"),
+    )
+    ALPHA0_DEG.check(alpha0_deg, "alpha0_deg")
     free = parse_free(free)  # option mistakes before the file's
     if robust is not None and robust not in ROBUST_CHOICES:
         raise CalibrationInputError(f"robust: unknown loss {robust!r}")

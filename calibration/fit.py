@@ -26,6 +26,7 @@ from scipy.optimize import least_squares
 from calibration.error_model import AXES, TriadParams, physical_jacobian
 from calibration.errors import CalibrationInputError, NotIdentifiableError
 from calibration.kinematics import dcm
+from calibration.limits import ALPHA0_DEG
 from calibration.readings import Readings
 from calibration.reference import FieldReference
 from calibration.result import (
@@ -464,7 +465,9 @@ def fit(
         )
     if len(readings) == 0:
         raise CalibrationInputError(f"{source}: no readings")
-    a0 = math.radians(alpha0_deg)
+    a0 = math.radians(ALPHA0_DEG.check(alpha0_deg, "alpha0_deg"))
+    if f_scale is not None and not (math.isfinite(f_scale) and f_scale > 0):
+        raise CalibrationInputError(f"f_scale: expected a positive number, got {f_scale}")
     do_acc = readings.acc is not None if fit_accelerometer is None else fit_accelerometer
     if do_acc and readings.acc is None:
         raise CalibrationInputError(f"{source}: no accelerometer readings (ax, ay, az)")

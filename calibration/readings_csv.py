@@ -16,11 +16,20 @@ import math
 import numpy as np
 
 from calibration.errors import CalibrationInputError
+from calibration.limits import RAW_READING, TEMPERATURE_C, TURN_ANGLE_DEG, ZENITH_DEG, Range
 from calibration.readings import Readings
 
 REQUIRED = ("alpha_deg", "theta_deg", "phi_deg", "mx", "my", "mz")
 ACC = ("ax", "ay", "az")
 OPTIONAL = (*ACC, "temp_c")
+#: The physical range of each column (a 1e308 in one row would be fitted, or crash the fitter).
+RANGES: dict[str, Range] = {
+    "alpha_deg": TURN_ANGLE_DEG,
+    "theta_deg": ZENITH_DEG,
+    "phi_deg": TURN_ANGLE_DEG,
+    **{c: RAW_READING for c in ("mx", "my", "mz", *ACC)},
+    "temp_c": TEMPERATURE_C,
+}
 
 
 def _number(text: str, source: str, line: int, column: str) -> float:
@@ -35,6 +44,11 @@ def _number(text: str, source: str, line: int, column: str) -> float:
     if not math.isfinite(v):
         raise CalibrationInputError(
             f"{source}: line {line}, column {column}: expected a finite number, got {s!r}"
+        )
+    if not RANGES[column].contains(v):
+        raise CalibrationInputError(
+            f"{source}: line {line}, column {column}: {s} is outside {RANGES[column].span()} "
+            f"({RANGES[column].what})"
         )
     return v
 
@@ -82,13 +96,7 @@ def parse_readings_csv(text: str, source: str = "readings.csv") -> Readings:
                 f"{source}: line {line}: {len(fields)} fields, expected {len(header)} "
                 f"as in the header (line {header_line})"
             )
-        values = [_number(fields[cols[c]], source, line, c) for c in wanted]
-        if not 0.0 <= values[1] <= 180.0:
-            raise CalibrationInputError(
-                f"{source}: line {line}, column theta_deg: {fields[cols['theta_deg']].strip()} "
-                "is outside 0 to 180"
-            )
-        rows.append(values)
+        rows.append([_number(fields[cols[c]], source, line, c) for c in wanted])
         lines.append(line)
     if header is None:
         raise CalibrationInputError(

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from calibration.errors import CalibrationInputError
 from calibration.kinematics import FloatArray, field_vector, gravity_vector
+from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 
 STANDARD_GRAVITY = 9.80665  # m/s^2
 
@@ -20,12 +20,10 @@ class FieldReference:
     gravity: float = STANDARD_GRAVITY
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.total_nt) and self.total_nt > 0):
-            raise CalibrationInputError(f"field: total_nt must be > 0 nT, got {self.total_nt}")
-        if not (math.isfinite(self.dip_deg) and -90.0 < self.dip_deg < 90.0):
-            raise CalibrationInputError(f"field: dip_deg must be in (-90, 90), got {self.dip_deg}")
-        if not (math.isfinite(self.gravity) and self.gravity > 0):
-            raise CalibrationInputError(f"field: gravity must be > 0 m/s^2, got {self.gravity}")
+        # The physical ranges (calibration.limits): a dip of 90 deg can never be fitted.
+        TOTAL_FIELD_NT.check(self.total_nt, "field: total_nt")
+        DIP_DEG.check(self.dip_deg, "field: dip_deg")
+        GRAVITY_MS2.check(self.gravity, "field: gravity")
 
     @property
     def dip(self) -> float:

@@ -22,7 +22,7 @@ def test_bad_shapes_and_values_are_named():
         Readings.from_degrees([0, 1], [0, 1], [0, 1], np.ones((2, 2)))
     with pytest.raises(CalibrationInputError, match="mag has non-finite"):
         Readings.from_degrees([0], [0], [0], [[np.nan, 0, 0]])
-    with pytest.raises(CalibrationInputError, match="dip_deg must be in"):
+    with pytest.raises(CalibrationInputError, match=r"dip_deg: expected a dip from -85 to 85 deg"):
         FieldReference(50_000, 95)
-    with pytest.raises(CalibrationInputError, match="total_nt must be > 0"):
+    with pytest.raises(CalibrationInputError, match=r"total_nt: expected a total field from 10000"):
         FieldReference(-1, 60)

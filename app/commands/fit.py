@@ -11,6 +11,7 @@ import numpy as np
 from app.fitting import fit_file, load_readings
 from calibration.error_model import PARAM_NAMES
 from calibration.fit import FREE_CHOICES, ROBUST_CHOICES
+from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 from calibration.reference import STANDARD_GRAVITY
 from calibration.result import CalibrationResult
 from calibration.verify import verify
@@ -123,6 +124,14 @@ def summary(result: CalibrationResult, source: str, verification: dict[str, Any]
 
 def run(args: argparse.Namespace) -> int:
     """Handler of `magbench fit`."""
+    # Each option against its physical range, named as typed (inf, nan, 1e308 are floats).
+    for option, value, rng in (
+        ("--field-nt", args.field_nt, TOTAL_FIELD_NT),
+        ("--dip-deg", args.dip_deg, DIP_DEG),
+        ("--gravity", args.gravity, GRAVITY_MS2),
+        ("--alpha0-deg", args.alpha0_deg, ALPHA0_DEG),
+    ):
+        rng.check(value, option)
     free = () if args.free.strip().lower() in ("none", "") else args.free
     result = fit_file(
         args.readings,
