@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from calibration.acceptance import DEFAULT_RULE, RULES
+from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
+from calibration.reference import STANDARD_GRAVITY
 from procedures.files import TomlDoc
 
 
@@ -48,7 +50,7 @@ class LocalField:
     model: str | None = None
     model_version: str | None = None
     date: str | None = None
-    gravity_ms2: float = 9.80665
+    gravity_ms2: float = STANDARD_GRAVITY
 
 
 @dataclass(frozen=True)
@@ -159,6 +161,16 @@ def _version(dist: str) -> str:
         return "unknown"
 
 
+#: What a bench's [turntable] may state: the profile, the kinematics for time estimates,
+#: the stated accuracy and the connection overrides (procedures.api applies them).
+TURNTABLE_KEYS = frozenset({"profile", "speed_deg_s", "accel_deg_s2", "overhead_s",
+                            "axis_accuracy_deg", "host", "port", "serial_port", "device_id"})
+#: What a bench's [probe] may state: the profile and the serial port override.
+PROBE_KEYS = frozenset({"profile", "port"})
+#: Bounds of the kinematics used for time estimates (a real table is far below them).
+MAX_SPEED_DEG_S = 1000.0
+MAX_ACCEL_DEG_S2 = 100_000.0
+
 _TOL_KEYS = {"azimuth_deg", "zenith_deg", "toolface_deg", "total_field_nt", "dip_deg"}
 
 
@@ -180,13 +192,12 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     doc.known(("field",), {"source", "total_nt", "dip_deg", "declination_deg", "date",
                            "gravity_ms2"})
     src = doc.string(("field", "source"), choices=("measured", "igrf", "wmm"))
-    gravity = doc.number(("field", "gravity_ms2"), 9.80665, min=9.7, max=9.9,
-                         what="gravity in m/s^2")
+    gravity = doc.quantity(("field", "gravity_ms2"), GRAVITY_MS2, STANDARD_GRAVITY)
     if src == "measured":
         lf = LocalField(
             "measured",
-            doc.number(("field", "total_nt"), min=10_000, max=80_000, what="|T| in nT"),
-            doc.number(("field", "dip_deg"), min=-90, max=90, what="a dip in degrees"),
+            doc.quantity(("field", "total_nt"), TOTAL_FIELD_NT),
+            doc.quantity(("field", "dip_deg"), DIP_DEG),
             doc.number(("field", "declination_deg"), 0.0, min=-180, max=180,
                        what="a declination in degrees")
             if doc.has(("field", "declination_deg")) else None,
@@ -208,23 +219,41 @@ def parse_bench(text: str, source: str | Path) -> Bench:
         doc.check(("field", "date"), lo <= date.year < hi,
                   f"{src.upper()} covers {lo} to {hi}, got {date.isoformat()}")
         m = model_field(src, loc, date)
+        for rng, value in ((TOTAL_FIELD_NT, m.total_nt), (DIP_DEG, m.dip_deg)):
+            # IGRF (ppigrf) gives NaN at a geographic pole; near the magnetic poles the dip
+            # is steeper than any fit can use.
+            doc.check(("field", "source"), rng.contains(value),
+                      f"{src.upper()} gives {rng.what} of {value:g} {rng.unit} at latitude "
+                      f"{loc.latitude_deg:g}, longitude {loc.longitude_deg:g} on "
+                      f"{date.isoformat()}; expected {rng.expected()} (state the measured "
+                      "field with source = \"measured\")")
         lf = LocalField(m.source, m.total_nt, m.dip_deg, m.declination_deg, m.model,
                         m.model_version, m.date, gravity)
 
     tt = doc.table(("turntable",), required=False)
+    doc.known(("turntable",), TURNTABLE_KEYS)
     kin = Kinematics(
-        doc.number(("turntable", "speed_deg_s"), 20.0, positive=True),
-        doc.number(("turntable", "accel_deg_s2"), 40.0, positive=True),
+        doc.number(("turntable", "speed_deg_s"), 20.0, min=1e-3, max=MAX_SPEED_DEG_S,
+                   what="a speed in deg/s"),
+        doc.number(("turntable", "accel_deg_s2"), 40.0, min=1e-3, max=MAX_ACCEL_DEG_S2,
+                   what="an acceleration in deg/s^2"),
         doc.number(("turntable", "overhead_s"), 0.2, min=0, max=60, what="seconds"),
     )
-    if "profile" in tt:
-        doc.string(("turntable", "profile"))
+    for key in ("profile", "host", "serial_port"):
+        if key in tt:
+            doc.string(("turntable", key))
+    if "port" in tt:
+        doc.integer(("turntable", "port"), min=1, max=65535)
+    if "device_id" in tt:
+        doc.integer(("turntable", "device_id"), min=0, max=247)  # a Modbus unit id
     accuracy = (doc.number(("turntable", "axis_accuracy_deg"), positive=True, min=0, max=1,
                            what="the turntable's axis accuracy in degrees")
                 if doc.has(("turntable", "axis_accuracy_deg")) else None)
     probe = doc.table(("probe",), required=False)
-    if "profile" in probe:
-        doc.string(("probe", "profile"))
+    doc.known(("probe",), PROBE_KEYS)
+    for key in ("profile", "port"):
+        if key in probe:
+            doc.string(("probe", key))
 
     rule = doc.string(("tolerances", "decision_rule"), DEFAULT_RULE, choices=RULES)
     if rule == "guarded" and accuracy is None:

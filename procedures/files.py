@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from calibration.limits import Range
 from procedures.errors import ProceduresInputError
 
 KeyPath = tuple[str | int, ...]
@@ -174,8 +175,21 @@ class TomlDoc:
             raise self.error(path, f"expected {what} from {min:g} to {max:g}, got {v:g}")
         return v
 
-    def integer(self, path: KeyPath, default: int | None = None, *, min: int = 1) -> int:
-        """An integer at a key path, at least `min`."""
+    def quantity(self, path: KeyPath, rng: Range, default: float | None = None) -> float:
+        """A number at a key path inside a physical range (calibration.limits)."""
+        if not self.has(path):
+            if default is None:
+                raise self.error(path, f"missing; expected {rng.expected()}")
+            return default
+        v = self.node(path)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not rng.contains(float(v)):
+            raise self.error(path, f"expected {rng.expected()}, got {v!r}")
+        return float(v)
+
+    def integer(
+        self, path: KeyPath, default: int | None = None, *, min: int = 1, max: int | None = None
+    ) -> int:
+        """An integer at a key path, at least `min` (and at most `max`)."""
         if not self.has(path):
             if default is None:
                 raise self.error(path, "missing; expected an integer")
@@ -185,6 +199,8 @@ class TomlDoc:
             raise self.error(path, f"expected an integer, got {v!r}")
         if v < min:
             raise self.error(path, f"expected an integer of at least {min}, got {v}")
+        if max is not None and v > max:
+            raise self.error(path, f"expected an integer from {min} to {max}, got {v}")
         return v
 
     def string(

@@ -129,7 +129,7 @@ def test_bench_model_field_is_recorded(source, model):
     ("field", "expected"),
     [
         ('source = "measured"\ntotal_nt = 500\ndip_deg = 70',
-         "b.toml:12: field.total_nt: expected |T| in nT from 10000 to 80000, got 500"),
+         "b.toml:12: field.total_nt: expected a total field from 10000 to 80000 nT, got 500"),
         ('source = "measured"\ntotal_nt = 50000', "b.toml:10: field.dip_deg: missing"),
         ('source = "igrf"\ndate = "yesterday"',
          "b.toml:12: field.date: expected a date like 2026-12-13, got 'yesterday'"),
