@@ -9,6 +9,7 @@ Python, so the reader thread stays cheap at 1000 frames/s.
 from __future__ import annotations
 
 import binascii
+import math
 import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -80,6 +81,9 @@ class ParseResult:
     messages: list[str] = field(default_factory=list)
     checksum_errors: int = 0
     garbage_bytes: int = 0
+    #: frames intact on the wire whose values are not finite (nan, inf): dropped here, so
+    #: the store never sees them; the gap in seq counts them as lost as well.
+    bad_values: int = 0
 
 
 class StreamParser:
@@ -146,10 +150,15 @@ class StreamParser:
                 res.garbage_bytes += len(line) + 2
                 return
             try:
-                res.data.append(ParsedData(int(parts[1]), int(parts[2]),
-                                           tuple(map(float, parts[3:]))))
+                values = tuple(map(float, parts[3:]))
+                data = ParsedData(int(parts[1]), int(parts[2]), values)
             except ValueError:
                 res.garbage_bytes += len(line) + 2
+                return
+            if all(map(math.isfinite, values)):
+                res.data.append(data)
+            else:
+                res.bad_values += 1
             return
         res.messages.append(body.decode("ascii", "replace"))
 
@@ -196,6 +205,9 @@ class StreamParser:
                 pos = sync + 2                  # resync: look for the next sync after this one
                 continue
             seq, t_ms, *vals = BINARY_PAYLOAD.unpack_from(body, 1)
-            res.data.append(ParsedData(seq, t_ms, tuple(vals)))
+            if all(map(math.isfinite, vals)):
+                res.data.append(ParsedData(seq, t_ms, tuple(vals)))
+            else:
+                res.bad_values += 1
             pos = sync + size
         return b""

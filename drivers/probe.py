@@ -239,6 +239,7 @@ class Probe:
         st = self.stats
         st.checksum_errors += res.checksum_errors
         st.garbage_bytes += res.garbage_bytes
+        st.bad_values += res.bad_values
         for msg in res.messages:
             self._replies.put(msg)
         if not res.data:

@@ -64,5 +64,6 @@ class ProbeStats:
     lost_frames: int = 0
     reconnects: int = 0
     garbage_bytes: int = 0
+    bad_values: int = 0  # intact frames with a nan/inf value, dropped by the parser
     bytes_read: int = 0
     last_seq: int | None = field(default=None)
