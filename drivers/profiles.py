@@ -7,6 +7,7 @@ the field (and its line when it can be found) and what was expected.
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from collections.abc import Mapping
@@ -185,6 +186,8 @@ class _Reader:
         ok = isinstance(value, kind) and not (kind is not bool and isinstance(value, bool))
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value, ok = float(value), True
+        if ok and kind is float and not math.isfinite(value):
+            ok = False  # TOML has inf and nan: inf passes "> 0", nan every comparison
         if ok and "choices" in rule and value not in rule["choices"]:
             ok = False
         if ok and "min" in rule and value < rule["min"]:
@@ -230,6 +233,8 @@ def _read(path: str | Path, kind: str) -> _Reader:
         raise ProfileError(path, "", "no such file") from None
     except OSError as exc:
         raise ProfileError(path, "", f"cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ProfileError(path, "", f"not UTF-8 text (byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -328,7 +333,7 @@ def load_probe_profile(path: str | Path) -> ProbeProfile:
     checksum = r.get("framing", "checksum", str,
                      choices=("xor8",) if framing == "ascii" else ("crc16-ccitt-false",))
     fields = r.get("framing", "fields", list)
-    if sorted(fields) != sorted(PROBE_FIELDS):
+    if not all(isinstance(f, str) for f in fields) or sorted(fields) != sorted(PROBE_FIELDS):
         raise r.fail("framing", "fields",
                      "expected each of " + ", ".join(PROBE_FIELDS) + " exactly once")
     profile = ProbeProfile(
