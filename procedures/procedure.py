@@ -19,16 +19,24 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from calibration.kinematics import dcm
 from procedures.errors import ProceduresInputError
-from procedures.files import KeyPath, TomlDoc
+from procedures.files import KeyPath, TomlDoc, dotted, line_of
 
 BUILTIN_DIR = Path(__file__).with_name("builtin")
 ROLES = ("fit", "verify")
 REVERSALS = ("azimuth", "zenith")
+#: Attitudes in one procedure: 12 to 72 in practice (DOMAIN.md). Ordering is quadratic in
+#: memory and worse in time (500 take about 7 s to order, 1000 about 35 s); beyond this a
+#: file is a mistake (a grid step typed in the wrong unit), refused before it is built.
+MAX_ATTITUDES = 500
 
 
 @dataclass(frozen=True)
@@ -131,6 +139,9 @@ def _angle_values(doc: TomlDoc, path: KeyPath, lo: float, hi: float) -> list[flo
         step = doc.number((*path, "step"), positive=True)
         doc.check(path, stop > start, f"expected stop > start, got {start:g}..{stop:g}")
         n = int((stop - start) / step + 1e-9)
+        doc.check(path, n <= MAX_ATTITUDES,
+                  f"a grid axis of {n} values from {start:g} to {stop:g} by {step:g}; a "
+                  f"procedure holds at most {MAX_ATTITUDES} attitudes")
         vals = [start + i * step for i in range(n + 1) if start + i * step < stop - 1e-9]
         return vals
     if isinstance(v, list):
@@ -152,6 +163,44 @@ def _reversal(doc: TomlDoc, path: KeyPath) -> tuple[str, ...]:
         raise doc.error(path, f"expected true, false or a list of {', '.join(REVERSALS)}, "
                         f"got {v!r}")
     return tuple(v)
+
+
+def _check_size(doc: TomlDoc, where: KeyPath, n: int) -> None:
+    doc.check(where, n <= MAX_ATTITUDES,
+              f"{n} attitudes so far; a procedure holds at most {MAX_ATTITUDES} (ordering a "
+              "run grows with the square of its attitudes)")
+
+
+def _same_place(a: Attitude) -> tuple[float, ...]:
+    """Where the case points, whatever the angles say: at theta 0 or 180 only alpha +- phi
+    counts, so compare the rotation matrix (to 1e-6) rather than the angles."""
+    m = dcm(*np.radians(a.angles))
+    return tuple(float(x) + 0.0 for x in np.round(m, 6).ravel())  # + 0.0: no -0.0
+
+
+def _check_duplicates(doc: TomlDoc, attitudes: list[tuple[Attitude, KeyPath]]) -> None:
+    """Refuse the same commanded angles twice, and a verify attitude at a fit attitude's
+    place (it would not be held out of the fit)."""
+    angles: dict[tuple[float, ...], tuple[Attitude, KeyPath]] = {}
+    fit_places: dict[tuple[float, ...], tuple[Attitude, KeyPath]] = {}
+    for att, where in attitudes:
+        if att.role == "fit":
+            fit_places.setdefault(_same_place(att), (att, where))
+    for att, where in attitudes:
+        shown = f"(alpha {att.alpha_deg:g}, theta {att.theta_deg:g}, phi {att.phi_deg:g})"
+        if att.role == "verify" and _same_place(att) in fit_places:
+            first, first_where = fit_places[_same_place(att)]
+            raise doc.error(where, f"verify attitude {att.key!r} {shown} is where fit "
+                            f"attitude {first.key!r} is ({dotted(first_where)}, line "
+                            f"{line_of(doc.text, first_where)}): it would not be held out "
+                            "of the fit")
+        key = tuple(round(x, 6) + 0.0 for x in att.angles)
+        if key in angles:
+            first, first_where = angles[key]
+            raise doc.error(where, f"attitude {att.key!r} {shown} is the same attitude as "
+                            f"{first.key!r} ({dotted(first_where)}, line "
+                            f"{line_of(doc.text, first_where)}); each attitude once")
+        angles[key] = (att, where)
 
 
 _DEG = "an angle in degrees"
@@ -209,6 +258,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
             role=doc.string((*p, "role"), "fit", choices=ROLES),
         )
         attitudes += [(a, p) for a in _partners(base, _reversal(doc, (*p, "reversal")))]
+        _check_size(doc, p, len(attitudes))
     grids = doc.node(("grids",)) if doc.has(("grids",)) else []
     if not isinstance(grids, list):
         raise doc.error(("grids",), "expected an array of tables [[grids]]")
@@ -221,6 +271,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         axes = [_angle_values(doc, (*p, "alpha"), 0, 360),
                 _angle_values(doc, (*p, "theta"), 0, 180),
                 _angle_values(doc, (*p, "phi"), 0, 360)]
+        _check_size(doc, p, len(attitudes) + math.prod(map(len, axes)) * 2 ** len(kinds))
         for n, (a, t, f) in enumerate(itertools.product(*axes)):
             base = Attitude(f"{prefix}-{n + 1:02d}", _norm360(a), t, _norm360(f), role)
             attitudes += [(x, p) for x in _partners(base, kinds)]
@@ -232,6 +283,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         if att.key in seen:
             raise doc.error(where, f"attitude key {att.key!r} is used twice")
         seen[att.key] = where
+    _check_duplicates(doc, attitudes)
     return Procedure(name, title, tuple(a for a, _ in attitudes), settle, acq, ordering, text,
                      str(source))
 

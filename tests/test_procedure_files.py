@@ -41,13 +41,13 @@ def test_standard_has_full_reversal_pairs():
 def test_grid_with_range_and_reversal():
     p = parse_procedure(BASE + """
 [[grids]]
-alpha = {start = 0, stop = 360, step = 90}
-theta = [45]
+alpha = {start = 0, stop = 180, step = 90}
+theta = [45, 60]
 phi = [0, 180]
 reversal = ["azimuth"]
-""", "g.toml")
+""", "g.toml")  # 0 to 360 by 90 with its azimuth partners would visit each attitude twice
     angles = sorted(a.angles for a in p.attitudes)
-    assert len(angles) == 16  # 4 x 1 x 2, each with its azimuth partner
+    assert len(angles) == 16 == len(set(angles))  # 2 x 2 x 2, each with its azimuth partner
     assert angles[0] == (0.0, 45.0, 0.0) and (270.0, 45.0, 180.0) in angles
 
 
