@@ -25,6 +25,7 @@ from drivers.errors import (
     ProbeSilent,
 )
 from drivers.framing import ParsedData, ParseResult, StreamParser, ascii_frame
+from drivers.identifiers import RULE, identifier_problem
 from drivers.profiles import ProbeProfile
 from drivers.types import ProbeIdentity, ProbeStats, Sample
 
@@ -144,6 +145,11 @@ class Probe:
         parts = reply.split(",")
         if len(parts) != 4:
             raise ProbeNak(f"probe: malformed ID reply {reply!r}", "malformed reply")
+        for name, value in zip(("model", "serial", "firmware"), parts[1:], strict=True):
+            problem = identifier_problem(value)  # it goes into files: no line breaks, no commas
+            if problem is not None:
+                raise ProbeNak(f"probe: ID reply {reply!r}: {name} {value!r} is not an "
+                               f"identifier ({problem}); expected {RULE}", "malformed reply")
         return ProbeIdentity(model=parts[1], serial=parts[2], firmware=parts[3])
 
     def set_rate(self, hz: int) -> None:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from drivers.identifiers import check_identifier
 from procedures.analysis import FitReport, analyse, software_version
 from procedures.bench import Bench, load_bench, sim_bench
 from procedures.engine import Engine, Event, Listener, RunOutcome
@@ -210,6 +211,7 @@ def prepare_session(
     `unit_label` names where `unit` came from in the mismatch error; `on_message` hears
     "homing the turntable…" and the like (from the calling thread).
     """
+    check_identifier(unit, unit_label)
     ident = check_serial(probe, unit, f"not {unit_label}")
     start = ready_bench(turntable, probe, procedure, on_message)
     atts = list(procedure.attitudes)
@@ -257,6 +259,7 @@ def run_calibration(
     on_engine: Callable[[Engine], None] | None = None,
 ) -> CalibrationOutcome:
     """Calibrate one probe: move, settle, acquire every attitude, fit, verify, store."""
+    check_identifier(unit, "--unit")  # before a simulator starts with it as its serial
     proc = procedure if isinstance(procedure, Procedure) else load_procedure(procedure)
     if isinstance(bench, Bench):
         b = bench

@@ -180,7 +180,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances",
                    "certificate"})
     doc.known(("bench",), {"id", "lab"})
-    bench_id = doc.string(("bench", "id"))
+    bench_id = doc.identifier(("bench", "id"))
     lab = doc.string(("bench", "lab"))
     doc.known(("location",), {"latitude_deg", "longitude_deg", "height_m"})
     loc = Location(

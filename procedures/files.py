@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from calibration.limits import Range
+from drivers.identifiers import RULE, identifier_problem
 from procedures.errors import ProceduresInputError
 
 KeyPath = tuple[str | int, ...]
@@ -217,6 +218,18 @@ class TomlDoc:
         if choices and v not in choices:
             raise self.error(path, f"expected one of {', '.join(choices)}, got {v!r}")
         return v
+
+    def identifier(self, path: KeyPath, default: str | None = None) -> str:
+        """A string at a key path that follows the identifier rule (drivers.identifiers)."""
+        if not self.has(path):
+            if default is None:
+                raise self.error(path, f"missing; expected an identifier ({RULE})")
+            return default
+        v = self.node(path)
+        problem = identifier_problem(v)
+        if problem is not None:
+            raise self.error(path, f"{v!r} is not an identifier ({problem}); expected {RULE}")
+        return str(v)
 
     def check(self, path: KeyPath, ok: bool | Callable[[], bool], message: str) -> None:
         """Raise an error at `path` unless `ok`."""

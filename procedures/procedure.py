@@ -212,7 +212,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     doc = TomlDoc.load(source, text)
     doc.known((), _TOP)
     doc.known(("procedure",), {"name", "title", "format"})
-    name = doc.string(("procedure", "name"))
+    name = doc.identifier(("procedure", "name"))
     title = doc.string(("procedure", "title"), name)
     fmt = doc.integer(("procedure", "format"), 1)
     doc.check(("procedure", "format"), fmt == 1, f"expected format 1, got {fmt}")
@@ -251,7 +251,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         doc.check(p, isinstance(listed[i], dict), "expected a table with alpha, theta, phi")
         doc.known(p, {"key", "alpha", "theta", "phi", "role", "reversal"})
         base = Attitude(
-            key=doc.string((*p, "key"), f"A{i + 1:02d}"),
+            key=doc.identifier((*p, "key"), f"A{i + 1:02d}"),
             alpha_deg=_norm360(doc.number((*p, "alpha"), min=0, max=360, what=_DEG)),
             theta_deg=doc.number((*p, "theta"), min=0, max=180, what=_DEG),
             phi_deg=_norm360(doc.number((*p, "phi"), min=0, max=360, what=_DEG)),
@@ -265,7 +265,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     for g in range(len(grids)):
         p = ("grids", g)
         doc.known(p, {"alpha", "theta", "phi", "role", "reversal", "key"})
-        prefix = doc.string((*p, "key"), f"G{g + 1}")
+        prefix = doc.identifier((*p, "key"), f"G{g + 1}")
         role = doc.string((*p, "role"), "fit", choices=ROLES)
         kinds = _reversal(doc, (*p, "reversal"))
         axes = [_angle_values(doc, (*p, "alpha"), 0, 360),
