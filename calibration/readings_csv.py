@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -53,16 +54,32 @@ def _number(text: str, source: str, line: int, column: str) -> float:
     return v
 
 
+def _rows(reader: Iterator[list[str]], source: str) -> Iterator[list[str]]:
+    """The reader's rows; a malformed line (e.g. a quote left open) is one line of error."""
+    line = 0
+    while True:
+        try:
+            fields = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise CalibrationInputError(f"{source}: after line {line}: not CSV ({exc})") from None
+        line = getattr(reader, "line_num", line)
+        yield fields
+
+
 def parse_readings_csv(text: str, source: str = "readings.csv") -> Readings:
     """Readings from CSV text; ``source`` names the file in error messages."""
-    reader = csv.reader(io.StringIO(text))
+    # newline="": the csv module reads line ends itself (a bare CR inside a field is then
+    # a line end rather than a csv.Error).
+    reader = csv.reader(io.StringIO(text, newline=""))
     header: list[str] | None = None
     header_line = 0
     rows: list[list[float]] = []
     lines: list[int] = []
     cols: dict[str, int] = {}
     wanted: list[str] = []
-    for fields in reader:
+    for fields in _rows(reader, source):
         line = reader.line_num
         if not fields or all(not f.strip() for f in fields) or fields[0].lstrip().startswith("#"):
             continue

@@ -73,10 +73,15 @@ def _with_indices(names: tuple[str, ...], aot_count: dict[tuple[str, ...], int])
 
 
 def dotted(path: KeyPath) -> str:
-    """A key path as a person reads it: `attitudes[3].theta`."""
+    """A key path as a person reads it: `attitudes[3].theta`; a quoted TOML key with a
+    line break or other unprintable character is shown quoted, so a message stays one line."""
     out = ""
     for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+        if isinstance(p, int):
+            out += f"[{p}]"
+            continue
+        name = p if p.isprintable() and p.strip() == p and p else repr(p)
+        out += f".{name}" if out else name
     return out
 
 

@@ -95,3 +95,10 @@ def test_the_connection_overrides_a_bench_may_state_are_kept():
     b = parse_bench(text, "b.toml")
     assert b.turntable["port"] == 1502 and b.turntable["host"] == "10.0.0.5"
     assert b.probe["port"] == "/dev/ttyUSB1"
+
+
+def test_a_quoted_key_with_a_line_break_is_named_on_one_line():
+    # Found by tests/test_fuzz_parsers.py; before: the message itself had a line break.
+    text = bench_text().replace('lab = "L"\n', 'lab = "L"\n"a\\nb" = 1\n')
+    msg = refused(text)
+    assert msg.startswith("b.toml:1: bench.'a\\nb': unknown key")  # the line of [bench]

@@ -132,3 +132,13 @@ def test_field_reference_refuses_values_outside_the_physical_range():
                  (50_000.0, 89.0), (50_000.0, float("nan"))):
         with pytest.raises(CalibrationInputError):
             FieldReference(t, d)
+
+
+def test_a_bare_carriage_return_or_open_quote_is_one_line_not_a_csv_error():
+    # Found by tests/test_fuzz_parsers.py; before: _csv.Error (a traceback).
+    with pytest.raises(CalibrationInputError) as info:
+        parse_readings_csv("alpha_deg,theta_deg,phi_deg,mx,my,mz\n,,,,\r,\n", source="r.csv")
+    assert str(info.value) == "r.csv: no readings after the header (line 1)"  # blank lines
+    # A quote left open at the end reads to the end of the file, as a spreadsheet does.
+    r = parse_readings_csv('alpha_deg,theta_deg,phi_deg,mx,my,mz\n0,90,0,1,2,"3\n')
+    assert r.mag[0, 2] == 3.0
