@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from calibration.kinematics import dcm
+from calibration.limits import GRAVITY_MS2, TOTAL_FIELD_NT
 from procedures.errors import ProceduresInputError
 from procedures.files import KeyPath, TomlDoc, dotted, line_of
 
@@ -37,6 +38,13 @@ REVERSALS = ("azimuth", "zenith")
 #: memory and worse in time (500 take about 7 s to order, 1000 about 35 s); beyond this a
 #: file is a mistake (a grid step typed in the wrong unit), refused before it is built.
 MAX_ATTITUDES = 500
+#: Longest wait a procedure may ask for at one attitude (a settle timeout, a dwell, an
+#: acquisition): an hour; beyond it a run would seem to hang at its first attitude.
+MAX_WAIT_S = 3600.0
+#: Most readings per attitude (an hour at the probe's 1000 Hz ceiling is 3.6e6; more than
+#: 1e5 is a typing mistake) and in a stability window.
+MAX_READINGS = 100_000
+MAX_WINDOW = 10_000
 
 
 @dataclass(frozen=True)
@@ -220,12 +228,17 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     doc.known(("settle",), {"dwell_s", "window", "mag_spread_nt", "acc_spread_ms2", "timeout_s"})
     d = SettleRule()
     settle = SettleRule(
-        dwell_s=doc.number(("settle", "dwell_s"), d.dwell_s, min=0, max=3600,
+        dwell_s=doc.number(("settle", "dwell_s"), d.dwell_s, min=0, max=MAX_WAIT_S,
                            what="a dwell in seconds"),
-        window=doc.integer(("settle", "window"), d.window, min=2),
-        mag_spread_nt=doc.number(("settle", "mag_spread_nt"), d.mag_spread_nt, positive=True),
-        acc_spread_ms2=doc.number(("settle", "acc_spread_ms2"), d.acc_spread_ms2, positive=True),
-        timeout_s=doc.number(("settle", "timeout_s"), d.timeout_s, positive=True),
+        window=doc.integer(("settle", "window"), d.window, min=2, max=MAX_WINDOW),
+        # A spread wider than the whole field (or twice g) would call anything stable.
+        mag_spread_nt=doc.number(("settle", "mag_spread_nt"), d.mag_spread_nt, positive=True,
+                                 min=0, max=TOTAL_FIELD_NT.hi, what="a spread in nT"),
+        acc_spread_ms2=doc.number(("settle", "acc_spread_ms2"), d.acc_spread_ms2,
+                                  positive=True, min=0, max=2 * GRAVITY_MS2.hi,
+                                  what="a spread in m/s^2"),
+        timeout_s=doc.number(("settle", "timeout_s"), d.timeout_s, positive=True, min=0,
+                             max=MAX_WAIT_S, what="a timeout in seconds"),
     )
 
     doc.known(("acquisition",), {"readings", "seconds", "rate_hz"})
@@ -235,9 +248,12 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     doc.check(("acquisition", "seconds"), not (has_n and has_s),
               "give either readings or seconds, not both")
     if has_s:
-        acq = Acquisition(rate, None, doc.number(("acquisition", "seconds"), positive=True))
+        acq = Acquisition(rate, None, doc.number(("acquisition", "seconds"), positive=True,
+                                                 min=0, max=MAX_WAIT_S,
+                                                 what="a duration in seconds"))
     else:
-        acq = Acquisition(rate, doc.integer(("acquisition", "readings"), 50, min=1), None)
+        acq = Acquisition(rate, doc.integer(("acquisition", "readings"), 50, min=1,
+                                            max=MAX_READINGS), None)
 
     doc.known(("ordering",), {"mode"})
     ordering = doc.string(("ordering", "mode"), "optimised", choices=("optimised", "as-written"))

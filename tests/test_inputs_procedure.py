@@ -90,3 +90,19 @@ def test_a_verify_attitude_the_same_as_a_fit_one_at_the_pole_is_refused_too():
 def test_every_builtin_still_loads():
     for name in builtin_names():
         assert load_procedure(name).attitudes
+
+
+@pytest.mark.parametrize(("entry", "key"), [
+    ("[settle]\ntimeout_s = 1e308", "settle.timeout_s"),
+    ("[settle]\nwindow = 1000000000", "settle.window"),
+    ("[settle]\nmag_spread_nt = 1e308", "settle.mag_spread_nt"),
+    ("[settle]\nacc_spread_ms2 = 1e308", "settle.acc_spread_ms2"),
+    ("[acquisition]\nseconds = 1e308", "acquisition.seconds"),
+    ("[acquisition]\nreadings = 1000000000000", "acquisition.readings"),
+])
+def test_settle_and_acquisition_values_are_bounded(entry, key):
+    # Before: accepted; a run would then wait or record for ever at its first attitude.
+    section, line = entry.split("\n")
+    text = BASE.replace("[acquisition]\nreadings = 20\n", "") + entry + "\n" + \
+        "[[attitudes]]\nalpha = 0\ntheta = 90\nphi = 0\n"
+    assert refused(text).startswith(f"p.toml:{line_of(text, line)}: {key}: ")
