@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calibration.errors import CalibrationInputError
+from calibration.limits import RAW_READING, TURN_ANGLE_DEG, ZENITH_DEG
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -70,6 +72,22 @@ class Readings:
         for name, val in checked:
             if val is not None and not np.all(np.isfinite(val)):
                 raise CalibrationInputError(f"readings: {name} has non-finite values")
+        # The same physical ranges as every entry point (calibration.limits); 1e-9 rad of
+        # slack for the degrees-to-radians rounding of a commanded 0 or 180.
+        for name, val, rng, scale in (
+            ("alpha", alpha, TURN_ANGLE_DEG, math.pi / 180),
+            ("theta", theta, ZENITH_DEG, math.pi / 180),
+            ("phi", phi, TURN_ANGLE_DEG, math.pi / 180),
+            ("mag", mag, RAW_READING, 1.0),
+            ("acc", acc, RAW_READING, 1.0),
+        ):
+            slack = 1e-9 if scale != 1.0 else 0.0
+            if val is not None and val.size and not (
+                rng.lo * scale - slack <= val.min() and val.max() <= rng.hi * scale + slack
+            ):
+                raise CalibrationInputError(
+                    f"readings: {name} has values outside {rng.span()} ({rng.what})"
+                )
         att = (
             _group_attitudes(alpha, theta, phi)
             if self.attitude_id is None

@@ -14,6 +14,7 @@ from app.cli import main
 from calibration.designs import standard_36
 from calibration.errors import CalibrationInputError
 from calibration.limits import DIP_DEG, RAW_READING, TOTAL_FIELD_NT
+from calibration.readings import Readings
 from calibration.readings_csv import format_readings_csv, parse_readings_csv
 from calibration.reference import FieldReference
 from calibration.synthetic import Noise, SyntheticProbe, random_truth
@@ -142,3 +143,16 @@ def test_a_bare_carriage_return_or_open_quote_is_one_line_not_a_csv_error():
     # A quote left open at the end reads to the end of the file, as a spreadsheet does.
     r = parse_readings_csv('alpha_deg,theta_deg,phi_deg,mx,my,mz\n0,90,0,1,2,"3\n')
     assert r.mag[0, 2] == 3.0
+
+
+def test_readings_built_in_code_are_range_checked_too():
+    # The API path (scripts, the store's analysis) meets the same ranges as the CSV; before:
+    # 1e200 reached the fitter and crashed it with LinAlgError.
+    with pytest.raises(CalibrationInputError, match=r"readings: mag has values outside"):
+        Readings.from_degrees([0], [90], [0], [[1e200, 0, 0]])
+    with pytest.raises(CalibrationInputError, match=r"readings: alpha has values outside"):
+        Readings.from_degrees([1e6], [90], [0], [[1, 0, 0]])
+    with pytest.raises(CalibrationInputError, match=r"readings: theta has values outside"):
+        Readings.from_degrees([0], [-5], [0], [[1, 0, 0]])
+    with pytest.raises(CalibrationInputError, match=r"readings: acc has values outside"):
+        Readings.from_degrees([0], [90], [0], [[1, 0, 0]], acc=[[0, 0, 1e9]])
