@@ -170,6 +170,10 @@ PROBE_KEYS = frozenset({"profile", "port"})
 #: Bounds of the kinematics used for time estimates (a real table is far below them).
 MAX_SPEED_DEG_S = 1000.0
 MAX_ACCEL_DEG_S2 = 100_000.0
+#: Tolerances past these would pass any unit (commercial probes quote 0.1 to 1 deg and
+#: field QC 300 nT, DOMAIN.md).
+MAX_TOLERANCE_DEG = 10.0
+MAX_TOLERANCE_NT = 10_000.0
 
 _TOL_KEYS = {"azimuth_deg", "zenith_deg", "toolface_deg", "total_field_nt", "dip_deg"}
 
@@ -281,7 +285,11 @@ def parse_bench(text: str, source: str | Path) -> Bench:
         doc.known(p, _TOL_KEYS)
         d = Tolerance()
         tolerances[model] = Tolerance(**{
-            k: doc.number((*p, k), getattr(d, k), positive=True) for k in sorted(_TOL_KEYS)
+            k: doc.number((*p, k), getattr(d, k), positive=True, min=0,
+                          max=MAX_TOLERANCE_NT if k.endswith("_nt") else MAX_TOLERANCE_DEG,
+                          what="a tolerance in nT" if k.endswith("_nt")
+                          else "a tolerance in degrees")
+            for k in sorted(_TOL_KEYS)
         })
     return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source),
                  rule, accuracy, cert)

@@ -102,3 +102,14 @@ def test_a_quoted_key_with_a_line_break_is_named_on_one_line():
     text = bench_text().replace('lab = "L"\n', 'lab = "L"\n"a\\nb" = 1\n')
     msg = refused(text)
     assert msg.startswith("b.toml:1: bench.'a\\nb': unknown key")  # the line of [bench]
+
+
+@pytest.mark.parametrize(("entry", "key"), [
+    ("azimuth_deg = 1e308", "tolerances.default.azimuth_deg"),
+    ("total_field_nt = inf", "tolerances.default.total_field_nt"),
+    ("dip_deg = 90", "tolerances.default.dip_deg"),
+])
+def test_tolerances_are_bounded(entry, key):
+    # Before: 1e308 accepted: every unit would pass whatever its errors.
+    text = bench_text() + "[tolerances.default]\n" + entry + "\n"
+    assert refused(text).startswith(f"b.toml:{line_of(text, entry)}: {key}: ")
