@@ -18,6 +18,7 @@ from drivers.errors import DriverError
 MAX_LENGTH = 64
 #: Letters, digits and a few marks that are no separator in any of the formats above.
 _PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+~-]*")
+_CHAR = re.compile(r"[A-Za-z0-9._+~-]")
 RULE = (f"1 to {MAX_LENGTH} characters: ASCII letters, digits and . _ + ~ -, starting "
         "with a letter or digit (no spaces, separators or line breaks)")
 
@@ -35,9 +36,8 @@ def identifier_problem(text: str) -> str | None:
     if len(text) > MAX_LENGTH:
         return f"{len(text)} characters long"
     if not _PATTERN.fullmatch(text):
-        bad = next((c for c in text if not re.fullmatch(r"[A-Za-z0-9._+~-]", c)), text[0])
-        return f"{bad!r} is not allowed" if bad != text[0] or not bad.isalnum() else \
-            f"starts with {bad!r}"
+        bad = next((c for c in text if not _CHAR.fullmatch(c)), None)
+        return f"{bad!r} is not allowed" if bad is not None else f"starts with {text[0]!r}"
     return None
 
 

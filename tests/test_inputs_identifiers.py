@@ -54,6 +54,12 @@ def test_an_accepted_identifier_is_safe_in_every_writer(text):
         assert not text.startswith("-")
 
 
+def test_the_message_says_what_is_wrong():
+    assert identifier_problem("-rf") == "starts with '-'"
+    assert identifier_problem("SN\n1") == "'\\n' is not allowed"
+    assert identifier_problem("") == "empty"
+
+
 def run_cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "app.cli", *args], capture_output=True,
                           text=True, cwd=ROOT, timeout=120)
