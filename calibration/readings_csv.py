@@ -12,15 +12,25 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
 from calibration.errors import CalibrationInputError
+from calibration.limits import RAW_READING, TEMPERATURE_C, TURN_ANGLE_DEG, ZENITH_DEG, Range
 from calibration.readings import Readings
 
 REQUIRED = ("alpha_deg", "theta_deg", "phi_deg", "mx", "my", "mz")
 ACC = ("ax", "ay", "az")
 OPTIONAL = (*ACC, "temp_c")
+#: The physical range of each column (a 1e308 in one row would be fitted, or crash the fitter).
+RANGES: dict[str, Range] = {
+    "alpha_deg": TURN_ANGLE_DEG,
+    "theta_deg": ZENITH_DEG,
+    "phi_deg": TURN_ANGLE_DEG,
+    **{c: RAW_READING for c in ("mx", "my", "mz", *ACC)},
+    "temp_c": TEMPERATURE_C,
+}
 
 
 def _number(text: str, source: str, line: int, column: str) -> float:
@@ -36,19 +46,40 @@ def _number(text: str, source: str, line: int, column: str) -> float:
         raise CalibrationInputError(
             f"{source}: line {line}, column {column}: expected a finite number, got {s!r}"
         )
+    if not RANGES[column].contains(v):
+        raise CalibrationInputError(
+            f"{source}: line {line}, column {column}: {s} is outside {RANGES[column].span()} "
+            f"({RANGES[column].what})"
+        )
     return v
+
+
+def _rows(reader: Iterator[list[str]], source: str) -> Iterator[list[str]]:
+    """The reader's rows; a malformed line (e.g. a quote left open) is one line of error."""
+    line = 0
+    while True:
+        try:
+            fields = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise CalibrationInputError(f"{source}: after line {line}: not CSV ({exc})") from None
+        line = getattr(reader, "line_num", line)
+        yield fields
 
 
 def parse_readings_csv(text: str, source: str = "readings.csv") -> Readings:
     """Readings from CSV text; ``source`` names the file in error messages."""
-    reader = csv.reader(io.StringIO(text))
+    # newline="": the csv module reads line ends itself (a bare CR inside a field is then
+    # a line end rather than a csv.Error).
+    reader = csv.reader(io.StringIO(text, newline=""))
     header: list[str] | None = None
     header_line = 0
     rows: list[list[float]] = []
     lines: list[int] = []
     cols: dict[str, int] = {}
     wanted: list[str] = []
-    for fields in reader:
+    for fields in _rows(reader, source):
         line = reader.line_num
         if not fields or all(not f.strip() for f in fields) or fields[0].lstrip().startswith("#"):
             continue
@@ -82,13 +113,7 @@ def parse_readings_csv(text: str, source: str = "readings.csv") -> Readings:
                 f"{source}: line {line}: {len(fields)} fields, expected {len(header)} "
                 f"as in the header (line {header_line})"
             )
-        values = [_number(fields[cols[c]], source, line, c) for c in wanted]
-        if not 0.0 <= values[1] <= 180.0:
-            raise CalibrationInputError(
-                f"{source}: line {line}, column theta_deg: {fields[cols['theta_deg']].strip()} "
-                "is outside 0 to 180"
-            )
-        rows.append(values)
+        rows.append([_number(fields[cols[c]], source, line, c) for c in wanted])
         lines.append(line)
     if header is None:
         raise CalibrationInputError(

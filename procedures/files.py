@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from calibration.limits import Range
+from drivers.identifiers import RULE, identifier_problem
 from procedures.errors import ProceduresInputError
 
 KeyPath = tuple[str | int, ...]
@@ -71,10 +73,15 @@ def _with_indices(names: tuple[str, ...], aot_count: dict[tuple[str, ...], int])
 
 
 def dotted(path: KeyPath) -> str:
-    """A key path as a person reads it: `attitudes[3].theta`."""
+    """A key path as a person reads it: `attitudes[3].theta`; a quoted TOML key with a
+    line break or other unprintable character is shown quoted, so a message stays one line."""
     out = ""
     for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+        if isinstance(p, int):
+            out += f"[{p}]"
+            continue
+        name = p if p.isprintable() and p.strip() == p and p else repr(p)
+        out += f".{name}" if out else name
     return out
 
 
@@ -174,8 +181,21 @@ class TomlDoc:
             raise self.error(path, f"expected {what} from {min:g} to {max:g}, got {v:g}")
         return v
 
-    def integer(self, path: KeyPath, default: int | None = None, *, min: int = 1) -> int:
-        """An integer at a key path, at least `min`."""
+    def quantity(self, path: KeyPath, rng: Range, default: float | None = None) -> float:
+        """A number at a key path inside a physical range (calibration.limits)."""
+        if not self.has(path):
+            if default is None:
+                raise self.error(path, f"missing; expected {rng.expected()}")
+            return default
+        v = self.node(path)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not rng.contains(float(v)):
+            raise self.error(path, f"expected {rng.expected()}, got {v!r}")
+        return float(v)
+
+    def integer(
+        self, path: KeyPath, default: int | None = None, *, min: int = 1, max: int | None = None
+    ) -> int:
+        """An integer at a key path, at least `min` (and at most `max`)."""
         if not self.has(path):
             if default is None:
                 raise self.error(path, "missing; expected an integer")
@@ -185,6 +205,8 @@ class TomlDoc:
             raise self.error(path, f"expected an integer, got {v!r}")
         if v < min:
             raise self.error(path, f"expected an integer of at least {min}, got {v}")
+        if max is not None and v > max:
+            raise self.error(path, f"expected an integer from {min} to {max}, got {v}")
         return v
 
     def string(
@@ -201,6 +223,18 @@ class TomlDoc:
         if choices and v not in choices:
             raise self.error(path, f"expected one of {', '.join(choices)}, got {v!r}")
         return v
+
+    def identifier(self, path: KeyPath, default: str | None = None) -> str:
+        """A string at a key path that follows the identifier rule (drivers.identifiers)."""
+        if not self.has(path):
+            if default is None:
+                raise self.error(path, f"missing; expected an identifier ({RULE})")
+            return default
+        v = self.node(path)
+        problem = identifier_problem(v)
+        if problem is not None:
+            raise self.error(path, f"{v!r} is not an identifier ({problem}); expected {RULE}")
+        return str(v)
 
     def check(self, path: KeyPath, ok: bool | Callable[[], bool], message: str) -> None:
         """Raise an error at `path` unless `ok`."""

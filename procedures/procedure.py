@@ -19,16 +19,32 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from calibration.kinematics import dcm
+from calibration.limits import GRAVITY_MS2, TOTAL_FIELD_NT
 from procedures.errors import ProceduresInputError
-from procedures.files import KeyPath, TomlDoc
+from procedures.files import KeyPath, TomlDoc, dotted, line_of
 
 BUILTIN_DIR = Path(__file__).with_name("builtin")
 ROLES = ("fit", "verify")
 REVERSALS = ("azimuth", "zenith")
+#: Attitudes in one procedure: 12 to 72 in practice (DOMAIN.md). Ordering is quadratic in
+#: memory and worse in time (500 take about 7 s to order, 1000 about 35 s); beyond this a
+#: file is a mistake (a grid step typed in the wrong unit), refused before it is built.
+MAX_ATTITUDES = 500
+#: Longest wait a procedure may ask for at one attitude (a settle timeout, a dwell, an
+#: acquisition): an hour; beyond it a run would seem to hang at its first attitude.
+MAX_WAIT_S = 3600.0
+#: Most readings per attitude (an hour at the probe's 1000 Hz ceiling is 3.6e6; more than
+#: 1e5 is a typing mistake) and in a stability window.
+MAX_READINGS = 100_000
+MAX_WINDOW = 10_000
 
 
 @dataclass(frozen=True)
@@ -131,6 +147,9 @@ def _angle_values(doc: TomlDoc, path: KeyPath, lo: float, hi: float) -> list[flo
         step = doc.number((*path, "step"), positive=True)
         doc.check(path, stop > start, f"expected stop > start, got {start:g}..{stop:g}")
         n = int((stop - start) / step + 1e-9)
+        doc.check(path, n <= MAX_ATTITUDES,
+                  f"a grid axis of {n} values from {start:g} to {stop:g} by {step:g}; a "
+                  f"procedure holds at most {MAX_ATTITUDES} attitudes")
         vals = [start + i * step for i in range(n + 1) if start + i * step < stop - 1e-9]
         return vals
     if isinstance(v, list):
@@ -154,6 +173,44 @@ def _reversal(doc: TomlDoc, path: KeyPath) -> tuple[str, ...]:
     return tuple(v)
 
 
+def _check_size(doc: TomlDoc, where: KeyPath, n: int) -> None:
+    doc.check(where, n <= MAX_ATTITUDES,
+              f"{n} attitudes so far; a procedure holds at most {MAX_ATTITUDES} (ordering a "
+              "run grows with the square of its attitudes)")
+
+
+def _same_place(a: Attitude) -> tuple[float, ...]:
+    """Where the case points, whatever the angles say: at theta 0 or 180 only alpha +- phi
+    counts, so compare the rotation matrix (to 1e-6) rather than the angles."""
+    m = dcm(*np.radians(a.angles))
+    return tuple(float(x) + 0.0 for x in np.round(m, 6).ravel())  # + 0.0: no -0.0
+
+
+def _check_duplicates(doc: TomlDoc, attitudes: list[tuple[Attitude, KeyPath]]) -> None:
+    """Refuse the same commanded angles twice, and a verify attitude at a fit attitude's
+    place (it would not be held out of the fit)."""
+    angles: dict[tuple[float, ...], tuple[Attitude, KeyPath]] = {}
+    fit_places: dict[tuple[float, ...], tuple[Attitude, KeyPath]] = {}
+    for att, where in attitudes:
+        if att.role == "fit":
+            fit_places.setdefault(_same_place(att), (att, where))
+    for att, where in attitudes:
+        shown = f"(alpha {att.alpha_deg:g}, theta {att.theta_deg:g}, phi {att.phi_deg:g})"
+        if att.role == "verify" and _same_place(att) in fit_places:
+            first, first_where = fit_places[_same_place(att)]
+            raise doc.error(where, f"verify attitude {att.key!r} {shown} is where fit "
+                            f"attitude {first.key!r} is ({dotted(first_where)}, line "
+                            f"{line_of(doc.text, first_where)}): it would not be held out "
+                            "of the fit")
+        key = tuple(round(x, 6) + 0.0 for x in att.angles)
+        if key in angles:
+            first, first_where = angles[key]
+            raise doc.error(where, f"attitude {att.key!r} {shown} is the same attitude as "
+                            f"{first.key!r} ({dotted(first_where)}, line "
+                            f"{line_of(doc.text, first_where)}); each attitude once")
+        angles[key] = (att, where)
+
+
 _DEG = "an angle in degrees"
 _TOP = {"procedure", "settle", "acquisition", "ordering", "attitudes", "grids"}
 
@@ -163,7 +220,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     doc = TomlDoc.load(source, text)
     doc.known((), _TOP)
     doc.known(("procedure",), {"name", "title", "format"})
-    name = doc.string(("procedure", "name"))
+    name = doc.identifier(("procedure", "name"))
     title = doc.string(("procedure", "title"), name)
     fmt = doc.integer(("procedure", "format"), 1)
     doc.check(("procedure", "format"), fmt == 1, f"expected format 1, got {fmt}")
@@ -171,12 +228,17 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     doc.known(("settle",), {"dwell_s", "window", "mag_spread_nt", "acc_spread_ms2", "timeout_s"})
     d = SettleRule()
     settle = SettleRule(
-        dwell_s=doc.number(("settle", "dwell_s"), d.dwell_s, min=0, max=3600,
+        dwell_s=doc.number(("settle", "dwell_s"), d.dwell_s, min=0, max=MAX_WAIT_S,
                            what="a dwell in seconds"),
-        window=doc.integer(("settle", "window"), d.window, min=2),
-        mag_spread_nt=doc.number(("settle", "mag_spread_nt"), d.mag_spread_nt, positive=True),
-        acc_spread_ms2=doc.number(("settle", "acc_spread_ms2"), d.acc_spread_ms2, positive=True),
-        timeout_s=doc.number(("settle", "timeout_s"), d.timeout_s, positive=True),
+        window=doc.integer(("settle", "window"), d.window, min=2, max=MAX_WINDOW),
+        # A spread wider than the whole field (or twice g) would call anything stable.
+        mag_spread_nt=doc.number(("settle", "mag_spread_nt"), d.mag_spread_nt, positive=True,
+                                 min=0, max=TOTAL_FIELD_NT.hi, what="a spread in nT"),
+        acc_spread_ms2=doc.number(("settle", "acc_spread_ms2"), d.acc_spread_ms2,
+                                  positive=True, min=0, max=2 * GRAVITY_MS2.hi,
+                                  what="a spread in m/s^2"),
+        timeout_s=doc.number(("settle", "timeout_s"), d.timeout_s, positive=True, min=0,
+                             max=MAX_WAIT_S, what="a timeout in seconds"),
     )
 
     doc.known(("acquisition",), {"readings", "seconds", "rate_hz"})
@@ -186,9 +248,12 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     doc.check(("acquisition", "seconds"), not (has_n and has_s),
               "give either readings or seconds, not both")
     if has_s:
-        acq = Acquisition(rate, None, doc.number(("acquisition", "seconds"), positive=True))
+        acq = Acquisition(rate, None, doc.number(("acquisition", "seconds"), positive=True,
+                                                 min=0, max=MAX_WAIT_S,
+                                                 what="a duration in seconds"))
     else:
-        acq = Acquisition(rate, doc.integer(("acquisition", "readings"), 50, min=1), None)
+        acq = Acquisition(rate, doc.integer(("acquisition", "readings"), 50, min=1,
+                                            max=MAX_READINGS), None)
 
     doc.known(("ordering",), {"mode"})
     ordering = doc.string(("ordering", "mode"), "optimised", choices=("optimised", "as-written"))
@@ -202,25 +267,27 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         doc.check(p, isinstance(listed[i], dict), "expected a table with alpha, theta, phi")
         doc.known(p, {"key", "alpha", "theta", "phi", "role", "reversal"})
         base = Attitude(
-            key=doc.string((*p, "key"), f"A{i + 1:02d}"),
+            key=doc.identifier((*p, "key"), f"A{i + 1:02d}"),
             alpha_deg=_norm360(doc.number((*p, "alpha"), min=0, max=360, what=_DEG)),
             theta_deg=doc.number((*p, "theta"), min=0, max=180, what=_DEG),
             phi_deg=_norm360(doc.number((*p, "phi"), min=0, max=360, what=_DEG)),
             role=doc.string((*p, "role"), "fit", choices=ROLES),
         )
         attitudes += [(a, p) for a in _partners(base, _reversal(doc, (*p, "reversal")))]
+        _check_size(doc, p, len(attitudes))
     grids = doc.node(("grids",)) if doc.has(("grids",)) else []
     if not isinstance(grids, list):
         raise doc.error(("grids",), "expected an array of tables [[grids]]")
     for g in range(len(grids)):
         p = ("grids", g)
         doc.known(p, {"alpha", "theta", "phi", "role", "reversal", "key"})
-        prefix = doc.string((*p, "key"), f"G{g + 1}")
+        prefix = doc.identifier((*p, "key"), f"G{g + 1}")
         role = doc.string((*p, "role"), "fit", choices=ROLES)
         kinds = _reversal(doc, (*p, "reversal"))
         axes = [_angle_values(doc, (*p, "alpha"), 0, 360),
                 _angle_values(doc, (*p, "theta"), 0, 180),
                 _angle_values(doc, (*p, "phi"), 0, 360)]
+        _check_size(doc, p, len(attitudes) + math.prod(map(len, axes)) * 2 ** len(kinds))
         for n, (a, t, f) in enumerate(itertools.product(*axes)):
             base = Attitude(f"{prefix}-{n + 1:02d}", _norm360(a), t, _norm360(f), role)
             attitudes += [(x, p) for x in _partners(base, kinds)]
@@ -232,6 +299,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         if att.key in seen:
             raise doc.error(where, f"attitude key {att.key!r} is used twice")
         seen[att.key] = where
+    _check_duplicates(doc, attitudes)
     return Procedure(name, title, tuple(a for a, _ in attitudes), settle, acq, ordering, text,
                      str(source))
 
