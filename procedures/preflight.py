@@ -17,16 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 from procedures.bench import Bench
 from procedures.errors import ProceduresInputError
-from procedures.procedure import Procedure
+from procedures.procedure import MAX_ATTITUDES, Procedure
 
-# The most attitudes one plan may hold: ordering builds an n x n move-time matrix and a
-# 2-opt pass over it, so a plan far beyond any real procedure (full-72 has 72) would run
-# out of memory or time before the first move.
-MAX_PLAN_ATTITUDES = 1000
-# Total field a bench on Earth can see, nT (the weakest ~22 uT, the strongest ~67 uT).
-FIELD_TOTAL_RANGE_NT = (20_000.0, 70_000.0)
 # Two attitudes closer than this on every axis are the same attitude, degrees.
 SAME_ATTITUDE_DEG = 1e-6
 # A probe streams at the rate asked for when it is this close, relative.
@@ -65,31 +60,23 @@ def require(checks: Iterable[Check]) -> None:
 
 # -- files: no device needed ----------------------------------------------------------------
 def field_check(bench: Bench) -> Check:
-    """The reference field can be fitted against: finite, |dip| < 90, plausible |T|."""
+    """The reference field can be fitted against: each value inside its physical range
+    (calibration.limits, the ranges the bench file is checked against too)."""
     f = bench.field
     name = f"reference field ({f.source})"
-    lo, hi = FIELD_TOTAL_RANGE_NT
-    if not (math.isfinite(f.total_nt) and math.isfinite(f.dip_deg)):
-        return Check(name, False, f"total {f.total_nt} nT, dip {f.dip_deg} deg is not a "
-                     f"number; fix [field] in {bench.source}")
-    if not abs(f.dip_deg) < 90.0:
-        return Check(name, False, f"dip {f.dip_deg:g} deg: at |dip| = 90 the field has no "
-                     f"horizontal part and no azimuth can be fitted; fix [field] in "
-                     f"{bench.source}")
-    if not lo <= f.total_nt <= hi:
-        return Check(name, False, f"total {f.total_nt:g} nT outside the {lo:g}..{hi:g} nT "
-                     f"an Earth field can have; fix [field] in {bench.source}")
-    if not (math.isfinite(f.gravity_ms2) and f.gravity_ms2 > 0):
-        return Check(name, False, f"gravity {f.gravity_ms2} m/s^2; fix [field] in "
-                     f"{bench.source}")
+    for rng, value in ((TOTAL_FIELD_NT, f.total_nt), (DIP_DEG, f.dip_deg),
+                       (GRAVITY_MS2, f.gravity_ms2)):
+        if not rng.contains(value):
+            return Check(name, False, f"{value:g} {rng.unit}: expected {rng.expected()}; "
+                         f"fix [field] in {bench.source}")
     return Check(name, True, f"total {f.total_nt:.1f} nT, dip {f.dip_deg:.3f} deg")
 
 
 def size_check(plan: Sequence[tuple[str, float, float, float]]) -> Check:
-    """The plan is not empty and not beyond MAX_PLAN_ATTITUDES."""
+    """The plan is not empty and not beyond what a procedure may hold (MAX_ATTITUDES)."""
     n = len(plan)
-    if not 0 < n <= MAX_PLAN_ATTITUDES:
-        return Check("plan size", False, f"{n} attitudes; a plan holds 1..{MAX_PLAN_ATTITUDES}"
+    if not 0 < n <= MAX_ATTITUDES:
+        return Check("plan size", False, f"{n} attitudes; a plan holds 1..{MAX_ATTITUDES}"
                      " (use a coarser grid)")
     return Check("plan size", True, f"{n} attitudes")
 

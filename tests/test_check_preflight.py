@@ -23,8 +23,9 @@ def with_field(**kw):
     return dataclasses.replace(b, field=dataclasses.replace(b.field, **kw))
 
 
-@pytest.mark.parametrize("kw,word", [({"dip_deg": 90.0}, "dip 90"), ({"dip_deg": -90.0},
-                                     "dip -90"), ({"total_nt": float("nan")}, "nan"),
+@pytest.mark.parametrize("kw,word", [({"dip_deg": 90.0}, "90 deg: expected a dip"),
+                                     ({"dip_deg": -90.0}, "-90 deg: expected a dip"),
+                                     ({"total_nt": float("nan")}, "nan"),
                                      ({"dip_deg": float("inf")}, "inf"),
                                      ({"total_nt": 5000.0}, "5000 nT"),
                                      ({"total_nt": 1e308}, "nT")])
@@ -44,11 +45,11 @@ def test_every_builtin_procedure_passes_on_the_reference_table(name):
 
 
 def test_a_plan_beyond_the_limit_is_refused_without_looking_at_pairs():
-    plan = [(f"K{i}", "fit", float(i % 360), 45.0, 0.0) for i in range(pf.MAX_PLAN_ATTITUDES
+    plan = [(f"K{i}", "fit", float(i % 360), 45.0, 0.0) for i in range(pf.MAX_ATTITUDES
                                                                         + 1)]
     checks = pf.plan_checks(plan, PROFILE)
     assert [c.ok for c in checks] == [False]
-    assert str(pf.MAX_PLAN_ATTITUDES) in checks[0].detail
+    assert str(pf.MAX_ATTITUDES) in checks[0].detail
 
 
 def test_duplicates_and_a_held_out_attitude_equal_to_a_fit_one():
