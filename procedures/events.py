@@ -1,0 +1,246 @@
+"""What a run tells its listeners: one frozen dataclass per kind of event.
+
+Listeners (the CLI's progress bar and event log, the GUI's Qt bridge) dispatch on the
+type (`isinstance` / `match`), never on a string. Every event keeps the `kind` and the
+plain data (`to_dict()`: degrees, nT, m/s^2, s) that the JSON-lines event log and the
+store's events table have always held, so old logs and stores read the same.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+if TYPE_CHECKING:
+    from procedures.fit_summary import FitSummary
+
+
+@dataclass(frozen=True, kw_only=True)
+class Event:
+    """The base of every event: its kind (a class constant) and when it happened."""
+
+    kind: ClassVar[str] = "event"
+    time: float = field(default_factory=time.time, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The event's data as stored and logged (without `kind` and `time`)."""
+        d = asdict(self)
+        d.pop("time")
+        return d
+
+
+@dataclass(frozen=True)
+class SessionStarted(Event):
+    """A run of a session is about to start (`resumed_at`: the plan index, if resumed)."""
+
+    kind: ClassVar[str] = "session"
+    id: int
+    uid: str
+    unit: str
+    procedure: str
+    attitudes: int
+    resumed_at: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        if self.resumed_at is None:
+            del d["resumed_at"]
+        return d
+
+
+@dataclass(frozen=True)
+class RunStarted(Event):
+    """The engine starts: attitudes already done of the plan's total, the next index."""
+
+    kind: ClassVar[str] = "start"
+    resumed: bool
+    done: int
+    total: int
+    next: int | None
+
+
+@dataclass(frozen=True)
+class Progress(Event):
+    """Attitudes done of the total, and the estimated seconds left."""
+
+    kind: ClassVar[str] = "progress"
+    done: int
+    total: int
+    eta_s: float
+
+
+@dataclass(frozen=True)
+class AttitudeStarted(Event):
+    """The table is commanded to a planned attitude (a new attempt)."""
+
+    kind: ClassVar[str] = "attitude"
+    idx: int
+    key: str
+    role: str
+    commanded: list[float]
+    attempt: int
+    estimated_move_s: float | None
+
+
+@dataclass(frozen=True)
+class Moved(Event):
+    """The table reached the attitude (the actual angles, degrees)."""
+
+    kind: ClassVar[str] = "moved"
+    idx: int
+    actual: list[float]
+
+
+@dataclass(frozen=True)
+class SettleDwell(Event):
+    """Settling: the fixed dwell after in-position."""
+
+    kind: ClassVar[str] = "settle"
+    state: ClassVar[str] = "dwell"
+    dwell_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"state": self.state, "dwell_s": self.dwell_s}
+
+
+@dataclass(frozen=True)
+class Settled(Event):
+    """Settling: one stability check over the last window of readings."""
+
+    kind: ClassVar[str] = "settle"
+    stable: bool
+    mag_spread_nt: float
+    acc_spread_ms2: float
+
+    @property
+    def state(self) -> str:
+        """"stable" or "waiting", as logged."""
+        return "stable" if self.stable else "waiting"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"state": self.state, "mag_spread_nt": self.mag_spread_nt,
+                "acc_spread_ms2": self.acc_spread_ms2}
+
+
+@dataclass(frozen=True)
+class SettleTimeout(Event):
+    """An attitude did not settle within the timeout (recorded as not stable)."""
+
+    kind: ClassVar[str] = "settle_timeout"
+    dwell_s: float
+    stable: bool
+    settle_s: float
+    window: int
+    mag_spread_nt: float | None
+    acc_spread_ms2: float | None
+
+
+@dataclass(frozen=True)
+class Acquiring(Event):
+    """The acquisition of an attitude's readings starts."""
+
+    kind: ClassVar[str] = "acquire"
+    readings: int | None
+    seconds: float | None
+
+
+@dataclass(frozen=True)
+class Recorded(Event):
+    """An attitude is complete in the store."""
+
+    kind: ClassVar[str] = "recorded"
+    idx: int
+    key: str
+    readings: int
+    actual: list[float]
+    settle: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class Reading(Event):
+    """One committed reading (published by the recorder thread)."""
+
+    kind: ClassVar[str] = "reading"
+    id: int
+    attempt: int
+    phase: str
+    seq: int
+    t_ms: int
+    host_time: float
+    mag: list[float]
+    acc: list[float]
+    temp_c: float
+
+
+@dataclass(frozen=True)
+class Paused(Event):
+    """Paused before plan entry `before`."""
+
+    kind: ClassVar[str] = "pause"
+    before: int
+
+
+@dataclass(frozen=True)
+class Resumed(Event):
+    """Continuing before plan entry `before`."""
+
+    kind: ClassVar[str] = "resume"
+    before: int
+
+
+@dataclass(frozen=True)
+class RunAborted(Event):
+    """The operator aborted (table stopped, data kept) after `done` attitudes."""
+
+    kind: ClassVar[str] = "abort"
+    done: int
+
+
+@dataclass(frozen=True)
+class Fault(Event):
+    """A hardware or store fault stopped the run (table stopped, session resumable)."""
+
+    kind: ClassVar[str] = "fault"
+    error: str
+    type: str
+
+
+@dataclass(frozen=True)
+class RunStopped(Event):
+    """The engine stopped: completed, aborted or failed (with the error)."""
+
+    kind: ClassVar[str] = "stop"
+    status: str
+    done: int
+    total: int
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = super().to_dict()
+        if self.error is None:
+            del d["error"]
+        return d
+
+
+@dataclass(frozen=True)
+class FitDone(Event):
+    """The recorded session was fitted and verified: a new revision."""
+
+    kind: ClassVar[str] = "fit"
+    revision: int
+    passed: bool | None
+    summary: FitSummary
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"revision": self.revision, "passed": self.passed,
+                "summary": self.summary.to_dict()}
+
+
+@dataclass(frozen=True)
+class FitFailed(Event):
+    """Every attitude is recorded but the fit refused the data (why, in one line)."""
+
+    kind: ClassVar[str] = "fit_failed"
+    error: str
+    type: str

@@ -1,0 +1,158 @@
+"""What a stored fit revision says, typed: the verdict, the rule, the checks, the findings.
+
+The store keeps it as JSON with the keys `to_dict()` writes (the keys stored sessions have
+always had, so old sessions load); the CLI, the GUI and certification read it through
+`FitSummary.from_dict`, and the CLI and GUI word the verdict with the same `lines()`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from calibration.acceptance import Finding
+
+
+@dataclass(frozen=True)
+class Check:
+    """One checked quantity: worst |error| after correction, its limit, the rule's answer."""
+
+    max_abs: float | None
+    limit: float
+    unit: str
+    ok: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored form."""
+        return {"max_abs": self.max_abs, "limit": self.limit, "unit": self.unit, "ok": self.ok}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Check:
+        """Inverse of to_dict."""
+        v = d.get("max_abs")
+        return cls(None if v is None else float(v), float(d["limit"]), str(d["unit"]),
+                   bool(d["ok"]))
+
+
+#: the stored keys FitSummary reads; any other key of a stored summary is kept in `extra`
+_KEYS = ("passed", "verdict", "rule", "decision_rule", "decision_rule_text",
+         "axis_accuracy_deg", "findings", "worst_finding", "reasons", "tolerance_model",
+         "checks", "verified_on", "n_fit_attitudes", "n_verify_attitudes", "verification",
+         "alpha0_deg", "dip_deg", "raw_sha256")
+
+
+@dataclass(frozen=True)
+class FitSummary:
+    """A fit revision's decision and the numbers behind it (degrees, nT)."""
+
+    passed: bool | None
+    verdict: str
+    rule: str | None
+    decision_rule: str | None
+    decision_rule_text: str | None
+    axis_accuracy_deg: float | None
+    findings: tuple[Finding, ...]
+    worst_finding: str | None
+    reasons: tuple[str, ...]
+    tolerance_model: str | None
+    checks: dict[str, Check]
+    verified_on: str
+    n_fit_attitudes: int | None
+    n_verify_attitudes: int | None
+    verification: dict[str, Any]  # calibration.verify.Verification.summary()
+    alpha0_deg: float | None
+    dip_deg: float | None
+    raw_sha256: str | None
+    extra: dict[str, Any] = field(default_factory=dict)  # keys written by other versions
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored form (the keys of every stored session)."""
+        return {
+            **self.extra,
+            "passed": self.passed,
+            "verdict": self.verdict,
+            "rule": self.rule,
+            "decision_rule": self.decision_rule,
+            "decision_rule_text": self.decision_rule_text,
+            "axis_accuracy_deg": self.axis_accuracy_deg,
+            "findings": [f.to_dict() for f in self.findings],
+            "worst_finding": self.worst_finding,
+            "reasons": list(self.reasons),
+            "tolerance_model": self.tolerance_model,
+            "checks": {q: c.to_dict() for q, c in self.checks.items()},
+            "verified_on": self.verified_on,
+            "n_fit_attitudes": self.n_fit_attitudes,
+            "n_verify_attitudes": self.n_verify_attitudes,
+            "verification": self.verification,
+            "alpha0_deg": self.alpha0_deg,
+            "dip_deg": self.dip_deg,
+            "raw_sha256": self.raw_sha256,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> FitSummary:
+        """A stored summary (keys an older version did not write read as unknown)."""
+        passed = d.get("passed")
+        return cls(
+            passed=None if passed is None else bool(passed),
+            verdict=str(d.get("verdict") or verdict_word(passed)),
+            rule=d.get("rule"),
+            decision_rule=d.get("decision_rule"),
+            decision_rule_text=d.get("decision_rule_text"),
+            axis_accuracy_deg=d.get("axis_accuracy_deg"),
+            findings=tuple(Finding.from_dict(f) for f in d.get("findings") or ()),
+            worst_finding=d.get("worst_finding"),
+            reasons=tuple(str(r) for r in d.get("reasons") or ()),
+            tolerance_model=d.get("tolerance_model"),
+            checks={str(q): Check.from_dict(c) for q, c in (d.get("checks") or {}).items()},
+            verified_on=str(d.get("verified_on") or ""),
+            n_fit_attitudes=d.get("n_fit_attitudes"),
+            n_verify_attitudes=d.get("n_verify_attitudes"),
+            verification=dict(d.get("verification") or {}),
+            alpha0_deg=d.get("alpha0_deg"),
+            dip_deg=d.get("dip_deg"),
+            raw_sha256=d.get("raw_sha256"),
+            extra={k: v for k, v in d.items() if k not in _KEYS},
+        )
+
+    # -- how a person reads it (the CLI prints these lines, the GUI shows them) ------------
+    def headline(self) -> str:
+        """"PASS (held-out attitudes, 4 attitudes)" and the like."""
+        n = "?" if self.n_verify_attitudes is None else self.n_verify_attitudes
+        return f"{verdict_word(self.passed)} ({self.verified_on}, {n} attitudes)"
+
+    def check_state(self, quantity: str) -> str:
+        """ok, OUT (outside the tolerance) or GUARD BAND (inside it, but not by U)."""
+        if self.checks[quantity].ok:
+            return "ok"
+        mine = [f for f in self.findings if f.quantity == quantity]
+        return "OUT" if not mine or any(f.outside_tolerance for f in mine) else "GUARD BAND"
+
+    def lines(self) -> list[str]:
+        """The decision, check by check, in the words both the CLI and the GUI use."""
+        out = [f"decision rule: {self.decision_rule or 'not stated'}"]
+        if not self.passed and self.worst_finding:
+            n = len(self.findings)
+            out.append(f"FAIL because {self.worst_finding}"
+                       f"{f' (and {n - 1} more finding(s))' if n > 1 else ''}")
+        for name, c in self.checks.items():
+            vs = "n/a" if c.max_abs is None else f"{c.max_abs:.4f}"
+            out.append(f"{name:<12} max |error| {vs:>10} {c.unit:<3} limit {c.limit:g} "
+                       f"{self.check_state(name)}")
+        after = self.verification.get("after", {}).get("azimuth", {})
+        if after:
+            out.append(f"azimuth RMS after correction {_num(after.get('rms'), 4)} deg; "
+                       f"alpha0 {_num(self.alpha0_deg, 3)} deg, "
+                       f"dip {_num(self.dip_deg, 3)} deg")
+        return out
+
+
+def verdict_word(passed: bool | None) -> str:
+    """PASS, FAIL, or NOT VERIFIED (no decision)."""
+    return {True: "PASS", False: "FAIL"}.get(passed, "NOT VERIFIED")  # type: ignore[arg-type]
+
+
+def _num(x: float | None, decimals: int) -> str:
+    return "nan" if x is None or not math.isfinite(x) else f"{x:.{decimals}f}"
