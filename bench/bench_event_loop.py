@@ -32,7 +32,7 @@ from PySide6.QtWidgets import QApplication  # noqa: E402
 
 from app.gui.main_window import MainWindow, tune_process  # noqa: E402
 from app.gui.services import GuiServices  # noqa: E402
-from procedures.engine import Event  # noqa: E402
+from procedures.events import Reading  # noqa: E402
 
 PERIOD_MS = 10
 UNIT = "SN-BENCH-1"
@@ -86,14 +86,16 @@ def feeder(window: MainWindow, stop: threading.Event, counter: list[int]) -> Non
         due = int((time.perf_counter() - t0) * 1000)
         while n < due:
             window.bridge.listener(
-                Event(
-                    "reading",
-                    {
-                        "host_time": time.time(),
-                        "mag": [20000.0 + n % 7, 0.0, 45000.0],
-                        "acc": [0.0, 0.0, 9.81],
-                        "seq": n,
-                    },
+                Reading(
+                    id=n,
+                    attempt=1,
+                    phase="acquire",
+                    seq=n,
+                    t_ms=n,
+                    host_time=time.time(),
+                    mag=[20000.0 + n % 7, 0.0, 45000.0],
+                    acc=[0.0, 0.0, 9.81],
+                    temp_c=20.0,
                 )
             )
             n += 1

@@ -19,9 +19,12 @@ import numpy as np
 
 from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
+from procedures.fit_summary import FitSummary
 from procedures.store import SessionStore
 
 DEFAULT_FREE = ("dip", "alpha0")
+#: the robust loss a refit uses when asked for one without naming it (CLI and GUI alike)
+DEFAULT_ROBUST = "soft_l1"
 
 
 def software_version() -> str:
@@ -32,8 +35,6 @@ def software_version() -> str:
         return version("magbench")
     except PackageNotFoundError:
         return "0.1.0 (not installed)"
-CHECKS = (("azimuth", "azimuth_deg"), ("zenith", "zenith_deg"), ("toolface", "toolface_deg"),
-          ("total_field", "total_field_nt"), ("dip", "dip_deg"))
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,7 @@ class FitReport:
     session_id: int
     revision: int
     passed: bool | None
-    summary: dict[str, Any]
+    summary: FitSummary
     result_json: str
     verification_json: str | None
 
@@ -86,7 +87,7 @@ def checks_of(decision: Any, verification: Any, tol: Tolerance) -> dict[str, Any
 
     failing = {f.quantity for f in decision.findings}
     checks: dict[str, Any] = {}
-    for quantity, limit_name in CHECKS:
+    for quantity, limit_name in acceptance.SPEC_KEYS.items():
         errs = np.asarray(verification.after.get(quantity), dtype=float)
         if quantity in acceptance.ANGLES:
             errs = (errs + 180.0) % 360.0 - 180.0
@@ -153,7 +154,7 @@ def analyse(
     passed = dec.passed
     checks = checks_of(dec, verification, tol)
     worst = acceptance.worst(dec.findings)
-    summary = _clean({
+    stored = _clean({
         "passed": passed,
         "verdict": dec.verdict,
         "rule": dec.rule,
@@ -174,8 +175,9 @@ def analyse(
         "dip_deg": math.degrees(result.dip),
         "raw_sha256": store.raw_digest(session_id),
     })
+    summary = FitSummary.from_dict(stored)
     ver_json = json.dumps(_clean(verification.to_dict()))
-    rev = store.add_fit(session_id, options, result_json, ver_json, passed, summary)
+    rev = store.add_fit(session_id, options, result_json, ver_json, passed, summary.to_dict())
     return FitReport(session_id, rev, passed, summary, result_json, ver_json)
 
 

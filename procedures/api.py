@@ -23,13 +23,15 @@ from typing import Any
 
 from procedures.analysis import FitReport, analyse, software_version
 from procedures.bench import Bench, load_bench, sim_bench
-from procedures.engine import Engine, Event, Listener, RunOutcome
+from procedures.engine import Engine, Listener, RunOutcome
 from procedures.errors import (
     ProceduresInputError,
     RunFailed,
     SerialMismatchError,
     StoreError,
 )
+from procedures.events import FitDone, FitFailed, SessionStarted
+from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
@@ -47,7 +49,7 @@ class CalibrationOutcome:
     total: int
     passed: bool | None = None
     revision: int | None = None
-    summary: dict[str, Any] | None = None
+    summary: FitSummary | None = None
     error: str | None = None
 
     @property
@@ -81,9 +83,21 @@ def session_lock(store: SessionStore, session_id: int) -> Iterator[None]:
 
 @dataclass
 class _Devices:
+    """A bench's connected turntable and probe (and the simulators behind them, if any)."""
+
     turntable: Any
     probe: Any
-    sim: Any = None
+    sim: Any = None  # drivers.sim.SimulatedBench when simulated
+
+    def description(self) -> str:
+        """Where the drivers are connected, in one line (for a status bar or a log)."""
+        if self.sim is not None:
+            return (f"simulators: turntable {self.sim.modbus_address}, "
+                    f"probe {self.sim.probe_path}")
+        tprof = self.turntable.profile
+        where = (f"turntable {tprof.host}:{tprof.port}" if tprof.transport == "tcp"
+                 else f"turntable {tprof.serial_port}")
+        return f"{where}, probe {self.probe.port}"
 
     def close(self) -> None:
         for f in (getattr(self.probe, "close", None), getattr(self.turntable, "close", None),
@@ -143,6 +157,21 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None) 
         dev.close()
         raise
     return dev
+
+
+#: a bench's connected devices, as `connect_bench` returns them
+BenchDevices = _Devices
+
+
+def connect_bench(bench: Bench, unit: str, sim: SimOptions | None = None,
+                  seed: int | None = None) -> BenchDevices:
+    """Connect a bench's turntable and probe as `magbench run` does (the GUI too).
+
+    With `sim`, start the simulators for `unit` first; otherwise open the devices the
+    bench file names, its [turntable]/[probe] address overrides applied. Driver errors
+    are RunFailed; on any error nothing is left open.
+    """
+    return _connect(bench, unit, sim, seed)
 
 
 @contextlib.contextmanager
@@ -228,6 +257,53 @@ def prepare_session(
     )
 
 
+def engine_for(
+    store: SessionStore,
+    session_id: int,
+    turntable: Any,
+    probe: Any,
+    listeners: Sequence[Listener] = (),
+    *,
+    move_timeout_s: float | None = 120.0,
+    procedure: Procedure | None = None,
+    bench: Bench | None = None,
+) -> Engine:
+    """The engine for a recorded session: its settle and acquisition rules and the bench's
+    kinematics from `procedure` and `bench`, or else from the text stored with it."""
+    info = store.session(session_id)
+    proc = procedure or parse_procedure(info.procedure_text,
+                                        f"<session {session_id} procedure>")
+    b = bench or Bench.from_dict(info.bench)
+    return Engine(store, session_id, turntable, probe, proc.settle, proc.acquisition,
+                  b.kinematics, listeners, move_timeout_s=move_timeout_s)
+
+
+def session_started(store: SessionStore, session_id: int,
+                    resumed_at: int | None = None) -> SessionStarted:
+    """The event that opens a run or a resumed run of a session."""
+    info = store.session(session_id)
+    return SessionStarted(id=session_id, uid=info.uid, unit=info.unit_serial,
+                          procedure=info.procedure_name,
+                          attitudes=len(store.plan(session_id)), resumed_at=resumed_at)
+
+
+def prepare_resume(store: SessionStore, session_id: int, turntable: Any, probe: Any,
+                   on_message: Callable[[str], None] | None = None) -> int:
+    """Check the serial and ready the bench to continue a session; its next plan index.
+
+    The one resume set-up shared by `resume_session` and the GUI; a fully recorded
+    session is refused (it needs a fit, not a run).
+    """
+    todo = store.next_plan_index(session_id)
+    if todo is None:
+        raise ProceduresInputError(f"session {session_id} is already fully recorded")
+    info = store.session(session_id)
+    check_serial(probe, info.unit_serial, f"but session {session_id} is unit")
+    proc = parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
+    ready_bench(turntable, probe, proc, on_message)
+    return todo
+
+
 def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
     """Run the engine in its worker thread; Ctrl-C aborts (table stopped, data kept)."""
     if on_engine is not None:
@@ -272,22 +348,29 @@ def run_calibration(
     try:
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
                               operator=operator, sim=sim_opt)
-        n_planned = len(store.plan(sid))
-        for listener in listeners:
-            listener(Event("session", {"id": sid, "uid": store.session(sid).uid,
-                                       "unit": unit, "procedure": proc.name,
-                                       "attitudes": n_planned}))
+        _tell(listeners, session_started(store, sid))
         with session_lock(store, sid):
-            engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
-                            b.kinematics, listeners)
+            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners,
+                                procedure=proc, bench=b)
             out = _drive(engine, on_engine)
     finally:
         dev.close()
-    return _finish(store, sid, out, free, robust, listeners)
+    return finish_run(store, sid, out, free, robust, listeners)
 
 
-def _finish(store: SessionStore, sid: int, out: Any, free: tuple[str, ...] | None,
-            robust: str | None, listeners: Sequence[Listener]) -> CalibrationOutcome:
+def _tell(listeners: Sequence[Listener], event: Any) -> None:
+    for listener in listeners:
+        listener(event)
+
+
+def finish_run(store: SessionStore, sid: int, out: RunOutcome,
+               free: tuple[str, ...] | None = None, robust: str | None = None,
+               listeners: Sequence[Listener] = ()) -> CalibrationOutcome:
+    """After the engine: fit and verify a completed run, or record why it cannot be fitted.
+
+    The one ending shared by `run_calibration`, `resume_session` and the GUI. A fit the
+    data cannot support leaves the session "acquired" with a `fit_failed` event.
+    """
     from calibration.errors import CalibrationError
 
     uid = store.session(sid).uid
@@ -299,14 +382,12 @@ def _finish(store: SessionStore, sid: int, out: Any, free: tuple[str, ...] | Non
         # Every reading is stored; the session stays "acquired" (recorded, not fitted) and
         # the event log says why, so a refit with other free parameters can follow.
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        store.add_event(sid, "fit_failed", {"error": msg, "type": type(exc).__name__})
-        for listener in listeners:
-            listener(Event("fit_failed", {"error": msg}))
+        failed = FitFailed(error=msg, type=type(exc).__name__)
+        store.add_event(sid, failed.kind, failed.to_dict())
+        _tell(listeners, failed)
         return CalibrationOutcome(sid, uid, "acquired", out.done, out.total,
                                   error=f"recorded but not fitted: {msg}")
-    for listener in listeners:
-        listener(Event("fit", {"revision": rep.revision, "passed": rep.passed,
-                               "summary": rep.summary}))
+    _tell(listeners, FitDone(revision=rep.revision, passed=rep.passed, summary=rep.summary))
     return CalibrationOutcome(sid, uid, "completed", out.done, out.total, rep.passed,
                               rep.revision, rep.summary)
 
@@ -327,30 +408,23 @@ def resume_session(
     if status == "complete":
         raise ProceduresInputError(
             f"session {sid} is complete; nothing to resume (magbench reanalyze {sid} refits)")
-    proc = parse_procedure(info.procedure_text, f"<session {sid} procedure>")
+    parse_procedure(info.procedure_text, f"<session {sid} procedure>")  # before any device
     b = Bench.from_dict(info.bench)
     with session_lock(store, sid):
-        todo = store.next_plan_index(sid)
-        if todo is None:  # recorded but never fitted (killed during the fit)
+        if store.next_plan_index(sid) is None:  # recorded but never fitted (killed in the fit)
             n = len(store.plan(sid))
-            return _finish(store, sid, RunOutcome("completed", sid, n, n), None, None,
-                           listeners)
+            return finish_run(store, sid, RunOutcome("completed", sid, n, n), None, None,
+                              listeners)
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
         dev = _connect(b, info.unit_serial, sim_opt, seed)
         try:
-            check_serial(dev.probe, info.unit_serial, f"but session {sid} is unit")
-            ready_bench(dev.turntable, dev.probe, proc)
-            for listener in listeners:
-                listener(Event("session", {"id": sid, "uid": info.uid, "unit": info.unit_serial,
-                                           "procedure": info.procedure_name,
-                                           "attitudes": len(store.plan(sid)),
-                                           "resumed_at": todo}))
-            engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
-                            b.kinematics, listeners)
+            todo = prepare_resume(store, sid, dev.turntable, dev.probe)
+            _tell(listeners, session_started(store, sid, resumed_at=todo))
+            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners)
             out = _drive(engine, on_engine)
         finally:
             dev.close()
-    return _finish(store, sid, out, None, None, listeners)
+    return finish_run(store, sid, out, None, None, listeners)
 
 
 def reanalyze(
@@ -367,7 +441,7 @@ def reanalyze(
     prev = None
     if fits:
         f = fits[-1]
-        prev = FitReport(sid, f.revision, f.passed, f.summary, f.result_json,
-                         f.verification_json)
+        prev = FitReport(sid, f.revision, f.passed, FitSummary.from_dict(f.summary),
+                         f.result_json, f.verification_json)
     new = analyse(store, sid, free=free, robust=robust, reason="reanalyze")
     return new, prev

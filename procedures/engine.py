@@ -12,8 +12,12 @@ at the reading's host time. An attitude is complete only when its `attempt_done`
 written, so a kill at any moment loses at most the attitude in progress; on resume the
 engine starts a new attempt at the first plan entry without one.
 
-Listeners (the CLI's progress bar, the GUI's Qt signals) get `Event`s from the worker
-threads; they must be thread-safe and quick (`EventQueue` hands events to another thread).
+Listeners (the CLI's progress bar, the GUI's Qt signals) get typed events
+(procedures.events) from the worker threads; they must be thread-safe and quick
+(`EventQueue` hands events to another thread). The events the session's record keeps
+(start, pause, resume, settle_timeout, abort, fault, stop) are written to the store by
+the engine itself, before listeners hear them: a store that cannot record them stops
+the run, which a listener's failure must never do.
 """
 
 from __future__ import annotations
@@ -26,13 +30,31 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
 from procedures.bench import Kinematics
 from procedures.errors import ProceduresError, RunFailed
+from procedures.events import (
+    Acquiring,
+    AttitudeStarted,
+    Event,
+    Fault,
+    Moved,
+    Paused,
+    Progress,
+    Reading,
+    Recorded,
+    Resumed,
+    RunAborted,
+    RunStarted,
+    RunStopped,
+    Settled,
+    SettleDwell,
+    SettleTimeout,
+)
 from procedures.ordering import move_time
 from procedures.procedure import Acquisition, SettleRule
 from procedures.store import PlanEntry, ReadingRow, SessionStore
@@ -62,16 +84,7 @@ class ProbeLike(Protocol):
     def stop(self) -> Any: ...
 
 
-# -- events -----------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Event:
-    """Something listeners hear about: kind and plain data (degrees, nT, m/s^2, s)."""
-
-    kind: str
-    data: dict[str, Any] = field(default_factory=dict)
-    time: float = field(default_factory=time.time)
-
-
+# -- events (the types are in procedures.events) -------------------------------------
 Listener = Callable[[Event], None]
 
 
@@ -226,11 +239,10 @@ class _Recorder(threading.Thread):
             ids = self.store.add_readings(attempt_id, rows)
             for rid, (phase, row) in zip(ids, rows, strict=True):
                 self.stored.put((rid, attempt_id, phase, row))
-                self.publish(Event("reading", {
-                    "id": rid, "attempt": attempt_id, "phase": phase, "seq": row.seq,
-                    "t_ms": row.t_ms, "host_time": row.host_time, "mag": list(row.mag),
-                    "acc": list(row.acc), "temp_c": row.temp_c,
-                }))
+                self.publish(Reading(
+                    id=rid, attempt=attempt_id, phase=phase, seq=row.seq, t_ms=row.t_ms,
+                    host_time=row.host_time, mag=list(row.mag), acc=list(row.acc),
+                    temp_c=row.temp_c))
         self.last_reading = time.time()
 
     def close(self) -> None:
@@ -316,9 +328,10 @@ class Engine:
             except Exception:  # a broken listener must not stop a calibration
                 log.exception("listener failed on %s", event.kind)
 
-    def _record_event(self, kind: str, data: dict[str, Any] | None = None) -> None:
-        self.store.add_event(self.session_id, kind, data or {}, self._attempt)
-        self._publish(Event(kind, dict(data or {})))
+    def _record(self, event: Event) -> None:
+        """Store an event in the session's record, then tell the listeners."""
+        self.store.add_event(self.session_id, event.kind, event.to_dict(), self._attempt)
+        self._publish(event)
 
     def _check_recorder(self) -> None:
         """Raise a fault the recorder or the probe's reader thread noticed."""
@@ -379,16 +392,15 @@ class Engine:
         total = len(plan)
         n_done = total - len(todo)
         resumed = bool(self.store.attempts(self.session_id))
-        self._record_event("start", {"resumed": resumed, "done": n_done, "total": total,
-                                     "next": todo[0].idx if todo else None})
+        self._record(RunStarted(resumed=resumed, done=n_done, total=total,
+                                next=todo[0].idx if todo else None))
         status, error = "completed", None
         here = None
         try:
             here = _angles(self.turntable.attitude())
         except Exception as exc:  # position unknown: ETA only, not fatal here
             log.debug("no start attitude: %s", exc)
-        self._publish(Event("progress", {"done": n_done, "total": total,
-                                         "eta_s": self._eta(len(todo))}))
+        self._publish(Progress(done=n_done, total=total, eta_s=self._eta(len(todo))))
         try:
             if todo:
                 self._recorder = _Recorder(self.store, self.probe, self._publish)
@@ -404,16 +416,15 @@ class Engine:
                             self.probe.start()
                             started = True
                         target = (step.entry.alpha_deg, step.entry.theta_deg, step.entry.phi_deg)
-                        self._publish(Event("attitude", {
-                            "idx": step.entry.idx, "key": step.entry.key, "role": step.entry.role,
-                            "commanded": list(target), "attempt": self._attempt,
-                            "estimated_move_s": None if here is None else
-                            move_time(here, target, self.kinematics)}))
+                        self._publish(AttitudeStarted(
+                            idx=step.entry.idx, key=step.entry.key, role=step.entry.role,
+                            commanded=list(target), attempt=self._attempt,
+                            estimated_move_s=None if here is None else
+                            move_time(here, target, self.kinematics)))
                         actual = _angles(self.turntable.move_to(*target,
                                                                 timeout=self.move_timeout_s))
                         here = actual
-                        self._publish(Event("moved", {"idx": step.entry.idx,
-                                                      "actual": list(actual)}))
+                        self._publish(Moved(idx=step.entry.idx, actual=list(actual)))
                     elif isinstance(step, Settle):
                         settle_data = self._settle(step.rule)
                     elif isinstance(step, Acquire):
@@ -427,21 +438,23 @@ class Engine:
                         self._recorder.phase(self._attempt, "idle")
                         n_done += 1
                         self._done_times.append(time.time())
-                        self._publish(Event("recorded", {
-                            "idx": step.entry.idx, "key": step.entry.key, "readings": n,
-                            "actual": list(actual), "settle": settle_data}))
-                        self._publish(Event("progress", {
-                            "done": n_done, "total": total, "eta_s": self._eta(total - n_done)}))
+                        self._publish(Recorded(
+                            idx=step.entry.idx, key=step.entry.key, readings=n,
+                            actual=list(actual), settle=settle_data))
+                        self._publish(Progress(done=n_done, total=total,
+                                               eta_s=self._eta(total - n_done)))
         except Aborted:
             status = "aborted"
             self._safe_stop_table()
-            self._record_event("abort", {"done": n_done})
+            self._record(RunAborted(done=n_done))
         except Exception as exc:  # a hardware fault or a store fault
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             self._safe_stop_table()
-            with contextlib.suppress(Exception):
-                self._record_event("fault", {"error": str(exc), "type": type(exc).__name__})
-            self._publish(Event("fault", {"error": str(exc), "type": type(exc).__name__}))
+            fault = Fault(error=str(exc), type=type(exc).__name__)
+            with contextlib.suppress(Exception):  # the store may be what failed
+                self.store.add_event(self.session_id, fault.kind, fault.to_dict(),
+                                     self._attempt)
+            self._publish(fault)  # once, whether or not the store took it
         finally:
             with contextlib.suppress(Exception):
                 self.probe.stop()
@@ -449,8 +462,8 @@ class Engine:
                 self._recorder.close()
         self._attempt = None
         with contextlib.suppress(Exception):
-            self._record_event("stop", {"status": status, "done": n_done, "total": total,
-                                        **({"error": error} if error else {})})
+            self._record(RunStopped(status=status, done=n_done, total=total,
+                                    error=error or None))
         self.outcome = RunOutcome(status, self.session_id, n_done, total, error)
         return self.outcome
 
@@ -464,17 +477,17 @@ class Engine:
         if self._abort.is_set():
             raise Aborted("aborted by the operator")
         if self._pause.is_set():
-            self._record_event("pause", {"before": entry.idx})
+            self._record(Paused(before=entry.idx))
             while not self._resume.wait(0.05):
                 self._check_recorder()
             if self._abort.is_set():
                 raise Aborted("aborted by the operator")
-            self._record_event("resume", {"before": entry.idx})
+            self._record(Resumed(before=entry.idx))
 
     def _settle(self, rule: SettleRule) -> dict[str, Any]:
         assert self._recorder is not None and self._attempt is not None
         t_in = self._recorder.phase(self._attempt, "settle")
-        self._publish(Event("settle", {"state": "dwell", "dwell_s": rule.dwell_s}))
+        self._publish(SettleDwell(dwell_s=rule.dwell_s))
         self._interruptible_sleep(rule.dwell_s)
         t_check = time.time()
         deadline = t_check + rule.timeout_s
@@ -495,17 +508,17 @@ class Engine:
                 mag_spread = float(np.ptp(mag, axis=0).max())
                 acc_spread = float(np.ptp(acc, axis=0).max())
                 stable = mag_spread <= rule.mag_spread_nt and acc_spread <= rule.acc_spread_ms2
-                self._publish(Event("settle", {"state": "stable" if stable else "waiting",
-                                               "mag_spread_nt": mag_spread,
-                                               "acc_spread_ms2": acc_spread}))
+                self._publish(Settled(stable=stable, mag_spread_nt=mag_spread,
+                                      acc_spread_ms2=acc_spread))
                 if stable:
                     break
-        data = {"dwell_s": rule.dwell_s, "stable": stable, "settle_s": time.time() - t_in,
-                "window": rule.window, "mag_spread_nt": _finite(mag_spread),
-                "acc_spread_ms2": _finite(acc_spread)}
+        outcome = SettleTimeout(dwell_s=rule.dwell_s, stable=stable,
+                                settle_s=time.time() - t_in, window=rule.window,
+                                mag_spread_nt=_finite(mag_spread),
+                                acc_spread_ms2=_finite(acc_spread))
         if not stable:
-            self._record_event("settle_timeout", data)
-        return data
+            self._record(outcome)
+        return outcome.to_dict()  # stored with the attempt, stable or not
 
     def _acquire(self, acq: Acquisition) -> tuple[int, int, int]:
         assert self._recorder is not None and self._attempt is not None
@@ -513,7 +526,7 @@ class Engine:
         lost0 = getattr(stats, "lost_frames", 0)
         bad0 = getattr(stats, "checksum_errors", 0)
         t0 = self._recorder.phase(self._attempt, "acquire")
-        self._publish(Event("acquire", {"readings": acq.readings, "seconds": acq.seconds}))
+        self._publish(Acquiring(readings=acq.readings, seconds=acq.seconds))
         expected = acq.duration_s()
         deadline = t0 + 2.0 * expected + self.silence_s + 1.0
         ids: list[int] = []

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
+from procedures import events as ev
 from procedures.engine import Acquire, Checkpoint, Engine, Move, Record, Settle, steps
 from procedures.store import PlanEntry
 
@@ -36,14 +38,28 @@ def test_full_run_records_every_attitude_once(tmp_path):
             assert abs(done.actual[1] - entry.theta_deg) < 0.02
             assert done.settle["stable"] is True
         # every reading the engine announced is in the store, none twice
-        announced = [e.data["id"] for e in events if e.kind == "reading"]
+        announced = [e.id for e in events if isinstance(e, ev.Reading)]
         assert len(announced) == len(set(announced)) == r.store.count_readings(r.session_id)
         kinds = [k for _, k, _, _ in r.store.events(r.session_id)]
         assert kinds[0] == "start" and kinds[-1] == "stop"
         assert r.store.status(r.session_id) == "acquired"
+        # the stored (and logged) form of the typed events is what stores have always held
+        stored = r.store.events(r.session_id)
+        assert stored[0][3] == {"resumed": False, "done": 0, "total": 14, "next": 0}
+        assert stored[-1][3] == {"status": "completed", "done": 14, "total": 14}
+        settle = [e.to_dict() for e in events if e.kind == "settle"]
+        assert {d["state"] for d in settle} >= {"dwell", "stable"}
+        assert set(settle[0]) == {"state", "dwell_s"}
+        first = next(e for e in events if isinstance(e, ev.AttitudeStarted)).to_dict()
+        assert set(first) == {"idx", "key", "role", "commanded", "attempt", "estimated_move_s"}
+        reading = next(e for e in events if isinstance(e, ev.Reading)).to_dict()
+        assert set(reading) == {"id", "attempt", "phase", "seq", "t_ms", "host_time", "mag",
+                                "acc", "temp_c"}
+        for e in events:  # every event is plain JSON data
+            json.dumps(e.to_dict())
         # progress reaches the end with no time left
-        last = [e for e in events if e.kind == "progress"][-1].data
-        assert (last["done"], last["total"], last["eta_s"]) == (14, 14, 0)
+        last = [e for e in events if isinstance(e, ev.Progress)][-1]
+        assert (last.done, last.total, last.eta_s) == (14, 14, 0)
 
 
 def test_pause_takes_effect_at_the_next_checkpoint(tmp_path):
@@ -55,18 +71,18 @@ def test_pause_takes_effect_at_the_next_checkpoint(tmp_path):
 
         def listener(e):
             events.append(e)
-            if e.kind == "recorded" and e.data["idx"] == 1:
+            if isinstance(e, ev.Recorded) and e.idx == 1:
                 engine.pause()
 
         engine.add_listener(listener)
         engine.start()
         deadline = time.time() + 20
-        while not any(e.kind == "pause" for e in events) and time.time() < deadline:
+        while not any(isinstance(e, ev.Paused) for e in events) and time.time() < deadline:
             time.sleep(0.02)
-        moves_at_pause = sum(e.kind == "attitude" for e in events)
+        moves_at_pause = sum(isinstance(e, ev.AttitudeStarted) for e in events)
         assert moves_at_pause == 2  # paused before the third move
         time.sleep(0.5)
-        assert sum(e.kind == "attitude" for e in events) == moves_at_pause
+        assert sum(isinstance(e, ev.AttitudeStarted) for e in events) == moves_at_pause
         assert not r.sim.turntable.moving
         engine.resume()
         out = engine.wait(60)
@@ -84,7 +100,7 @@ def test_abort_stops_the_table_keeps_data_and_resume_continues(tmp_path):
 
         def listener(e):
             # abort while the table is moving to the 4th attitude
-            if e.kind == "attitude" and e.data["idx"] == 3 and not fired.is_set():
+            if isinstance(e, ev.AttitudeStarted) and e.idx == 3 and not fired.is_set():
                 fired.set()
                 engine.abort()
 
@@ -111,13 +127,18 @@ def test_turntable_fault_stops_and_leaves_the_session_resumable(tmp_path):
 
     with rig(tmp_path) as r:
         engine = make_engine(r)
+        heard = []
 
         def listener(e):
-            if e.kind == "recorded" and e.data["idx"] == 4:
+            heard.append(e)
+            if isinstance(e, ev.Recorded) and e.idx == 4:
                 r.sim.turntable.inject("following_error")  # the next move stalls
 
         engine.add_listener(listener)
         out = engine.run()
+        # listeners (the CLI's progress line, the GUI's error banner) hear the fault once
+        said = [e for e in heard if isinstance(e, ev.Fault)]
+        assert len(said) == 1 and said[0].type == "FollowingError"
         assert out.status == "failed" and "following" in (out.error or "").lower()
         assert out.done == 5
         assert not r.sim.turntable.moving
@@ -138,7 +159,7 @@ def test_probe_unplugged_stops_the_run_and_resume_completes(tmp_path):
         engine = make_engine(r)
 
         def listener(e):
-            if e.kind == "acquire" and not r.sim.probe.faults:
+            if isinstance(e, ev.Acquiring) and not r.sim.probe.faults:
                 if len([1 for _, _, d in r.store.attempts(r.session_id) if d]) == 6:
                     r.sim.probe.inject("unplug")
 
@@ -170,7 +191,7 @@ def test_settle_timeout_is_recorded_and_acquisition_goes_on(tmp_path):
                         r.procedure.acquisition)
 
         def listener(e):
-            if e.kind == "recorded" and e.data["idx"] == 1:
+            if isinstance(e, ev.Recorded) and e.idx == 1:
                 engine.abort()
 
         engine.add_listener(listener)

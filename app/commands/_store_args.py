@@ -9,7 +9,21 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from procedures.engine import Event
+from procedures import events
+from procedures.events import (
+    Acquiring,
+    AttitudeStarted,
+    Event,
+    Fault,
+    Paused,
+    Resumed,
+    RunAborted,
+    SessionStarted,
+    Settled,
+    SettleDwell,
+    SettleTimeout,
+)
+from procedures.fit_summary import FitSummary
 from procedures.store import default_db_path
 
 
@@ -43,29 +57,29 @@ class Progress:
         if self.quiet:
             return
         with self.lock:
-            if e.kind == "session":
-                resumed = e.data.get("resumed_at")
-                extra = f", resuming at plan entry {resumed}" if resumed is not None else ""
-                self._line(f"session {e.data['id']} ({e.data['uid'][:12]}): unit "
-                           f"{e.data['unit']}, {e.data['procedure']}, "
-                           f"{e.data['attitudes']} attitudes{extra}")
-            elif e.kind == "progress":
-                self.done, self.total, self.eta = e.data["done"], e.data["total"], e.data["eta_s"]
-                self._bar(final=not self.tty)
-            elif e.kind == "attitude":
-                a, t, p = e.data["commanded"]
-                self.current = f"{e.data['key']} ({a:g}, {t:g}, {p:g})"
-                self.settle = "moving"
-                if self.tty:
+            match e:
+                case SessionStarted():
+                    extra = (f", resuming at plan entry {e.resumed_at}"
+                             if e.resumed_at is not None else "")
+                    self._line(f"session {e.id} ({e.uid[:12]}): unit {e.unit}, {e.procedure}, "
+                               f"{e.attitudes} attitudes{extra}")
+                case events.Progress():
+                    self.done, self.total, self.eta = e.done, e.total, e.eta_s
+                    self._bar(final=not self.tty)
+                case AttitudeStarted():
+                    a, t, p = e.commanded
+                    self.current = f"{e.key} ({a:g}, {t:g}, {p:g})"
+                    self.settle = "moving"
+                    if self.tty:
+                        self._bar()
+                case Settled() | SettleDwell() if self.tty:
+                    self.settle = e.state
                     self._bar()
-            elif e.kind == "settle" and self.tty:
-                self.settle = e.data["state"]
-                self._bar()
-            elif e.kind == "acquire" and self.tty:
-                self.settle = "acquiring"
-                self._bar()
-            elif e.kind in ("fault", "pause", "resume", "abort", "settle_timeout"):
-                self._line(f"{e.kind}: {_describe(e.data)}")
+                case Acquiring() if self.tty:
+                    self.settle = "acquiring"
+                    self._bar()
+                case Fault() | Paused() | Resumed() | RunAborted() | SettleTimeout():
+                    self._line(f"{e.kind}: {_describe(e.to_dict())}")
 
     def _bar(self, final: bool = False) -> None:
         width = 30
@@ -110,33 +124,14 @@ def print_outcome(out: Any, stream: TextIO | None = None) -> None:
                 f"attitudes{': ' + out.error if out.error else ''}; "
                 f"resume with: magbench resume {out.session_id}\n")
         return
-    print_fit(out.session_id, out.revision, out.passed, out.summary or {}, s)
+    assert out.summary is not None  # a completed outcome carries its fit
+    print_fit(out.session_id, out.revision, out.summary, s)
 
 
-def print_fit(session_id: int, revision: int | None, passed: bool | None,
-              summary: dict[str, Any], stream: TextIO | None = None) -> None:
-    """A fit revision's decision, check by check."""
+def print_fit(session_id: int, revision: int | None, summary: FitSummary,
+              stream: TextIO | None = None) -> None:
+    """A fit revision's decision, check by check (the GUI shows the same lines)."""
     s = stream or sys.stdout
-    verdict = "PASS" if passed else "FAIL"
-    s.write(f"session {session_id}, fit revision {revision}: {verdict} "
-            f"({summary.get('verified_on', '')}, {summary.get('n_verify_attitudes', '?')} "
-            f"attitudes)\n")
-    s.write(f"  decision rule: {summary.get('decision_rule', 'not stated')}\n")
-    if not passed and summary.get("worst_finding"):
-        n = len(summary.get("findings") or [])
-        s.write(f"  FAIL because {summary['worst_finding']}"
-                f"{f' (and {n - 1} more finding(s))' if n > 1 else ''}\n")
-    found = summary.get("findings") or []
-    for name, c in summary.get("checks", {}).items():
-        v = c.get("max_abs")
-        vs = "n/a" if v is None else f"{v:.4f}"
-        mine = [f for f in found if f.get("quantity") == name]
-        state = ("ok" if c["ok"] else "OUT" if not mine or any(
-            f.get("outside_tolerance") for f in mine) else "GUARD BAND")
-        s.write(f"  {name:<12} max |error| {vs:>10} {c['unit']:<3} limit {c['limit']:g} "
-                f"{state}\n")
-    after = summary.get("verification", {}).get("after", {}).get("azimuth", {})
-    if after:
-        s.write(f"  azimuth RMS after correction {after.get('rms', float('nan')):.4f} deg; "
-                f"alpha0 {summary.get('alpha0_deg', float('nan')):.3f} deg, "
-                f"dip {summary.get('dip_deg', float('nan')):.3f} deg\n")
+    s.write(f"session {session_id}, fit revision {revision}: {summary.headline()}\n")
+    for line in summary.lines():
+        s.write(f"  {line}\n")

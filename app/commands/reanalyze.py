@@ -7,6 +7,8 @@ from typing import Any
 
 from app.commands._store_args import add_db, print_fit
 from calibration.fit import FREE_CHOICES, ROBUST_CHOICES
+from procedures.analysis import DEFAULT_FREE, DEFAULT_ROBUST
+from procedures.fit_summary import FitSummary, verdict_word
 
 
 def register(subparsers: Any) -> None:
@@ -22,9 +24,10 @@ def register(subparsers: Any) -> None:
     who.add_argument("--all", action="store_true", help="every fully recorded session")
     p.add_argument("--free", default=None,
                    help=f"bench quantities to estimate, comma-separated from "
-                   f"{','.join(FREE_CHOICES)}, or 'none' (default: dip,alpha0)")
-    p.add_argument("--robust", nargs="?", const="soft_l1", default=None, choices=ROBUST_CHOICES,
-                   help="robust loss (soft_l1 when given without a value)")
+                   f"{','.join(FREE_CHOICES)}, or 'none' (default: {','.join(DEFAULT_FREE)})")
+    p.add_argument("--robust", nargs="?", const=DEFAULT_ROBUST, default=None,
+                   choices=ROBUST_CHOICES,
+                   help=f"robust loss ({DEFAULT_ROBUST} when given without a value)")
     add_db(p)
     p.set_defaults(func=run)
 
@@ -37,19 +40,19 @@ def _free(text: str | None) -> tuple[str, ...] | None:
     return tuple(x.strip() for x in text.split(",") if x.strip())
 
 
-def _changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+def _changes(old: FitSummary, new: FitSummary) -> list[str]:
     out = []
-    for name, c in new.get("checks", {}).items():
-        o = old.get("checks", {}).get(name, {})
-        a, b = o.get("max_abs"), c.get("max_abs")
+    for name, c in new.checks.items():
+        o = old.checks.get(name)
+        a, b = None if o is None else o.max_abs, c.max_abs
         if a is None or b is None:
             continue
-        out.append(f"  {name:<12} max |error| {a:.4f} -> {b:.4f} {c['unit']} "
+        out.append(f"  {name:<12} max |error| {a:.4f} -> {b:.4f} {c.unit} "
                    f"({b - a:+.4f})")
     for key in ("alpha0_deg", "dip_deg"):
-        if key in old and key in new and old[key] is not None and new[key] is not None:
-            out.append(f"  {key:<12} {old[key]:.4f} -> {new[key]:.4f} "
-                       f"({new[key] - old[key]:+.4f})")
+        x, y = getattr(old, key), getattr(new, key)
+        if x is not None and y is not None:
+            out.append(f"  {key:<12} {x:.4f} -> {y:.4f} ({y - x:+.4f})")
     return out
 
 
@@ -68,10 +71,10 @@ def run(args: argparse.Namespace) -> int:
     worst = 0
     for sid in targets:
         new, prev = reanalyze(sid, db=store, free=_free(args.free), robust=args.robust)
-        print_fit(sid, new.revision, new.passed, new.summary)
+        print_fit(sid, new.revision, new.summary)
         if prev is not None:
             verdict = ("unchanged" if prev.passed == new.passed else
-                       f"{'PASS' if prev.passed else 'FAIL'} -> {'PASS' if new.passed else 'FAIL'}")
+                       f"{verdict_word(prev.passed)} -> {verdict_word(new.passed)}")
             print(f"  changes from revision {prev.revision} (decision {verdict}):")
             for line in _changes(prev.summary, new.summary):
                 print(line)

@@ -7,7 +7,7 @@ import json
 from typing import Any
 
 from app.commands._store_args import Progress, add_db, print_outcome
-from procedures.engine import Event
+from procedures.events import Event
 
 
 def register(subparsers: Any) -> None:
@@ -39,7 +39,7 @@ class JsonlEvents:
         self.f = open(path, "a", encoding="utf-8")  # noqa: SIM115 - closed by close()
 
     def __call__(self, e: Event) -> None:
-        self.f.write(json.dumps({"t": e.time, "kind": e.kind, **e.data}) + "\n")
+        self.f.write(json.dumps({"t": e.time, "kind": e.kind, **e.to_dict()}) + "\n")
         self.f.flush()
 
     def close(self) -> None:

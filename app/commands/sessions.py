@@ -9,6 +9,13 @@ from datetime import UTC, datetime
 from typing import Any
 
 from app.commands._store_args import add_db, print_fit
+from procedures import events
+from procedures.fit_summary import FitSummary
+
+#: the stored events a session's description lists (not every settle and reading)
+_SHOWN_EVENTS = frozenset(e.kind for e in (
+    events.RunStarted, events.RunStopped, events.Paused, events.Resumed, events.RunAborted,
+    events.Fault, events.SettleTimeout, events.FitFailed))
 
 
 def register(subparsers: Any) -> None:
@@ -92,10 +99,10 @@ def _show(store: Any, sid: int, as_json: bool) -> int:
     print(f"  attitudes {s.n_done}/{s.n_planned} recorded, {s.n_readings} readings; "
           f"raw data sha256 {store.raw_digest(sid)[:16]}...")
     for t, kind, _, data in store.events(sid):
-        if kind in ("start", "stop", "pause", "resume", "abort", "fault", "settle_timeout"):
+        if kind in _SHOWN_EVENTS:
             detail = ", ".join(f"{k}={v}" for k, v in data.items())
             when = datetime.fromtimestamp(t, UTC).strftime("%H:%M:%S")
             print(f"  {when} {kind:<14} {detail}")
     for f in store.fits(sid):
-        print_fit(sid, f.revision, f.passed, f.summary)
+        print_fit(sid, f.revision, FitSummary.from_dict(f.summary))
     return 0

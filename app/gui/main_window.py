@@ -48,6 +48,7 @@ from app.gui.services import Devices, GuiServices, RunJob
 from app.gui.sessions_browser import SessionsBrowser
 from app.gui.status_lights import StatusLights
 from app.gui.worker import Background
+from procedures.events import Fault, Moved, Recorded, Settled, SettleDwell
 
 
 def format_eta(seconds: float) -> str:
@@ -487,36 +488,38 @@ class MainWindow(QMainWindow):
         self.progress.setValue(done)
         self.eta.setText(format_eta(eta_s))
 
-    def _on_attitude(self, idx: int, state: str, info: object) -> None:
-        d: dict[str, Any] = dict(info)  # type: ignore[call-overload]
+    def _on_attitude(self, idx: int, state: str, event: object) -> None:
         if idx < 0:
             idx = getattr(self, "_current_idx", None) or 0
         else:
             self._current_idx = idx
         changes: dict[str, Any] = {"state": state}
-        if "actual" in d and d["actual"] is not None:
-            changes["actual"] = tuple(float(x) for x in d["actual"])
-        if state == "settling" and "state" in d:
-            spread = d.get("mag_spread_nt")
-            changes["settle"] = d["state"] + (
-                f" (spread {spread:.0f} nT)" if isinstance(spread, float) else ""
-            )
-        if state == "done":
-            st = d.get("settle") or {}
-            stable = st.get("stable")
-            secs = st.get("settle_s")
-            changes["settle"] = ("stable" if stable else "NOT stable (timeout)") + (
-                f" in {secs:.1f} s" if isinstance(secs, float) else ""
-            )
-            changes["n_readings"] = int(d.get("readings", 0))
+        match event:
+            case Moved() | Recorded():
+                changes["actual"] = tuple(float(x) for x in event.actual)
+        match event:
+            case SettleDwell():
+                changes["settle"] = event.state
+            case Settled():
+                spread = event.mag_spread_nt
+                changes["settle"] = event.state + (
+                    f" (spread {spread:.0f} nT)" if math.isfinite(spread) else ""
+                )
+            case Recorded():
+                st = event.settle
+                stable = st.get("stable")
+                secs = st.get("settle_s")
+                changes["settle"] = ("stable" if stable else "NOT stable (timeout)") + (
+                    f" in {secs:.1f} s" if isinstance(secs, float) else ""
+                )
+                changes["n_readings"] = int(event.readings)
         self.table_model.update(idx, **changes)
         row = self.table_model.row_of(idx)
         if row is not None and state == "moving":  # once per attitude
             self.table_view.scrollTo(self.table_model.index(row, 0))
 
-    def _on_fault(self, info: object) -> None:
-        d: dict[str, Any] = dict(info)  # type: ignore[call-overload]
-        self.show_error(user_message_for(str(d.get("type", "")), str(d.get("error", ""))))
+    def _on_fault(self, fault: Fault) -> None:
+        self.show_error(user_message_for(fault.type, fault.error))
 
     def _on_finished(self, outcome: object) -> None:
         o: dict[str, Any] = dict(outcome)  # type: ignore[call-overload]
@@ -530,6 +533,12 @@ class MainWindow(QMainWindow):
         self.statusBar().showMessage(f"run {status}", 10000)
         if status == "completed":
             self._set_run_state(f"complete: session {o.get('session_id')} recorded and fitted")
+        elif status == "acquired":  # every attitude recorded, the fit refused the data
+            self._set_run_state(
+                f"recorded, not fitted: session {o.get('session_id')} kept; reanalyse it "
+                "with other free parameters from the Sessions tab"
+            )
+            self.show_error(str(o.get("error")))
         elif status == "aborted":
             self._set_run_state(
                 f"aborted: table stopped, data kept; session {o.get('session_id')} can be "

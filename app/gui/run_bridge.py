@@ -16,18 +16,34 @@ from typing import Any
 
 from PySide6.QtCore import QObject, Signal
 
+from procedures.events import (
+    Acquiring,
+    AttitudeStarted,
+    Event,
+    Fault,
+    Moved,
+    Paused,
+    Progress,
+    Reading,
+    Recorded,
+    Resumed,
+    Settled,
+    SettleDwell,
+    SettleTimeout,
+)
+
 
 class RunBridge(QObject):
     """Re-emits engine events as signals; see module docstring for the threading."""
 
     started = Signal(object, object)  # session id, plan (list of plan entries)
     progress = Signal(int, int, float)  # attitudes done, attitudes planned, ETA s (nan unknown)
-    attitude = Signal(int, str, object)  # plan index, state, info dict
+    attitude = Signal(int, str, object)  # plan index, state, the procedures.events event
     commanded = Signal(float, float, float)  # alpha, theta, phi deg
     actual = Signal(float, float, float)
     turntable = Signal(object)  # drivers.types.TurntableStatus
     probe = Signal(object, float)  # ProbeStats, measured rate (readings/s)
-    fault = Signal(object)  # the exception
+    fault = Signal(object)  # procedures.events.Fault
     paused = Signal()
     resumed = Signal()
     message = Signal(str)
@@ -49,9 +65,9 @@ class RunBridge(QObject):
         return out
 
     # --- called from the engine's threads ----------------------------------------------
-    def _reading(self, d: dict[str, Any]) -> None:
+    def _reading(self, e: Reading) -> None:
         with self._lock:
-            self._pending.append((d["host_time"], d["mag"], d["acc"]))
+            self._pending.append((e.host_time, e.mag, e.acc))
             self.readings_seen += 1
             self._rate_n += 1
             now = time.monotonic()
@@ -59,35 +75,35 @@ class RunBridge(QObject):
                 self.rate_hz = self._rate_n / (now - self._rate_t0)
                 self._rate_t0, self._rate_n = now, 0
 
-    def listener(self, event: Any) -> None:
-        """`procedures.engine` listener: map an Event(kind, data) to a signal."""
-        kind, d = event.kind, event.data
-        if kind == "reading":
-            self._reading(d)
-        elif kind == "progress":
-            eta = d.get("eta_s")
-            self.progress.emit(
-                int(d["done"]), int(d["total"]), float("nan") if eta is None else float(eta)
-            )
-        elif kind == "attitude":
-            cmd = d["commanded"]
-            self.commanded.emit(float(cmd[0]), float(cmd[1]), float(cmd[2]))
-            self.attitude.emit(int(d["idx"]), "moving", dict(d))
-        elif kind == "moved":
-            act = d["actual"]
-            self.actual.emit(float(act[0]), float(act[1]), float(act[2]))
-            self.attitude.emit(int(d["idx"]), "settling", {"actual": act})
-        elif kind == "settle":
-            self.attitude.emit(-1, "settling", dict(d))  # -1: the attitude in progress
-        elif kind == "acquire":
-            self.attitude.emit(-1, "recording", dict(d))
-        elif kind == "recorded":
-            self.attitude.emit(int(d["idx"]), "done", dict(d))
-        elif kind == "pause":
-            self.paused.emit()
-        elif kind == "resume":
-            self.resumed.emit()
-        elif kind == "fault":
-            self.fault.emit(dict(d))
-        elif kind == "settle_timeout":
-            self.message.emit("an attitude did not settle within the settle timeout")
+    def listener(self, event: Event) -> None:
+        """`procedures.engine` listener: map a typed event to a signal."""
+        match event:
+            case Reading():
+                self._reading(event)
+            case Progress():
+                eta = event.eta_s
+                self.progress.emit(
+                    int(event.done), int(event.total), float("nan") if eta is None else float(eta)
+                )
+            case AttitudeStarted():
+                cmd = event.commanded
+                self.commanded.emit(float(cmd[0]), float(cmd[1]), float(cmd[2]))
+                self.attitude.emit(int(event.idx), "moving", event)
+            case Moved():
+                act = event.actual
+                self.actual.emit(float(act[0]), float(act[1]), float(act[2]))
+                self.attitude.emit(int(event.idx), "settling", event)
+            case SettleDwell() | Settled():
+                self.attitude.emit(-1, "settling", event)  # -1: the attitude in progress
+            case Acquiring():
+                self.attitude.emit(-1, "recording", event)
+            case Recorded():
+                self.attitude.emit(int(event.idx), "done", event)
+            case Paused():
+                self.paused.emit()
+            case Resumed():
+                self.resumed.emit()
+            case Fault():
+                self.fault.emit(event)
+            case SettleTimeout():
+                self.message.emit("an attitude did not settle within the settle timeout")

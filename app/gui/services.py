@@ -1,9 +1,10 @@
 """What the GUI does to the rest of magbench: devices, runs, the store, fits, certificates.
 
 The window never calls a driver, the store or the fitter itself; it calls this module,
-which joins `drivers`, `procedures` and `reports` the same way the CLI does. Calls here
-may block (a connection, a fit): the window makes them through `Background` or a
-`RunJob` thread, never on the GUI thread.
+which adapts the workflow of `procedures.api` (the one the CLI runs: connect a bench with
+its address overrides, prepare or resume a session, run the engine, fit and record a
+failed fit) to Qt signals and threads. Calls here may block (a connection, a fit): the
+window makes them through `Background` or a `RunJob` thread, never on the GUI thread.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from typing import Any
 
 from app.gui.results_panel import ParameterRow, ResultSummary
 from app.gui.sessions_browser import CompareRow, SessionRow
+from procedures.events import Fault
+from procedures.fit_summary import FitSummary
 
 SIM_UNIT = "SIM-0001"
 
@@ -91,27 +94,18 @@ class RunJob:
     def __init__(
         self, services: GuiServices, devices: Devices, session_id: int, bridge: Any
     ) -> None:
-        from procedures.engine import Engine
+        from procedures.api import engine_for
 
         self.services = services
         self.devices = devices
         self.session_id = session_id
         self.bridge = bridge
-        store = services.store
-        info = store.session(session_id)
-        proc = services.procedure_of(info)
-        from procedures.bench import Bench
-
-        bench = Bench.from_dict(info.bench)
-        self.engine = Engine(
-            store,
+        self.engine = engine_for(
+            services.store,
             session_id,
             devices.turntable,
             devices.probe,
-            proc.settle,
-            proc.acquisition,
-            kinematics=bench.kinematics,
-            listeners=[bridge.listener],
+            [bridge.listener],
             move_timeout_s=services.move_timeout_s,
         )
         self.pause_requested = False
@@ -153,26 +147,26 @@ class RunJob:
             self.bridge.started.emit(self.session_id, store.plan(self.session_id))
             # the bench was readied (fault cleared, homed, probe rate set) by start_run or
             # resume_run, through procedures.api as `magbench run` does
-            from procedures.api import session_lock  # the CLI's lock: one recorder per session
+            from procedures.api import finish_run, session_lock  # as `magbench run` does
 
             with session_lock(store, self.session_id):
                 outcome = self.engine.run()
-            out.update(
-                status=outcome.status, done=outcome.done, total=outcome.total, error=outcome.error
-            )
             if outcome.status == "completed":
                 self.bridge.message.emit("fitting and verifying…")
-                out["revision"] = self.services.analyse(self.session_id, reason="run")
-                out["summary"] = self.services.summary(self.session_id, None)
+            # fit and verify, or record why the data cannot be fitted ("acquired")
+            result = finish_run(store, self.session_id, outcome, listeners=[self.bridge.listener])
+            out.update(
+                status=result.status, done=result.done, total=result.total, error=result.error
+            )
+            if result.revision is not None:
+                out["revision"] = result.revision
+                out["summary"] = self.services.summary(self.session_id, result.revision)
         except Exception as exc:  # before the engine ran or in the fit
             with contextlib.suppress(Exception):
                 self.devices.turntable.stop()
             out["error_exc"] = exc
             out["error"] = f"{type(exc).__name__}: {exc}"
-            if out.get("status") == "completed":
-                out["status"] = "completed"  # recorded fine; the fit failed
-            else:
-                self.bridge.fault.emit({"type": type(exc).__name__, "error": str(exc)})
+            self.bridge.fault.emit(Fault(error=str(exc), type=type(exc).__name__))
         self.outcome = out
         self.bridge.finished.emit(out)
 
@@ -245,67 +239,25 @@ class GuiServices:
             )
         return [(name, label) for _, name, label in rows] + extra
 
-    def procedure_of(self, info: Any) -> Any:
-        """The procedure a stored session ran, parsed from its stored text."""
-        from procedures.procedure import parse_procedure
-
-        return parse_procedure(info.procedure_text, f"session {info.id} procedure")
-
     # --- devices ---------------------------------------------------------------------------
     def connect(self, sim: bool, unit: str | None = None) -> Devices:
-        """Connect the drivers; with `sim`, start the simulators first (probe reports `unit`)."""
-        from drivers.probe import Probe
-        from drivers.turntable import Turntable
+        """Connect the bench as `magbench run` does (the bench file's profiles and address
+        overrides); with `sim`, start the simulators first (the probe reports `unit`)."""
+        from procedures import simbench
+        from procedures.api import connect_bench
 
-        sim_bench = None
-        options = None
-        if sim:
-            from procedures import simbench
-
-            options = self.sim_options or simbench.SimOptions()
-            sim_bench = simbench.start(unit or SIM_UNIT, self.bench(), options)
-            tprof, pprof = sim_bench.turntable_profile, sim_bench.probe_profile
-            where = (
-                f"simulators: turntable {sim_bench.modbus_address}, probe {sim_bench.probe_path}"
-            )
-        else:
-            tprof, pprof = self._profiles()
-            where = (
-                f"turntable {tprof.host}:{tprof.port}"
-                if tprof.transport == "tcp"
-                else f"turntable {tprof.serial_port}"
-            )
-            where += f", probe {pprof.port}"
-        table = Turntable(tprof)
-        probe = Probe(pprof)
+        options = (self.sim_options or simbench.SimOptions()) if sim else None
+        bench = connect_bench(self.bench(), unit or SIM_UNIT, options)
         try:
-            table.connect()
-            probe.open()
-            identity = probe.identify()
+            identity = bench.probe.identify()
         except BaseException:
-            with contextlib.suppress(Exception):
-                probe.close()
-            with contextlib.suppress(Exception):
-                table.close()
-            if sim_bench is not None:
-                sim_bench.stop()
+            bench.close()
             raise
-        devices = Devices(table, probe, identity, where, sim_bench, options)
+        devices = Devices(
+            bench.turntable, bench.probe, identity, bench.description(), bench.sim, options
+        )
         devices.start_polling()
         return devices
-
-    def _profiles(self) -> tuple[Any, Any]:
-        """The bench file's device profiles, resolved as `magbench run` resolves them."""
-        from drivers.profiles import load_probe_profile, load_turntable_profile
-        from procedures.api import profile_path  # one resolution rule for CLI and GUI
-
-        bench = self.bench()
-        tt = str(bench.turntable.get("profile", "turntable-tcp"))
-        pr = str(bench.probe.get("profile", "probe-ascii"))
-        return (
-            load_turntable_profile(profile_path(tt, bench, "turntable")),
-            load_probe_profile(profile_path(pr, bench, "probe")),
-        )
 
     # --- runs ------------------------------------------------------------------------------
     def start_run(
@@ -360,15 +312,10 @@ class GuiServices:
 
         Blocks while the table homes: the window calls it through `Background`.
         """
-        from procedures.api import check_serial, ready_bench
-        from procedures.errors import ProceduresInputError
+        from procedures.api import prepare_resume
 
-        info = self.store.session(session_id)
-        if self.store.next_plan_index(session_id) is None:
-            raise ProceduresInputError(f"session {session_id} is already fully recorded")
-        check_serial(devices.probe, info.unit_serial, f"but session {session_id} is unit")
-        ready_bench(
-            devices.turntable, devices.probe, self.procedure_of(info), bridge.message.emit
+        prepare_resume(
+            self.store, session_id, devices.turntable, devices.probe, bridge.message.emit
         )
         return self._start(RunJob(self, devices, session_id, bridge))
 
@@ -377,23 +324,15 @@ class GuiServices:
         return sorted(self.store.done(session_id))
 
     # --- fits ------------------------------------------------------------------------------
-    def analyse(
-        self,
-        session_id: int,
-        free: tuple[str, ...] | None = None,
-        robust: str | None = None,
-        reason: str = "run",
-    ) -> int:
-        """Fit and verify a recorded session; the new revision number."""
-        from procedures.analysis import analyse
-
-        return analyse(self.store, session_id, free=free, robust=robust, reason=reason).revision
-
     def reanalyse(self, session_id: int, free: tuple[str, ...], robust: bool) -> int:
-        """Refit with other options, stored as a new revision."""
-        return self.analyse(
-            session_id, free=free, robust="huber" if robust else None, reason="reanalysis"
+        """Refit with other options, stored as a new revision (as `magbench reanalyze`)."""
+        from procedures.analysis import DEFAULT_ROBUST
+        from procedures.api import reanalyze
+
+        new, _previous = reanalyze(
+            session_id, db=self.store, free=free, robust=DEFAULT_ROBUST if robust else None
         )
+        return new.revision
 
     def list_sessions(self) -> list[SessionRow]:
         """Every stored session, newest first."""
@@ -490,19 +429,9 @@ class GuiServices:
                 r = a.get("mag_residual_nt") or []
                 if r and all(x is not None for x in r):
                     mag_res.append(math.sqrt(sum(float(x) ** 2 for x in r)))
-        summ = f.summary or {}
-        checks = summ.get("checks", {})
-        notes = []
-        for q, c in checks.items():
-            if c.get("max_abs") is None:
-                continue
-            verdict = "ok" if c.get("ok") else "OUT OF TOLERANCE"
-            notes.append(
-                f"{q}: max |error| {c['max_abs']:.4g} {c['unit']} (limit {c['limit']:g}) {verdict}"
-            )
+        summ = FitSummary.from_dict(f.summary or {})
         decision = (
-            f"Decision rule: {summ.get('decision_rule', 'not stated')}; "
-            f"verified on {summ.get('verified_on', '?')}; "
+            f"{summ.headline()}; "
             f"fit options: free={','.join(f.options.get('free', []))}"
             + (f", robust={f.options['robust']}" if f.options.get("robust") else "")
         )
@@ -515,7 +444,7 @@ class GuiServices:
             mag_residual_nt=mag_res,
             az_before_deg=before,
             az_after_deg=after,
-            notes=notes,
+            notes=summ.lines(),  # the words `magbench` prints under its verdict
         )
 
     def compare(self, session_id: int, rev_a: int, rev_b: int) -> list[CompareRow]:

@@ -71,3 +71,118 @@ def test_gui_clears_a_latched_fault_before_the_run_as_the_cli_does(
     assert out["status"] == "completed", out
     sid = out["session_id"]
     assert len(w.services.store.done(sid)) == len(w.services.store.plan(sid))
+
+
+def test_gui_and_cli_connect_to_the_bench_files_overridden_addresses(tmp_path: Path) -> None:
+    """A real bench: [turntable] host/port and [probe] port override the profiles'
+    defaults; the GUI must connect where `magbench run` connects."""
+    from app.gui.services import GuiServices
+    from drivers.sim import start_simulated_bench
+    from procedures.api import connect_bench
+    from procedures.bench import load_bench
+    from tests.test_cli_store import bench_on
+
+    with start_simulated_bench() as sim:
+        bench_file = tmp_path / "bench.toml"
+        bench_file.write_text(bench_on(sim, "B-OVERRIDE"))
+        services = GuiServices(db_path=tmp_path / "gui.sqlite", bench_path=bench_file,
+                               open_files=False)
+        try:
+            gui = services.connect(sim=False)
+            try:
+                gui_where = (gui.turntable.profile.host, gui.turntable.profile.port,
+                             gui.probe.port)
+                assert gui.identity.serial == sim.probe.identity.serial
+            finally:
+                gui.close()
+        finally:
+            services.close()
+        cli = connect_bench(load_bench(bench_file), "unused")
+        try:
+            cli_where = (cli.turntable.profile.host, cli.turntable.profile.port, cli.probe.port)
+        finally:
+            cli.close()
+    assert gui_where == cli_where == ("127.0.0.1", sim.server.port, sim.probe_path)
+
+
+VERTICAL = """\
+[procedure]
+name = "vertical-only"
+title = "cannot calibrate: every fit attitude vertical"
+[settle]
+dwell_s = 0.05
+window = 5
+timeout_s = 5.0
+[acquisition]
+rate_hz = 100
+readings = 10
+[[grids]]
+alpha = 0
+theta = 0
+phi = [0, 90, 180, 270]
+[[attitudes]]
+key = "V1"
+alpha = 135
+theta = 50
+phi = 200
+role = "verify"
+"""
+
+
+def _gui_run(tmp_path: Path, procedure: Path, unit: str) -> tuple[Any, Any]:
+    """A whole run through GuiServices and a RunBridge (no window): (services, outcome)."""
+    from app.gui.run_bridge import RunBridge
+    from app.gui.services import GuiServices
+
+    services = GuiServices(db_path=tmp_path / "gui.sqlite", sim_options=SimOptions(
+        speed_scale=30.0), open_files=False)
+    bridge = RunBridge()
+    devices = services.connect(sim=True, unit=unit)
+    try:
+        job = services.start_run(devices, str(procedure), unit, "A. Trainee", bridge)
+        job.join(120)
+        assert not job.alive()
+    finally:
+        devices.close()
+    return services, job.outcome
+
+
+def test_gui_records_a_failed_fit_as_the_cli_does(tmp_path: Path) -> None:
+    proc = tmp_path / "vertical.toml"
+    proc.write_text(VERTICAL)
+    services, out = _gui_run(tmp_path, proc, "SN-VERT")
+    try:
+        assert out["status"] == "acquired", out
+        assert "recorded but not fitted" in out["error"]
+        (sid,) = services.store.session_ids()
+        kinds = [e[1] for e in services.store.events(sid)]
+        assert "fit_failed" in kinds and not services.store.fits(sid)
+    finally:
+        services.close()
+    cli = run_calibration(proc, "SN-VERT", sim=SimOptions(speed_scale=30.0),
+                          db=tmp_path / "cli.sqlite")
+    assert (cli.status, cli.exit_code) == ("acquired", 2)
+    with SessionStore(tmp_path / "cli.sqlite") as store:
+        assert "fit_failed" in [e[1] for e in store.events(cli.session_id)]
+
+
+def test_gui_words_the_verdict_as_the_cli_prints_it(tmp_path: Path) -> None:
+    import io
+
+    from app.commands._store_args import print_fit
+    from procedures.fit_summary import FitSummary
+
+    services, out = _gui_run(tmp_path, FAST, UNIT)
+    try:
+        assert out["status"] == "completed", out
+        sid = out["session_id"]
+        shown = services.summary(sid, None)
+        f = services.store.fits(sid)[-1]
+        printed = io.StringIO()
+        print_fit(sid, f.revision, FitSummary.from_dict(f.summary), printed)
+    finally:
+        services.close()
+    cli_lines = [ln.strip() for ln in printed.getvalue().splitlines()[1:]]
+    # every line the CLI prints under its headline, the GUI shows word for word
+    assert cli_lines and [ln.strip() for ln in shown.notes] == cli_lines
+    assert any(ln.startswith("azimuth") and ln.endswith(" ok") for ln in cli_lines)

@@ -112,7 +112,7 @@ def test_attitude_panel(qtbot: Any) -> None:
 def test_bridge_delivers_engine_events_as_queued_signals(qtbot: Any) -> None:
     import threading
 
-    from procedures.engine import Event
+    from procedures import events as ev
 
     bridge = RunBridge()
     got: list[tuple[str, Any, bool]] = []
@@ -122,12 +122,15 @@ def test_bridge_delivers_engine_events_as_queued_signals(qtbot: Any) -> None:
     bridge.attitude.connect(lambda i, s, info: got.append((s, i, threading.get_ident() == gui)))
 
     def engine() -> None:  # as the engine's worker thread would
-        bridge.listener(Event("progress", {"done": 3, "total": 16, "eta_s": 12.0}))
-        bridge.listener(Event("attitude", {"idx": 3, "commanded": [1, 2, 3]}))
+        bridge.listener(ev.Progress(done=3, total=16, eta_s=12.0))
+        bridge.listener(ev.AttitudeStarted(idx=3, key="A3", role="fit", commanded=[1, 2, 3],
+                                           attempt=1, estimated_move_s=None))
         for k in range(500):
-            bridge.listener(Event("reading", {"host_time": float(k), "mag": [1, 2, 3],
-                                              "acc": [0, 0, 9.8]}))
-        bridge.listener(Event("recorded", {"idx": 3, "readings": 500}))
+            bridge.listener(ev.Reading(id=k, attempt=1, phase="acquire", seq=k, t_ms=k,
+                                       host_time=float(k), mag=[1, 2, 3], acc=[0, 0, 9.8],
+                                       temp_c=20.0))
+        bridge.listener(ev.Recorded(idx=3, key="A3", readings=500, actual=[1, 2, 3],
+                                    settle={}))
 
     t = threading.Thread(target=engine)
     t.start()

@@ -18,6 +18,7 @@ from PySide6.QtWidgets import QDialog
 
 from app.gui.main_window import MainWindow
 from app.gui.services import GuiServices
+from procedures.analysis import DEFAULT_ROBUST
 from procedures.simbench import SimOptions
 from procedures.store import SessionStore
 
@@ -248,8 +249,9 @@ def test_reanalysis_stores_a_new_revision_and_compares(
     )
     fits = store_of(w).fits(sid)
     assert fits[0].options["free"] == ["dip", "alpha0"]
-    assert fits[1].options["free"] == ["dip"] and fits[1].options["robust"] == "huber"
-    assert "robust=huber" in w.results.decision.text()
+    # the GUI's "robust" is the CLI's `reanalyze --robust`: the same loss
+    assert fits[1].options["free"] == ["dip"] and fits[1].options["robust"] == DEFAULT_ROBUST
+    assert f"robust={DEFAULT_ROBUST}" in w.results.decision.text()
     # compare revisions 1 and 2
     w.tabs.setCurrentWidget(w.sessions)
     w.sessions.select_session(sid)
