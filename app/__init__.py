@@ -1,3 +1,5 @@
 """The `magbench` command line and the technician GUI."""
 
-__version__ = "0.1.0"
+from procedures.version import software_version
+
+__version__ = software_version()  # one source: the package's metadata

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from calibration import verify as _verify
 from calibration.readings import Readings
 from calibration.verify import Verification
 
@@ -52,15 +53,15 @@ RULE_TEXTS = {
               f"tolerance (no guard band), so a PASS near the limit may be false. {_U}",
 }
 
-#: checked quantities; the first three are the probe model's specification, the last two
-#: the bench's field QC (|T| and dip computed from the corrected readings).
-QUANTITIES = ("azimuth", "zenith", "toolface", "total_field", "dip")
-ANGLES = ("azimuth", "zenith", "toolface")
-UNITS = {"azimuth": "deg", "zenith": "deg", "toolface": "deg", "total_field": "nT",
-         "dip": "deg"}
-#: tolerance names (bench file keys, certificate specification keys) per quantity.
-SPEC_KEYS = {"azimuth": "azimuth_deg", "zenith": "zenith_deg", "toolface": "toolface_deg",
-             "total_field": "total_field_nt", "dip": "dip_deg"}
+#: checked quantities and their units, as calibration.verify computes them (one source):
+#: the first three are the probe model's specification, the last two the bench's field QC
+#: (|T| and dip computed from the corrected readings).
+QUANTITIES = _verify.QUANTITIES
+UNITS = _verify.UNITS
+ANGLES = QUANTITIES[:3]  # the probe's specification (errors wrapped to +-180 deg)
+#: tolerance names (bench file keys, certificate specification keys) per quantity:
+#: the quantity and its unit, as a bench file writes them.
+SPEC_KEYS = {q: f"{q}_{UNITS[q].lower()}" for q in QUANTITIES}
 #: decimals the decision (and the certificate) uses per unit.
 DECIMALS = {"deg": 4, "nT": 1}
 

@@ -21,20 +21,11 @@ from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
 from procedures.fit_summary import FitSummary
 from procedures.store import SessionStore
+from procedures.version import software_version
 
 DEFAULT_FREE = ("dip", "alpha0")
 #: the robust loss a refit uses when asked for one without naming it (CLI and GUI alike)
 DEFAULT_ROBUST = "soft_l1"
-
-
-def software_version() -> str:
-    """magbench's version as installed (recorded with every session and fit)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("magbench")
-    except PackageNotFoundError:
-        return "0.1.0 (not installed)"
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ import numpy as np
 
 from procedures.bench import Kinematics
 from procedures.errors import ProceduresError, RunFailed
+from procedures.estimate import per_attitude_s
 from procedures.events import (
     Acquiring,
     AttitudeStarted,
@@ -379,8 +380,8 @@ class Engine:
         if len(self._done_times) >= 2:
             per = (self._done_times[-1] - self._done_times[0]) / (len(self._done_times) - 1)
         else:
-            per = (self.settle_rule.dwell_s + self.settle_rule.window / self.acquisition.rate_hz
-                   + self.acquisition.duration_s() + 1.0)
+            # before two attitudes are done: the procedure's estimate and ~1 s per move
+            per = per_attitude_s(self.settle_rule, self.acquisition) + 1.0
         return remaining * per
 
     # -- the run ---------------------------------------------------------------------

@@ -54,3 +54,23 @@ def test_script_loop_then_verification_only_run(tmp_path):
     assert fit.options["calibration_from"]["session"] == out.session_id
     # the calibration applied is the stored one, character for character
     assert fit.result_json == store.fits(out.session_id)[0].result_json
+
+
+def test_one_version_everywhere(tmp_path):
+    """The version a session records, `magbench --version` and pyproject.toml agree."""
+    import subprocess
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    declared = tomllib.loads((root / "pyproject.toml").read_text())["project"]["version"]
+    out = run_calibration(fast_procedure(), "SN-VER", sim=FAST_SIM, db=tmp_path / "v.sqlite")
+    with SessionStore(tmp_path / "v.sqlite") as store:
+        recorded = store.session(out.session_id).software_version
+        fitted = store.fits(out.session_id)[0].options["software_version"]
+    shown = subprocess.run([sys.executable, "-m", "app.cli", "--version"], cwd=root,
+                           capture_output=True, text=True, timeout=60).stdout.split()
+    assert shown[0] == "magbench"
+    for v in (recorded, fitted, " ".join(shown[1:])):
+        assert v.split()[0] == declared, v

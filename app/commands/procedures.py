@@ -19,23 +19,10 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def estimate_s(proc: Any, kin: Any) -> tuple[float, float]:
-    """(total seconds, move seconds) of a procedure in its run order from (0, 0, 0)."""
-    from procedures.ordering import optimise, tour_time
-
-    pts = [a.angles for a in proc.attitudes]
-    start = (0.0, 0.0, 0.0)
-    if proc.ordering == "optimised":
-        pts = [pts[i] for i in optimise(start, pts, kin)]
-    moves = tour_time(start, pts, kin)
-    per = (proc.settle.dwell_s + proc.settle.window / proc.acquisition.rate_hz
-           + proc.acquisition.duration_s())
-    return moves + per * len(pts), moves
-
-
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench procedures`."""
     from procedures.bench import Kinematics, load_bench, sim_bench
+    from procedures.estimate import estimate_s
     from procedures.procedure import builtin_names, load_procedure
 
     if args.bench:

@@ -382,7 +382,7 @@ class GuiServices:
         result = CalibrationResult.from_json(f.result_json)
         params: list[ParameterRow] = []
         for name, triad in result.triads().items():
-            unit = "nT" if name == "magnetometer" else "m/s²"
+            unit = triad.unit.replace("^2", "²")  # the fit's own unit, typeset
             for pname, est in triad.parameters().items():
                 if est.unit == "rad":
                     params.append(
