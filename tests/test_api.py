@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
+
+from app.commands.run import JsonlEvents
 from procedures.api import run_calibration
 from procedures.engine import EventQueue
+from procedures.fit_summary import FitSummary
 from procedures.procedure import parse_procedure
 from procedures.simbench import SimOptions
 from procedures.store import SessionStore
@@ -36,14 +40,26 @@ FAST_SIM = SimOptions(speed_scale=20.0)
 def test_script_loop_then_verification_only_run(tmp_path):
     db = tmp_path / "lab.sqlite"
     events = EventQueue()
-    out = run_calibration(fast_procedure(), "SN-API", sim=FAST_SIM, db=db, operator="script",
-                          listeners=[events])
+    log = JsonlEvents(str(tmp_path / "events.jsonl"))  # what `magbench run --events` writes
+    try:
+        out = run_calibration(fast_procedure(), "SN-API", sim=FAST_SIM, db=db,
+                              operator="script", listeners=[events, log])
+    finally:
+        log.close()
     assert (out.status, out.passed, out.exit_code) == ("completed", True, 0)
     kinds = set()
     while not events.queue.empty():
         kinds.add(events.queue.get().kind)
     assert {"session", "start", "attitude", "settle", "reading", "recorded", "progress",
             "stop", "fit"} <= kinds
+    # the event log's lines keep the keys old logs have (kind and time, then the data)
+    lines = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    first = {x["kind"]: set(x) for x in reversed(lines)}
+    assert first["session"] == {"t", "kind", "id", "uid", "unit", "procedure", "attitudes"}
+    assert first["progress"] == {"t", "kind", "done", "total", "eta_s"}
+    assert first["fit"] == {"t", "kind", "revision", "passed", "summary"}
+    fit_line = next(x for x in lines if x["kind"] == "fit")
+    assert FitSummary.from_dict(fit_line["summary"]) == out.summary
     # a verification-only procedure checks the unit's stored calibration
     ver = run_calibration(parse_procedure(VERIFY_ONLY, "verify.toml"), "SN-API", sim=FAST_SIM,
                           db=db)
