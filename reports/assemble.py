@@ -7,23 +7,20 @@ import math
 import numpy as np
 
 from calibration import acceptance
+from calibration.error_model import AXES, MISALIGNMENT_NAMES
 from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.result import CalibrationResult, TriadResult
 from calibration.verify import Verification
 from reports.content import AttitudeCheck, AttitudeResidual, FitInput, TriadInput
 
-PHYSICAL_UNITS = {"magnetometer": "nT", "accelerometer": "m/s^2"}
-_AXES = ("x", "y", "z")
-_MISALIGNMENT = ("xy", "xz", "yx", "yz", "zx", "zy")  # calibration.error_model order
-
 
 def triad_input(t: TriadResult) -> TriadInput:
     """One fitted triad as certificate input (angles in degrees, U with k=2)."""
     p = t.parameters()
-    mis = [p[f"misalignment_{n}"] for n in _MISALIGNMENT]
-    sens = [p[f"sensitivity_{a}"] for a in _AXES]
-    off = [p[f"offset_{a}"] for a in _AXES]
+    mis = [p[f"misalignment_{n}"] for n in MISALIGNMENT_NAMES]
+    sens = [p[f"sensitivity_{a}"] for a in AXES]
+    off = [p[f"offset_{a}"] for a in AXES]
     rms = t.residuals.rms
     return TriadInput(
         matrix=np.asarray(t.matrix, dtype=float).tolist(),
@@ -33,7 +30,7 @@ def triad_input(t: TriadResult) -> TriadInput:
         sensitivity=[e.value for e in sens],
         sensitivity_u_k2=[e.expanded for e in sens],
         offset_u_k2=[e.expanded for e in off],
-        unit=PHYSICAL_UNITS.get(t.name, t.unit),
+        unit=t.unit,  # calibration.result.RAW_UNITS
         raw_unit=t.unit,
         residual_rms=math.sqrt(sum(float(r) ** 2 for r in rms) / len(rms)),
     )
