@@ -24,7 +24,7 @@ from dataclasses import field as dc_field
 from pathlib import Path
 from typing import Any
 
-from calibration.acceptance import DEFAULT_RULE, RULES
+from calibration.acceptance import DEFAULT_RULE, RULES, SPEC_KEYS
 from procedures.files import TomlDoc
 
 
@@ -117,8 +117,7 @@ class Bench:
     def tolerance_limits(self, probe_model: str) -> dict[str, float]:
         """The tolerances for a probe model keyed by calibration.acceptance quantity."""
         t = self.tolerance_for(probe_model)
-        return {"azimuth": t.azimuth_deg, "zenith": t.zenith_deg, "toolface": t.toolface_deg,
-                "total_field": t.total_field_nt, "dip": t.dip_deg}
+        return {q: float(getattr(t, key)) for q, key in SPEC_KEYS.items()}
 
 
 def model_field(source: str, loc: Location, date: dt.date) -> LocalField:
@@ -159,7 +158,7 @@ def _version(dist: str) -> str:
         return "unknown"
 
 
-_TOL_KEYS = {"azimuth_deg", "zenith_deg", "toolface_deg", "total_field_nt", "dip_deg"}
+_TOL_KEYS = set(SPEC_KEYS.values())
 
 
 def parse_bench(text: str, source: str | Path) -> Bench:
