@@ -244,3 +244,9 @@ class FitFailed(Event):
     kind: ClassVar[str] = "fit_failed"
     error: str
     type: str
+
+
+#: the events a session's record keeps in the store's events table (the engine writes the
+#: run's own, procedures.api a failed fit); the rest are for listeners only
+STORED: tuple[type[Event], ...] = (RunStarted, Paused, Resumed, SettleTimeout, RunAborted,
+                                   Fault, RunStopped, FitFailed)

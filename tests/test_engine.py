@@ -201,3 +201,24 @@ def test_settle_timeout_is_recorded_and_acquisition_goes_on(tmp_path):
         assert len(timeouts) == 2 and all(d["mag_spread_nt"] > 0.001 for d in timeouts)
         for _, done, rows in r.store.acquisition(r.session_id):
             assert done.settle["stable"] is False and len(rows) == 10
+
+
+def test_the_store_keeps_exactly_the_stored_kinds(tmp_path):
+    from tests.store_helpers import rig
+
+    with rig(tmp_path) as r:
+        engine = make_engine(r)
+
+        def listener(e):
+            if isinstance(e, ev.Recorded) and e.idx == 0:
+                engine.pause()
+            elif isinstance(e, ev.Paused):
+                engine.resume()
+            elif isinstance(e, ev.Recorded) and e.idx == 1:
+                engine.abort()
+
+        engine.add_listener(listener)
+        assert engine.run().status == "aborted"
+        kinds = [k for _, k, _, _ in r.store.events(r.session_id)]
+        assert kinds == ["start", "pause", "resume", "abort", "stop"]
+        assert set(kinds) <= {e.kind for e in ev.STORED}

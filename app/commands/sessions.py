@@ -12,10 +12,8 @@ from app.commands._store_args import add_db, print_fit
 from procedures import events
 from procedures.fit_summary import FitSummary
 
-#: the stored events a session's description lists (not every settle and reading)
-_SHOWN_EVENTS = frozenset(e.kind for e in (
-    events.RunStarted, events.RunStopped, events.Paused, events.Resumed, events.RunAborted,
-    events.Fault, events.SettleTimeout, events.FitFailed))
+#: the stored events a session's description lists
+_SHOWN_EVENTS = frozenset(e.kind for e in events.STORED)
 
 
 def register(subparsers: Any) -> None:
