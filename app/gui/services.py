@@ -245,9 +245,17 @@ class GuiServices:
         overrides); with `sim`, start the simulators first (the probe reports `unit`)."""
         from procedures import simbench
         from procedures.api import connect_bench
+        from procedures.errors import RunFailed
 
         options = (self.sim_options or simbench.SimOptions()) if sim else None
-        bench = connect_bench(self.bench(), unit or SIM_UNIT, options)
+        try:
+            bench = connect_bench(self.bench(), unit or SIM_UNIT, options)
+        except RunFailed as exc:
+            # nothing ran yet: the window explains the driver's own error (no answer at
+            # the address, a wrong port), not "the run stopped"
+            if exc.__cause__ is not None:
+                raise exc.__cause__ from None
+            raise
         try:
             identity = bench.probe.identify()
         except BaseException:

@@ -186,3 +186,34 @@ def test_gui_words_the_verdict_as_the_cli_prints_it(tmp_path: Path) -> None:
     # every line the CLI prints under its headline, the GUI shows word for word
     assert cli_lines and [ln.strip() for ln in shown.notes] == cli_lines
     assert any(ln.startswith("azimuth") and ln.endswith(" ok") for ln in cli_lines)
+
+
+def test_gui_names_a_turntable_that_does_not_answer_at_the_overridden_address(
+    tmp_path: Path,
+) -> None:
+    import socket
+
+    from app.gui.messages import user_message
+    from app.gui.services import GuiServices
+    from drivers.errors import DriverError
+    from drivers.sim import start_simulated_bench
+    from tests.test_cli_store import bench_on
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        dead = s.getsockname()[1]
+    with start_simulated_bench() as sim:
+        text = bench_on(sim, "B-DEAD").replace(f"port = {sim.server.port}", f"port = {dead}")
+        (tmp_path / "bench.toml").write_text(text)
+        services = GuiServices(db_path=tmp_path / "gui.sqlite",
+                               bench_path=tmp_path / "bench.toml", open_files=False)
+        try:
+            try:
+                services.connect(sim=False).close()
+            except DriverError as exc:
+                said = user_message(exc)
+            else:
+                raise AssertionError("connected to a port nothing listens on")
+        finally:
+            services.close()
+    assert said.startswith("The turntable does not answer") and f":{dead}" in said
