@@ -408,7 +408,7 @@ def resume_session(
     if status == "complete":
         raise ProceduresInputError(
             f"session {sid} is complete; nothing to resume (magbench reanalyze {sid} refits)")
-    parse_procedure(info.procedure_text, f"<session {sid} procedure>")  # before any device
+    proc = parse_procedure(info.procedure_text, f"<session {sid} procedure>")
     b = Bench.from_dict(info.bench)
     with session_lock(store, sid):
         if store.next_plan_index(sid) is None:  # recorded but never fitted (killed in the fit)
@@ -420,7 +420,8 @@ def resume_session(
         try:
             todo = prepare_resume(store, sid, dev.turntable, dev.probe)
             _tell(listeners, session_started(store, sid, resumed_at=todo))
-            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners)
+            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners,
+                                procedure=proc, bench=b)
             out = _drive(engine, on_engine)
         finally:
             dev.close()

@@ -151,13 +151,14 @@ class RunJob:
 
             with session_lock(store, self.session_id):
                 outcome = self.engine.run()
+            out.update(
+                status=outcome.status, done=outcome.done, total=outcome.total, error=outcome.error
+            )
             if outcome.status == "completed":
                 self.bridge.message.emit("fitting and verifying…")
             # fit and verify, or record why the data cannot be fitted ("acquired")
             result = finish_run(store, self.session_id, outcome, listeners=[self.bridge.listener])
-            out.update(
-                status=result.status, done=result.done, total=result.total, error=result.error
-            )
+            out.update(status=result.status, error=result.error)
             if result.revision is not None:
                 out["revision"] = result.revision
                 out["summary"] = self.services.summary(self.session_id, result.revision)
@@ -166,7 +167,8 @@ class RunJob:
                 self.devices.turntable.stop()
             out["error_exc"] = exc
             out["error"] = f"{type(exc).__name__}: {exc}"
-            self.bridge.fault.emit(Fault(error=str(exc), type=type(exc).__name__))
+            if out["status"] != "completed":  # recorded fine when completed: not a fault
+                self.bridge.fault.emit(Fault(error=str(exc), type=type(exc).__name__))
         self.outcome = out
         self.bridge.finished.emit(out)
 
