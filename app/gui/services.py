@@ -514,12 +514,3 @@ class GuiServices:
         with contextlib.suppress(Exception):
             self.store.close()
 
-
-def wait_until(pred: Any, timeout: float, step: float = 0.02) -> bool:
-    """Poll `pred()` until true or timeout (for scripts; the GUI uses signals)."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
