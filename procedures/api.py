@@ -26,12 +26,14 @@ from drivers.identifiers import check_identifier
 from procedures import preflight
 from procedures.analysis import FitReport, analyse, software_version
 from procedures.bench import Bench, load_bench, sim_bench
-from procedures.engine import Engine, Event, Listener, RunOutcome
+from procedures.engine import Engine, Listener, RunOutcome
 from procedures.errors import (
     ProceduresInputError,
     RunFailed,
     SerialMismatchError,
 )
+from procedures.events import FitDone, FitFailed, Notice, SessionStarted
+from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
@@ -49,7 +51,7 @@ class CalibrationOutcome:
     total: int
     passed: bool | None = None
     revision: int | None = None
-    summary: dict[str, Any] | None = None
+    summary: FitSummary | None = None
     error: str | None = None
 
     @property
@@ -73,11 +75,23 @@ def session_lock(store: Store, session_id: int) -> AbstractContextManager[None]:
 
 @dataclass
 class _Devices:
+    """A bench's connected turntable and probe (and the simulators behind them, if any)."""
+
     turntable: Any
     probe: Any
-    sim: Any = None
+    sim: Any = None  # drivers.sim.SimulatedBench when simulated
     files: list[SessionFile] = dataclasses.field(default_factory=list)  # profiles used
     notices: list[str] = dataclasses.field(default_factory=list)  # e.g. a profile changed
+
+    def description(self) -> str:
+        """Where the drivers are connected, in one line (for a status bar or a log)."""
+        if self.sim is not None:
+            return (f"simulators: turntable {self.sim.modbus_address}, "
+                    f"probe {self.sim.probe_path}")
+        tprof = self.turntable.profile
+        where = (f"turntable {tprof.host}:{tprof.port}" if tprof.transport == "tcp"
+                 else f"turntable {tprof.serial_port}")
+        return f"{where}, probe {self.probe.port}"
 
     def close(self) -> None:
         for f in (getattr(self.probe, "close", None), getattr(self.turntable, "close", None),
@@ -206,6 +220,21 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
     return dev
 
 
+#: a bench's connected devices, as `connect_bench` returns them
+BenchDevices = _Devices
+
+
+def connect_bench(bench: Bench, unit: str, sim: SimOptions | None = None,
+                  seed: int | None = None) -> BenchDevices:
+    """Connect a bench's turntable and probe as `magbench run` does (the GUI too).
+
+    With `sim`, start the simulators for `unit` first; otherwise open the devices the
+    bench file names, its [turntable]/[probe] address overrides applied. Driver errors
+    are RunFailed; on any error nothing is left open.
+    """
+    return _connect(bench, unit, sim, seed)
+
+
 @contextlib.contextmanager
 def _device_errors() -> Iterator[None]:
     """A driver error before the engine runs is one line (nothing recorded yet)."""
@@ -266,13 +295,16 @@ def prepare_session(
 ) -> int:
     """Check the serial, ready the bench, order the plan and record a new session; its id.
 
-    The one set-up shared by `run_calibration` and the GUI: nothing is recorded unless the
+    The one set-up shared by `run_calibration` and the GUI: the pre-flight first (plan,
+    field, store; nothing moves unless it passes), nothing is recorded unless the
     probe reports `unit`; the plan is ordered from the table's attitude after homing; a
     simulated session records its options and the unit's true parameters (`truth`).
     `unit_label` names where `unit` came from in the mismatch error; `on_message` hears
     "homing the turntable…" and the like (from the calling thread).
     """
     check_identifier(unit, unit_label)
+    preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
+        bench, preflight.plan_of(procedure), turntable.profile, getattr(store, "path", None)))
     ident = check_serial(probe, unit, f"not {unit_label}")
     start = ready_bench(turntable, probe, procedure, on_message)
     atts = list(procedure.attitudes)
@@ -290,6 +322,66 @@ def prepare_session(
         simulated=sim is not None, sim=sim_rec, software_version=software_version(),
         files=files,
     )
+
+
+def engine_for(
+    store: SessionStore,
+    session_id: int,
+    turntable: Any,
+    probe: Any,
+    listeners: Sequence[Listener] = (),
+    *,
+    move_timeout_s: float | None = 120.0,
+    procedure: Procedure | None = None,
+    bench: Bench | None = None,
+) -> Engine:
+    """The engine for a recorded session: its settle and acquisition rules and the bench's
+    kinematics from `procedure` and `bench`, or else from the text stored with it."""
+    info = store.session(session_id)
+    proc = procedure or parse_procedure(info.procedure_text,
+                                        f"<session {session_id} procedure>")
+    b = bench or Bench.from_dict(info.bench)
+    return Engine(store, session_id, turntable, probe, proc.settle, proc.acquisition,
+                  b.kinematics, listeners, move_timeout_s=move_timeout_s)
+
+
+def session_started(store: SessionStore, session_id: int,
+                    resumed_at: int | None = None) -> SessionStarted:
+    """The event that opens a run or a resumed run of a session."""
+    info = store.session(session_id)
+    return SessionStarted(id=session_id, uid=info.uid, unit=info.unit_serial,
+                          procedure=info.procedure_name,
+                          attitudes=len(store.plan(session_id)), resumed_at=resumed_at)
+
+
+def prepare_resume(store: SessionStore, session_id: int, turntable: Any, probe: Any,
+                   on_message: Callable[[str], None] | None = None, *,
+                   notices: Sequence[str] = (),
+                   listeners: Sequence[Listener] = ()) -> int:
+    """Check the serial and ready the bench to continue a session; its next plan index.
+
+    The one resume set-up shared by `resume_session` and the GUI: `notices` (which stored
+    profile copy is used, and why) are recorded and told first; then the pre-flight of the
+    plan still to run; a fully recorded session is refused (it needs a fit, not a run).
+    """
+    todo = store.next_plan_index(session_id)
+    if todo is None:
+        raise ProceduresInputError(f"session {session_id} is already fully recorded")
+    for message in notices:
+        notice = Notice(message=message)
+        store.add_event(session_id, notice.kind, notice.to_dict())
+        _tell(listeners, notice)
+    info = store.session(session_id)
+    done = store.done(session_id)
+    preflight.require(preflight.before_moving(
+        Bench.from_dict(info.bench),
+        [(e.key, e.role, e.alpha_deg, e.theta_deg, e.phi_deg)
+         for e in store.plan(session_id) if e.idx not in done],
+        turntable.profile, getattr(store, "path", None)))
+    check_serial(probe, info.unit_serial, f"but session {session_id} is unit")
+    proc = parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
+    ready_bench(turntable, probe, proc, on_message)
+    return todo
 
 
 def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
@@ -357,26 +449,31 @@ def run_calibration(
     store = db if isinstance(db, SessionStore) else open_store(db)
     dev = _connect(b, unit, sim_opt, seed)
     try:
-        preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
-            b, preflight.plan_of(proc), dev.turntable.profile, getattr(store, "path", None)))
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
                               operator=operator, sim=sim_opt, files=dev.files)
-        n_planned = len(store.plan(sid))
-        for listener in listeners:
-            listener(Event("session", {"id": sid, "uid": store.session(sid).uid,
-                                       "unit": unit, "procedure": proc.name,
-                                       "attitudes": n_planned}))
+        _tell(listeners, session_started(store, sid))
         with session_lock(store, sid):
-            engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
-                            b.kinematics, listeners)
+            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners,
+                                procedure=proc, bench=b)
             out = _drive(engine, on_engine)
     finally:
         dev.close()
-    return _finish(store, sid, out, free, robust, listeners)
+    return finish_run(store, sid, out, free, robust, listeners)
 
 
-def _finish(store: SessionStore, sid: int, out: Any, free: tuple[str, ...] | None,
-            robust: str | None, listeners: Sequence[Listener]) -> CalibrationOutcome:
+def _tell(listeners: Sequence[Listener], event: Any) -> None:
+    for listener in listeners:
+        listener(event)
+
+
+def finish_run(store: SessionStore, sid: int, out: RunOutcome,
+               free: tuple[str, ...] | None = None, robust: str | None = None,
+               listeners: Sequence[Listener] = ()) -> CalibrationOutcome:
+    """After the engine: fit and verify a completed run, or record why it cannot be fitted.
+
+    The one ending shared by `run_calibration`, `resume_session` and the GUI. A fit the
+    data cannot support leaves the session "acquired" with a `fit_failed` event.
+    """
     from calibration.errors import CalibrationError
 
     uid = store.session(sid).uid
@@ -388,14 +485,12 @@ def _finish(store: SessionStore, sid: int, out: Any, free: tuple[str, ...] | Non
         # Every reading is stored; the session stays "acquired" (recorded, not fitted) and
         # the event log says why, so a refit with other free parameters can follow.
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        store.add_event(sid, "fit_failed", {"error": msg, "type": type(exc).__name__})
-        for listener in listeners:
-            listener(Event("fit_failed", {"error": msg}))
+        failed = FitFailed(error=msg, type=type(exc).__name__)
+        store.add_event(sid, failed.kind, failed.to_dict())
+        _tell(listeners, failed)
         return CalibrationOutcome(sid, uid, "acquired", out.done, out.total,
                                   error=f"recorded but not fitted: {msg}")
-    for listener in listeners:
-        listener(Event("fit", {"revision": rep.revision, "passed": rep.passed,
-                               "summary": rep.summary}))
+    _tell(listeners, FitDone(revision=rep.revision, passed=rep.passed, summary=rep.summary))
     return CalibrationOutcome(sid, uid, "completed", out.done, out.total, rep.passed,
                               rep.revision, rep.summary)
 
@@ -419,36 +514,22 @@ def resume_session(
     proc = parse_procedure(info.procedure_text, f"<session {sid} procedure>")
     b = Bench.from_dict(info.bench)
     with session_lock(store, sid):
-        todo = store.next_plan_index(sid)
-        if todo is None:  # recorded but never fitted (killed during the fit)
+        if store.next_plan_index(sid) is None:  # recorded but never fitted (killed in the fit)
             n = len(store.plan(sid))
-            return _finish(store, sid, RunOutcome("completed", sid, n, n), None, None,
-                           listeners)
+            return finish_run(store, sid, RunOutcome("completed", sid, n, n), None, None,
+                              listeners)
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
         dev = _connect(b, info.unit_serial, sim_opt, seed, store.session_files(sid))
         try:
-            for notice in dev.notices:  # which profile text the resumed run uses, and why
-                store.add_event(sid, "notice", {"message": notice})
-                for listener in listeners:
-                    listener(Event("notice", {"message": notice}))
-            done = store.done(sid)
-            preflight.require(preflight.before_moving(b, [
-                (e.key, e.role, e.alpha_deg, e.theta_deg, e.phi_deg)
-                for e in store.plan(sid) if e.idx not in done],
-                dev.turntable.profile, getattr(store, "path", None)))
-            check_serial(dev.probe, info.unit_serial, f"but session {sid} is unit")
-            ready_bench(dev.turntable, dev.probe, proc)
-            for listener in listeners:
-                listener(Event("session", {"id": sid, "uid": info.uid, "unit": info.unit_serial,
-                                           "procedure": info.procedure_name,
-                                           "attitudes": len(store.plan(sid)),
-                                           "resumed_at": todo}))
-            engine = Engine(store, sid, dev.turntable, dev.probe, proc.settle, proc.acquisition,
-                            b.kinematics, listeners)
+            todo = prepare_resume(store, sid, dev.turntable, dev.probe,
+                                  notices=dev.notices, listeners=listeners)
+            _tell(listeners, session_started(store, sid, resumed_at=todo))
+            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners,
+                                procedure=proc, bench=b)
             out = _drive(engine, on_engine)
         finally:
             dev.close()
-    return _finish(store, sid, out, None, None, listeners)
+    return finish_run(store, sid, out, None, None, listeners)
 
 
 def reanalyze(
@@ -465,7 +546,7 @@ def reanalyze(
     prev = None
     if fits:
         f = fits[-1]
-        prev = FitReport(sid, f.revision, f.passed, f.summary, f.result_json,
-                         f.verification_json)
+        prev = FitReport(sid, f.revision, f.passed, FitSummary.from_dict(f.summary),
+                         f.result_json, f.verification_json)
     new = analyse(store, sid, free=free, robust=robust, reason="reanalyze")
     return new, prev

@@ -8,7 +8,7 @@ from typing import Any
 
 from app.commands._store_args import Progress, add_db, print_outcome
 from app.errors import UserError
-from procedures.engine import Event
+from procedures.events import Event
 
 
 def register(subparsers: Any) -> None:
@@ -44,7 +44,7 @@ class JsonlEvents:
                             f"({exc.strerror or type(exc).__name__})") from None
 
     def __call__(self, e: Event) -> None:
-        self.f.write(json.dumps({"t": e.time, "kind": e.kind, **e.data}) + "\n")
+        self.f.write(json.dumps({"t": e.time, "kind": e.kind, **e.to_dict()}) + "\n")
         self.f.flush()
 
     def close(self) -> None:
