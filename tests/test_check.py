@@ -86,17 +86,26 @@ def test_check_on_a_good_bench_is_all_ok_and_moves_nothing(tmp_path, bench):
 def test_check_names_every_failure_in_one_line_each(tmp_path, bench):
     narrow = narrow_profile(tmp_path, 120.0)
     path = bench_file(tmp_path, bench.server.port, bench.probe_path,
-                      turntable_profile=narrow.name, dip_deg=90.0)
+                      turntable_profile=narrow.name)
     out = magbench("check", "--bench", str(path), "--procedure", "quick-12", "--db",
                    str(tmp_path / "no" / "such" / "s.sqlite"), "--unit", "SN-OTHER")
     assert out.returncode == 2, out.stdout + out.stderr
     assert "Traceback" not in out.stderr
     failed = [ln for ln in out.stdout.splitlines() if ln.startswith("FAIL")]
     text = "\n".join(failed)
-    assert "dip 90" in text                        # the field can never be fitted
     assert "theta=135" in text and "0..120" in text  # the plan outside the limits
     assert "not --unit 'SN-OTHER'" in text
-    assert len(failed) == 3, out.stdout
+    assert len(failed) == 2, out.stdout
+    assert command_writes(bench) == 0
+
+
+def test_check_of_a_bench_file_that_cannot_be_fitted_against_is_one_line(tmp_path, bench):
+    path = bench_file(tmp_path, bench.server.port, bench.probe_path, dip_deg=90.0)
+    out = magbench("check", "--bench", str(path), "--procedure", "quick-12", "--db",
+                   str(tmp_path / "s.sqlite"))
+    assert out.returncode == 2, out.stdout + out.stderr
+    failed = [ln for ln in out.stdout.splitlines() if ln.startswith("FAIL")]
+    assert len(failed) == 1 and "field.dip_deg" in failed[0] and "got 90" in failed[0]
     assert command_writes(bench) == 0
 
 

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from app.commands.sim import check_serial, check_speed_scale, load_truth
 from app.errors import UserError
+from drivers.identifiers import RULE, IdentifierError
 from drivers.probe import Probe
 from drivers.profiles import load_probe_profile, reference_profile
 
@@ -183,15 +184,15 @@ def test_sim_over_rtu_prints_a_pty_the_rtu_driver_can_use():
 
 
 def test_serial_option_is_what_the_probe_reports():
-    proc, info = start_sim("--serial", "SN-20431/B")
+    proc, info = start_sim("--serial", "SN-20431.B")
     try:
         prof = load_probe_profile(reference_profile("probe-ascii"))
         with Probe(prof, port=info["probe"]) as probe:
             ident = probe.identify()
     finally:
         stop_sim(proc)
-    assert ident.serial == "SN-20431/B"
-    assert info["serial"] == "SN-20431/B"  # and the start-up lines say so
+    assert ident.serial == "SN-20431.B"
+    assert info["serial"] == "SN-20431.B"  # and the start-up lines say so
 
 
 def _sim_error(*args: str, cwd: Path = ROOT) -> str:
@@ -205,24 +206,23 @@ def _sim_error(*args: str, cwd: Path = ROOT) -> str:
     return out.stderr.strip()
 
 
-@pytest.mark.parametrize("serial", ["", "SN\n1", "SN,1", "S" * 33])
+@pytest.mark.parametrize("serial", ["", "SN\n1", "SN,1", "S" * 65])
 def test_bad_serial_is_one_line_exit_2(serial: str):
     err = _sim_error("--serial", serial)
-    assert err.startswith("magbench: error: --serial: expected 1 to 32 printable ASCII")
-    assert repr(serial) in err
+    assert err.startswith(f"magbench: error: --serial: {serial!r} is not an identifier")
+    assert RULE in err
 
 
 @pytest.mark.parametrize("serial", [
-    "", "SN 1", "SN\n1", "SN\r", "SN\tX", "SN,1", "SN*1", "$SN", "é-1", "S" * 33, "\x00",
-    "\x1b[31m", "SN\u2028"])
+    "", "SN 1", "SN\n1", "SN\r", "SN\tX", "SN,1", "SN*1", "$SN", "é-1", "S" * 65, "\x00",
+    "\x1b[31m", "SN\u2028", "SN/1", "-SN"])
 def test_serial_rule_refuses_what_a_probe_reply_or_a_file_cannot_carry(serial: str):
-    with pytest.raises(UserError, match=r"^--serial: expected 1 to 32 printable ASCII"):
+    with pytest.raises(IdentifierError, match=r"^--serial: .* is not an identifier"):
         check_serial(serial)
 
 
-@given(st.text(alphabet=st.characters(min_codepoint=0x21, max_codepoint=0x7E,
-                                      exclude_characters=",*$"), min_size=1, max_size=32))
-def test_serial_rule_accepts_every_printable_ascii_serial(serial: str):
+@given(st.from_regex(r"[A-Za-z0-9][A-Za-z0-9._+~-]{0,63}", fullmatch=True))
+def test_serial_rule_accepts_every_identifier(serial: str):
     assert check_serial(serial) == serial
 
 

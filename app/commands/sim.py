@@ -24,15 +24,12 @@ from app.errors import UserError
 from calibration.errors import CalibrationInputError
 from calibration.reference import FieldReference
 from calibration.synthetic import Drift, Noise, ProbeTruth, SyntheticProbe
+from drivers.identifiers import check_identifier
 from drivers.profiles import load_probe_profile, load_turntable_profile, reference_profile
 from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
 
 #: the serial number the simulated probe reports without --serial
 DEFAULT_SERIAL = ProbeIdentityData().serial
-#: --serial: at most this many characters (a label's serial, not a sentence)
-SERIAL_MAX_CHARS = 32
-#: characters a serial cannot hold: the ID reply's separators ($ID,<model>,<serial>,...*HH)
-SERIAL_SEPARATORS = ",*$"
 #: --speed-scale: the simulated table at most this many times its profile's speeds
 SPEED_SCALE_MAX = 1000.0
 
@@ -65,19 +62,9 @@ def register(subparsers: Any) -> None:
 
 
 def check_serial(value: str) -> str:
-    """A serial number as the probe would report it, or a UserError naming the rule.
-
-    Printable ASCII without spaces or the ID reply's separators, 1 to SERIAL_MAX_CHARS
-    characters. Kept in this one function so that the shared identifier rule can replace
-    it without touching its callers.
-    """
-    ok = (0 < len(value) <= SERIAL_MAX_CHARS
-          and all("!" <= c <= "~" and c not in SERIAL_SEPARATORS for c in value))
-    if not ok:
-        raise UserError(
-            f"--serial: expected 1 to {SERIAL_MAX_CHARS} printable ASCII characters without "
-            f"spaces or any of {' '.join(SERIAL_SEPARATORS)}, got {value!r}")
-    return value
+    """A serial number as the probe would report it: the one identifier rule
+    (drivers.identifiers), or an IdentifierError naming --serial and the rule."""
+    return check_identifier(value, "--serial")
 
 
 def check_speed_scale(value: float) -> float:
