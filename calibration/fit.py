@@ -14,6 +14,7 @@ loss and names the readings it down-weighted.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -25,7 +26,6 @@ from scipy.optimize import least_squares
 
 from calibration.error_model import AXES, TriadParams, physical_jacobian
 from calibration.errors import CalibrationInputError, NotIdentifiableError
-from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.reference import FieldReference
 from calibration.result import (
@@ -35,6 +35,19 @@ from calibration.result import (
     ResidualStats,
     TriadResult,
 )
+from calibration.thermal import (
+    AUTO_MAX_DEGREE,
+    T_REF_C,
+    Degrees,
+    Plateaus,
+    find_plateaus,
+    parse_degrees,
+    refuse_unsupported,
+    temperatures,
+)
+from calibration.thermal_result import PlateauFit, TemperatureModel, ThermalTriad
+from calibration.triad_problem import TriadProblem as _Triad
+from calibration.triad_problem import make_problem
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -44,149 +57,6 @@ ROBUST_CHOICES = ("soft_l1", "huber")
 DOWNWEIGHT_BELOW = 0.5  # a reading is named when its robust weight falls below this
 RANK_RTOL = 1e-9  # relative singular value below which a direction is not identifiable
 F_SCALE_SIGMAS = 3.0  # robust loss scale in units of the (MAD) noise estimate
-# d/da Cz(a) = Cz(a) @ _S
-_S = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-
-
-def _k_names(triad: str) -> list[str]:
-    names = []
-    for i in range(3):
-        for j in range(3):
-            kind = "sensitivity" if i == j else "misalignment"
-            names.append(f"{triad} {kind} {AXES[i] if i == j else AXES[i] + AXES[j]}")
-    return names + [f"{triad} offset {a}" for a in AXES]
-
-
-@dataclass
-class _Triad:
-    """One triad's least-squares problem."""
-
-    name: str
-    raw: FloatArray  # (N, 3)
-    idx: IntArray  # (N,) attitude index 0..m-1
-    counts: FloatArray  # (m,)
-    means: FloatArray  # (m, 3)
-    angles: FloatArray  # (m, 3) alpha, theta, phi rad
-    ref: FieldReference
-    bench: tuple[str, ...]  # free bench quantities, in parameter order
-    dip0: float
-    alpha00: float
-
-    @property
-    def p(self) -> int:
-        return 12 + len(self.bench)
-
-    def bench_values(self, x: FloatArray) -> tuple[float, float]:
-        dip, a0 = self.dip0, self.alpha00
-        for k, name in enumerate(self.bench):
-            if name == "dip":
-                dip = float(x[12 + k])
-            else:
-                a0 = float(x[12 + k])
-        return dip, a0
-
-    def vectors(self, dip: float, alpha0: float) -> tuple[FloatArray, list[FloatArray]]:
-        """v3 per attitude (m, 3) and its derivative per free bench quantity."""
-        a, t, p = self.angles.T
-        C = dcm(a + alpha0, t, p)
-        if self.name == "accelerometer":
-            return C @ self.ref.gravity_vector(), []
-        T = self.ref.total_nt
-        t0 = T * np.array([math.cos(dip), 0.0, math.sin(dip)])
-        V = C @ t0
-        d: list[FloatArray] = []
-        for name in self.bench:
-            if name == "dip":
-                d.append(C @ (T * np.array([-math.sin(dip), 0.0, math.cos(dip)])))
-            else:
-                d.append(C @ (_S @ t0))
-        return V, d
-
-    def linear(self, dip: float, alpha0: float) -> tuple[FloatArray, FloatArray, float]:
-        """Closed-form K, o at given bench quantities and the weighted SS of the means."""
-        V, _ = self.vectors(dip, alpha0)
-        w = np.sqrt(self.counts)[:, None]
-        A = np.hstack([V, np.ones((V.shape[0], 1))]) * w
-        X, *_ = np.linalg.lstsq(A, self.means * w, rcond=None)
-        K, o = X[:3].T, X[3]
-        r = (self.means - V @ K.T - o) * w
-        return K, o, float(np.sum(r**2))
-
-    def linear_scan(self, dip: float, alpha0s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """`linear` at many alpha0 at once: K (g, 3, 3) and weighted SS (g,)."""
-        a, t, p = self.angles.T
-        B = dcm(a, t, p)  # v3 = B Cz(alpha0) T0
-        T = self.ref.total_nt
-        h, z = T * math.cos(dip), T * math.sin(dip)
-        U = np.stack([h * np.cos(alpha0s), -h * np.sin(alpha0s), np.full(alpha0s.shape, z)], 1)
-        V = np.einsum("aij,gj->gai", B, U)
-        w = np.sqrt(self.counts)[None, :, None]
-        A = np.concatenate([V, np.ones(V.shape[:2] + (1,))], axis=2) * w
-        Y = self.means[None] * w
-        X = np.linalg.solve(np.swapaxes(A, 1, 2) @ A, np.swapaxes(A, 1, 2) @ Y)
-        r = Y - A @ X
-        return np.swapaxes(X[:, :3, :], 1, 2), np.sum(r**2, axis=(1, 2))
-
-    def x_of(self, K: FloatArray, o: FloatArray, dip: float, alpha0: float) -> FloatArray:
-        b = [dip if n == "dip" else alpha0 for n in self.bench]
-        return np.concatenate([K.ravel(), o, np.array(b, dtype=float)])
-
-    def unpack(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return x[:9].reshape(3, 3), x[9:12]
-
-    def _jac(self, V: FloatArray, dV: list[FloatArray], K: FloatArray, w: FloatArray) -> FloatArray:
-        n = V.shape[0]
-        J = np.zeros((n, 3, self.p))
-        for i in range(3):
-            J[:, i, 3 * i : 3 * i + 3] = -w[:, None] * V
-            J[:, i, 9 + i] = -w
-        for k, d in enumerate(dV):
-            J[:, :, 12 + k] = -w[:, None] * (d @ K.T)
-        return J.reshape(3 * n, self.p)
-
-    # Means form (equivalent for Gaussian least squares), weights sqrt(count).
-    def res_means(self, x: FloatArray) -> FloatArray:
-        K, o = self.unpack(x)
-        V, _ = self.vectors(*self.bench_values(x))
-        w = np.sqrt(self.counts)[:, None]
-        return ((self.means - V @ K.T - o) * w).ravel()
-
-    def jac_means(self, x: FloatArray) -> FloatArray:
-        K, _ = self.unpack(x)
-        V, dV = self.vectors(*self.bench_values(x))
-        return self._jac(V, dV, K, np.sqrt(self.counts))
-
-    # Per-reading form, for robust losses and statistics.
-    def res_readings(self, x: FloatArray) -> FloatArray:
-        K, o = self.unpack(x)
-        V, _ = self.vectors(*self.bench_values(x))
-        return (self.raw - V[self.idx] @ K.T - o).ravel()
-
-    def jac_readings(self, x: FloatArray) -> FloatArray:
-        K, _ = self.unpack(x)
-        V, dV = self.vectors(*self.bench_values(x))
-        return self._jac(V[self.idx], [d[self.idx] for d in dV], K, np.ones(self.idx.size))
-
-    def param_names(self) -> list[str]:
-        return _k_names(self.name) + list(self.bench)
-
-
-def _make_triad(
-    name: str,
-    raw: FloatArray,
-    readings: Readings,
-    ref: FieldReference,
-    bench: tuple[str, ...],
-    alpha0: float,
-) -> _Triad:
-    _, angles, idx = readings.attitudes()
-    m = angles.shape[0]
-    counts = np.bincount(idx, minlength=m).astype(float)
-    sums = [np.bincount(idx, raw[:, k], minlength=m).astype(float) for k in range(3)]
-    means = np.stack(sums, axis=1) / counts[:, None]
-    return _Triad(name, raw, idx, counts, means, angles, ref, bench, ref.dip, alpha0)
-
-
 def _design_hints(angles: FloatArray, names: Sequence[str]) -> list[str]:
     """Kinds of attitudes that would separate what could not be told apart."""
     deg = np.round(np.degrees(angles), 6)
@@ -234,15 +104,15 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
     after it at the solution, since the geometry depends on the fitted dip and alpha0 (e.g.
     a horizontal field along the turntable's tilt axis never moves out of one plane).
     """
-    m = tri.angles.shape[0]
-    need = tri.p // 3 + 1
+    m = tri.n_att
+    need = (12 + len(tri.bench)) // 3 + 1
     if m < need:
         what = f"{tri.name} K and o" + (f" with {', '.join(tri.bench)} free" if tri.bench else "")
         raise CalibrationInputError(
             f"{source}: too few attitudes: {m} found, at least {need} needed to fit {what}"
         )
     if x is None:
-        x = tri.x_of(np.eye(3), np.zeros(3), tri.dip0, tri.alpha00)
+        x = tri.x_nominal()
         at = ""
     else:
         dip, a0 = tri.bench_values(x)
@@ -326,17 +196,16 @@ def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
     best: tuple[float, FloatArray] | None = None
     nfev = 0
     for start in starts:
-        K, o, ss = tri.linear(dip, start)
-        x = tri.x_of(K, o, dip, start)
+        coefficients, ss = tri.linear(dip, start)
+        x = tri.x_of(coefficients, dip, start)
         nfev += 1
         # Stage 2: nonlinear in the bench quantities.
         if tri.bench:
             sol = least_squares(tri.res_means, x, jac=tri.jac_means, method="lm", x_scale="jac")
             x, nfev, ss = sol.x, nfev + int(sol.nfev), 2.0 * float(sol.cost)
-            if "alpha0" in tri.bench and "dip" in tri.bench and np.trace(x[:9].reshape(3, 3)) < 0:
-                d, a = tri.bench_values(x)
-                x = tri.x_of(-x[:9].reshape(3, 3), x[9:12], -d, a + math.pi)
-        upright = bool(np.all(np.diag(x[:9].reshape(3, 3)) > 0))
+            if "alpha0" in tri.bench and "dip" in tri.bench and np.trace(tri.k0(x)) < 0:
+                x = tri.flip(x)
+        upright = bool(np.all(np.diag(tri.k0(x)) > 0))
         score = ss if upright else math.inf
         if best is None or score < best[0]:
             best = (score, x)
@@ -377,12 +246,14 @@ def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
         slope = _psi_slope(r, f_scale, robust)
         ss = float(np.sum(psi**2)) / float(np.mean(slope)) ** 2
     sigma2 = ss / max(dof, 1)
-    cov = np.asarray(sigma2 * np.linalg.pinv(H), dtype=np.float64)
+    # Scaled to unit diagonal first: dT^k columns make H span too many decades for pinv.
+    d = 1.0 / np.sqrt(np.where(np.diag(H) > 0, np.diag(H), 1.0))
+    cov = np.asarray(sigma2 * d[:, None] * np.linalg.pinv(H * np.outer(d, d)) * d, np.float64)
     return _Solution(x, cov, resid, math.sqrt(sigma2), dof, weights, nfev)
 
 
 def _triad_result(tri: _Triad, sol: _Solution, condition: float, source: str) -> TriadResult:
-    K, o = tri.unpack(sol.x)
+    K, o = tri.k0(sol.x), tri.o0(sol.x)
     flipped = [AXES[i] for i in range(3) if K[i, i] <= 0]
     if flipped:
         raise CalibrationInputError(
@@ -397,7 +268,7 @@ def _triad_result(tri: _Triad, sol: _Solution, condition: float, source: str) ->
     r = sol.resid
     stats = ResidualStats(
         n_readings=int(r.shape[0]),
-        n_attitudes=int(tri.angles.shape[0]),
+        n_attitudes=int(tri.n_att),
         dof=int(sol.dof),
         sigma=float(sol.sigma),
         rms=(
@@ -438,6 +309,128 @@ def parse_free(free: Iterable[str] | str | None) -> tuple[str, ...]:
     return tuple(sorted(out, key=FREE_CHOICES.index))
 
 
+def _temperature_plan(
+    readings: Readings, degrees: Degrees | str | None, t_ref_c: float, source: str
+) -> tuple[FloatArray | None, Plateaus | None, Degrees | None]:
+    """(T - T_ref per reading or None, plateaus or None, degrees asked for: None = choose).
+
+    By default a temperature model is chosen when the readings span two or more plateaus;
+    readings at one temperature (or without temperatures) give the room-temperature model.
+    """
+    explicit_auto = False
+    if isinstance(degrees, str):
+        degrees = parse_degrees(degrees)
+        explicit_auto = degrees is None
+    if not (math.isfinite(t_ref_c) and abs(t_ref_c) <= 1000.0):
+        raise CalibrationInputError(f"t_ref_c: expected a temperature in deg C, got {t_ref_c}")
+    temp = readings.temp_c
+    if explicit_auto or (degrees is not None and not degrees.constant):
+        temp = temperatures(temp, readings.row, source)
+    elif temp is None or not np.all(np.isfinite(temp)):
+        return None, None, Degrees()
+    plateaus = find_plateaus(temp)
+    if degrees is None and not explicit_auto and len(plateaus) < 2:
+        degrees = Degrees()
+    return np.asarray(temp, dtype=float) - t_ref_c, plateaus, degrees
+
+
+def _bic(tri: _Triad, coefficients: FloatArray) -> float:
+    """Bayesian information criterion of a fit over every reading's residual component."""
+    r = tri.res_readings(tri.x_of(coefficients, tri.dip0, tri.alpha00))
+    n = r.size
+    return float(n * math.log(max(float(np.sum(r**2)), 1e-300) / n) + tri.n_terms * math.log(n))
+
+
+def _choose_degrees(
+    raws: dict[str, FloatArray],
+    readings: Readings,
+    reference: FieldReference,
+    bench: tuple[str, ...],
+    a0: float,
+    dt: FloatArray,
+    plateaus: Plateaus,
+    source: str,
+) -> tuple[dict[str, Degrees], dict[str, tuple[tuple[Degrees, float], ...]]]:
+    """Degrees per triad by the BIC over every combination up to AUTO_MAX_DEGREE (and one
+    below the number of plateaus), at the bench quantities of the highest-degree fit."""
+    top = min(AUTO_MAX_DEGREE, len(plateaus) - 1)
+    if top <= 0:
+        return {name: Degrees() for name in raws}, {}
+    full = Degrees(top, top, top)
+    mag = make_problem(
+        "magnetometer", raws["magnetometer"], readings, reference, bench, a0, full.terms(), dt
+    )
+    _check(mag, source)
+    dip, alpha0 = mag.bench_values(_solve(mag, None, None).x)
+    chosen: dict[str, Degrees] = {}
+    table: dict[str, tuple[tuple[Degrees, float], ...]] = {}
+    for name, raw in raws.items():
+        rows = []
+        for o, s_, m in itertools.product(range(top + 1), repeat=3):
+            d = Degrees(o, s_, m)
+            tri = make_problem(name, raw, readings, reference, (), alpha0, d.terms(), dt)
+            tri.dip0 = dip
+            coefficients, _ = tri.linear(dip, alpha0)
+            rows.append((d, _bic(tri, coefficients)))
+        table[name] = tuple(rows)
+        chosen[name] = min(rows, key=lambda row: row[1])[0]
+    return chosen, table
+
+
+def _plateau_fits(
+    readings: Readings,
+    plateaus: Plateaus,
+    residuals: dict[str, FloatArray],
+    reference: FieldReference,
+    bench: tuple[str, ...],
+    robust: str | None,
+    alpha0_deg: float,
+    do_acc: bool,
+    f_scale: float | None,
+    source: str,
+) -> tuple[PlateauFit, ...]:
+    """Diagnostic: each plateau fitted alone at room-temperature degrees, beside the
+    joint model's residual RMS on its readings."""
+    out = []
+    for k in range(len(plateaus)):
+        mask = plateaus.label == k
+        sub = readings.subset(mask)
+        joint = {n: float(np.sqrt(np.mean(r[mask] ** 2))) for n, r in residuals.items()}
+        params: dict[str, TriadParams] = {}
+        sigma: dict[str, FloatArray] = {}
+        error = None
+        try:
+            alone = fit(
+                sub,
+                reference,
+                bench,
+                robust,
+                alpha0_deg=alpha0_deg,
+                fit_accelerometer=do_acc,
+                f_scale=f_scale,
+                source=f"{source}: plateau {plateaus.mean_c[k]:.1f} deg C",
+                degrees=Degrees(),
+            )
+            for name, t in alone.triads().items():
+                params[name], sigma[name] = t.params, t.sigma
+        except CalibrationInputError as exc:
+            error = str(exc)
+        out.append(
+            PlateauFit(
+                float(plateaus.mean_c[k]),
+                float(plateaus.min_c[k]),
+                float(plateaus.max_c[k]),
+                int(mask.sum()),
+                sub.n_attitudes,
+                joint,
+                params,
+                sigma,
+                error,
+            )
+        )
+    return tuple(out)
+
+
 def fit(
     readings: Readings,
     reference: FieldReference,
@@ -448,6 +441,8 @@ def fit(
     fit_accelerometer: bool | None = None,
     f_scale: float | None = None,
     source: str = "readings",
+    degrees: Degrees | str | None = None,
+    t_ref_c: float = T_REF_C,
 ) -> CalibrationResult:
     """Fit K, o of the magnetometer (and accelerometer when present) and the free bench
     quantities; refuses attitude sets that cannot separate them.
@@ -455,6 +450,11 @@ def fit(
     ``alpha0_deg`` is the bench's azimuth zero (magnetic azimuth of commanded alpha 0):
     the starting value when free, the value used when not. ``f_scale`` is the robust
     loss scale in raw units (default: 3 noise sigmas from the median absolute deviation).
+
+    ``degrees`` (`Degrees`, ``"auto"`` or a string for `parse_degrees`) sets the
+    temperature model: each of K and o a polynomial in ``T - t_ref_c`` fitted jointly over
+    every reading. Default: chosen by the BIC when the readings span two or more
+    temperature plateaus, else the room-temperature model (degree 0).
     """
     bench = parse_free(free)
     if robust is not None and robust not in ROBUST_CHOICES:
@@ -467,13 +467,36 @@ def fit(
     do_acc = readings.acc is not None if fit_accelerometer is None else fit_accelerometer
     if do_acc and readings.acc is None:
         raise CalibrationInputError(f"{source}: no accelerometer readings (ax, ay, az)")
-    mag = _make_triad("magnetometer", readings.mag, readings, reference, bench, a0)
-    tris = [mag]
+    dt, plateaus, asked = _temperature_plan(readings, degrees, t_ref_c, source)
+    raws = {"magnetometer": readings.mag}
     if do_acc:
         assert readings.acc is not None
-        tris.append(_make_triad("accelerometer", readings.acc, readings, reference, (), 0.0))
+        raws["accelerometer"] = readings.acc
+    selection: dict[str, tuple[tuple[Degrees, float], ...]] = {}
+    if asked is None:
+        assert dt is not None and plateaus is not None
+        per_triad, selection = _choose_degrees(
+            raws, readings, reference, bench, a0, dt, plateaus, source
+        )
+    else:
+        if plateaus is not None:
+            refuse_unsupported(asked, plateaus, tuple(raws), source)
+        per_triad = {name: asked for name in raws}
+    mag = make_problem(
+        "magnetometer", readings.mag, readings, reference, bench, a0,
+        per_triad["magnetometer"].terms(), dt,
+    )
+    tris = [mag]
+    if do_acc:
+        tris.append(
+            make_problem(
+                "accelerometer", raws["accelerometer"], readings, reference, (), 0.0,
+                per_triad["accelerometer"].terms(), dt,
+            )
+        )
     conditions = [_check(tri, source) for tri in tris]
     results: dict[str, TriadResult] = {}
+    sols: dict[str, _Solution] = {}
     down: list[DownWeighted] = []
     mag_sol: _Solution | None = None
     for tri, condition in zip(tris, conditions, strict=True):
@@ -482,6 +505,7 @@ def fit(
             condition = _check(tri, source, sol.x)
         if tri is mag:
             mag_sol = sol
+        sols[tri.name] = sol
         results[tri.name] = _triad_result(tri, sol, condition, source)
         if sol.weights is not None:
             wmin = sol.weights.min(axis=1)
@@ -498,11 +522,37 @@ def fit(
     sig = np.sqrt(np.clip(np.diag(mag_sol.cov), 0.0, None))
     for name, value in (("dip", dip), ("alpha0", alpha0)):
         is_free = name in bench
-        s = float(sig[12 + bench.index(name)]) if is_free else 0.0
+        s = float(sig[mag.n_terms + bench.index(name)]) if is_free else 0.0
         if name == "alpha0":
             value = math.remainder(value, 2 * math.pi)
         quantities[name] = BenchQuantity(value, s, "rad", is_free)
     quantities["total_field"] = BenchQuantity(reference.total_nt, 0.0, "nT", False)
+    temperature = None
+    if dt is not None and plateaus is not None:
+        temp = dt + t_ref_c
+        diagnostics: tuple[PlateauFit, ...] = ()
+        if len(plateaus) >= 2:
+            diagnostics = _plateau_fits(
+                readings, plateaus, {n: s_.resid for n, s_ in sols.items()}, reference,
+                bench, robust, alpha0_deg, do_acc, f_scale, source,
+            )
+        temperature = TemperatureModel(
+            t_ref_c=float(t_ref_c),
+            valid_c=(float(temp.min()), float(temp.max())),
+            choice="bic" if asked is None else "given",
+            triads={
+                tri.name: ThermalTriad(
+                    tri.name,
+                    per_triad[tri.name],
+                    sols[tri.name].x[: tri.n_terms],
+                    sols[tri.name].cov[: tri.n_terms, : tri.n_terms],
+                    float(t_ref_c),
+                )
+                for tri in tris
+            },
+            plateaus=diagnostics,
+            selection=selection,
+        )
     return CalibrationResult(
         magnetometer=results["magnetometer"],
         accelerometer=results.get("accelerometer"),
@@ -512,4 +562,5 @@ def fit(
         robust=robust,
         downweighted=tuple(down),
         created_utc=datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        temperature=temperature,
     )

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,10 +24,13 @@ from calibration.error_model import (
 from calibration.errors import CalibrationInputError, parse_json
 from calibration.reference import FieldReference
 
+if TYPE_CHECKING:
+    from calibration.thermal_result import TemperatureModel
+
 FloatArray = NDArray[np.float64]
 
 SCHEMA = "magbench.calibration-result"
-VERSION = 1
+VERSION = 2  # 2: the temperature model ("temperature"); version 1 files still load
 COVERAGE_K = 2.0  # expanded uncertainty factor (about 95 %)
 TRIADS = ("magnetometer", "accelerometer")
 RAW_UNITS = {"magnetometer": "nT", "accelerometer": "m/s^2"}
@@ -279,6 +282,7 @@ class CalibrationResult:
     downweighted: tuple[DownWeighted, ...] = ()
     created_utc: str = ""
     notes: dict[str, Any] = field(default_factory=dict)
+    temperature: TemperatureModel | None = None
     version: int = VERSION
 
     def triads(self) -> dict[str, TriadResult]:
@@ -287,6 +291,14 @@ class CalibrationResult:
         if self.accelerometer is not None:
             out["accelerometer"] = self.accelerometer
         return out
+
+    def triad_at(self, name: str, temp_c: float) -> TriadResult:
+        """Triad ``name`` at probe temperature ``temp_c`` (deg C): from the temperature model
+        when there is one (covariance by the delta method), else the constant triad."""
+        base = self.triads()[name]
+        if self.temperature is None or name not in self.temperature.triads:
+            return base
+        return self.temperature.triads[name].result_at(temp_c, base.residuals)
 
     @property
     def alpha0(self) -> float:
@@ -312,6 +324,7 @@ class CalibrationResult:
             },
             "bench": {k: v.to_dict() for k, v in self.bench.items()},
             **{name: t.to_dict() for name, t in self.triads().items()},
+            "temperature": None if self.temperature is None else self.temperature.to_dict(),
             **({"notes": self.notes} if self.notes else {}),
         }
 
@@ -331,6 +344,13 @@ class CalibrationResult:
             )
         if "magnetometer" not in d:
             raise CalibrationInputError(f"{where}: missing field 'magnetometer'")
+        from calibration.thermal_result import TemperatureModel
+
+        temperature = (
+            TemperatureModel.from_dict(d["temperature"], where)
+            if d.get("temperature") is not None
+            else None
+        )
         try:
             fit = d.get("fit", {})
             bench = {
@@ -350,6 +370,7 @@ class CalibrationResult:
                 downweighted=tuple(DownWeighted.from_dict(x) for x in fit.get("downweighted", ())),
                 created_utc=str(d.get("created_utc", "")),
                 notes=dict(d.get("notes", {})),
+                temperature=temperature,
                 version=version,
             )
         except (KeyError, TypeError, ValueError) as exc:

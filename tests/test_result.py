@@ -84,7 +84,7 @@ def test_json_carries_units_degrees_and_k2():
     assert d["bench"]["dip"]["value"] == pytest.approx(65.2)
     assert np.array(mag["matrix"]).shape == (3, 3) and len(mag["offset"]) == 3
     assert np.array(mag["matrix_U_k2"]).shape == (3, 3)
-    assert d["version"] == 1 and d["schema"] == "magbench.calibration-result"
+    assert d["version"] == 2 and d["schema"] == "magbench.calibration-result"
 
 
 def test_matrix_uncertainty_by_delta_method_matches_sampling():
