@@ -336,9 +336,9 @@ def _temperature_plan(
 
 def _bic(tri: _Triad, coefficients: FloatArray) -> float:
     """Bayesian information criterion of a fit over every reading's residual component."""
-    r = tri.res_readings(tri.x_of(coefficients, tri.dip0, tri.alpha00))
-    n = r.size
-    return float(n * math.log(max(float(np.sum(r**2)), 1e-300) / n) + tri.n_terms * math.log(n))
+    n = tri.raw.size
+    ss = tri.ss_total(tri.x_of(coefficients, tri.dip0, tri.alpha00))
+    return float(n * math.log(max(ss, 1e-300) / n) + tri.n_terms * math.log(n))
 
 
 def _choose_degrees(
@@ -366,10 +366,12 @@ def _choose_degrees(
     table: dict[str, tuple[tuple[Degrees, float], ...]] = {}
     for name, raw in raws.items():
         rows = []
+        base = mag if name == "magnetometer" else make_problem(
+            name, raw, readings, reference, (), alpha0, full.terms(), dt
+        )
         for o, s_, m in itertools.product(range(top + 1), repeat=3):
             d = Degrees(o, s_, m)
-            tri = make_problem(name, raw, readings, reference, (), alpha0, d.terms(), dt)
-            tri.dip0 = dip
+            tri = base.with_terms(d.terms(), (), dip, alpha0)
             coefficients, _ = tri.linear(dip, alpha0)
             rows.append((d, _bic(tri, coefficients)))
         table[name] = tuple(rows)

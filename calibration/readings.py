@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -147,3 +148,25 @@ class Readings:
             attitude_id=None if self.attitude_id is None else self.attitude_id[idx],
             row=None if self.row is None else self.row[idx],
         )
+
+
+def concatenate(parts: list[Readings]) -> Readings:
+    """One set of readings from several (e.g. the plateaus of a thermal run); attitude ids
+    are kept, so the same attitude at two temperatures is one attitude."""
+    if not parts:
+        raise CalibrationInputError("readings: nothing to concatenate")
+
+    def cat(name: str) -> Any:
+        arrays = [getattr(p, name) for p in parts]
+        return None if any(a is None for a in arrays) else np.concatenate(arrays)
+
+    return Readings(
+        alpha=np.concatenate([p.alpha for p in parts]),
+        theta=np.concatenate([p.theta for p in parts]),
+        phi=np.concatenate([p.phi for p in parts]),
+        mag=np.concatenate([p.mag for p in parts]),
+        acc=cat("acc"),
+        temp_c=cat("temp_c"),
+        attitude_id=cat("attitude_id"),
+        row=cat("row"),
+    )

@@ -1,9 +1,11 @@
 """A synthetic probe: a known truth (K, o per triad), noise and an optional temperature drift.
 
 ``raw = K v3 + o + noise`` for each triad, with ``v3`` the field or gravity in the case frame
-at the commanded attitude. The bench's azimuth zero sits at magnetic azimuth ``alpha0_deg``:
-the magnetic azimuth of the probe is the commanded alpha plus alpha0. No file I/O here:
-``ProbeTruth.to_json``/``from_json`` work on text.
+at the commanded attitude. A truth may depend on temperature: every physical parameter of a
+triad (sensitivities, misalignments, offsets) a polynomial in ``T - t_ref_c`` of the
+probe's true temperature, evaluated at each sample's temperature. The bench's azimuth zero
+sits at magnetic azimuth ``alpha0_deg``: the magnetic azimuth of the probe is the commanded
+alpha plus alpha0. No file I/O here: ``ProbeTruth.to_json``/``from_json`` work on text.
 """
 
 from __future__ import annotations
@@ -16,16 +18,53 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from calibration.error_model import TriadParams
+from calibration.error_model import PARAM_NAMES, TriadParams
 from calibration.errors import CalibrationInputError, parse_json
 from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.reference import FieldReference
+from calibration.thermal import MAX_DEGREE, T_REF_C
 
 FloatArray = NDArray[np.float64]
 TRUTH_SCHEMA = "magbench.probe-truth"
-TRUTH_VERSION = 1
-REFERENCE_TEMP_C = 25.0  # the truth holds at this temperature
+TRUTH_VERSION = 2  # 2: optional temperature polynomials; version 1 files still load
+REFERENCE_TEMP_C = T_REF_C  # the truth's matrix and offset hold at this temperature
+_DEG = math.pi / 180.0
+
+
+def _is_mis(name: str) -> bool:
+    return name.startswith("misalignment")
+
+
+def _poly(value: Any, where: str) -> FloatArray:
+    """Coefficients of dT, dT^2, ... from JSON, or one line saying what was expected."""
+    ok = (
+        isinstance(value, list)
+        and 1 <= len(value) <= MAX_DEGREE
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        and all(math.isfinite(v) for v in value)
+    )
+    if not ok:
+        raise CalibrationInputError(
+            f"{where}: expected a list of 1 to {MAX_DEGREE} finite numbers (coefficients of "
+            f"dT, dT^2, ...), got {value!r}"
+        )
+    return np.array(value, dtype=float)
+
+
+def axes_matrices(misalignment: FloatArray) -> FloatArray:
+    """Vectorised `error_model.axes_matrix`: N (n, 3, 3) from angles (n, 6), rad."""
+    from calibration.error_model import MISALIGNMENT_PAIRS
+
+    g = np.asarray(misalignment, dtype=float).reshape(-1, 6)
+    N = np.zeros((g.shape[0], 3, 3))
+    for m, (i, j) in enumerate(MISALIGNMENT_PAIRS):
+        N[:, i, j] = np.sin(g[:, m])
+    diag2 = 1.0 - np.sum(N**2, axis=2)
+    if np.any(diag2 <= 0):
+        raise CalibrationInputError("misalignment: angles too large for a unit sensitivity axis")
+    N[:, np.arange(3), np.arange(3)] = np.sqrt(diag2)
+    return N
 
 
 @dataclass(frozen=True)
@@ -34,6 +73,10 @@ class TriadTruth:
 
     matrix: FloatArray
     offset: FloatArray
+    # Physical parameter (PARAM_NAMES; angles rad) -> coefficients of dT, dT^2, ... (per
+    # deg C^k) with dT = T - t_ref_c; the matrix and offset are the truth at t_ref_c.
+    temperature: dict[str, FloatArray] = field(default_factory=dict)
+    t_ref_c: float = REFERENCE_TEMP_C
 
     def __post_init__(self) -> None:
         K = np.array(self.matrix, dtype=float)
@@ -42,6 +85,70 @@ class TriadTruth:
             raise CalibrationInputError("truth: matrix must be 3x3 and offset 3 numbers")
         object.__setattr__(self, "matrix", K)
         object.__setattr__(self, "offset", o)
+        poly = {}
+        for name, c in self.temperature.items():
+            if name not in PARAM_NAMES:
+                raise CalibrationInputError(
+                    f"truth: temperature.{name}: unknown parameter; expected one of "
+                    + ", ".join(PARAM_NAMES)
+                )
+            poly[name] = np.array(c, dtype=float).reshape(-1)
+        object.__setattr__(self, "temperature", poly)
+        if poly:
+            self.params_at([self.t_ref_c - 200.0, self.t_ref_c + 200.0])  # refuse impossible
+
+    @property
+    def thermal(self) -> bool:
+        """True when some parameter depends on temperature."""
+        return any(np.any(c != 0) for c in self.temperature.values())
+
+    def params_at(self, temp_c: ArrayLike) -> FloatArray:
+        """Physical parameters (n, 12) in PARAM_NAMES order at each temperature."""
+        t = np.asarray(temp_c, dtype=float).reshape(-1)
+        base = self.params.vector()
+        out = np.tile(base, (t.size, 1))
+        dt = t - self.t_ref_c
+        for name, c in self.temperature.items():
+            k = PARAM_NAMES.index(name)
+            out[:, k] += sum(ck * dt ** (p + 1) for p, ck in enumerate(c))
+        return out
+
+    def at(self, temp_c: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """True K (n, 3, 3) and o (n, 3) at each temperature."""
+        p = self.params_at(temp_c)
+        if np.any(p[:, 0:3] <= 0):
+            raise CalibrationInputError("truth: a sensitivity reaches zero at some temperature")
+        N = axes_matrices(p[:, 3:9])
+        return p[:, 0:3, None] * N, p[:, 9:12]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: matrix, offset and (when any) temperature coefficients, angles in deg."""
+        d: dict[str, Any] = {"matrix": self.matrix.tolist(), "offset": self.offset.tolist()}
+        if self.temperature:
+            d["temperature"] = {
+                n: (c / _DEG if _is_mis(n) else c).tolist() for n, c in self.temperature.items()
+            }
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str, t_ref_c: float) -> TriadTruth:
+        """Inverse of `to_dict`: misalignment coefficients in deg/degC^k."""
+        temp = d.get("temperature", {})
+        if not isinstance(temp, dict):
+            raise CalibrationInputError(f"{where}.temperature: expected an object")
+        poly: dict[str, FloatArray] = {}
+        for name, value in temp.items():
+            if name not in PARAM_NAMES:
+                raise CalibrationInputError(
+                    f"{where}.temperature.{name}: unknown parameter; expected one of "
+                    + ", ".join(PARAM_NAMES)
+                )
+            c = _poly(value, f"{where}.temperature.{name}")
+            poly[name] = c * _DEG if _is_mis(name) else c
+        try:
+            return cls(d["matrix"], d["offset"], poly, t_ref_c)
+        except CalibrationInputError as exc:
+            raise CalibrationInputError(f"{where}: {exc}") from None
 
     @property
     def params(self) -> TriadParams:
@@ -49,9 +156,14 @@ class TriadTruth:
         return TriadParams.from_matrix(self.matrix, self.offset)
 
     @classmethod
-    def from_params(cls, p: TriadParams) -> TriadTruth:
-        """From physical parameters."""
-        return cls(p.K, p.offset)
+    def from_params(
+        cls,
+        p: TriadParams,
+        temperature: dict[str, FloatArray] | None = None,
+        t_ref_c: float = REFERENCE_TEMP_C,
+    ) -> TriadTruth:
+        """From physical parameters (and their temperature coefficients)."""
+        return cls(p.K, p.offset, dict(temperature or {}), t_ref_c)
 
 
 @dataclass(frozen=True)
@@ -61,15 +173,19 @@ class ProbeTruth:
     mag: TriadTruth
     acc: TriadTruth
 
+    @property
+    def thermal(self) -> bool:
+        """True when some parameter of either triad depends on temperature."""
+        return self.mag.thermal or self.acc.thermal
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
         return {
             "schema": TRUTH_SCHEMA,
             "version": TRUTH_VERSION,
-            **{
-                name: {"matrix": t.matrix.tolist(), "offset": t.offset.tolist()}
-                for name, t in (("magnetometer", self.mag), ("accelerometer", self.acc))
-            },
+            **({"t_ref_c": self.mag.t_ref_c} if self.thermal else {}),
+            "magnetometer": self.mag.to_dict(),
+            "accelerometer": self.acc.to_dict(),
         }
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -81,10 +197,15 @@ class ProbeTruth:
         """Inverse of `to_dict`."""
         if not isinstance(d, dict) or d.get("schema") != TRUTH_SCHEMA:
             raise CalibrationInputError(f"{where}: not a {TRUTH_SCHEMA} document")
+        t_ref = d.get("t_ref_c", REFERENCE_TEMP_C)
+        if isinstance(t_ref, bool) or not isinstance(t_ref, int | float) or not (
+            math.isfinite(t_ref) and abs(t_ref) <= 1000.0
+        ):
+            raise CalibrationInputError(f"{where}: t_ref_c: expected a temperature in deg C")
         try:
-            mag = TriadTruth(d["magnetometer"]["matrix"], d["magnetometer"]["offset"])
-            acc = TriadTruth(d["accelerometer"]["matrix"], d["accelerometer"]["offset"])
-        except (KeyError, TypeError, ValueError) as exc:
+            mag = TriadTruth.from_dict(d["magnetometer"], f"{where}: magnetometer", float(t_ref))
+            acc = TriadTruth.from_dict(d["accelerometer"], f"{where}: accelerometer", float(t_ref))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise CalibrationInputError(f"{where}: missing or bad field {exc}") from None
         return cls(mag, acc)
 
@@ -125,6 +246,45 @@ def random_truth(
     return ProbeTruth(TriadTruth.from_params(mag), TriadTruth.from_params(acc))
 
 
+def _signed(rng: np.random.Generator, lo: float, hi: float, n: int) -> FloatArray:
+    """Magnitudes uniform in [lo, hi], random signs."""
+    return np.asarray(rng.uniform(lo, hi, n) * rng.choice([-1.0, 1.0], n), dtype=np.float64)
+
+
+def random_thermal_truth(
+    rng: np.random.Generator,
+    base: ProbeTruth | None = None,
+    mag_offset_nt_per_c: tuple[float, float] = (1.0, 5.0),
+    mag_offset_nt_per_c2: tuple[float, float] = (0.002, 0.01),
+    acc_offset_per_c: tuple[float, float] = (1e-4, 5e-4),
+    acc_offset_per_c2: tuple[float, float] = (2e-7, 1e-6),
+    sensitivity_ppm_per_c: tuple[float, float] = (20.0, 100.0),
+    misalignment_deg_per_c: float = 0.001,
+    t_ref_c: float = REFERENCE_TEMP_C,
+) -> ProbeTruth:
+    """A random probe whose parameters move with temperature, with typical coefficients:
+    offsets linear and quadratic (magnitudes uniform in the ranges, random signs; nT or
+    m/s^2 per deg C and per deg C^2), sensitivities linear (ppm/deg C, uniform magnitude),
+    misalignments linear (1 sigma deg/deg C). ``base``: the truth at ``t_ref_c``."""
+    base = base if base is not None else random_truth(rng)
+    triads = []
+    for t, (o1, o2) in (
+        (base.mag, (mag_offset_nt_per_c, mag_offset_nt_per_c2)),
+        (base.acc, (acc_offset_per_c, acc_offset_per_c2)),
+    ):
+        lin_o, quad_o = _signed(rng, *o1, 3), _signed(rng, *o2, 3)
+        sens = _signed(rng, *sensitivity_ppm_per_c, 3) * 1e-6
+        mis = np.radians(misalignment_deg_per_c) * rng.standard_normal(6)
+        coef: dict[str, FloatArray] = {}
+        for k, ax in enumerate("xyz"):
+            coef[f"offset_{ax}"] = np.array([lin_o[k], quad_o[k]])
+            coef[f"sensitivity_{ax}"] = np.array([sens[k]])
+        for k, name in enumerate(PARAM_NAMES[3:9]):
+            coef[name] = np.array([mis[k]])
+        triads.append(TriadTruth(t.matrix, t.offset, coef, t_ref_c))
+    return ProbeTruth(triads[0], triads[1])
+
+
 @dataclass(frozen=True)
 class Noise:
     """White noise, 1 sigma per component: magnetometer nT, accelerometer m/s^2, temp deg C."""
@@ -155,7 +315,12 @@ class Drift:
 
 
 class SyntheticProbe:
-    """Readings of a probe with a known truth at commanded attitudes (degrees)."""
+    """Readings of a probe with a known truth at commanded attitudes (degrees).
+
+    The probe's true temperature is ``temp_c`` when a sample is asked for at one, else the
+    drift's ramp at time ``t``, else the truth's reference temperature; a temperature-
+    dependent truth is evaluated there. The temperature it reports adds ``Noise.temp_c``.
+    """
 
     def __init__(
         self,
@@ -178,11 +343,39 @@ class SyntheticProbe:
         self._Km, self._om = truth.mag.matrix, truth.mag.offset
         self._Ka, self._oa = truth.acc.matrix, truth.acc.offset
         self._sig = np.array([self.noise.mag_nt] * 3 + [self.noise.acc_ms2] * 3)
+        self._at: tuple[float, tuple[FloatArray, ...]] | None = None
+
+    def _true_temp(self, t: ArrayLike, temp_c: ArrayLike | None) -> FloatArray:
+        if temp_c is not None:
+            return np.asarray(temp_c, dtype=float)
+        if self.drift is not None:
+            return self.drift.temperature(t)
+        return np.full(np.shape(t), REFERENCE_TEMP_C)
+
+    def _models(self, temp: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """True K and o of both triads at each temperature ((n,3,3), (n,3) each)."""
+        n = temp.size
+        if not self.truth.thermal:
+            return (
+                np.broadcast_to(self._Km, (n, 3, 3)),
+                np.broadcast_to(self._om, (n, 3)),
+                np.broadcast_to(self._Ka, (n, 3, 3)),
+                np.broadcast_to(self._oa, (n, 3)),
+            )
+        Km, om = self.truth.mag.at(temp)
+        Ka, oa = self.truth.acc.at(temp)
+        return Km, om, Ka, oa
 
     def sample(
-        self, alpha_deg: float, theta_deg: float, phi_deg: float, t: float = 0.0
+        self,
+        alpha_deg: float,
+        theta_deg: float,
+        phi_deg: float,
+        t: float = 0.0,
+        temp_c: float | None = None,
     ) -> tuple[FloatArray, FloatArray, float]:
-        """One reading (mag (3,) raw nT, acc (3,) raw m/s^2, temp_c) at time ``t`` (s)."""
+        """One reading (mag (3,) raw nT, acc (3,) raw m/s^2, temp_c) at time ``t`` (s), at
+        the probe temperature ``temp_c`` (deg C) when given."""
         a = math.radians(alpha_deg + self.alpha0_deg)
         th = math.radians(theta_deg)
         p = math.radians(phi_deg)
@@ -206,15 +399,20 @@ class SyntheticProbe:
         )
         gv = np.array([-cp * st * g, sp * st * g, ct * g])
         n = self.rng.standard_normal(6) * self._sig
-        mag = self._Km @ b + self._om
-        acc = self._Ka @ gv + self._oa
-        temp = REFERENCE_TEMP_C
+        temp = float(self._true_temp(t, temp_c))
+        Km, om, Ka, oa = self._Km, self._om, self._Ka, self._oa
+        if self.truth.thermal:
+            if self._at is None or self._at[0] != temp:
+                Kms, oms, Kas, oas = self._models(np.array([temp]))
+                self._at = (temp, (Kms[0], oms[0], Kas[0], oas[0]))
+            Km, om, Ka, oa = self._at[1]
+        mag = Km @ b + om
+        acc = Ka @ gv + oa
         if self.drift is not None:
-            temp = float(self.drift.temperature(t))
             dt = temp - REFERENCE_TEMP_C
             d = self.drift
-            mag = mag + (mag - self._om) * d.mag_scale_per_c * dt + d.mag_offset_per_c * dt
-            acc = acc + (acc - self._oa) * d.acc_scale_per_c * dt + d.acc_offset_per_c * dt
+            mag = mag + (mag - om) * d.mag_scale_per_c * dt + d.mag_offset_per_c * dt
+            acc = acc + (acc - oa) * d.acc_scale_per_c * dt + d.acc_offset_per_c * dt
         mag += n[:3]
         acc += n[3:]
         if self.noise.temp_c:
@@ -222,7 +420,12 @@ class SyntheticProbe:
         return mag, acc, temp
 
     def sample_many(
-        self, alpha_deg: ArrayLike, theta_deg: ArrayLike, phi_deg: ArrayLike, t: ArrayLike = 0.0
+        self,
+        alpha_deg: ArrayLike,
+        theta_deg: ArrayLike,
+        phi_deg: ArrayLike,
+        t: ArrayLike = 0.0,
+        temp_c: ArrayLike | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Vectorised `sample`: (mag (n,3), acc (n,3), temp_c (n,))."""
         a, th, p, tt = np.broadcast_arrays(
@@ -235,15 +438,15 @@ class SyntheticProbe:
         C = dcm(np.radians(a + self.alpha0_deg), np.radians(th), np.radians(p))
         b = C @ self._t0
         gv = C @ self._g0
-        mag = b @ self._Km.T + self._om
-        acc = gv @ self._Ka.T + self._oa
-        temp = np.full(a.shape, REFERENCE_TEMP_C)
+        temp = np.broadcast_to(self._true_temp(tt, temp_c), a.shape).astype(float)
+        Km, om, Ka, oa = self._models(temp)
+        mag = np.einsum("nij,nj->ni", Km, b) + om
+        acc = np.einsum("nij,nj->ni", Ka, gv) + oa
         if self.drift is not None:
             d = self.drift
-            temp = d.temperature(tt)
             dt = (temp - REFERENCE_TEMP_C)[:, None]
-            mag = mag + (mag - self._om) * d.mag_scale_per_c * dt + d.mag_offset_per_c * dt
-            acc = acc + (acc - self._oa) * d.acc_scale_per_c * dt + d.acc_offset_per_c * dt
+            mag = mag + (mag - om) * d.mag_scale_per_c * dt + d.mag_offset_per_c * dt
+            acc = acc + (acc - oa) * d.acc_scale_per_c * dt + d.acc_offset_per_c * dt
         n = self.rng.standard_normal((a.size, 6)) * self._sig
         mag = mag + n[:, :3]
         acc = acc + n[:, 3:]
@@ -252,16 +455,22 @@ class SyntheticProbe:
         return mag, acc, np.asarray(temp, dtype=float)
 
     def readings(
-        self, design_deg: ArrayLike, per_attitude: int, rate_hz: float = 10.0, settle_s: float = 5.0
+        self,
+        design_deg: ArrayLike,
+        per_attitude: int,
+        rate_hz: float = 10.0,
+        settle_s: float = 5.0,
+        temp_c: ArrayLike | None = None,
     ) -> Readings:
-        """Readings at each attitude of ``design_deg`` ((m,3) alpha, theta, phi in degrees)."""
+        """Readings at each attitude of ``design_deg`` ((m,3) alpha, theta, phi in degrees);
+        ``temp_c``: the probe's true temperature (one value, or one per reading)."""
         design = np.asarray(design_deg, dtype=float).reshape(-1, 3)
         m = design.shape[0]
         rep = np.repeat(design, per_attitude, axis=0)
         k = np.tile(np.arange(per_attitude), m)
         att = np.repeat(np.arange(m), per_attitude)
         t = att * (per_attitude / rate_hz + settle_s) + k / rate_hz
-        mag, acc, temp = self.sample_many(rep[:, 0], rep[:, 1], rep[:, 2], t)
+        mag, acc, temp = self.sample_many(rep[:, 0], rep[:, 1], rep[:, 2], t, temp_c)
         return Readings.from_degrees(
             rep[:, 0], rep[:, 1], rep[:, 2], mag, acc, temp, attitude_id=att
         )

@@ -13,7 +13,7 @@ own temperature) on the readings themselves. With every degree 0 this is exactly
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +28,8 @@ IntArray = NDArray[np.int64]
 
 # d/da Cz(a) = Cz(a) @ _S
 _S = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-N_CONSTANT = 12  # the constant terms: K row-major then o
+DT_SCALE_C = 100.0  # internal scale of temperature differences (conditioning only)
+EIG_RTOL = 1e-12  # directions of G below this (relative) carry no information
 
 
 def _scaled_lstsq(A: FloatArray, y: FloatArray) -> FloatArray:
@@ -41,33 +42,47 @@ def _scaled_lstsq(A: FloatArray, y: FloatArray) -> FloatArray:
 
 @dataclass
 class TriadProblem:
-    """One triad's least-squares problem (groups: readings sharing attitude and dT)."""
+    """One triad's least-squares problem, compressed per attitude.
+
+    At attitude ``a`` every reading shares ``v3``, so the readings' sum of squares is a
+    quadratic form in ``beta_ai[k]``, the coefficient of ``dT^k`` in output ``i``'s
+    prediction there: with ``G_a = sum phi phi^T`` over its readings (``phi = [dT^k]``)
+    and ``h_a = sum phi raw``, ``SS_a = |t_a - L_a beta_a|^2 + const`` where
+    ``L_a^T L_a = G_a`` (eigen-decomposition) and ``t_a`` solves ``L_a^T t_a = h_a``. The
+    residual ``t - L beta`` is exact for least squares and has ``degree + 1`` rows per
+    attitude instead of one per reading; at degree 0 it is ``sqrt(count) (mean - pred)``.
+    """
 
     name: str
     raw: FloatArray  # (N, 3)
-    idx: IntArray  # (N,) group index 0..m-1
-    counts: FloatArray  # (m,)
-    means: FloatArray  # (m, 3)
+    idx: IntArray  # (N,) attitude index 0..m-1
     angles: FloatArray  # (m, 3) alpha, theta, phi rad
-    dt: FloatArray  # (m,) T - T_ref of each group (0 for a room-temperature model)
-    dt_read: FloatArray  # (N,) per reading
+    L: FloatArray  # (m, q, D + 1)
+    t: FloatArray  # (m, q, 3)
+    within: float  # SS of the readings minus |t|^2: the part no model changes
+    dt_read: FloatArray  # (N,) T - T_ref per reading
     terms: tuple[Term, ...]
     ref: FieldReference
     bench: tuple[str, ...]  # free bench quantities, in parameter order
     dip0: float
     alpha00: float
-    n_att: int  # distinct attitudes
 
     def __post_init__(self) -> None:
-        # Per output row i: which coefficients, their column of [v3, 1] and their power.
+        D = self.L.shape[2]
+        # Per output row i: which coefficients, their column of [v3, 1], their power.
         self._rows = []
         for i in range(3):
             sel = np.array([m for m, t in enumerate(self.terms) if t.row == i], dtype=np.int64)
             cols = np.array([self.terms[m].col for m in sel], dtype=np.int64)
-            pw = np.array([self.terms[m].power for m in sel], dtype=float)
-            self._rows.append((sel, cols, pw))
+            pw = np.array([self.terms[m].power for m in sel], dtype=np.int64)
+            onehot = np.zeros((sel.size, D))
+            onehot[np.arange(sel.size), pw] = 1.0
+            self._rows.append((sel, cols, pw, onehot))
         self._kmask = np.array([t.col < 3 for t in self.terms])
-        self._k0 = [m for m, t in enumerate(self.terms) if t.power == 0 and t.col < 3]
+
+    @property
+    def n_att(self) -> int:
+        return int(self.angles.shape[0])
 
     @property
     def n_terms(self) -> int:
@@ -87,7 +102,7 @@ class TriadProblem:
         return dip, a0
 
     def vectors(self, dip: float, alpha0: float) -> tuple[FloatArray, list[FloatArray]]:
-        """v3 per group (m, 3) and its derivative per free bench quantity."""
+        """v3 per attitude (m, 3) and its derivative per free bench quantity."""
         a, t, p = self.angles.T
         C = dcm(a + alpha0, t, p)
         if self.name == "accelerometer":
@@ -103,35 +118,37 @@ class TriadProblem:
                 d.append(C @ (_S @ t0))
         return V, d
 
-    def design(self, V: FloatArray, dt: FloatArray, i: int, offsets: bool = True) -> FloatArray:
-        """Regressors of output row ``i``: ``[v3, 1][col] * dT^power`` per term, (n, n_i).
+    @staticmethod
+    def _aug(V: FloatArray, offsets: bool = True) -> FloatArray:
+        return np.hstack([V, np.full((V.shape[0], 1), 1.0 if offsets else 0.0)])
 
-        ``offsets=False`` zeroes the offset columns (for derivatives of v3)."""
-        _, cols, pw = self._rows[i]
-        aug = np.hstack([V, np.full((V.shape[0], 1), 1.0 if offsets else 0.0)])
-        return np.asarray(aug[:, cols] * dt[:, None] ** pw[None, :], dtype=np.float64)
+    def _beta(self, x: FloatArray, aug: FloatArray) -> FloatArray:
+        """beta (m, 3, D+1): coefficient of dT^k in each output's prediction per attitude."""
+        beta = np.zeros((aug.shape[0], 3, self.L.shape[2]))
+        for i, (sel, cols, _, onehot) in enumerate(self._rows):
+            beta[:, i, :] = (aug[:, cols] * x[sel]) @ onehot
+        return beta
 
-    def predict(self, x: FloatArray, V: FloatArray, dt: FloatArray) -> FloatArray:
-        out = np.empty((V.shape[0], 3))
-        for i, (sel, _, _) in enumerate(self._rows):
-            out[:, i] = self.design(V, dt, i) @ x[sel]
-        return out
+    def _columns(self, aug: FloatArray, i: int) -> FloatArray:
+        """d(prediction in compressed form)/d(coefficients of row i): (m, q, n_i)."""
+        _, cols, pw, _ = self._rows[i]
+        return self.L[:, :, pw] * aug[:, None, cols]
 
     def linear(self, dip: float, alpha0: float) -> tuple[FloatArray, float]:
-        """Closed-form coefficients at given bench quantities and the weighted SS."""
+        """Closed-form coefficients at given bench quantities and the compressed SS."""
         V, _ = self.vectors(dip, alpha0)
-        w = np.sqrt(self.counts)
+        aug = self._aug(V)
         c = np.zeros(self.n_terms)
         ss = 0.0
-        for i, (sel, _, _) in enumerate(self._rows):
-            A = self.design(V, self.dt, i) * w[:, None]
-            y = self.means[:, i] * w
+        for i, (sel, _, _, _) in enumerate(self._rows):
+            A = self._columns(aug, i).reshape(-1, sel.size)
+            y = self.t[:, :, i].ravel()
             c[sel] = _scaled_lstsq(A, y)
             ss += float(np.sum((y - A @ c[sel]) ** 2))
         return c, ss
 
     def linear_scan(self, dip: float, alpha0s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """`linear` at many alpha0 at once: constant K (g, 3, 3) and weighted SS (g,)."""
+        """`linear` at many alpha0 at once: constant K (g, 3, 3) and SS (g,)."""
         a, t, p = self.angles.T
         B = dcm(a, t, p)  # v3 = B Cz(alpha0) T0
         T = self.ref.total_nt
@@ -139,13 +156,12 @@ class TriadProblem:
         U = np.stack([h * np.cos(alpha0s), -h * np.sin(alpha0s), np.full(alpha0s.shape, z)], 1)
         V = np.einsum("aij,gj->gai", B, U)  # (g, m, 3)
         g, m = V.shape[:2]
-        w = np.sqrt(self.counts)[None, :, None]
+        aug = np.concatenate([V, np.ones((g, m, 1))], axis=2)
         K = np.zeros((g, 3, 3))
         ss = np.zeros(g)
-        for i, (sel, cols, pw) in enumerate(self._rows):
-            aug = np.concatenate([V, np.ones((g, m, 1))], axis=2)
-            A = aug[:, :, cols] * (self.dt[None, :, None] ** pw[None, None, :]) * w
-            y = self.means[None, :, i : i + 1] * w
+        for i, (sel, cols, pw, _) in enumerate(self._rows):
+            A = (self.L[None, :, :, pw] * aug[:, :, None, cols]).reshape(g, -1, sel.size)
+            y = np.broadcast_to(self.t[None, :, :, i].reshape(1, -1, 1), (g, A.shape[1], 1))
             norms = np.linalg.norm(A, axis=1, keepdims=True)
             norms[norms == 0] = 1.0
             As = A / norms
@@ -187,40 +203,64 @@ class TriadProblem:
         d, a = self.bench_values(x)
         return self.x_of(c, -d, a + math.pi)
 
-    def _jac(
-        self, V: FloatArray, dV: list[FloatArray], dt: FloatArray, x: FloatArray, w: FloatArray
-    ) -> FloatArray:
-        n = V.shape[0]
-        J = np.zeros((n, 3, self.p))
-        for i, (sel, _, _) in enumerate(self._rows):
-            J[:, i, sel] = -w[:, None] * self.design(V, dt, i)
-            for k, d in enumerate(dV):
-                J[:, i, self.n_terms + k] = -w * (self.design(d, dt, i, offsets=False) @ x[sel])
-        return J.reshape(3 * n, self.p)
-
-    # Means form (equivalent for Gaussian least squares), weights sqrt(count).
+    # Compressed form (exact for Gaussian least squares).
     def res_means(self, x: FloatArray) -> FloatArray:
         V, _ = self.vectors(*self.bench_values(x))
-        w = np.sqrt(self.counts)[:, None]
-        return ((self.means - self.predict(x, V, self.dt)) * w).ravel()
+        beta = self._beta(x, self._aug(V))
+        return (self.t - np.einsum("aqk,aik->aqi", self.L, beta)).ravel()
 
     def jac_means(self, x: FloatArray) -> FloatArray:
         V, dV = self.vectors(*self.bench_values(x))
-        return self._jac(V, dV, self.dt, x, np.sqrt(self.counts))
+        aug = self._aug(V)
+        m, q = self.L.shape[:2]
+        J = np.zeros((m, q, 3, self.p))
+        for i, (sel, _, _, _) in enumerate(self._rows):
+            J[:, :, i, sel] = -self._columns(aug, i)
+        for k, d in enumerate(dV):
+            dbeta = self._beta(x, self._aug(d, offsets=False))
+            J[:, :, :, self.n_terms + k] = -np.einsum("aqk,aik->aqi", self.L, dbeta)
+        return J.reshape(m * q * 3, self.p)
+
+    def ss_total(self, x: FloatArray) -> float:
+        """Sum of squares over every reading's residual component."""
+        return float(np.sum(self.res_means(x) ** 2)) + self.within
 
     # Per-reading form, for robust losses and statistics.
+    def _design(self, V: FloatArray, dt: FloatArray, i: int, offsets: bool = True) -> FloatArray:
+        _, cols, pw, _ = self._rows[i]
+        return np.asarray(self._aug(V, offsets)[:, cols] * dt[:, None] ** pw[None, :])
+
+    def _predict(self, x: FloatArray, V: FloatArray, dt: FloatArray) -> FloatArray:
+        out = np.empty((V.shape[0], 3))
+        for i, (sel, _, _, _) in enumerate(self._rows):
+            out[:, i] = self._design(V, dt, i) @ x[sel]
+        return out
+
     def res_readings(self, x: FloatArray) -> FloatArray:
         V, _ = self.vectors(*self.bench_values(x))
-        return (self.raw - self.predict(x, V[self.idx], self.dt_read)).ravel()
+        return (self.raw - self._predict(x, V[self.idx], self.dt_read)).ravel()
 
     def jac_readings(self, x: FloatArray) -> FloatArray:
         V, dV = self.vectors(*self.bench_values(x))
-        return self._jac(
-            V[self.idx], [d[self.idx] for d in dV], self.dt_read, x, np.ones(self.idx.size)
-        )
+        Vr, dt = V[self.idx], self.dt_read
+        n = Vr.shape[0]
+        J = np.zeros((n, 3, self.p))
+        for i, (sel, _, _, _) in enumerate(self._rows):
+            J[:, i, sel] = -self._design(Vr, dt, i)
+            for k, d in enumerate(dV):
+                J[:, i, self.n_terms + k] = -(self._design(d[self.idx], dt, i, False) @ x[sel])
+        return J.reshape(3 * n, self.p)
 
     def param_names(self) -> list[str]:
         return [t.label(self.name) for t in self.terms] + list(self.bench)
+
+    def with_terms(
+        self, terms: tuple[Term, ...], bench: tuple[str, ...], dip0: float, alpha00: float
+    ) -> TriadProblem:
+        """The same readings with other terms (up to the same highest power) and bench."""
+        if max(t.power for t in terms) >= self.L.shape[2]:
+            raise ValueError("with_terms: a power above the compressed problem's")
+        return replace(self, terms=terms, bench=bench, dip0=dip0, alpha00=alpha00)
 
 
 def make_problem(
@@ -233,25 +273,34 @@ def make_problem(
     terms: tuple[Term, ...],
     dt_read: FloatArray | None,
 ) -> TriadProblem:
-    """The problem over ``readings``; ``dt_read`` (T - T_ref per reading) when the terms
-    depend on temperature, else None (groups are the attitudes)."""
-    _, angles_att, att = readings.attitudes()
-    n_att = angles_att.shape[0]
-    if dt_read is None or all(t.power == 0 for t in terms):
-        idx, angles = att, angles_att
-        dt_r = np.zeros(raw.shape[0])
-    else:
-        dt_r = np.asarray(dt_read, dtype=float)
-        key = np.stack([att.astype(float), dt_r], axis=1)
-        _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        idx = inv.reshape(-1).astype(np.int64)
-        angles = angles_att[att[first]]
+    """The problem over ``readings``; ``dt_read`` is T - T_ref per reading (None: the
+    terms must all be constant)."""
+    _, angles, att = readings.attitudes()
     m = angles.shape[0]
-    counts = np.bincount(idx, minlength=m).astype(float)
-    sums = [np.bincount(idx, raw[:, k], minlength=m).astype(float) for k in range(3)]
-    means = np.stack(sums, axis=1) / counts[:, None]
-    dt = np.zeros(m)
-    dt[idx] = dt_r
+    D = max(t.power for t in terms) + 1
+    dt = np.zeros(raw.shape[0]) if dt_read is None else np.asarray(dt_read, dtype=float)
+    # Powers of dT / DT_SCALE_C keep G well conditioned; L is scaled back to per deg C^k.
+    phi = (dt / DT_SCALE_C)[:, None] ** np.arange(D)[None, :]
+    G = np.empty((m, D, D))
+    for k in range(D):
+        for j in range(k, D):
+            G[:, k, j] = G[:, j, k] = np.bincount(att, phi[:, k] * phi[:, j], minlength=m)
+    h = np.stack(
+        [
+            np.stack([np.bincount(att, phi[:, k] * raw[:, i], minlength=m) for i in range(3)], 1)
+            for k in range(D)
+        ],
+        axis=1,
+    )  # (m, D, 3)
+    w, U = np.linalg.eigh(G)
+    keep = w > EIG_RTOL * w.max(axis=1, keepdims=True)
+    root = np.sqrt(np.where(keep, w, 0.0))
+    inv_root = np.where(keep, 1.0 / np.where(keep, root, 1.0), 0.0)
+    Ut = np.swapaxes(U, 1, 2)  # (m, q, k)
+    # phi_s^T beta_s = phi^T beta with beta_s[k] = DT_SCALE_C^k beta[k].
+    L = np.asarray(root[:, :, None] * Ut, np.float64) * DT_SCALE_C ** np.arange(D)[None, None, :]
+    t = np.asarray(inv_root[:, :, None] * (Ut @ h), dtype=np.float64)
+    within = float(np.sum(raw**2) - np.sum(t**2))
     return TriadProblem(
-        name, raw, idx, counts, means, angles, dt, dt_r, terms, ref, bench, ref.dip, alpha0, n_att
+        name, raw, att, angles, L, t, within, dt, terms, ref, bench, ref.dip, alpha0
     )
