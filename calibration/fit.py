@@ -116,6 +116,7 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
         at = ""
     else:
         dip, a0 = tri.bench_values(x)
+        dip = 0.0 if abs(math.degrees(dip)) < 0.005 else dip  # never "-0.00 deg"
         at = (
             f" at the fitted dip {math.degrees(dip):.2f} deg and alpha0 "
             f"{math.degrees(math.remainder(a0, 2 * math.pi)):.2f} deg"
