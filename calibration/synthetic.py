@@ -30,6 +30,7 @@ TRUTH_SCHEMA = "magbench.probe-truth"
 TRUTH_VERSION = 2  # 2: optional temperature polynomials; version 1 files still load
 REFERENCE_TEMP_C = T_REF_C  # the truth's matrix and offset hold at this temperature
 _DEG = math.pi / 180.0
+TRUTH_SPAN_C = 200.0  # a truth's polynomials must stay physical this far from t_ref_c
 
 
 def _is_mis(name: str) -> bool:
@@ -95,7 +96,8 @@ class TriadTruth:
             poly[name] = np.array(c, dtype=float).reshape(-1)
         object.__setattr__(self, "temperature", poly)
         if poly:
-            self.params_at([self.t_ref_c - 200.0, self.t_ref_c + 200.0])  # refuse impossible
+            # Refuse a model that breaks down within the temperatures a probe meets.
+            self.at(np.linspace(self.t_ref_c - TRUTH_SPAN_C, self.t_ref_c + TRUTH_SPAN_C, 81))
 
     @property
     def thermal(self) -> bool:

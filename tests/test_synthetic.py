@@ -79,3 +79,80 @@ def test_readings_from_design():
     r = probe.readings(standard_36(), per_attitude=20)
     assert len(r) == 720 and r.n_attitudes == 36
     assert r.acc is not None and r.acc.shape == (720, 3)
+
+
+def test_thermal_truth_is_evaluated_at_the_samples_temperature():
+    from calibration.error_model import TriadParams
+    from calibration.synthetic import random_thermal_truth
+
+    rng = np.random.default_rng(8)
+    truth = random_thermal_truth(rng)
+    probe = SyntheticProbe(truth, Noise(0.0, 0.0), rng=rng, reference=FieldReference(50_000, 65))
+    C = dcm(np.radians(30.0), np.radians(60.0), np.radians(200.0))
+    for temp in (25.0, 90.0, 150.0):
+        mag, acc, t = probe.sample(30.0, 60.0, 200.0, temp_c=temp)
+        p = TriadParams.from_vector(truth.mag.params_at([temp])[0])
+        np.testing.assert_allclose(mag, p.K @ C @ probe.reference.field_vector() + p.offset)
+        assert t == temp
+        many = probe.sample_many([30.0], [60.0], [200.0], temp_c=temp)
+        np.testing.assert_allclose(many[0][0], mag, rtol=1e-12)
+        np.testing.assert_allclose(many[1][0], acc, rtol=1e-12)
+    # The drift is what random_thermal_truth promises: offsets 1-5 nT/degC (+ quadratic),
+    # sensitivities 20-100 ppm/degC, misalignments about 0.001 deg/degC.
+    c = truth.mag.temperature
+    assert all(1.0 <= abs(c[f"offset_{a}"][0]) <= 5.0 for a in "xyz")
+    assert all(c[f"offset_{a}"][1] != 0 for a in "xyz")
+    assert all(20e-6 <= abs(c[f"sensitivity_{a}"][0]) <= 100e-6 for a in "xyz")
+    assert all(abs(np.degrees(c[f"misalignment_{n}"][0])) < 0.005 for n in ("xy", "zx"))
+
+
+def test_thermal_truth_json_round_trip_and_documented_units():
+    import json
+
+    from calibration.synthetic import random_thermal_truth
+
+    truth = random_thermal_truth(np.random.default_rng(9))
+    d = json.loads(truth.to_json())
+    assert d["version"] == 2 and d["t_ref_c"] == 25.0
+    # Misalignment coefficients are written in deg/degC, the parameters in radians inside.
+    mxy = truth.mag.temperature["misalignment_xy"][0]
+    assert d["magnetometer"]["temperature"]["misalignment_xy"][0] == np.degrees(mxy)
+    back = ProbeTruth.from_json(truth.to_json())
+    for t in (25.0, 77.0, 150.0):
+        np.testing.assert_allclose(back.mag.params_at([t]), truth.mag.params_at([t]), rtol=1e-13)
+        np.testing.assert_allclose(back.acc.params_at([t]), truth.acc.params_at([t]), rtol=1e-13)
+    # A version 1 file (no temperature) still loads, temperature-independent.
+    v1 = {"schema": "magbench.probe-truth", "version": 1,
+          "magnetometer": d["magnetometer"] | {"temperature": {}},
+          "accelerometer": d["accelerometer"]}
+    assert not ProbeTruth.from_dict(v1).mag.thermal
+
+
+def test_malformed_thermal_truth_is_one_line_naming_the_field():
+    import json
+
+    import pytest
+
+    from calibration.errors import CalibrationInputError
+
+    base = json.loads(ProbeTruth.ideal().to_json())
+    cases = [
+        ({"offset_x": "fast"}, "magnetometer.temperature.offset_x: expected a list"),
+        ({"offset_x": []}, "magnetometer.temperature.offset_x: expected a list"),
+        ({"offset_x": [1.0, True]}, "magnetometer.temperature.offset_x: expected a list"),
+        ({"offset_x": [1, 2, 3, 4, 5]}, "expected a list of 1 to 4"),
+        ({"offset_q": [1.0]}, "magnetometer.temperature.offset_q: unknown parameter"),
+        ({"sensitivity_x": [-0.01]}, "sensitivity reaches zero"),
+        ([1, 2], "magnetometer.temperature: expected an object"),
+    ]
+    for temp, message in cases:
+        doc = json.loads(json.dumps(base))
+        doc["magnetometer"]["temperature"] = temp
+        with pytest.raises(CalibrationInputError) as info:
+            ProbeTruth.from_dict(doc, "t.json")
+        assert message in str(info.value) and "\n" not in str(info.value)
+        assert str(info.value).startswith("t.json: ")
+    doc = json.loads(json.dumps(base))
+    doc["t_ref_c"] = "warm"
+    with pytest.raises(CalibrationInputError, match="t_ref_c"):
+        ProbeTruth.from_dict(doc, "t.json")
