@@ -293,3 +293,22 @@ def test_a_v1_result_corrects_readings_without_a_range():
     assert out.valid_c is None and not out.out_of_range.any()
     err = np.degrees(np.angle(np.exp(1j * (out.azimuth - r.alpha - old.alpha0))))
     assert np.sqrt(np.mean(err**2)) < 0.1
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(-60.0, 60.0))
+def test_temperature_terms_of_a_temperature_independent_probe_vanish(seed, alpha0_deg):
+    # Noiseless: the degree-(1,1,1) fit must put the whole truth in the constant terms,
+    # identical to the room-temperature fit of the same readings.
+    rng = np.random.default_rng(seed)
+    truth = random_truth(rng)
+    probe = SyntheticProbe(truth, Noise(0.0, 0.0), rng=rng, reference=TRUE, alpha0_deg=alpha0_deg)
+    r = concatenate([probe.readings(standard_36(), 1, temp_c=t) for t in (25.0, 90.0, 150.0)])
+    room = fit(r, FieldReference(50_000.0, 64.0), degrees=Degrees())
+    lin = fit(r, FieldReference(50_000.0, 64.0), degrees=Degrees(1, 1, 1))
+    th = lin.temperature.triads["magnetometer"]
+    np.testing.assert_allclose(th.coefficients[12:], 0.0, atol=1e-9)
+    np.testing.assert_allclose(lin.magnetometer.params.K, truth.mag.matrix, atol=1e-9)
+    np.testing.assert_allclose(room.magnetometer.params.K, truth.mag.matrix, atol=1e-9)
+    np.testing.assert_allclose(lin.magnetometer.offset, room.magnetometer.offset, atol=1e-6)
+    assert abs(np.degrees(lin.dip - room.dip)) < 1e-8
