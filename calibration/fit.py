@@ -351,9 +351,14 @@ def _choose_degrees(
     dt: FloatArray,
     plateaus: Plateaus,
     source: str,
+    robust: str | None,
+    f_scale: float | None,
 ) -> tuple[dict[str, Degrees], dict[str, tuple[tuple[Degrees, float], ...]]]:
     """Degrees per triad by the BIC over every combination up to AUTO_MAX_DEGREE (and one
-    below the number of plateaus), at the bench quantities of the highest-degree fit."""
+    below the number of plateaus), at the bench quantities of the highest-degree fit.
+
+    With a robust loss the highest-degree fit is robust and the BIC is computed on the
+    readings it keeps (weight >= DOWNWEIGHT_BELOW): outliers would otherwise buy degrees."""
     top = min(AUTO_MAX_DEGREE, len(plateaus) - 1)
     if top <= 0:
         return {name: Degrees() for name in raws}, {}
@@ -362,14 +367,23 @@ def _choose_degrees(
         "magnetometer", raws["magnetometer"], readings, reference, bench, a0, full.terms(), dt
     )
     _check(mag, source)
-    dip, alpha0 = mag.bench_values(_solve(mag, None, None).x)
+    sol = _solve(mag, robust, f_scale)
+    dip, alpha0 = mag.bench_values(sol.x)
     chosen: dict[str, Degrees] = {}
     table: dict[str, tuple[tuple[Degrees, float], ...]] = {}
     for name, raw in raws.items():
-        rows = []
         base = mag if name == "magnetometer" else make_problem(
             name, raw, readings, reference, (), alpha0, full.terms(), dt
         )
+        if robust is not None:
+            w = sol.weights if name == "magnetometer" else _solve(base, robust, f_scale).weights
+            assert w is not None
+            keep = w.min(axis=1) >= DOWNWEIGHT_BELOW
+            base = make_problem(
+                name, raw[keep], readings.subset(keep), reference, (), alpha0, full.terms(),
+                dt[keep],
+            )
+        rows = []
         for o, s_, m in itertools.product(range(top + 1), repeat=3):
             d = Degrees(o, s_, m)
             tri = base.with_terms(d.terms(), (), dip, alpha0)
@@ -479,7 +493,7 @@ def fit(
     if asked is None:
         assert dt is not None and plateaus is not None
         per_triad, selection = _choose_degrees(
-            raws, readings, reference, bench, a0, dt, plateaus, source
+            raws, readings, reference, bench, a0, dt, plateaus, source, robust, f_scale
         )
     else:
         if plateaus is not None:

@@ -160,6 +160,9 @@ def concatenate(parts: list[Readings]) -> Readings:
         arrays = [getattr(p, name) for p in parts]
         return None if any(a is None for a in arrays) else np.concatenate(arrays)
 
+    rows = cat("row")
+    if rows is not None and np.unique(rows).size != rows.size:
+        rows = None  # parts numbered alike (e.g. synthetic): number the readings afresh
     return Readings(
         alpha=np.concatenate([p.alpha for p in parts]),
         theta=np.concatenate([p.theta for p in parts]),
@@ -168,5 +171,5 @@ def concatenate(parts: list[Readings]) -> Readings:
         acc=cat("acc"),
         temp_c=cat("temp_c"),
         attitude_id=cat("attitude_id"),
-        row=cat("row"),
+        row=rows,
     )

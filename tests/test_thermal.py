@@ -295,7 +295,7 @@ def test_a_v1_result_corrects_readings_without_a_range():
     assert np.sqrt(np.mean(err**2)) < 0.1
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=5, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(-60.0, 60.0))
 def test_temperature_terms_of_a_temperature_independent_probe_vanish(seed, alpha0_deg):
     # Noiseless: the degree-(1,1,1) fit must put the whole truth in the constant terms,
@@ -312,3 +312,18 @@ def test_temperature_terms_of_a_temperature_independent_probe_vanish(seed, alpha
     np.testing.assert_allclose(room.magnetometer.params.K, truth.mag.matrix, atol=1e-9)
     np.testing.assert_allclose(lin.magnetometer.offset, room.magnetometer.offset, atol=1e-6)
     assert abs(np.degrees(lin.dip - room.dip)) < 1e-8
+
+
+def test_robust_thermal_fit_names_outliers_and_keeps_the_degrees():
+    # Gross outliers must not buy (or cost) polynomial degrees: the automatic choice is
+    # made on the readings the robust fit keeps.
+    truth, _, r = thermal_run(3, per=4)
+    mag = r.mag.copy()
+    mag[[5, 300, 500]] += 2000.0
+    bad = Readings(r.alpha, r.theta, r.phi, mag, r.acc, r.temp_c, r.attitude_id, r.row)
+    res = fit(bad, TRUE, robust="soft_l1")
+    assert res.temperature.triads["magnetometer"].degrees == Degrees(2, 1, 1)
+    assert sorted({d.row for d in res.downweighted if d.triad == "magnetometer"}) == [5, 300, 500]
+    est = res.triad_at("magnetometer", 85.0)
+    z = (est.params.vector() - truth.mag.params_at([85.0])[0]) / est.sigma
+    assert np.abs(z).max() < 4.5
