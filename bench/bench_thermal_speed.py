@@ -24,13 +24,16 @@ from calibration.fit import fit  # noqa: E402
 from calibration.thermal import Degrees  # noqa: E402
 
 
-def timed(f, repeats: int) -> float:
-    ts = []
+def timed(f, repeats: int) -> tuple[float, float]:
+    """Median wall time and median CPU time of this process (on a shared machine the CPU
+    time is what the call costs; the wall time adds waiting for a core)."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu))
 
 
 def main() -> int:
@@ -45,11 +48,16 @@ def main() -> int:
     corr = timed(lambda: correct(res, r), repeats)
     print(f"{len(r)} readings ({len(FITTED_C)} plateaus x 36 attitudes x 50), median of "
           f"{repeats}:")
-    print(f"  joint fit, automatic degrees + plateau diagnostics: {1000 * auto:.0f} ms "
-          f"(target < 1000 ms: {'met' if auto < 1.0 else 'MISSED'})")
-    print(f"  joint fit, degrees 2,1,1 given (+ diagnostics):     {1000 * given:.0f} ms")
-    print(f"  room-temperature fit of one plateau (1800 readings): {1000 * plateau:.0f} ms")
-    print(f"  correct() of {len(r)} readings:                      {1000 * corr:.1f} ms")
+    print(f"  {'':52} {'wall ms':>8} {'cpu ms':>8}")
+    for label, (w, c) in (
+        ("joint fit, automatic degrees + plateau diagnostics", auto),
+        ("joint fit, degrees 2,1,1 given (+ diagnostics)", given),
+        ("room-temperature fit of one plateau (1800 readings)", plateau),
+        (f"correct() of {len(r)} readings", corr),
+    ):
+        print(f"  {label:52} {1000 * w:8.0f} {1000 * c:8.0f}")
+    print(f"target: joint fit under 1000 ms: {'met' if auto[0] < 1.0 else 'MISSED'} (wall), "
+          f"{'met' if auto[1] < 1.0 else 'MISSED'} (cpu)")
     return 0
 
 

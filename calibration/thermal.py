@@ -265,7 +265,7 @@ def refuse_unsupported(
     ]
     names = tuple(t.label(tri) for tri in triads for t in terms)
     need = max(getattr(degrees, g) for g in groups) + 1
-    lower = ", ".join(f"the {g} degree to {max(n - 1, 0)}" for g in groups)
+    lower = f"the {' and '.join(groups)} degree{'s' if len(groups) > 1 else ''} to {max(n - 1, 0)}"
     shown = ", ".join(
         f"{g} (degree {getattr(degrees, g)})" for g in groups
     )
