@@ -79,6 +79,7 @@ class TriadProblem:
             onehot[np.arange(sel.size), pw] = 1.0
             self._rows.append((sel, cols, pw, onehot))
         self._kmask = np.array([t.col < 3 for t in self.terms])
+        self._P = self.dt_read[:, None] ** np.arange(D)[None, :]  # (N, D) powers per reading
 
     @property
     def n_att(self) -> int:
@@ -226,29 +227,25 @@ class TriadProblem:
         return float(np.sum(self.res_means(x) ** 2)) + self.within
 
     # Per-reading form, for robust losses and statistics.
-    def _design(self, V: FloatArray, dt: FloatArray, i: int, offsets: bool = True) -> FloatArray:
+    def _design(self, V: FloatArray, i: int, offsets: bool = True) -> FloatArray:
+        """Regressors of output row i per reading (V per reading), (N, n_i)."""
         _, cols, pw, _ = self._rows[i]
-        return np.asarray(self._aug(V, offsets)[:, cols] * dt[:, None] ** pw[None, :])
-
-    def _predict(self, x: FloatArray, V: FloatArray, dt: FloatArray) -> FloatArray:
-        out = np.empty((V.shape[0], 3))
-        for i, (sel, _, _, _) in enumerate(self._rows):
-            out[:, i] = self._design(V, dt, i) @ x[sel]
-        return out
+        return np.asarray(self._aug(V, offsets)[:, cols] * self._P[:, pw])
 
     def res_readings(self, x: FloatArray) -> FloatArray:
         V, _ = self.vectors(*self.bench_values(x))
-        return (self.raw - self._predict(x, V[self.idx], self.dt_read)).ravel()
+        beta = self._beta(x, self._aug(V))[self.idx]  # (N, 3, D)
+        return (self.raw - np.einsum("nik,nk->ni", beta, self._P)).ravel()
 
     def jac_readings(self, x: FloatArray) -> FloatArray:
         V, dV = self.vectors(*self.bench_values(x))
-        Vr, dt = V[self.idx], self.dt_read
+        Vr = V[self.idx]
         n = Vr.shape[0]
         J = np.zeros((n, 3, self.p))
         for i, (sel, _, _, _) in enumerate(self._rows):
-            J[:, i, sel] = -self._design(Vr, dt, i)
+            J[:, i, sel] = -self._design(Vr, i)
             for k, d in enumerate(dV):
-                J[:, i, self.n_terms + k] = -(self._design(d[self.idx], dt, i, False) @ x[sel])
+                J[:, i, self.n_terms + k] = -(self._design(d[self.idx], i, False) @ x[sel])
         return J.reshape(3 * n, self.p)
 
     def param_names(self) -> list[str]:
