@@ -10,6 +10,10 @@ free: a common scale of the field is absorbed by the three sensitivities.
 
 The robust option (``"soft_l1"`` or ``"huber"``) refits on per-reading residuals with that
 loss and names the readings it down-weighted.
+
+With readings at several temperatures each of K and o is a polynomial in the probe's
+temperature (`calibration.thermal`); the problem, whatever its terms, is
+`calibration.triad_problem.TriadProblem`, so the room-temperature fit is its degree-0 case.
 """
 
 from __future__ import annotations
