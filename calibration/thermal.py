@@ -116,7 +116,10 @@ class Degrees:
         """Inverse of `to_dict`."""
         if not isinstance(d, dict) or set(d) != set(GROUPS):
             raise CalibrationInputError(f"{where}: degrees: expected {', '.join(GROUPS)}")
-        return cls(**{g: d[g] for g in GROUPS})
+        try:
+            return cls(**{g: d[g] for g in GROUPS})
+        except CalibrationInputError as exc:
+            raise CalibrationInputError(f"{where}: {exc}") from None
 
     def __str__(self) -> str:
         return ", ".join(f"{g} {getattr(self, g)}" for g in GROUPS)

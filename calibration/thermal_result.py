@@ -155,7 +155,10 @@ class ThermalTriad:
             )
         if not np.all(np.isfinite(values)) or not np.all(np.isfinite(cov)):
             raise CalibrationInputError(f"{w}: coefficients and covariance must be finite")
-        return cls(name, degrees, values, cov, t_ref_c)
+        try:
+            return cls(name, degrees, values, cov, t_ref_c)
+        except CalibrationInputError as exc:
+            raise CalibrationInputError(f"{where}: temperature.{exc}") from None
 
 
 @dataclass(frozen=True)
@@ -293,5 +296,11 @@ class TemperatureModel:
         }
         if "magnetometer" not in triads:
             raise CalibrationInputError(f"{where}: temperature: missing field 'magnetometer'")
-        plateaus = tuple(PlateauFit.from_dict(p, where) for p in d.get("plateaus", []))
-        return cls(t_ref, (lo, hi), choice, triads, plateaus, selection)
+        listed = d.get("plateaus", [])
+        if not isinstance(listed, list):
+            raise CalibrationInputError(f"{where}: temperature.plateaus: expected a list")
+        plateaus = tuple(PlateauFit.from_dict(p, where) for p in listed)
+        try:
+            return cls(t_ref, (lo, hi), choice, triads, plateaus, selection)
+        except CalibrationInputError as exc:
+            raise CalibrationInputError(f"{where}: {exc}") from None

@@ -327,3 +327,32 @@ def test_robust_thermal_fit_names_outliers_and_keeps_the_degrees():
     est = res.triad_at("magnetometer", 85.0)
     z = (est.params.vector() - truth.mag.params_at([85.0])[0]) / est.sigma
     assert np.abs(z).max() < 4.5
+
+
+def _paths(o, p=()):
+    yield p
+    if isinstance(o, dict):
+        for k, v in o.items():
+            yield from _paths(v, p + (k,))
+    elif isinstance(o, list) and o:
+        yield from _paths(o[0], p + (0,))
+
+
+def test_every_field_of_a_damaged_temperature_block_gives_one_line():
+    _, _, r = thermal_run(8, per=2)
+    doc = fit(r, TRUE).to_dict()
+    hostile = [None, "x", -1, 1e308, float("nan"), [], {}, [1], True]
+    for path in _paths(doc["temperature"]):
+        for value in hostile:
+            d = json.loads(json.dumps(doc))
+            if not path:
+                d["temperature"] = value
+            else:
+                o = d["temperature"]
+                for k in path[:-1]:
+                    o = o[k]
+                o[path[-1]] = value
+            try:
+                CalibrationResult.from_dict(d, "r.json")
+            except CalibrationInputError as exc:
+                assert "\n" not in str(exc) and str(exc).startswith("r.json: "), (path, value)
