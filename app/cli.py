@@ -16,6 +16,7 @@ from app.errors import USER_ERRORS
 # sets `func(args) -> int` as the handler.
 COMMANDS: list[str] = [
     "fit",
+    "correct",
     "sim",
     "run",
     "resume",

@@ -2,6 +2,10 @@
 
 from app.fitting import fit_file
 result = fit_file("readings.csv", total_nt=50_000, dip_deg=65, out="result.json")
+
+from app.fitting import correct_file, range_warning
+corrected = correct_file("result.json", "held.csv", out="corrected.csv")
+print(range_warning(corrected, "held.csv") or "all readings within the calibrated range")
 """
 
 from __future__ import annotations
@@ -9,13 +13,15 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
+from calibration.correct import Corrected, correct
 from calibration.errors import CalibrationInputError
 from calibration.fit import ROBUST_CHOICES, fit, parse_free
-from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
+from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
 from calibration.readings import Readings
-from calibration.readings_csv import parse_readings_csv
+from calibration.readings_csv import format_corrected_csv, parse_readings_csv
 from calibration.reference import STANDARD_GRAVITY, FieldReference
 from calibration.result import CalibrationResult
+from calibration.thermal import T_REF_C, Degrees, parse_degrees
 from procedures.outputs import check_output, write_atomic
 
 
@@ -62,14 +68,24 @@ def fit_file(
     gravity: float = STANDARD_GRAVITY,
     alpha0_deg: float = 0.0,
     out: str | Path | None = None,
+    degrees: Degrees | str | None = "auto",
+    t_ref_c: float = T_REF_C,
 ) -> CalibrationResult:
-    """Fit the readings in a CSV file; write the result to ``out`` when given."""
+    """Fit the readings in a CSV file; write the result to ``out`` when given.
+
+    ``degrees``: the temperature model (calibration.thermal.parse_degrees): ``"auto"`` (the
+    information criterion chooses when the file spans two or more temperature plateaus,
+    else the room-temperature model), ``"2,1,1"`` or ``"offset=2,sensitivity=1"``;
+    ``t_ref_c`` is the polynomials' reference temperature, deg C."""
     reference = FieldReference(
         TOTAL_FIELD_NT.check(total_nt, "total_nt"),
         DIP_DEG.check(dip_deg, "dip_deg"),
         GRAVITY_MS2.check(gravity, "gravity"),
     )
     ALPHA0_DEG.check(alpha0_deg, "alpha0_deg")
+    TEMPERATURE_C.check(t_ref_c, "t_ref_c")
+    if isinstance(degrees, str):  # option mistakes before the file's
+        degrees = parse_degrees(degrees)
     free = parse_free(free)  # option mistakes before the file's
     if robust is not None and robust not in ROBUST_CHOICES:
         raise CalibrationInputError(f"robust: unknown loss {robust!r}")
@@ -83,7 +99,51 @@ def fit_file(
         robust=robust,
         alpha0_deg=alpha0_deg,
         source=str(readings_csv),
+        degrees=degrees,
+        t_ref_c=t_ref_c,
     )
     if out is not None:
         save_result(result, out, inputs=[readings_csv])
     return result
+
+
+def correct_file(
+    result_json: str | Path, readings_csv: str | Path, out: str | Path | None = None
+) -> Corrected:
+    """Apply RESULT.json (room-temperature or thermal) to the readings in a CSV file; write
+    CORRECTED.csv (docs/corrected-csv.md) atomically to ``out`` when given, never over
+    either input. Rows outside the calibration's temperature range are flagged
+    (`Corrected.out_of_range`; `range_warning` says it in one line), not refused."""
+    inputs = [
+        ("the calibration being applied", result_json),
+        ("the readings being corrected", readings_csv),
+    ]
+    if out is not None:  # refused before reading anything
+        check_output(out, inputs)
+    result = load_result(result_json)
+    readings = load_readings(readings_csv)
+    corrected = correct(result, readings, source=str(readings_csv))
+    if out is not None:
+        write_atomic(out, format_corrected_csv(readings, corrected), inputs)
+    return corrected
+
+
+def range_warning(corrected: Corrected, source: str) -> str | None:
+    """One line when some readings lie outside the calibration's temperature range (or have
+    no temperature where it has one); None when all are inside."""
+    n_out = corrected.n_out_of_range
+    if n_out == 0:
+        return None
+    n = corrected.out_of_range.size
+    assert corrected.valid_c is not None  # only a range flags readings
+    lo, hi = corrected.valid_c
+    span = f"the calibration's temperature range {lo:.1f} to {hi:.1f} deg C"
+    if corrected.temp_c is None:
+        what = f"have no temperature (column temp_c) to check against {span}"
+    else:
+        t = corrected.temp_c[corrected.out_of_range]
+        what = f"lie outside {span} (theirs: {t.min():.1f} to {t.max():.1f} deg C)"
+    return (
+        f"{source}: {n_out} of {n} readings {what}; flagged out_of_range=1, "
+        "corrected by extrapolation"
+    )

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from calibration.correct import Corrected
 from calibration.errors import CalibrationInputError
 from calibration.limits import RAW_READING, TEMPERATURE_C, TURN_ANGLE_DEG, ZENITH_DEG, Range
 from calibration.readings import Readings
@@ -153,4 +154,46 @@ def format_readings_csv(readings: Readings) -> str:
     out.write(",".join(cols) + "\n")
     for row in data:
         out.write(",".join(repr(float(v)) for v in row) + "\n")
+    return out.getvalue()
+
+
+#: Columns of CORRECTED.csv (docs/corrected-csv.md), in order; the acc columns only when the
+#: calibration has an accelerometer.
+CORRECTED_ID = ("line", "attitude", "alpha_deg", "theta_deg", "phi_deg")
+CORRECTED_MAG = ("mx_nt", "my_nt", "mz_nt")
+CORRECTED_ACC = ("ax_ms2", "ay_ms2", "az_ms2")
+CORRECTED_TAIL = ("azimuth_deg", "zenith_deg", "toolface_deg", "temp_c", "out_of_range")
+
+
+def _field(v: float) -> str:
+    # An unknown temperature is an empty field, as a reader of the input would expect.
+    return repr(float(v)) if math.isfinite(v) else ""
+
+
+def format_corrected_csv(readings: Readings, corrected: Corrected) -> str:
+    """CSV text of ``corrected`` (calibration.correct) row by row with the identity of the
+    reading it came from: its input line (or its index when it has none), its attitude and
+    commanded angles; angles in degrees, full float precision; ``out_of_range`` 1 or 0."""
+    n = len(readings)
+    cols = [*CORRECTED_ID, *CORRECTED_MAG]
+    if corrected.acc is not None:
+        cols += CORRECTED_ACC
+    cols += CORRECTED_TAIL
+    line = readings.row if readings.row is not None else np.arange(n)
+    attitude = readings.attitude_id if readings.attitude_id is not None else np.zeros(n, int)
+    # Commanded angles were degrees to begin with: undo the float noise of rad -> deg.
+    commanded = np.round(
+        np.degrees(np.column_stack([readings.alpha, readings.theta, readings.phi])), 9
+    )
+    vectors = corrected.mag if corrected.acc is None else np.hstack([corrected.mag, corrected.acc])
+    angles = np.column_stack([corrected.azimuth_deg, corrected.zenith_deg, corrected.toolface_deg])
+    temp = corrected.temp_c if corrected.temp_c is not None else readings.temp_c
+    out = io.StringIO()
+    out.write(",".join(cols) + "\n")
+    for k in range(n):
+        fields = [str(int(line[k])), str(int(attitude[k]))]
+        fields += [_field(v) for v in (*commanded[k], *vectors[k], *angles[k])]
+        fields.append("" if temp is None else _field(temp[k]))
+        fields.append("1" if corrected.out_of_range[k] else "0")
+        out.write(",".join(fields) + "\n")
     return out.getvalue()

@@ -10,10 +10,12 @@ import numpy as np
 
 from app.fitting import fit_file, load_readings
 from calibration.error_model import PARAM_NAMES
+from calibration.errors import CalibrationInputError
 from calibration.fit import FREE_CHOICES, ROBUST_CHOICES
-from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
+from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
 from calibration.reference import STANDARD_GRAVITY
 from calibration.result import CalibrationResult
+from calibration.thermal import T_REF_C, parse_degrees
 from calibration.verify import verify
 
 
@@ -49,6 +51,21 @@ def register(subparsers: Any) -> None:
         default=0.0,
         metavar="A",
         help="bench azimuth zero vs magnetic north, deg (start value if free)",
+    )
+    p.add_argument(
+        "--degrees",
+        default="auto",
+        metavar="auto|O,S,M|offset=O,sensitivity=S,misalignment=M",
+        help="temperature model: polynomial degree in T - T_ref of each parameter group "
+        "(default auto: chosen by an information criterion when the readings span two or more "
+        "temperature plateaus, else the room-temperature model)",
+    )
+    p.add_argument(
+        "--t-ref-c",
+        type=float,
+        default=T_REF_C,
+        metavar="T",
+        help=f"reference temperature of the polynomials, deg C (default {T_REF_C:g})",
     )
     p.add_argument("--out", required=True, metavar="RESULT.json", help="result file to write")
     p.set_defaults(func=run)
@@ -98,6 +115,7 @@ def summary(result: CalibrationResult, source: str, verification: dict[str, Any]
                 )
         M = t.matrix
         lines.append("  correction M: " + "; ".join(" ".join(f"{v:.6f}" for v in row) for row in M))
+    lines.append(temperature_line(result))
     if verification is not None:
         b, a = verification["before"], verification["after"]
         parts = []
@@ -122,6 +140,20 @@ def summary(result: CalibrationResult, source: str, verification: dict[str, Any]
     return "\n".join(lines)
 
 
+def temperature_line(result: CalibrationResult) -> str:
+    """Which temperature model was fitted: degrees per triad, T_ref, validity range."""
+    tm = result.temperature
+    if tm is None:
+        return "temperature model: none (readings without temp_c; valid at the bench's temperature)"
+    how = "chosen by BIC" if tm.choice == "bic" else "given"
+    degrees = "; ".join(f"{name} {t.degrees}" for name, t in tm.triads.items())
+    kind = "room-temperature (degree 0)" if tm.constant else "thermal"
+    return (
+        f"temperature model: {kind}, degrees {degrees} ({how}); T_ref {tm.t_ref_c:g} deg C; "
+        f"valid {tm.valid_c[0]:.1f} to {tm.valid_c[1]:.1f} deg C"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of `magbench fit`."""
     # Each option against its physical range, named as typed (inf, nan, 1e308 are floats).
@@ -130,8 +162,13 @@ def run(args: argparse.Namespace) -> int:
         ("--dip-deg", args.dip_deg, DIP_DEG),
         ("--gravity", args.gravity, GRAVITY_MS2),
         ("--alpha0-deg", args.alpha0_deg, ALPHA0_DEG),
+        ("--t-ref-c", args.t_ref_c, TEMPERATURE_C),
     ):
         rng.check(value, option)
+    try:
+        degrees = parse_degrees(args.degrees)
+    except CalibrationInputError as exc:
+        raise CalibrationInputError(f"--{exc}") from None
     free = () if args.free.strip().lower() in ("none", "") else args.free
     result = fit_file(
         args.readings,
@@ -142,6 +179,8 @@ def run(args: argparse.Namespace) -> int:
         gravity=args.gravity,
         alpha0_deg=args.alpha0_deg,
         out=args.out,
+        degrees=degrees,
+        t_ref_c=args.t_ref_c,
     )
     v = verify(load_readings(args.readings), result).summary()
     print(summary(result, args.readings, v))
