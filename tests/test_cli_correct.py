@@ -84,6 +84,12 @@ def test_fit_of_a_thermal_csv_says_which_model(thermal):
     assert 24.0 < lo < 26.0 and 149.0 < hi < 151.0
     res = CalibrationResult.from_json(result.read_text())
     assert res.temperature is not None and not res.temperature.constant
+    # The fit's own check corrects each reading at its temperature: azimuth at noise level
+    # (10 nT on a 21000 nT horizontal field is 0.03 deg), not the T_ref constants' error.
+    check = next(x for x in stdout.splitlines() if "RMS before -> after" in x)
+    assert "each corrected at its own temperature" in check
+    after = float(check.split("azimuth ")[1].split(" -> ")[1].split(" deg")[0])
+    assert after < 0.1
 
 
 def test_correct_held_out_temperature_to_the_noise_floor(thermal):

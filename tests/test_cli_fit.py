@@ -149,3 +149,31 @@ def test_missing_file_and_bad_options(tmp_path):
     assert p.returncode == 2 and "absorbed by the sensitivities" in p.stderr
     p = run(tmp_path / "nope.csv", "--field-nt", "lots", "--dip-deg", 65, "--out", tmp_path / "o")
     assert p.returncode == 2 and "--field-nt" in p.stderr
+
+
+def test_summary_names_the_temperature_model(probe_csv, tmp_path):
+    d, path, _ = probe_csv
+    out = tmp_path / "r.json"
+    p = run(path, "--field-nt", 50000, "--dip-deg", 65, "--out", out)
+    assert p.returncode == 0, p.stderr
+    # One temperature plateau: the automatic choice is the room-temperature model, valid
+    # over the temperatures the readings span.
+    line = next(x for x in p.stdout.splitlines() if x.startswith("temperature model:"))
+    assert "room-temperature (degree 0)" in line and "T_ref 25 deg C" in line
+    # A temperature model on one plateau is refused: one line, nothing written.
+    p = run(
+        path,
+        "--field-nt",
+        50000,
+        "--dip-deg",
+        65,
+        "--degrees",
+        "1,0,0",
+        "--out",
+        out.with_suffix(".x"),
+    )
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    assert "1 temperature plateau" in p.stderr and not out.with_suffix(".x").exists()
+    for bad in ("nan", "inf", "400"):
+        p = run(path, "--field-nt", 50000, "--dip-deg", 65, "--t-ref-c", bad, "--out", out)
+        assert p.returncode == 2 and p.stderr.startswith("magbench: error: --t-ref-c: ")

@@ -9,14 +9,16 @@ from typing import Any
 import numpy as np
 
 from app.fitting import fit_file, load_readings
+from calibration.correct import correct
 from calibration.error_model import PARAM_NAMES
 from calibration.errors import CalibrationInputError
 from calibration.fit import FREE_CHOICES, ROBUST_CHOICES
 from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
+from calibration.readings import Readings
 from calibration.reference import STANDARD_GRAVITY
 from calibration.result import CalibrationResult
 from calibration.thermal import T_REF_C, parse_degrees
-from calibration.verify import verify
+from calibration.verify import QUANTITIES, angle_errors, verify
 
 
 def register(subparsers: Any) -> None:
@@ -75,6 +77,33 @@ def _deg(x: float) -> float:
     return math.degrees(x)
 
 
+def thermal_errors(readings: Readings, result: CalibrationResult) -> dict[str, Any]:
+    """RMS errors before and after correction of every fitted reading, each corrected at its
+    own temperature (calibration.verify applies the constants at T_ref, and groups the same
+    commanded attitude at every plateau into one)."""
+    c = correct(result, readings)
+    ref = result.reference
+    a3 = c.acc if c.acc is not None else readings.acc
+    out: dict[str, Any] = {}
+    for label, b3, acc in (("before", readings.mag, readings.acc), ("after", c.mag, a3)):
+        errs = angle_errors(
+            readings.alpha,
+            readings.theta,
+            readings.phi,
+            b3,
+            acc,
+            result.alpha0,
+            ref.total_nt,
+            result.dip,
+        )
+        out[label] = {}
+        for q in QUANTITIES:
+            x = errs.get(q)
+            x = x[np.isfinite(x)]
+            out[label][q] = {"rms": float(np.sqrt(np.mean(x**2))) if x.size else math.nan}
+    return out
+
+
 def summary(result: CalibrationResult, source: str, verification: dict[str, Any] | None) -> str:
     """Readable summary of a result."""
     ref = result.reference
@@ -128,7 +157,13 @@ def summary(result: CalibrationResult, source: str, verification: dict[str, Any]
         ):
             if np.isfinite(a[q]["rms"]):
                 parts.append(f"{q} {b[q]['rms']:.4g} -> {a[q]['rms']:.4g} {unit}")
-        lines.append("at the fitted attitudes, RMS before -> after: " + ", ".join(parts))
+        thermal = result.temperature is not None and not result.temperature.constant
+        where = (
+            "at the fitted readings, each corrected at its own temperature"
+            if thermal
+            else "at the fitted attitudes"
+        )
+        lines.append(f"{where}, RMS before -> after: " + ", ".join(parts))
     if result.robust:
         n = len(result.downweighted)
         shown = ", ".join(
@@ -182,7 +217,11 @@ def run(args: argparse.Namespace) -> int:
         degrees=degrees,
         t_ref_c=args.t_ref_c,
     )
-    v = verify(load_readings(args.readings), result).summary()
+    readings = load_readings(args.readings)
+    if result.temperature is not None and not result.temperature.constant:
+        v = thermal_errors(readings, result)
+    else:
+        v = verify(readings, result).summary()
     print(summary(result, args.readings, v))
     print(f"wrote {args.out}")
     return 0
