@@ -228,9 +228,17 @@ def test_never_writes_over_its_inputs(thermal, tmp_path):
     before = held_csv.read_bytes(), result.read_bytes()
     link = tmp_path / "alias.csv"
     link.symlink_to(held_csv)
-    for target in (held_csv, result, link):
+    hard = held_csv.parent / "hard.json"
+    if not hard.exists():
+        hard.hardlink_to(result)
+    for target, what in (
+        (held_csv, "the readings being corrected"),
+        (result, "the calibration being applied"),
+        (link, "the readings being corrected"),
+        (hard, "the calibration being applied"),
+    ):
         p = magbench("correct", result, held_csv, "--out", target)
-        one_error_line(p)
+        one_error_line(p, f"is {what}; refusing to write over it")
     assert (held_csv.read_bytes(), result.read_bytes()) == before
 
 
