@@ -257,3 +257,16 @@ def test_bad_input_is_one_line_naming_file_line_column(thermal, tmp_path):
     one_error_line(magbench("correct", broken, held_csv, "--out", out), "broken.json")
     one_error_line(magbench("correct", tmp_path / "nope.json", held_csv, "--out", out), "nope.json")
     assert not out.exists()
+
+
+def test_python_api_gives_what_the_command_wrote(thermal, tmp_path):
+    from app.fitting import correct_file, range_warning
+
+    _, _, _, held, held_csv, result, _ = thermal
+    out = tmp_path / "api.csv"
+    c = correct_file(result, held_csv, out=out)
+    p = magbench("correct", result, held_csv, "--out", tmp_path / "cli.csv")
+    assert p.returncode == 0
+    assert out.read_text() == (tmp_path / "cli.csv").read_text()
+    assert c.n_out_of_range == len(held) // 2
+    assert f"magbench: warning: {range_warning(c, str(held_csv))}" == p.stderr.strip()
