@@ -37,7 +37,8 @@ from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
-from procedures.store import SessionFile, SessionStore, Store, default_db_path
+from procedures.store import SessionFile, Store
+from procedures.store import select as store_select
 
 
 @dataclass(frozen=True)
@@ -62,9 +63,16 @@ class CalibrationOutcome:
         return 2
 
 
-def open_store(db: str | Path | None = None, create: bool = True) -> SessionStore:
-    """The session store at `db` (default: one file in the user's data directory)."""
-    return SessionStore(default_db_path() if db is None else db, create=create)
+def open_store(db: str | Path | None = None, create: bool = True) -> Store:
+    """The session store `db` names: an SQLite file, or a PostgreSQL database by its
+    ``postgresql://`` URL (default: MAGBENCH_DB, else one file in the user's data
+    directory)."""
+    return store_select.open_store(db, create=create)
+
+
+def _as_store(db: str | Path | Store | None, create: bool) -> Store:
+    """An open store as given, or the one `db` names."""
+    return db if db is not None and not isinstance(db, str | Path) else open_store(db, create)
 
 
 def session_lock(store: Store, session_id: int) -> AbstractContextManager[None]:
@@ -280,7 +288,7 @@ def ready_bench(turntable: Any, probe: Any, procedure: Procedure,
 
 
 def prepare_session(
-    store: SessionStore,
+    store: Store,
     turntable: Any,
     probe: Any,
     bench: Bench,
@@ -325,7 +333,7 @@ def prepare_session(
 
 
 def engine_for(
-    store: SessionStore,
+    store: Store,
     session_id: int,
     turntable: Any,
     probe: Any,
@@ -345,7 +353,7 @@ def engine_for(
                   b.kinematics, listeners, move_timeout_s=move_timeout_s)
 
 
-def session_started(store: SessionStore, session_id: int,
+def session_started(store: Store, session_id: int,
                     resumed_at: int | None = None) -> SessionStarted:
     """The event that opens a run or a resumed run of a session."""
     info = store.session(session_id)
@@ -354,7 +362,7 @@ def session_started(store: SessionStore, session_id: int,
                           attitudes=len(store.plan(session_id)), resumed_at=resumed_at)
 
 
-def prepare_resume(store: SessionStore, session_id: int, turntable: Any, probe: Any,
+def prepare_resume(store: Store, session_id: int, turntable: Any, probe: Any,
                    on_message: Callable[[str], None] | None = None, *,
                    notices: Sequence[str] = (),
                    listeners: Sequence[Listener] = ()) -> int:
@@ -426,7 +434,7 @@ def run_calibration(
     *,
     bench: str | Path | Bench | None = None,
     sim: bool | SimOptions = False,
-    db: str | Path | SessionStore | None = None,
+    db: str | Path | Store | None = None,
     operator: str | None = None,
     listeners: Sequence[Listener] = (),
     free: tuple[str, ...] | None = None,
@@ -446,7 +454,7 @@ def run_calibration(
     else:
         raise ProceduresInputError("no bench: give --bench BENCH.toml (or --sim)")
     sim_opt = (sim if isinstance(sim, SimOptions) else SimOptions()) if sim else None
-    store = db if isinstance(db, SessionStore) else open_store(db)
+    store = _as_store(db, create=True)
     dev = _connect(b, unit, sim_opt, seed)
     try:
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
@@ -466,7 +474,7 @@ def _tell(listeners: Sequence[Listener], event: Any) -> None:
         listener(event)
 
 
-def finish_run(store: SessionStore, sid: int, out: RunOutcome,
+def finish_run(store: Store, sid: int, out: RunOutcome,
                free: tuple[str, ...] | None = None, robust: str | None = None,
                listeners: Sequence[Listener] = ()) -> CalibrationOutcome:
     """After the engine: fit and verify a completed run, or record why it cannot be fitted.
@@ -498,13 +506,13 @@ def finish_run(store: SessionStore, sid: int, out: RunOutcome,
 def resume_session(
     session: str | int,
     *,
-    db: str | Path | SessionStore | None = None,
+    db: str | Path | Store | None = None,
     listeners: Sequence[Listener] = (),
     seed: int | None = None,
     on_engine: Callable[[Engine], None] | None = None,
 ) -> CalibrationOutcome:
     """Continue a session at its first attitude not fully recorded, then fit and verify."""
-    store = db if isinstance(db, SessionStore) else open_store(db, create=False)
+    store = _as_store(db, create=False)
     sid = store.resolve(session)
     info = store.session(sid)
     status = store.status(sid)
@@ -535,12 +543,12 @@ def resume_session(
 def reanalyze(
     session: str | int,
     *,
-    db: str | Path | SessionStore | None = None,
+    db: str | Path | Store | None = None,
     free: tuple[str, ...] | None = None,
     robust: str | None = None,
 ) -> tuple[FitReport, FitReport | None]:
     """Refit a session's stored raw data as a new revision; (new, previous or None)."""
-    store = db if isinstance(db, SessionStore) else open_store(db, create=False)
+    store = _as_store(db, create=False)
     sid = store.resolve(session)
     fits = store.fits(sid)
     prev = None

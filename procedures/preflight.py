@@ -19,8 +19,9 @@ from typing import Any
 
 from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 from procedures.bench import Bench
-from procedures.errors import ProceduresInputError
+from procedures.errors import ProceduresInputError, StoreError
 from procedures.procedure import MAX_ATTITUDES, Procedure
+from procedures.store import select as store_select
 
 # Two attitudes closer than this on every axis are the same attitude, degrees.
 SAME_ATTITUDE_DEG = 1e-6
@@ -127,8 +128,10 @@ def _wrap(d: float) -> float:
 
 def store_check(path: str | Path) -> Check:
     """The session store can be written (or created): a write transaction, rolled back."""
-    p = Path(path)
     name = "session store writable"
+    if store_select.is_url(path):
+        return _database_check(name, str(path))
+    p = Path(path)
     if p.exists():
         if not p.is_file():
             return Check(name, False, f"{p} is not a file; give --db a store file")
@@ -150,6 +153,19 @@ def store_check(path: str | Path) -> Check:
     if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
         return Check(name, False, f"{p}: cannot create it in {folder}; give another --db")
     return Check(name, True, f"{p} (created on the first run)")
+
+
+def _database_check(name: str, url: str) -> Check:
+    """A PostgreSQL store: reachable and of our schema (or empty), nothing written."""
+    from procedures.store.postgres import PostgresStore, shown_url
+
+    try:
+        PostgresStore(url, create=False).close()
+    except StoreError as exc:
+        if "is an empty database" in str(exc):  # a new lab database: run creates the schema
+            return Check(name, True, f"{shown_url(url)} (schema created on the first run)")
+        return Check(name, False, str(exc))
+    return Check(name, True, shown_url(url))
 
 
 def plan_of(procedure: Procedure) -> list[tuple[str, str, float, float, float]]:

@@ -2,7 +2,7 @@
 
 `pg_server` starts one throwaway cluster for the whole run (or uses MAGBENCH_TEST_PG_URL
 if it is set) and exports its URL as MAGBENCH_TEST_PG_URL; `pg_url` gives each test a new,
-empty database on it. Where the
+empty database on it; `store` yields an SQLite and a PostgreSQL store in turn. Where the
 server cannot be started the tests that need it fail under CI (CI=true) and skip, saying
 why, elsewhere.
 """
@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from procedures.store import Store
 from tests import pg_cluster
 
 _ENV = "MAGBENCH_TEST_PG_URL"
@@ -62,3 +63,24 @@ def pg_url(pg_server: str) -> str:
     with psycopg.connect(pg_server, autocommit=True) as conn:
         conn.execute(f'CREATE DATABASE "{name}"')
     return _with_db(pg_server, name)
+
+
+@pytest.fixture(params=["sqlite", "postgres"])
+def store_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """Where a new store lives: an SQLite file, then a PostgreSQL database."""
+    if request.param == "sqlite":
+        return str(tmp_path / "s.sqlite")
+    return str(request.getfixturevalue("pg_url"))
+
+
+@pytest.fixture
+def store(store_url: str) -> Iterator[Store]:
+    """A new, empty store on each backend in turn."""
+    from procedures.store.select import open_store
+
+    s = open_store(store_url)
+    try:
+        yield s
+    finally:
+        s.close()
+

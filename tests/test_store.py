@@ -1,4 +1,5 @@
-"""The session store on real SQLite files: append-only, resumable, clear errors."""
+"""The session store on real SQLite files and a real PostgreSQL (the `store` fixture gives
+each backend in turn): append-only, resumable, clear errors."""
 
 from __future__ import annotations
 
@@ -9,13 +10,13 @@ import sys
 import pytest
 
 from procedures.errors import StoreError, UnknownSessionError
-from procedures.store import ReadingRow, SessionStore
+from procedures.store import ReadingRow, SessionStore, Store
 
 PLAN = [("a0", "fit", 0.0, 90.0, 0.0), ("a1", "fit", 90.0, 90.0, 0.0),
         ("v0", "verify", 45.0, 60.0, 30.0)]
 
 
-def new_session(store: SessionStore) -> int:
+def new_session(store: Store) -> int:
     return store.create_session(
         operator="tester", unit_serial="SN1", probe_model="MB-100", probe_serial="SN1",
         probe_firmware="1.0", bench_id="B1", bench={"id": "B1"}, procedure_name="p",
@@ -27,8 +28,7 @@ def reading(i: int) -> ReadingRow:
     return ReadingRow(1000.0 + i * 0.02, i, 20 * i, (1.0 + i, 2.0, 3.0), (0.1, 0.2, 9.8), 21.5)
 
 
-def test_attitude_complete_only_when_marked(tmp_path):
-    store = SessionStore(tmp_path / "s.sqlite")
+def test_attitude_complete_only_when_marked(store):
     sid = new_session(store)
     assert store.next_plan_index(sid) == 0
     att = store.start_attempt(sid, 0)
@@ -80,8 +80,7 @@ def test_schema_is_versioned_and_wal(tmp_path):
         SessionStore(path)
 
 
-def test_digest_changes_with_any_raw_value(tmp_path):
-    store = SessionStore(tmp_path / "a.sqlite")
+def test_digest_changes_with_any_raw_value(store):
     sid = new_session(store)
     att = store.start_attempt(sid, 0)
     store.add_readings(att, [("acquire", reading(i)) for i in range(3)])
@@ -93,8 +92,7 @@ def test_digest_changes_with_any_raw_value(tmp_path):
     assert store.raw_digest(sid) != d1
 
 
-def test_unknown_session(tmp_path):
-    store = SessionStore(tmp_path / "s.sqlite")
+def test_unknown_session(store):
     new_session(store)
     with pytest.raises(UnknownSessionError, match="no session '42'"):
         store.resolve("42")
@@ -102,9 +100,8 @@ def test_unknown_session(tmp_path):
     assert store.resolve(uid[:8]) == 1
 
 
-def test_a_uid_prefix_of_digits_only_still_finds_its_session(tmp_path):
+def test_a_uid_prefix_of_digits_only_still_finds_its_session(store):
     # uids are hex: about one in 40 starts with eight decimal digits.
-    store = SessionStore(tmp_path / "s.sqlite")
     digit_prefixed: list[tuple[int, str]] = []
     for _ in range(3000):  # P(none of 3000) ~ 1e-31
         sid = new_session(store)

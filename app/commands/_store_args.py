@@ -6,7 +6,6 @@ import argparse
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any, TextIO
 
 from procedures import events
@@ -25,12 +24,14 @@ from procedures.events import (
 )
 from procedures.fit_summary import FitSummary
 from procedures.store import default_db_path
+from procedures.store.select import DB_ENV, db_arg
 
 
 def add_db(p: argparse.ArgumentParser) -> None:
     """The --db option every store command takes after the subcommand."""
-    p.add_argument("--db", type=Path, default=None, metavar="PATH",
-                   help=f"session store (default: {default_db_path()})")
+    p.add_argument("--db", type=db_arg, default=None, metavar="PATH|URL",
+                   help="session store: an SQLite file or a postgresql:// URL "
+                        f"(default: ${DB_ENV}, else {default_db_path()})")
 
 
 def _clock(seconds: float) -> str:

@@ -39,7 +39,7 @@ def checks(args: argparse.Namespace) -> Iterator[Any]:
     from procedures.bench import load_bench
     from procedures.errors import ProceduresError
     from procedures.procedure import load_procedure
-    from procedures.store import default_db_path
+    from procedures.store.select import resolve_db
 
     Check = pf.Check
     try:
@@ -65,7 +65,7 @@ def checks(args: argparse.Namespace) -> Iterator[Any]:
             yield Check("procedure", True, f"{proc.name} ({len(proc.attitudes)} attitudes)")
             yield from pf.plan_checks(pf.plan_of(proc), tprof)
             rate = proc.acquisition.rate_hz
-    yield pf.store_check(args.db if args.db is not None else default_db_path())
+    yield pf.store_check(resolve_db(args.db))
     yield from pf.turntable_checks(tprof)
     yield from pf.probe_checks(pprof, port, rate, args.unit)
 

@@ -55,11 +55,13 @@ def export_csv(store: Any, session_id: int, role: str = "all") -> str:
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench export`."""
     from procedures.api import open_store
+    from procedures.store.select import resolve_db
 
     if args.csv is None and args.truth is None:
         raise ProceduresInputError("export: give --csv FILE (and/or --truth FILE)")
     store = open_store(args.db, create=False)
-    protected = _protected(store.path)
+    where = resolve_db(args.db)  # a database on a server has no files to protect here
+    protected = _protected(where) if isinstance(where, Path) else []
     truth_protected = protected + ([("the --csv output", args.csv)] if args.csv else [])
     if args.csv is not None:  # both refused before either is written
         check_output(args.csv, protected)

@@ -31,11 +31,13 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench sessions`."""
-    from procedures.api import open_store
-    from procedures.store import default_db_path
+    from pathlib import Path
 
-    path = args.db or default_db_path()
-    if not path.exists() and not args.session:
+    from procedures.api import open_store
+    from procedures.store.select import resolve_db
+
+    path = resolve_db(args.db)
+    if isinstance(path, Path) and not path.exists() and not args.session:
         print(f"no sessions (no store at {path} yet)")
         return 0
     store = open_store(path, create=False)

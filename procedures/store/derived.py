@@ -1,0 +1,53 @@
+"""What a store derives from its records, the same on every backend: the next attitude to
+record, a session's state and its one-line summary (read through the `Store` interface)."""
+
+from __future__ import annotations
+
+from procedures.store.interface import Store
+from procedures.store.rows import SessionSummary
+
+
+def next_plan_index(store: Store, session_id: int) -> int | None:
+    """The first plan entry not fully recorded, or None when all are."""
+    done = store.done(session_id)
+    for entry in store.plan(session_id):
+        if entry.idx not in done:
+            return entry.idx
+    return None
+
+
+def status(store: Store, session_id: int) -> str:
+    """A session's state, read from its events and records.
+
+    `complete` (all attitudes recorded and fitted), `acquired` (all recorded, no fit),
+    `running`/`interrupted` (a run segment with no stop record: still running, or
+    killed), `aborted`, `failed` (stopped on a fault), `new`.
+    """
+    events = store.events(session_id)
+    done = next_plan_index(store, session_id) is None
+    if done and store.fits(session_id):
+        return "complete"
+    last_start = max((i for i, e in enumerate(events) if e[1] == "start"), default=None)
+    if last_start is None:
+        return "acquired" if done else "new"
+    stops = [e for e in events[last_start:] if e[1] == "stop"]
+    if not stops:
+        return "interrupted"
+    state = str(stops[-1][3].get("status", "stopped"))
+    if done:
+        return "acquired"
+    return state
+
+
+def summary(store: Store, session_id: int) -> SessionSummary:
+    """A one-line view of a session for listings."""
+    fits = store.fits(session_id)
+    return SessionSummary(
+        info=store.session(session_id),
+        status=status(store, session_id),
+        n_planned=len(store.plan(session_id)),
+        n_done=len(store.done(session_id)),
+        n_readings=store.count_readings(session_id),
+        last_fit_revision=fits[-1].revision if fits else None,
+        last_fit_passed=fits[-1].passed if fits else None,
+    )

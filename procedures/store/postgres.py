@@ -1,0 +1,599 @@
+"""The PostgreSQL session store: a lab's shared database, the same semantics as SQLite's.
+
+The same schema versions (in PostgreSQL's dialect, `pg_schema`), append-only tables
+enforced by triggers in the database, readings committed in small transactions as the
+recorder drains them, and one recorder per session across every host through a
+PostgreSQL advisory lock held on its own connection (the server releases it when that
+connection dies, so a killed recorder frees its session like a killed file lock).
+
+Every fault is one StoreError line naming the store by its URL without the password:
+an unreachable server, wrong credentials, a missing database, a database of a newer
+schema, a role that may read but not write.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import threading
+import time
+import uuid
+from collections.abc import Iterable, Iterator, Sequence
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING, Any
+
+import psycopg
+from psycopg import errors as pgerrors
+from psycopg.conninfo import conninfo_to_dict
+
+from procedures.errors import StoreError, UnknownSessionError
+from procedures.store import derived, digest
+from procedures.store.interface import Store
+from procedures.store.pg_schema import APPEND_ONLY_SQLSTATE, PG_MIGRATIONS
+from procedures.store.rows import (
+    AttemptDone,
+    AttemptRecord,
+    FitRevision,
+    PlanEntry,
+    RawData,
+    ReadingRow,
+    SessionFile,
+    SessionInfo,
+    SessionSummary,
+    StoredReading,
+)
+
+# The first key of every magbench advisory lock ('magb'); the second is the session id
+# (or 0 for schema migrations), so locks of other applications never collide with ours.
+_LOCK_CLASS = 0x6D616762
+_MIGRATION_LOCK = 0
+
+_CONNECT_TIMEOUT_S = 10
+
+
+def _now_iso() -> str:
+    return datetime.now(UTC).isoformat(timespec="milliseconds")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0].strip() if text else type(exc).__name__
+
+
+def shown_url(url: str) -> str:
+    """The URL without its password (for messages, logs and `identity`)."""
+    try:
+        p = conninfo_to_dict(url)
+    except psycopg.Error:
+        return url.split("@")[-1] if "@" in url else url
+    user = f"{p['user']}@" if p.get("user") else ""
+    host = str(p.get("host") or "")
+    port = f":{p['port']}" if p.get("port") else ""
+    return f"postgresql://{user}{host}{port}/{p.get('dbname', '')}"
+
+
+class PostgresStore:
+    """A session store in a PostgreSQL database; safe to share between threads."""
+
+    def __init__(self, url: str, create: bool = True,
+                 connect_timeout: float = _CONNECT_TIMEOUT_S) -> None:
+        """Connect to `url` and bring its schema up to date (with `create`, on an empty
+        database too; without, only an existing magbench store is opened)."""
+        self._url = url
+        self.url = shown_url(url)
+        self._timeout = connect_timeout
+        self._lock = threading.RLock()
+        self._db = self._connect()
+        try:
+            self._migrate(create)
+        except BaseException:
+            self._db.close()
+            raise
+
+    @property
+    def identity(self) -> str:
+        """The database's URL without the password: the same from every bench."""
+        return self.url
+
+    # -- plumbing ---------------------------------------------------------------------
+    def _connect(self) -> psycopg.Connection[Any]:
+        try:
+            return psycopg.connect(self._url, autocommit=True,
+                                   connect_timeout=max(1, int(self._timeout)))
+        except psycopg.Error as exc:
+            raise self._fault(exc, connecting=True) from None
+
+    def _fault(self, exc: BaseException, connecting: bool = False) -> StoreError:
+        """One line saying what is wrong with the store, from psycopg's exception."""
+        where = f"session store {self.url}"
+        msg = _first_line(exc)
+        if isinstance(exc, pgerrors.InsufficientPrivilege):
+            return StoreError(f"{where}: the role may not write here ({msg}); record with a "
+                              "bench role that may insert")
+        if getattr(exc, "sqlstate", None) == APPEND_ONLY_SQLSTATE:
+            return StoreError(f"{where}: {msg}")
+        if connecting or isinstance(exc, psycopg.OperationalError):
+            low = str(exc).lower()
+            if "password authentication failed" in low or "no password supplied" in low:
+                return StoreError(f"{where}: wrong user name or password (the server refused "
+                                  "the credentials)")
+            if "does not exist" in low and "database" in low:
+                return StoreError(f"{where}: the database does not exist on the server")
+            if isinstance(exc, psycopg.ProgrammingError):  # a malformed URL
+                return StoreError(f"{where}: not a valid PostgreSQL URL ({msg})")
+            return StoreError(f"{where}: cannot reach the database server ({msg})")
+        return StoreError(f"{where}: {msg}")
+
+    @contextlib.contextmanager
+    def _errors(self) -> Iterator[None]:
+        try:
+            yield
+        except StoreError:
+            raise
+        except psycopg.Error as exc:
+            raise self._fault(exc) from exc
+
+    @contextlib.contextmanager
+    def _tx(self) -> Iterator[psycopg.Connection[Any]]:
+        """One write transaction (committed on leaving, rolled back on an exception)."""
+        with self._lock, self._errors(), self._db.transaction():
+            yield self._db
+
+    def _query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
+        with self._lock, self._errors():
+            return list(self._db.execute(sql, params).fetchall())
+
+    def _json(self, text: Any) -> Any:
+        try:
+            return json.loads(text)
+        except (TypeError, ValueError) as exc:
+            raise StoreError(f"session store {self.url} holds a stored JSON field that "
+                             f"cannot be read: {exc}") from None
+
+    def _tables(self) -> set[str]:
+        return {r[0] for r in self._db.execute(
+            "SELECT table_name FROM information_schema.tables "
+            "WHERE table_schema = current_schema()")}
+
+    def _version(self) -> int:
+        row = self._db.execute("SELECT COALESCE(MAX(version), 0) FROM schema_migrations")
+        return int(row.fetchone()[0])  # type: ignore[index]
+
+    def _migrate(self, create: bool) -> None:
+        latest = PG_MIGRATIONS[-1][0]
+        with self._errors():
+            tables = self._tables()
+            if not tables and not create:
+                raise StoreError(f"session store {self.url} is an empty database, not a "
+                                 "magbench session store (nothing was changed)")
+            if tables and "schema_migrations" not in tables:
+                raise StoreError(f"session store {self.url} is a database but not a magbench "
+                                 "session store (nothing was changed)")
+            current = self._version() if tables else 0
+            if current > latest:
+                raise StoreError(f"session store {self.url} has schema version {current}; "
+                                 f"this magbench knows up to {latest}: upgrade magbench")
+            if current == latest:
+                return
+            with self._db.transaction():
+                # Two benches opening a new database at once: one migrates, the other waits.
+                self._db.execute("SELECT pg_advisory_xact_lock(%s, %s)",
+                                 (_LOCK_CLASS, _MIGRATION_LOCK))
+                self._db.execute(
+                    "CREATE TABLE IF NOT EXISTS schema_migrations (version INTEGER PRIMARY "
+                    "KEY, description TEXT NOT NULL, applied_at TEXT NOT NULL)")
+                current = self._version()
+                for version, description, statements in PG_MIGRATIONS:
+                    if version <= current:
+                        continue
+                    for stmt in statements:
+                        self._db.execute(stmt)
+                    self._db.execute("INSERT INTO schema_migrations VALUES (%s, %s, %s)",
+                                     (version, description, _now_iso()))
+
+    def schema_version(self) -> int:
+        """The schema version of the database."""
+        with self._lock, self._errors():
+            return self._version()
+
+    def close(self) -> None:
+        """Close the connection (everything committed is on the server)."""
+        with self._lock:
+            self._db.close()
+
+    def __enter__(self) -> PostgresStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @contextlib.contextmanager
+    def lock_session(self, session_id: int) -> Iterator[None]:
+        """One recorder per session across every host: an advisory lock on a connection
+        of its own, released by the server when the holder ends or dies."""
+        conn = self._connect()
+        try:
+            with self._errors():
+                (got,) = conn.execute("SELECT pg_try_advisory_lock(%s, %s)",
+                                      (_LOCK_CLASS, session_id)).fetchone() or (False,)
+            if not got:
+                raise StoreError(f"session {session_id} is being recorded by another magbench "
+                                 f"process (advisory lock in {self.url})")
+            yield
+        finally:
+            conn.close()  # ends the session, and with it the lock
+
+    # -- writing ----------------------------------------------------------------------
+    def create_session(
+        self,
+        *,
+        operator: str,
+        unit_serial: str,
+        probe_model: str,
+        probe_serial: str,
+        probe_firmware: str,
+        bench_id: str,
+        bench: dict[str, Any],
+        procedure_name: str,
+        procedure_text: str,
+        plan: Sequence[tuple[str, str, float, float, float]],
+        simulated: bool = False,
+        sim: dict[str, Any] | None = None,
+        software_version: str = "",
+        files: Sequence[SessionFile] = (),
+    ) -> int:
+        """Record a new session with its plan and files, in one transaction."""
+        sha = hashlib.sha256(procedure_text.encode("utf-8")).hexdigest()
+        info = SessionInfo(
+            id=0, uid=uuid.uuid4().hex, created_at=_now_iso(), operator=operator,
+            unit_serial=unit_serial, probe_model=probe_model, probe_serial=probe_serial,
+            probe_firmware=probe_firmware, bench_id=bench_id, bench=bench,
+            procedure_name=procedure_name, procedure_text=procedure_text,
+            procedure_sha256=sha, simulated=simulated, sim=sim,
+            software_version=software_version)
+        entries = [PlanEntry(i, k, r, float(a), float(t), float(p))
+                   for i, (k, r, a, t, p) in enumerate(plan)]
+        with self._tx() as db:
+            return self._insert_session(db, info, entries, files)
+
+    def _insert_session(self, db: psycopg.Connection[Any], s: SessionInfo,
+                        plan: Sequence[PlanEntry], files: Sequence[SessionFile]) -> int:
+        row = db.execute(
+            "INSERT INTO sessions (uid, created_at, operator, unit_serial, probe_model, "
+            "probe_serial, probe_firmware, bench_id, bench_json, procedure_name, "
+            "procedure_text, procedure_sha256, simulated, sim_json, software_version) "
+            "VALUES (%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s) RETURNING id",
+            (s.uid, s.created_at, s.operator, s.unit_serial, s.probe_model, s.probe_serial,
+             s.probe_firmware, s.bench_id, json.dumps(s.bench, sort_keys=True),
+             s.procedure_name, s.procedure_text, s.procedure_sha256, int(s.simulated),
+             None if s.sim is None else json.dumps(s.sim, sort_keys=True),
+             s.software_version),
+        ).fetchone()
+        sid = int(row[0])  # type: ignore[index]
+        with db.cursor() as cur:
+            if plan:
+                cur.executemany(
+                    "INSERT INTO plan VALUES (%s,%s,%s,%s,%s,%s,%s)",
+                    [(sid, p.idx, p.key, p.role, float(p.alpha_deg), float(p.theta_deg),
+                      float(p.phi_deg)) for p in plan])
+            if files:
+                cur.executemany(
+                    "INSERT INTO session_files VALUES (%s,%s,%s,%s,%s,%s)",
+                    [(sid, i, f.kind, f.source, f.sha256, f.text)
+                     for i, f in enumerate(files)])
+        return sid
+
+    def add_event(self, session_id: int, kind: str, data: dict[str, Any] | None = None,
+                  attempt_id: int | None = None) -> int:
+        """Append an event (start, stop, pause, resume, fault, ...) to a session."""
+        with self._tx() as db:
+            row = db.execute(
+                "INSERT INTO events (session_id, host_time, kind, attempt_id, data_json) "
+                "VALUES (%s,%s,%s,%s,%s) RETURNING id",
+                (session_id, time.time(), kind, attempt_id,
+                 json.dumps(data or {}, sort_keys=True))).fetchone()
+            return int(row[0])  # type: ignore[index]
+
+    def start_attempt(self, session_id: int, plan_idx: int) -> int:
+        """Open a new attempt at a planned attitude; returns its id."""
+        with self._tx() as db:
+            row = db.execute(
+                "INSERT INTO attempts (session_id, plan_idx, started_at) VALUES (%s,%s,%s) "
+                "RETURNING id", (session_id, plan_idx, time.time())).fetchone()
+            return int(row[0])  # type: ignore[index]
+
+    def add_readings(self, attempt_id: int,
+                     rows: Iterable[tuple[str, ReadingRow]]) -> list[int]:
+        """Store (phase, reading) pairs of one attempt in one transaction; returns their ids."""
+        params = [(attempt_id, phase, float(r.host_time), int(r.seq), int(r.t_ms),
+                   *map(float, r.mag), *map(float, r.acc), float(r.temp_c))
+                  for phase, r in rows]
+        if not params:
+            return []
+        ids: list[int] = []
+        with self._tx() as db, db.cursor() as cur:
+            cur.executemany(
+                "INSERT INTO readings (attempt_id, phase, host_time, seq, t_ms, mx, my, mz, "
+                "ax, ay, az, temp_c) VALUES (%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s) RETURNING id",
+                params, returning=True)
+            for _ in cur.results():
+                ids.append(int(cur.fetchone()[0]))  # type: ignore[index]
+        return ids
+
+    def finish_attempt(self, attempt_id: int, actual: tuple[float, float, float],
+                       settle: dict[str, Any], first_reading_id: int,
+                       last_reading_id: int) -> None:
+        """Mark an attempt complete: its acquisition readings are ids first..last."""
+        with self._tx() as db:
+            self._insert_done(db, attempt_id, time.time(), actual, settle,
+                              first_reading_id, last_reading_id)
+
+    @staticmethod
+    def _insert_done(db: psycopg.Connection[Any], attempt_id: int, done_at: float,
+                     actual: tuple[float, float, float], settle: dict[str, Any],
+                     first_reading_id: int, last_reading_id: int) -> None:
+        db.execute(
+            "INSERT INTO attempt_done SELECT %s, %s, %s, %s, %s, %s, %s, %s, COUNT(*) "
+            "FROM readings WHERE attempt_id=%s AND phase='acquire' AND id BETWEEN %s AND %s",
+            (attempt_id, done_at, *map(float, actual), json.dumps(settle, sort_keys=True),
+             first_reading_id, last_reading_id, attempt_id, first_reading_id,
+             last_reading_id))
+
+    def add_fit(self, session_id: int, options: dict[str, Any], result_json: str,
+                verification_json: str | None, passed: bool | None,
+                summary: dict[str, Any]) -> int:
+        """Store a fit as the session's next revision; returns the revision number."""
+        with self._tx() as db:
+            return self._insert_fit(db, session_id, FitRevision(
+                0, _now_iso(), options, result_json, verification_json, passed, summary))
+
+    @staticmethod
+    def _insert_fit(db: psycopg.Connection[Any], session_id: int, f: FitRevision) -> int:
+        # Serialise revisions of one session: two benches refitting at once get 1 and 2.
+        db.execute("SELECT id FROM sessions WHERE id=%s FOR UPDATE", (session_id,))
+        row = db.execute(
+            "INSERT INTO fits (session_id, revision, created_at, options_json, result_json, "
+            "verification_json, passed, summary_json) SELECT %s, "
+            "COALESCE(MAX(revision), 0) + 1, %s, %s, %s, %s, %s, %s FROM fits "
+            "WHERE session_id=%s RETURNING revision",
+            (session_id, f.created_at, json.dumps(f.options, sort_keys=True), f.result_json,
+             f.verification_json, None if f.passed is None else int(f.passed),
+             json.dumps(f.summary, sort_keys=True), session_id)).fetchone()
+        return int(row[0])  # type: ignore[index]
+
+    def copy_session(self, source: Store, session_id: int) -> int:
+        """Copy one session from another store, row by row through the Store interface,
+        in one transaction; returns its id here.
+
+        The uid, times and the attempt and reading ids are kept, so the raw digest (which
+        holds them) is the same and the session's certificates still verify; ids already
+        used here are refused with one line. The completion time of an attempt is not part
+        of the interface: the copy records the time of the attempt's last reading.
+        """
+        raw = source.raw_data(session_id)
+        done = {d.attempt_id: d for d in source.done(session_id).values()}
+        with self._tx() as db:
+            try:
+                with db.transaction():  # a savepoint: a clash says which, in one line
+                    new = self._insert_copy(db, source, session_id, raw, done)
+            except pgerrors.UniqueViolation as exc:
+                what = (exc.diag.constraint_name or "").replace("_pkey", "").replace("_key", "")
+                raise StoreError(
+                    f"session store {self.url}: cannot copy session {raw.session.uid[:12]}: "
+                    f"its {what or 'rows'} ids are already used here") from None
+            for table in ("sessions", "attempts", "readings", "events", "fits"):
+                db.execute(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
+                           f"GREATEST((SELECT MAX(id) FROM {table}), 1))")
+        return new
+
+    def _insert_copy(self, db: psycopg.Connection[Any], source: Store, session_id: int,
+                     raw: RawData, done: dict[int, AttemptDone]) -> int:
+        sid = self._insert_session(db, raw.session, raw.plan, source.session_files(session_id))
+        last_time: dict[int, float] = {}
+        for r in raw.readings:
+            last_time[r.attempt_id] = r.reading.host_time
+        with db.cursor() as cur:
+            if raw.attempts:
+                cur.executemany(
+                    "INSERT INTO attempts (id, session_id, plan_idx, started_at) "
+                    "VALUES (%s,%s,%s,%s)",
+                    [(a.attempt_id, sid, a.plan_idx, a.started_at) for a in raw.attempts])
+            if raw.readings:
+                cur.executemany(
+                    "INSERT INTO readings (id, attempt_id, phase, host_time, seq, t_ms, mx, my, "
+                    "mz, ax, ay, az, temp_c) VALUES (%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s)",
+                    [(r.id, r.attempt_id, r.phase, r.reading.host_time, r.reading.seq,
+                      r.reading.t_ms, *r.reading.mag, *r.reading.acc, r.reading.temp_c)
+                     for r in raw.readings])
+        for a in raw.attempts:
+            if a.attempt_id in done:
+                d = done[a.attempt_id]
+                self._insert_done(db, d.attempt_id, last_time.get(a.attempt_id, a.started_at),
+                                  d.actual, d.settle, d.first_reading_id, d.last_reading_id)
+        for t, kind, attempt_id, data in source.events(session_id):
+            db.execute("INSERT INTO events (session_id, host_time, kind, attempt_id, data_json) "
+                       "VALUES (%s,%s,%s,%s,%s)",
+                       (sid, t, kind, attempt_id, json.dumps(data, sort_keys=True)))
+        for f in source.fits(session_id):
+            self._insert_fit(db, sid, f)
+        return sid
+
+    # -- reading ----------------------------------------------------------------------
+    def resolve(self, ref: str | int) -> int:
+        """A session's id from its id or uid (or a unique uid prefix of at least 6)."""
+        text = str(ref).strip()
+        rows: list[Any] = []
+        if text.isdigit() and int(text) < 2**63:
+            rows = self._query("SELECT id FROM sessions WHERE id=%s", (int(text),))
+        if not rows and len(text) >= 6:
+            rows = self._query("SELECT id FROM sessions WHERE substr(uid, 1, %s) = %s",
+                               (len(text), text))
+            if len(rows) > 1:
+                raise UnknownSessionError(
+                    f"session {text!r} is ambiguous in {self.url}: {len(rows)} uids start "
+                    "with it; give more of the uid")
+        if len(rows) != 1:
+            raise UnknownSessionError(f"no session {text!r} in {self.url}")
+        return int(rows[0][0])
+
+    def session(self, session_id: int) -> SessionInfo:
+        """The metadata of one session."""
+        rows = self._query(
+            "SELECT id, uid, created_at, operator, unit_serial, probe_model, probe_serial, "
+            "probe_firmware, bench_id, bench_json, procedure_name, procedure_text, "
+            "procedure_sha256, simulated, sim_json, software_version FROM sessions "
+            "WHERE id=%s", (session_id,))
+        if not rows:
+            raise UnknownSessionError(f"no session {session_id} in {self.url}")
+        r = rows[0]
+        return SessionInfo(
+            id=int(r[0]), uid=r[1], created_at=r[2], operator=r[3], unit_serial=r[4],
+            probe_model=r[5], probe_serial=r[6], probe_firmware=r[7], bench_id=r[8],
+            bench=self._json(r[9]), procedure_name=r[10], procedure_text=r[11],
+            procedure_sha256=r[12], simulated=bool(r[13]),
+            sim=None if r[14] is None else self._json(r[14]), software_version=r[15])
+
+    def session_ids(self) -> list[int]:
+        """Every session id, oldest first."""
+        return [int(r[0]) for r in self._query("SELECT id FROM sessions ORDER BY id")]
+
+    def session_files(self, session_id: int) -> list[SessionFile]:
+        """The files a session was run with, as stored at `run`."""
+        return [SessionFile(*r) for r in self._query(
+            "SELECT kind, source, sha256, text FROM session_files WHERE session_id=%s "
+            "ORDER BY idx", (session_id,))]
+
+    def plan(self, session_id: int) -> list[PlanEntry]:
+        """A session's planned attitudes in run order."""
+        return [PlanEntry(*r) for r in self._query(
+            "SELECT idx, key, role, alpha_deg, theta_deg, phi_deg FROM plan "
+            "WHERE session_id=%s ORDER BY idx", (session_id,))]
+
+    def done(self, session_id: int) -> dict[int, AttemptDone]:
+        """The completing attempt of each finished plan entry, by plan index."""
+        out: dict[int, AttemptDone] = {}
+        for r in self._query(
+            "SELECT d.attempt_id, a.plan_idx, d.actual_alpha_deg, d.actual_theta_deg, "
+            "d.actual_phi_deg, d.settle_json, d.first_reading_id, d.last_reading_id, "
+            "d.n_readings FROM attempt_done d JOIN attempts a ON a.id = d.attempt_id "
+            "WHERE a.session_id=%s ORDER BY d.attempt_id", (session_id,)):
+            out.setdefault(int(r[1]), AttemptDone(
+                attempt_id=int(r[0]), plan_idx=int(r[1]), actual=(r[2], r[3], r[4]),
+                settle=self._json(r[5]), first_reading_id=int(r[6]),
+                last_reading_id=int(r[7]), n_readings=int(r[8])))
+        return out
+
+    def attempts(self, session_id: int) -> list[tuple[int, int, bool]]:
+        """Every attempt of a session: (attempt id, plan index, complete)."""
+        return [(int(r[0]), int(r[1]), bool(r[2])) for r in self._query(
+            "SELECT a.id, a.plan_idx, d.attempt_id IS NOT NULL FROM attempts a "
+            "LEFT JOIN attempt_done d ON d.attempt_id = a.id WHERE a.session_id=%s "
+            "ORDER BY a.id", (session_id,))]
+
+    def next_plan_index(self, session_id: int) -> int | None:
+        """The first plan entry not fully recorded, or None when all are."""
+        return derived.next_plan_index(self, session_id)
+
+    def acquisition(self, session_id: int
+                    ) -> list[tuple[PlanEntry, AttemptDone, list[ReadingRow]]]:
+        """The readings the fit uses: each complete attitude's acquisition readings."""
+        plan = {p.idx: p for p in self.plan(session_id)}
+        out = []
+        for idx, d in sorted(self.done(session_id).items()):
+            rows = self._query(
+                "SELECT host_time, seq, t_ms, mx, my, mz, ax, ay, az, temp_c FROM readings "
+                "WHERE attempt_id=%s AND phase='acquire' AND id BETWEEN %s AND %s ORDER BY id",
+                (d.attempt_id, d.first_reading_id, d.last_reading_id))
+            out.append((plan[idx], d, [
+                ReadingRow(r[0], int(r[1]), int(r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]),
+                           r[9]) for r in rows]))
+        return out
+
+    def count_readings(self, session_id: int) -> int:
+        """How many raw readings a session holds, of every phase and attempt."""
+        return int(self._query(
+            "SELECT COUNT(*) FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+            "WHERE a.session_id=%s", (session_id,))[0][0])
+
+    def readings_fingerprint(self, session_id: int) -> dict[int, str]:
+        """Each stored reading's id mapped to a hash of its content (for crash checks)."""
+        # The same text as SQLite's: ints as Python ints, so a copy fingerprints the same.
+        return {
+            int(row[0]): hashlib.sha256(repr(tuple(
+                int(v) if isinstance(v, int) else v for v in row)).encode()).hexdigest()[:16]
+            for row in self._query(
+                "SELECT r.id, r.attempt_id, r.phase, r.host_time, r.seq, r.t_ms, "
+                "r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
+                "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+                "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
+        }
+
+    def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]:
+        """A session's events in order: (host time, kind, attempt id, data)."""
+        return [(r[0], r[1], None if r[2] is None else int(r[2]), self._json(r[3]))
+                for r in self._query(
+                    "SELECT host_time, kind, attempt_id, data_json FROM events "
+                    "WHERE session_id=%s ORDER BY id", (session_id,))]
+
+    def fits(self, session_id: int) -> list[FitRevision]:
+        """Every fit revision of a session, oldest first."""
+        return [
+            FitRevision(revision=int(r[0]), created_at=r[1], options=self._json(r[2]),
+                        result_json=r[3], verification_json=r[4],
+                        passed=None if r[5] is None else bool(r[5]),
+                        summary=self._json(r[6]))
+            for r in self._query(
+                "SELECT revision, created_at, options_json, result_json, verification_json, "
+                "passed, summary_json FROM fits WHERE session_id=%s ORDER BY revision",
+                (session_id,))
+        ]
+
+    def status(self, session_id: int) -> str:
+        """A session's state, read from its events and records (see `derived.status`)."""
+        return derived.status(self, session_id)
+
+    def summary(self, session_id: int) -> SessionSummary:
+        """A one-line view of a session for listings."""
+        return derived.summary(self, session_id)
+
+    # -- digest -----------------------------------------------------------------------
+    def raw_data(self, session_id: int) -> RawData:
+        """The rows the raw digest covers: identity, plan, every attempt, every reading."""
+        info = self.session(session_id)
+        attempts = [
+            AttemptRecord(
+                attempt_id=int(r[0]), plan_idx=int(r[1]), started_at=float(r[2]),
+                actual=None if r[3] is None else (float(r[3]), float(r[4]), float(r[5])),
+                first_reading_id=None if r[6] is None else int(r[6]),
+                last_reading_id=None if r[7] is None else int(r[7]),
+                n_readings=None if r[8] is None else int(r[8]))
+            for r in self._query(
+                "SELECT a.id, a.plan_idx, a.started_at, d.actual_alpha_deg, d.actual_theta_deg, "
+                "d.actual_phi_deg, d.first_reading_id, d.last_reading_id, d.n_readings "
+                "FROM attempts a LEFT JOIN attempt_done d ON d.attempt_id = a.id "
+                "WHERE a.session_id=%s ORDER BY a.id", (session_id,))
+        ]
+        readings = [
+            StoredReading(int(r[0]), int(r[1]), str(r[2]), ReadingRow(
+                float(r[3]), int(r[4]), int(r[5]), (float(r[6]), float(r[7]), float(r[8])),
+                (float(r[9]), float(r[10]), float(r[11])), float(r[12])))
+            for r in self._query(
+                "SELECT r.id, r.attempt_id, r.phase, r.host_time, r.seq, r.t_ms, "
+                "r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
+                "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
+                "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
+        ]
+        return RawData(info, self.plan(session_id), attempts, readings)
+
+    def raw_lines(self, session_id: int) -> Iterator[str]:
+        """The canonical serialisation of a session's raw data (procedures.store.digest)."""
+        return digest.canonical_lines(self.raw_data(session_id))
+
+    def raw_digest(self, session_id: int) -> str:
+        """SHA-256 (hex) of the canonical serialisation of a session's raw data."""
+        return digest.raw_digest(self.raw_data(session_id))
+
+
+if TYPE_CHECKING:  # mypy checks that the PostgreSQL store is a complete `Store`
+    _conforms: Store = PostgresStore("postgresql://")

@@ -1,0 +1,43 @@
+"""Which backend holds a store: a `postgresql://` URL is a PostgreSQL database, anything
+else an SQLite file; no store named means MAGBENCH_DB, else the user's default file."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from procedures.store.interface import Store
+from procedures.store.sqlite import SessionStore, default_db_path
+
+#: the environment variable naming the store when no --db is given
+DB_ENV = "MAGBENCH_DB"
+
+URL_SCHEMES = ("postgresql://", "postgres://")
+
+
+def is_url(db: object) -> bool:
+    """Whether `db` names a PostgreSQL store (a postgresql:// URL)."""
+    return isinstance(db, str) and db.startswith(URL_SCHEMES)
+
+
+def resolve_db(db: str | Path | None = None) -> str | Path:
+    """The store `db` names: a URL as given, a file as a Path; None is MAGBENCH_DB or the
+    default file."""
+    if db is None or db == "":
+        db = os.environ.get(DB_ENV) or default_db_path()
+    return db if is_url(db) else Path(db)
+
+
+def db_arg(text: str) -> str | Path:
+    """argparse type of --db: a PostgreSQL URL stays text, anything else is a path."""
+    return text if is_url(text) else Path(text)
+
+
+def open_store(db: str | Path | None = None, create: bool = True) -> Store:
+    """The store `db` names (see `resolve_db`), opened on its backend."""
+    where = resolve_db(db)
+    if isinstance(where, str):
+        from procedures.store.postgres import PostgresStore  # psycopg only when asked for
+
+        return PostgresStore(where, create=create)
+    return SessionStore(where, create=create)
