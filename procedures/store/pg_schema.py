@@ -15,9 +15,11 @@ APPEND_ONLY_SQLSTATE = "2F003"
 
 
 def _append_only(tables: tuple[str, ...]) -> list[str]:
+    # Statement triggers: the statement itself is refused, even when it matches no row,
+    # and TRUNCATE (which fires no row trigger) with it.
     return [
-        f"CREATE TRIGGER {t}_append_only BEFORE UPDATE OR DELETE ON {t} "
-        "FOR EACH ROW EXECUTE FUNCTION magbench_append_only()"
+        f"CREATE TRIGGER {t}_append_only BEFORE UPDATE OR DELETE OR TRUNCATE ON {t} "
+        "FOR EACH STATEMENT EXECUTE FUNCTION magbench_append_only()"
         for t in tables
     ]
 
@@ -27,12 +29,6 @@ _V1: list[str] = [
 BEGIN
     RAISE EXCEPTION 'append-only table %: rows are never %', TG_TABLE_NAME,
         CASE TG_OP WHEN 'UPDATE' THEN 'changed' ELSE 'deleted' END
-        USING ERRCODE = '{APPEND_ONLY_SQLSTATE}';
-END $$""",
-    # TRUNCATE fires no row trigger: refuse it with a statement trigger.
-    f"""CREATE FUNCTION magbench_no_truncate() RETURNS trigger LANGUAGE plpgsql AS $$
-BEGIN
-    RAISE EXCEPTION 'append-only table %: rows are never deleted', TG_TABLE_NAME
         USING ERRCODE = '{APPEND_ONLY_SQLSTATE}';
 END $$""",
     """CREATE TABLE sessions (
@@ -131,18 +127,10 @@ _V2: list[str] = [
 ]
 
 
-def _no_truncate(tables: tuple[str, ...]) -> list[str]:
-    return [
-        f"CREATE TRIGGER {t}_no_truncate BEFORE TRUNCATE ON {t} "
-        "FOR EACH STATEMENT EXECUTE FUNCTION magbench_no_truncate()"
-        for t in tables
-    ]
-
-
 # The statements of each version, by version; the list of versions is MIGRATIONS'.
 PG_SQL: dict[int, list[str]] = {
-    1: _V1 + _append_only(_V1_TABLES) + _no_truncate(_V1_TABLES),
-    2: _V2 + _append_only(("session_files",)) + _no_truncate(("session_files",)),
+    1: _V1 + _append_only(_V1_TABLES),
+    2: _V2 + _append_only(("session_files",)),
 }
 
 PG_MIGRATIONS: list[tuple[int, str, list[str]]] = [
