@@ -14,7 +14,7 @@ from pathlib import Path
 from hypothesis import given
 from hypothesis import strategies as st
 
-from procedures.store import DIGEST_FORMAT, ReadingRow, SessionStore
+from procedures.store import DIGEST_FORMAT, ReadingRow, SessionStore, Store
 from procedures.store.digest import escape
 
 
@@ -49,7 +49,7 @@ def reading(i: int) -> ReadingRow:
                       (0.1 * i, -9.80665, 1e-17 * i + 0.5), 23.0 + i / 3)
 
 
-def record(store: SessionStore, unit: str = "SN-1", model: str = "MB-3",
+def record(store: Store, unit: str = "SN-1", model: str = "MB-3",
            key: str = "A1") -> int:
     """A session as the engine writes one: a complete attitude, an interrupted one, a
     second attempt, readings of every phase, an event and a fit (not raw data)."""
@@ -141,19 +141,16 @@ def test_digest_does_not_depend_on_the_column_order_of_the_file(tmp_path):
     assert SessionStore(b).raw_digest(sid) == expected
 
 
-def test_a_separator_inside_an_identifier_cannot_forge_a_field(tmp_path):
+def test_a_separator_inside_an_identifier_cannot_forge_a_field(store):
     # Unescaped, unit "A|B" with model "C" and unit "A" with model "B|C" give one text.
-    s1 = SessionStore(tmp_path / "1.sqlite")
-    s2 = SessionStore(tmp_path / "2.sqlite")
-    i1 = record(s1, unit="A|B", model="C")
-    i2 = record(s2, unit="A", model="B|C")
-    l1, l2 = list(s1.raw_lines(i1)), list(s2.raw_lines(i2))
+    i1 = record(store, unit="A|B", model="C")
+    i2 = record(store, unit="A", model="B|C")
+    l1, l2 = list(store.raw_lines(i1)), list(store.raw_lines(i2))
     assert [x.split("|")[2:4] for x in (l1[1], l2[1])] == [["A%7CB", "C"], ["A", "B%7CC"]]
     assert all(len(x.split("|")) == 8 for x in (l1[1], l2[1]))
 
 
-def test_a_newline_in_a_key_or_serial_cannot_forge_a_line(tmp_path):
-    store = SessionStore(tmp_path / "s.sqlite")
+def test_a_newline_in_a_key_or_serial_cannot_forge_a_line(store):
     forged = "X\nplan|7|EVIL|fit|0.0|0.0|0.0"
     sid = record(store, unit=forged, key="K\r\nreading|1")
     lines = list(store.raw_lines(sid))
