@@ -1,4 +1,5 @@
-"""The crash test: SIGKILL a `magbench run` at random moments, resume after each kill.
+"""The crash test: SIGKILL a `magbench run` at random moments, resume after each kill,
+on an SQLite file and on a PostgreSQL database.
 
 Every attitude must end up recorded exactly once (never replayed, none skipped) and every
 reading stored before a kill must still be there, unchanged, after it.
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from procedures.store import SessionStore
+from procedures.store.select import is_url, open_store
 from tests.store_helpers import fast_procedure_text
 
 KILLS = 20
@@ -29,8 +30,17 @@ def cli(*args: str) -> list[str]:
     return [sys.executable, "-m", "app.cli", *args]
 
 
-def session_count(db: Path) -> int:
-    if not db.exists():
+def session_count(db: str) -> int:
+    if is_url(db):
+        import psycopg
+
+        try:
+            with psycopg.connect(db) as conn:
+                row = conn.execute("SELECT COUNT(*) FROM sessions").fetchone()
+        except psycopg.Error:  # not migrated yet
+            return 0
+        return int(row[0]) if row else 0
+    if not Path(db).exists():
         return 0
     con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
     try:
@@ -61,11 +71,11 @@ def announced_ids(events: Path) -> set[int]:
 
 
 @pytest.mark.slow
-def test_twenty_kills_lose_nothing_and_record_each_attitude_once(tmp_path):
+def test_twenty_kills_lose_nothing_and_record_each_attitude_once(tmp_path, store_url):
     rng = random.Random(20261213)
     proc = tmp_path / "fast.toml"
     proc.write_text(fast_procedure_text(readings=30))
-    db = tmp_path / "crash.sqlite"
+    db = store_url  # an SQLite file, then a PostgreSQL database
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     kept: dict[int, str] = {}
     counts: list[int] = []
@@ -95,7 +105,7 @@ def test_twenty_kills_lose_nothing_and_record_each_attitude_once(tmp_path):
         _, err = child.communicate(timeout=30)
         if child.returncode != -signal.SIGKILL:
             pytest.fail(f"kill {k}: the run ended by itself ({child.returncode}): {err}")
-        store = SessionStore(db)
+        store = open_store(db)
         now = store.readings_fingerprint(1)
         # nothing stored before this kill or any earlier one is lost or changed
         missing = [i for i in kept if i not in now]
@@ -109,7 +119,7 @@ def test_twenty_kills_lose_nothing_and_record_each_attitude_once(tmp_path):
     final = subprocess.run(cli("resume", "1", "--db", str(db), "--quiet"), cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=180)
     assert final.returncode in (0, 1), final.stderr
-    store = SessionStore(db)
+    store = open_store(db)
     plan = store.plan(1)
     attempts = store.attempts(1)
     complete = [idx for _, idx, done in attempts if done]

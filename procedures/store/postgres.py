@@ -50,6 +50,7 @@ _LOCK_CLASS = 0x6D616762
 _MIGRATION_LOCK = 0
 
 _CONNECT_TIMEOUT_S = 10
+_LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
 
 
 def _now_iso() -> str:
@@ -214,9 +215,16 @@ class PostgresStore:
         of its own, released by the server when the holder ends or dies."""
         conn = self._connect()
         try:
-            with self._errors():
-                (got,) = conn.execute("SELECT pg_try_advisory_lock(%s, %s)",
-                                      (_LOCK_CLASS, session_id)).fetchone() or (False,)
+            # A recorder killed a moment ago holds its lock until the server sees its
+            # connection close: retry briefly before calling the session taken.
+            deadline = time.monotonic() + _LOCK_WAIT_S
+            while True:
+                with self._errors():
+                    (got,) = conn.execute("SELECT pg_try_advisory_lock(%s, %s)",
+                                          (_LOCK_CLASS, session_id)).fetchone() or (False,)
+                if got or time.monotonic() >= deadline:
+                    break
+                time.sleep(0.05)
             if not got:
                 raise StoreError(f"session {session_id} is being recorded by another magbench "
                                  f"process (advisory lock in {self.url})")
