@@ -90,3 +90,16 @@ def test_the_pre_flight_store_check_names_the_database(pg_url):
     assert store_check(pg_url).ok
     bad = store_check(with_password(pg_url, "wrong"))
     assert not bad.ok and "wrong user name or password" in bad.detail
+
+
+@pytest.mark.parametrize("command", [["certificate", "1", "--out", "OUT"],
+                                     ["verify", "CERT.json"], ["gui"]])
+def test_file_only_commands_refuse_a_database_in_one_line_without_its_password(
+        tmp_path, pg_url, command):
+    args = [a.replace("OUT", str(tmp_path / "out")).replace("CERT.json",
+                                                           str(tmp_path / "c.json"))
+            for a in command]
+    line = one_error_line(magbench(*args, "--db", pg_url))
+    assert "is a PostgreSQL database" in line and "SQLite store file only" in line
+    assert "magbench-test" not in line  # the password
+    assert list(tmp_path.iterdir()) == []  # nothing made, no 'postgresql:' folder

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from procedures.store import default_db_path
+from app.commands._store_args import file_store
+from procedures.store.select import db_arg
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "written atomically and never over an existing file, the store or the register.",
     )
     p.add_argument("session", metavar="SESSION", help="session id or uid")
-    p.add_argument("--db", type=Path, default=None, help="session store (default: %(default)s)")
+    p.add_argument("--db", type=db_arg, default=None,
+                   help="session store file (default: $MAGBENCH_DB, else the default file)")
     p.add_argument("--revision", type=int, default=None, metavar="N",
                    help="fit revision to certify (default: the latest)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     """Issue the certificate and say where its files are."""
     from procedures.certify import issue
 
-    db = args.db or default_db_path()
+    db = file_store(args.db, "certificate")
     files = issue(db, args.session, args.out, revision=args.revision, lab_path=args.lab,
                   register_path=args.register, customer=args.customer,
                   authoriser=args.authoriser, template=args.template)

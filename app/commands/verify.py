@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from procedures.store import default_db_path
+from app.commands._store_args import file_store
+from procedures.store.select import db_arg
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,7 +26,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "     could not be checked (each is named)",
     )
     p.add_argument("certificate", type=Path, metavar="CERT.json")
-    p.add_argument("--db", type=Path, default=None, help="session store")
+    p.add_argument("--db", type=db_arg, default=None, help="session store file")
     p.add_argument("--register", type=Path, default=None, metavar="FILE",
                    help="certificate-number register (default: certificates.sqlite next to "
                    "the session store)")
@@ -38,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     """Print what was checked; the exit code says intact, altered or not fully checked."""
     from procedures.certify import check
 
-    rep = check(args.certificate, args.db or default_db_path(), args.register,
+    rep = check(args.certificate, file_store(args.db, "verify"), args.register,
                 pdf_path=args.pdf)
     print(f"{rep.number}: {rep.verdict}")
     for line in rep.altered:
