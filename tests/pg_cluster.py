@@ -63,8 +63,11 @@ def url(directory: str | Path, dbname: str = "postgres") -> str:
     return f"postgresql://{USER}:{PASSWORD}@127.0.0.1:{port}/{dbname}"
 
 
-def start(directory: str | Path) -> str:
-    """Make and start a cluster in `directory` (created, must be empty); returns its URL."""
+def start(directory: str | Path, durable: bool = False) -> str:
+    """Make and start a cluster in `directory` (created, must be empty); returns its URL.
+
+    Not `durable` (tests): no fsync, commits not waited for on disk; `durable` (benchmarks):
+    PostgreSQL's defaults, so a commit's time includes its WAL flush."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     data = d / "data"
@@ -74,6 +77,9 @@ def start(directory: str | Path) -> str:
         shutil.chown(d, _RUN_AS)
         shutil.chown(pwfile, _RUN_AS)
         d.chmod(0o700)
+        if subprocess.run(_as_owner(["test", "-r", str(pwfile)])).returncode != 0:
+            raise ClusterUnavailable(f"{d}: the {_RUN_AS} user cannot reach this folder "
+                                     "(a parent is private); give one directly under /tmp")
     b = bindir()
     _run([str(b / "initdb"), "-D", str(data), "-U", USER, f"--pwfile={pwfile}",
           "--auth=scram-sha-256", "-E", "UTF8", "--locale=C", "--no-sync"])
@@ -81,8 +87,9 @@ def start(directory: str | Path) -> str:
     (d / "port").write_text(f"{port}\n")
     # fsync off: a test cluster is thrown away; sockets in the temp dir, not /var/run.
     opts = (f"-c listen_addresses=127.0.0.1 -c port={port} -c unix_socket_directories={d} "
-            "-c fsync=off -c synchronous_commit=off -c full_page_writes=off "
             "-c max_connections=100")
+    if not durable:
+        opts += " -c fsync=off -c synchronous_commit=off -c full_page_writes=off"
     _run([str(b / "pg_ctl"), "-D", str(data), "-l", str(d / "server.log"), "-o", opts,
           "-w", "-t", "60", "start"])
     return url(d)

@@ -314,19 +314,29 @@ class PostgresStore:
     def add_readings(self, attempt_id: int,
                      rows: Iterable[tuple[str, ReadingRow]]) -> list[int]:
         """Store (phase, reading) pairs of one attempt in one transaction; returns their ids."""
-        params = [(attempt_id, phase, float(r.host_time), int(r.seq), int(r.t_ms),
-                   *map(float, r.mag), *map(float, r.acc), float(r.temp_c))
-                  for phase, r in rows]
-        if not params:
+        rows = list(rows)
+        if not rows:
             return []
-        ids: list[int] = []
-        with self._tx() as db, db.cursor() as cur:
-            cur.executemany(
-                "INSERT INTO readings (attempt_id, phase, host_time, seq, t_ms, mx, my, mz, "
-                "ax, ay, az, temp_c) VALUES (%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s) RETURNING id",
-                params, returning=True)
-            for _ in cur.results():
-                ids.append(int(cur.fetchone()[0]))  # type: ignore[index]
+        # Two round trips whatever the batch size: take the ids from the sequence, then one
+        # INSERT from arrays sent in binary (exact float8, and no text quoting to scan).
+        cols: list[list[Any]] = [[] for _ in range(11)]
+        for phase, r in rows:
+            for col, v in zip(cols, (phase, float(r.host_time), int(r.seq), int(r.t_ms),
+                                     *map(float, r.mag), *map(float, r.acc),
+                                     float(r.temp_c)), strict=True):
+                col.append(v)
+        with self._tx() as db:
+            ids = sorted(int(x[0]) for x in db.execute(
+                "SELECT nextval(pg_get_serial_sequence('readings', 'id')) "
+                "FROM generate_series(1, %s)", (len(rows),)))
+            db.execute(
+                "INSERT INTO readings (id, attempt_id, phase, host_time, seq, t_ms, mx, my, mz, "
+                "ax, ay, az, temp_c) SELECT u.id, %s, u.phase, u.host_time, u.seq, u.t_ms, "
+                "u.mx, u.my, u.mz, u.ax, u.ay, u.az, u.temp_c FROM unnest(%b::bigint[], "
+                "%b::text[], %b::float8[], %b::bigint[], %b::bigint[], %b::float8[], "
+                "%b::float8[], %b::float8[], %b::float8[], %b::float8[], %b::float8[], "
+                "%b::float8[]) AS u(id, phase, host_time, seq, t_ms, mx, my, mz, ax, ay, az, "
+                "temp_c)", (attempt_id, ids, *cols))
         return ids
 
     def finish_attempt(self, attempt_id: int, actual: tuple[float, float, float],
