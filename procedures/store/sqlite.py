@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import platformdirs
 
 from procedures.errors import StoreError, UnknownSessionError
-from procedures.store import digest
+from procedures.store import derived, digest
 from procedures.store.interface import Store
 from procedures.store.migrations import MIGRATIONS, split_sql
 from procedures.store.rows import (
@@ -465,11 +465,7 @@ class SessionStore:
 
     def next_plan_index(self, session_id: int) -> int | None:
         """The first plan entry not fully recorded, or None when all are."""
-        done = self.done(session_id)
-        for entry in self.plan(session_id):
-            if entry.idx not in done:
-                return entry.idx
-        return None
+        return derived.next_plan_index(self, session_id)
 
     def acquisition(self, session_id: int) -> list[tuple[PlanEntry, AttemptDone, list[ReadingRow]]]:
         """The readings the fit uses: each complete attitude's acquisition readings."""
@@ -536,39 +532,12 @@ class SessionStore:
         ]
 
     def status(self, session_id: int) -> str:
-        """A session's state, read from its events and records.
-
-        `complete` (all attitudes recorded and fitted), `acquired` (all recorded, no fit),
-        `running`/`interrupted` (a run segment with no stop record: still running, or
-        killed), `aborted`, `failed` (stopped on a fault), `new`.
-        """
-        events = self.events(session_id)
-        done = self.next_plan_index(session_id) is None
-        if done and self.fits(session_id):
-            return "complete"
-        last_start = max((i for i, e in enumerate(events) if e[1] == "start"), default=None)
-        if last_start is None:
-            return "acquired" if done else "new"
-        stops = [e for e in events[last_start:] if e[1] == "stop"]
-        if not stops:
-            return "interrupted"
-        status = str(stops[-1][3].get("status", "stopped"))
-        if done:
-            return "acquired"
-        return status
+        """A session's state, read from its events and records (see `derived.status`)."""
+        return derived.status(self, session_id)
 
     def summary(self, session_id: int) -> SessionSummary:
         """A one-line view of a session for listings."""
-        fits = self.fits(session_id)
-        return SessionSummary(
-            info=self.session(session_id),
-            status=self.status(session_id),
-            n_planned=len(self.plan(session_id)),
-            n_done=len(self.done(session_id)),
-            n_readings=self.count_readings(session_id),
-            last_fit_revision=fits[-1].revision if fits else None,
-            last_fit_passed=fits[-1].passed if fits else None,
-        )
+        return derived.summary(self, session_id)
 
     # -- digest -----------------------------------------------------------------------
     def session_files(self, session_id: int) -> list[SessionFile]:
