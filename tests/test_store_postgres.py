@@ -69,9 +69,15 @@ def test_a_session_copied_from_sqlite_has_the_same_digest(tmp_path, pg_url):
     att = dst.start_attempt(new, 0)
     assert att == 4
     # the same session again is refused, naming what clashed, and adds nothing
-    with pytest.raises(StoreError, match="cannot copy session .*already used") as exc:
+    with pytest.raises(StoreError, match="cannot copy session .*: it is already here") as exc:
         dst.copy_session(src, sid)
     assert "\n" not in str(exc.value)
+    assert dst.session_ids() == [new]
+    # another session whose attempt and reading ids are taken here is refused, saying so
+    other = record(src)
+    assert src.raw_data(other).attempts[0].attempt_id == 4  # the id recorded above
+    with pytest.raises(StoreError, match="its attempts ids are already used here"):
+        dst.copy_session(src, other)
     assert dst.session_ids() == [new]
 
 

@@ -396,10 +396,10 @@ class PostgresStore:
                 with db.transaction():  # a savepoint: a clash says which, in one line
                     new = self._insert_copy(db, source, session_id, raw, done)
             except pgerrors.UniqueViolation as exc:
-                what = (exc.diag.constraint_name or "").replace("_pkey", "").replace("_key", "")
-                raise StoreError(
-                    f"session store {self.url}: cannot copy session {raw.session.uid[:12]}: "
-                    f"its {what or 'rows'} ids are already used here") from None
+                clash = ("it is already here" if exc.diag.constraint_name == "sessions_uid_key"
+                         else f"its {exc.diag.table_name or 'row'} ids are already used here")
+                raise StoreError(f"session store {self.url}: cannot copy session "
+                                 f"{raw.session.uid[:12]}: {clash}") from None
             for table in ("sessions", "attempts", "readings", "events", "fits"):
                 db.execute(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
                            f"GREATEST((SELECT MAX(id) FROM {table}), 1))")
