@@ -304,7 +304,8 @@ def prepare_session(
     """
     check_identifier(unit, unit_label)
     preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
-        bench, preflight.plan_of(procedure), turntable.profile, getattr(store, "path", None)))
+        bench, preflight.plan_of(procedure), turntable.profile, getattr(store, "path", None),
+        procedure.plateaus))
     ident = check_serial(probe, unit, f"not {unit_label}")
     start = ready_bench(turntable, probe, procedure, on_message)
     atts = list(procedure.attitudes)

@@ -5,7 +5,10 @@
     [field]      source = "measured" (total_nt, dip_deg) | "igrf" | "wmm" (date); gravity_ms2
     [turntable]  profile (drivers profile name or file), speed_deg_s, accel_deg_s2,
                  axis_accuracy_deg (the table's stated accuracy per axis), ...
-    [probe]      profile, port, ...
+    [probe]      profile, port, min_c, max_c (the probe model's rated temperature range)
+    [chamber]    profile (drivers chamber profile name or file), host, port, serial_port,
+                 device_id (connection overrides), min_c, max_c (the rated range, inside
+                 the profile's), ramp_c_per_min, probe_lag_s (for duration estimates)
     [tolerances] decision_rule = "guarded" (default, |e| + U <= T) | "simple" (|e| <= T)
     [tolerances.default], [tolerances."<probe model>"]
                  azimuth_deg, zenith_deg, toolface_deg, total_field_nt, dip_deg
@@ -25,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from calibration.acceptance import DEFAULT_RULE, RULES, SPEC_KEYS
-from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
+from calibration.limits import DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
 from calibration.reference import STANDARD_GRAVITY
 from procedures.files import TomlDoc
 
@@ -93,14 +96,28 @@ class Bench:
     axis_accuracy_deg: float | None = None
     #: certificate styling: {"template": absolute path} when the bench file names one.
     certificate: dict[str, Any] = dc_field(default_factory=dict)
+    #: the thermal chamber ([chamber], CHAMBER_KEYS); empty on a bench without one.
+    chamber: dict[str, Any] = dc_field(default_factory=dict)
+
+    def chamber_range(self) -> tuple[float, float] | None:
+        """The chamber's rated range stated in the bench file (deg C), if stated."""
+        return _range(self.chamber)
+
+    def probe_range(self) -> tuple[float, float] | None:
+        """The probe model's rated temperature range (deg C), if stated."""
+        return _range(self.probe)
 
     def tolerance_for(self, probe_model: str) -> Tolerance:
         """The tolerances for a probe model (its own table, else `default`)."""
         return self.tolerances.get(probe_model) or self.tolerances.get("default") or Tolerance()
 
     def to_dict(self) -> dict[str, Any]:
-        """A plain dict, as stored with a session."""
-        return asdict(self)
+        """A plain dict, as stored with a session (a bench without a chamber stores what it
+        always has, so its bench digest is unchanged)."""
+        d = asdict(self)
+        if not d["chamber"]:
+            del d["chamber"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Bench:
@@ -114,12 +131,19 @@ class Bench:
             decision_rule=d.get("decision_rule", DEFAULT_RULE),
             axis_accuracy_deg=d.get("axis_accuracy_deg"),
             certificate=dict(d.get("certificate") or {}),
+            chamber=dict(d.get("chamber") or {}),
         )
 
     def tolerance_limits(self, probe_model: str) -> dict[str, float]:
         """The tolerances for a probe model keyed by calibration.acceptance quantity."""
         t = self.tolerance_for(probe_model)
         return {q: float(getattr(t, key)) for q, key in SPEC_KEYS.items()}
+
+
+def _range(table: dict[str, Any]) -> tuple[float, float] | None:
+    if "min_c" in table and "max_c" in table:
+        return (float(table["min_c"]), float(table["max_c"]))
+    return None
 
 
 def model_field(source: str, loc: Location, date: dt.date) -> LocalField:
@@ -165,7 +189,15 @@ def _version(dist: str) -> str:
 TURNTABLE_KEYS = frozenset({"profile", "speed_deg_s", "accel_deg_s2", "overhead_s",
                             "axis_accuracy_deg", "host", "port", "serial_port", "device_id"})
 #: What a bench's [probe] may state: the profile and the serial port override.
-PROBE_KEYS = frozenset({"profile", "port"})
+PROBE_KEYS = frozenset({"profile", "port", "min_c", "max_c"})
+#: What a bench's [chamber] may state: the profile, connection overrides, the rated range
+#: and the figures duration estimates use.
+CHAMBER_KEYS = frozenset({"profile", "host", "port", "serial_port", "device_id", "min_c",
+                          "max_c", "ramp_c_per_min", "probe_lag_s"})
+#: A chamber's ramp and the probe core's lag, for estimates when the bench does not say
+#: (the reference chamber's ramp register default; its simulator's probe lag).
+DEFAULT_RAMP_C_PER_MIN = 1.0
+DEFAULT_PROBE_LAG_S = 600.0
 #: Bounds of the kinematics used for time estimates (a real table is far below them).
 MAX_SPEED_DEG_S = 1000.0
 MAX_ACCEL_DEG_S2 = 100_000.0
@@ -181,7 +213,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     """Validate bench text; every error names the file and the key's line."""
     doc = TomlDoc.load(source, text)
     doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances",
-                   "certificate"})
+                   "certificate", "chamber"})
     doc.known(("bench",), {"id", "lab"})
     bench_id = doc.identifier(("bench", "id"))
     lab = doc.string(("bench", "lab"))
@@ -257,6 +289,8 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     for key in ("profile", "port"):
         if key in probe:
             doc.string(("probe", key))
+    probe = {**probe, **_rated(doc, ("probe",), "the probe model's rated")}
+    chamber = _chamber(doc)
 
     rule = doc.string(("tolerances", "decision_rule"), DEFAULT_RULE, choices=RULES)
     if rule == "guarded" and accuracy is None:
@@ -291,7 +325,46 @@ def parse_bench(text: str, source: str | Path) -> Bench:
             for k in sorted(_TOL_KEYS)
         })
     return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source),
-                 rule, accuracy, cert)
+                 rule, accuracy, cert, chamber)
+
+
+def _rated(doc: TomlDoc, path: tuple[str, ...], whose: str) -> dict[str, float]:
+    """`min_c` and `max_c` of a table (both or neither), inside TEMPERATURE_C, min < max."""
+    has = [doc.has((*path, k)) for k in ("min_c", "max_c")]
+    if not any(has):
+        return {}
+    missing = "max_c" if has[0] else "min_c"
+    doc.check((*path, "min_c" if has[0] else "max_c"), all(has),
+              f"{whose} range needs both min_c and max_c; add {missing}")
+    lo = doc.quantity((*path, "min_c"), TEMPERATURE_C)
+    hi = doc.quantity((*path, "max_c"), TEMPERATURE_C)
+    doc.check((*path, "max_c"), hi > lo, f"expected max_c above min_c ({lo:g} deg C), "
+              f"got {hi:g}")
+    return {"min_c": lo, "max_c": hi}
+
+
+def _chamber(doc: TomlDoc) -> dict[str, Any]:
+    """The [chamber] table, checked (empty when the bench has no chamber)."""
+    table = doc.table(("chamber",), required=False)
+    doc.known(("chamber",), CHAMBER_KEYS)
+    if not doc.has(("chamber",)):
+        return {}
+    for key in ("profile", "host", "serial_port"):
+        if key in table:
+            doc.string(("chamber", key))
+    if "port" in table:
+        doc.integer(("chamber", "port"), min=1, max=65535)
+    if "device_id" in table:
+        doc.integer(("chamber", "device_id"), min=0, max=247)  # a Modbus unit id
+    out: dict[str, Any] = {k: table[k] for k in ("profile", "host", "port", "serial_port",
+                                                 "device_id") if k in table}
+    out.update(_rated(doc, ("chamber",), "the chamber's rated"))
+    out["ramp_c_per_min"] = doc.number(("chamber", "ramp_c_per_min"), DEFAULT_RAMP_C_PER_MIN,
+                                       positive=True, min=0, max=100,
+                                       what="a ramp in deg C per minute")
+    out["probe_lag_s"] = doc.number(("chamber", "probe_lag_s"), DEFAULT_PROBE_LAG_S, min=0,
+                                    max=12 * 3600, what="a lag in seconds")
+    return out
 
 
 def load_bench(path: str | Path) -> Bench:
@@ -336,6 +409,24 @@ dip_deg = 0.25
 """
 
 
-def sim_bench() -> Bench:
-    """The built-in simulated bench."""
+#: What the simulated bench adds for a thermal procedure: the simulated chamber (the
+#: reference profile, -40 to 180 deg C) and a downhole probe rated to 175 deg C.
+SIM_CHAMBER_TOML = """
+[chamber]
+min_c = -40.0
+max_c = 180.0
+ramp_c_per_min = 1.0   # the reference chamber's default ramp
+probe_lag_s = 600.0    # the simulated probe's core lag behind the air
+
+[probe]
+min_c = -20.0
+max_c = 175.0
+"""
+
+
+def sim_bench(thermal: bool = False) -> Bench:
+    """The built-in simulated bench (with its chamber when `thermal`)."""
+    if thermal:
+        return parse_bench(SIM_BENCH_TOML + SIM_CHAMBER_TOML,
+                           "<built-in simulated bench with chamber>")
     return parse_bench(SIM_BENCH_TOML, "<built-in simulated bench>")

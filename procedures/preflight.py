@@ -20,7 +20,7 @@ from typing import Any
 from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 from procedures.bench import Bench
 from procedures.errors import ProceduresInputError
-from procedures.procedure import MAX_ATTITUDES, Procedure
+from procedures.procedure import MAX_ATTITUDES, Plateau, Procedure
 
 # Two attitudes closer than this on every axis are the same attitude, degrees.
 SAME_ATTITUDE_DEG = 1e-6
@@ -125,6 +125,36 @@ def _wrap(d: float) -> float:
     return (d + 180.0) % 360.0 - 180.0
 
 
+def plateau_check(bench: Bench, plateaus: Sequence[Plateau],
+                  chamber_profile: Any = None) -> Check:
+    """Every plateau's setpoint inside the chamber's rated range (the bench file's and the
+    chamber profile's) and the probe model's (the bench file's [probe] min_c, max_c)."""
+    name = "plateaus within the rated temperatures"
+    if not bench.chamber:
+        return Check(name, False, f"the procedure has {len(plateaus)} temperature plateaus "
+                     f"but {bench.source} has no [chamber]; add one (profile, min_c, max_c)")
+    probe = bench.probe_range()
+    if probe is None:
+        return Check(name, False, f"the probe model's rated range is not stated; add "
+                     f"[probe] min_c, max_c to {bench.source}")
+    ranges = [("the probe's rated range", probe, f"[probe] in {bench.source}")]
+    if (rated := bench.chamber_range()) is not None:
+        ranges.append(("the chamber's rated range", rated, f"[chamber] in {bench.source}"))
+    if chamber_profile is not None:
+        ranges.append(("the chamber profile's range",
+                       (float(chamber_profile.min_c), float(chamber_profile.max_c)),
+                       str(getattr(chamber_profile, "path", "the chamber profile"))))
+    for what, (lo, hi), where in ranges:
+        bad = [p for p in plateaus if not lo <= p.setpoint_c <= hi]
+        if bad:
+            shown = ", ".join(f"{p.key} {p.setpoint_c:g}" for p in bad)
+            return Check(name, False, f"{shown} deg C outside {what} {lo:g} to {hi:g} deg C "
+                         f"({where}); use a procedure inside it or the right bench file")
+    lo = max(r[1][0] for r in ranges)
+    hi = min(r[1][1] for r in ranges)
+    return Check(name, True, f"{len(plateaus)} plateaus inside {lo:g} to {hi:g} deg C")
+
+
 def store_check(path: str | Path) -> Check:
     """The session store can be written (or created): a write transaction, rolled back."""
     p = Path(path)
@@ -153,7 +183,8 @@ def store_check(path: str | Path) -> Check:
 
 
 def plan_of(procedure: Procedure) -> list[tuple[str, str, float, float, float]]:
-    """A procedure's attitudes as plan rows (key, role, alpha, theta, phi)."""
+    """A procedure's attitudes as plan rows (key, role, alpha, theta, phi); with plateaus
+    each attitude once (every plateau runs the same attitudes or a subset of them)."""
     return [(a.key, a.role, *a.angles) for a in procedure.attitudes]
 
 
@@ -168,9 +199,13 @@ def plan_checks(plan: Sequence[tuple[str, str, float, float, float]], turntable_
 
 
 def before_moving(bench: Bench, plan: Sequence[tuple[str, str, float, float, float]],
-                  turntable_profile: Any, store_path: str | Path | None) -> list[Check]:
-    """Every check that needs no device: the field, the plan, the store."""
+                  turntable_profile: Any, store_path: str | Path | None,
+                  plateaus: Sequence[Plateau] = (), chamber_profile: Any = None
+                  ) -> list[Check]:
+    """Every check that needs no device: the field, the plan, the plateaus, the store."""
     checks = [field_check(bench), *plan_checks(plan, turntable_profile)]
+    if plateaus:
+        checks.append(plateau_check(bench, plateaus, chamber_profile))
     if store_path is not None:
         checks.append(store_check(store_path))
     return checks

@@ -8,11 +8,22 @@ A procedure is TOML (format 1):
     [ordering]    mode = "optimised" | "as-written"
     [[attitudes]] alpha, theta, phi (deg), role = "fit" | "verify", key, reversal
     [[grids]]     alpha, theta, phi as lists or {start, stop, step}; role, reversal
+    [subsets]     name = [attitude or grid keys]   (named attitude sets for plateaus)
+    [soak]        band_c, max_slope_c_per_min, window_s, timeout_s   (plateaus only)
+    [[plateau]]   key, setpoint_c, role = "fit" | "verify", attitudes = "all" | a subset
+                  name | [attitude or grid keys], [plateau.soak] overrides [soak]
 
 `reversal` lists the partners added to each attitude: "azimuth" (alpha + 180) and
 "zenith" (180 - theta, phi + 180); both together give the four-attitude reversal set
 that separates offsets, alpha0 and misalignment. Attitudes with role "verify" are held
 out of the fit and used only to verify it.
+
+Without `[[plateau]]` a procedure runs at the bench's room temperature, as it always has.
+With plateaus the run visits them in the order written: the chamber is set to each
+setpoint, the probe's own temperature is soaked (within `band_c` of the setpoint, its
+slope under `max_slope_c_per_min` over the last `window_s`; `timeout_s` ends the wait and
+is recorded), then the plateau's attitudes are run. A "verify" plateau is held out: all
+its attitudes are verify attitudes.
 """
 
 from __future__ import annotations
@@ -27,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from calibration.kinematics import dcm
-from calibration.limits import GRAVITY_MS2, TOTAL_FIELD_NT
+from calibration.limits import GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
+from drivers.identifiers import identifier_problem
 from procedures.errors import ProceduresInputError
 from procedures.files import KeyPath, TomlDoc, dotted, line_of
 
@@ -45,6 +57,18 @@ MAX_WAIT_S = 3600.0
 #: 1e5 is a typing mistake) and in a stability window.
 MAX_READINGS = 100_000
 MAX_WINDOW = 10_000
+#: Temperature plateaus in one procedure: 3 to 8 in practice (25 to 150 deg C); each costs
+#: an hour or more of soak, so more than this is a mistake.
+MAX_PLATEAUS = 16
+#: Longest soak a plateau may wait for before its timeout is recorded: 12 h (a probe core
+#: lags its chamber by minutes to an hour, DOMAIN.md "Temperature").
+MAX_SOAK_S = 12 * 3600.0
+#: Widest soak band and steepest slope a soak rule may accept: beyond them the probe is not
+#: at the plateau's temperature at all.
+MAX_SOAK_BAND_C = 20.0
+MAX_SOAK_SLOPE_C_PER_MIN = 10.0
+#: Two plateaus closer than this are the same plateau, deg C.
+SAME_PLATEAU_C = 0.5
 
 
 @dataclass(frozen=True)
@@ -90,6 +114,41 @@ class Acquisition:
 
 
 @dataclass(frozen=True)
+class SoakRule:
+    """When the probe is at a plateau: its own temperature within `band_c` of the setpoint
+    and its slope under `max_slope_c_per_min` over the last `window_s`, else `timeout_s`
+    (seconds of bench time) ends the wait, recorded as not soaked."""
+
+    band_c: float = 1.0
+    max_slope_c_per_min: float = 0.05
+    window_s: float = 300.0
+    timeout_s: float = 7200.0
+
+
+@dataclass(frozen=True)
+class Plateau:
+    """One temperature plateau: the setpoint, its role, the attitude keys run at it (in
+    procedure order) and its soak rule."""
+
+    key: str
+    setpoint_c: float
+    role: str
+    attitudes: tuple[str, ...]
+    soak: SoakRule
+
+
+@dataclass(frozen=True)
+class PlanItem:
+    """One entry of a procedure's plan: an attitude, at a plateau (None: room temperature).
+    `key` is unique in the plan; `role` is verify at a held-out plateau."""
+
+    key: str
+    role: str
+    attitude: Attitude
+    plateau: Plateau | None
+
+
+@dataclass(frozen=True)
 class Procedure:
     """A validated procedure with the exact text it came from."""
 
@@ -101,6 +160,17 @@ class Procedure:
     ordering: str
     text: str
     source: str
+    plateaus: tuple[Plateau, ...] = ()
+
+    def plan_items(self) -> list[PlanItem]:
+        """The plan in procedure order: each attitude once, or each plateau's attitudes
+        plateau by plateau (keys `<plateau>.<attitude>`)."""
+        if not self.plateaus:
+            return [PlanItem(a.key, a.role, a, None) for a in self.attitudes]
+        by_key = {a.key: a for a in self.attitudes}
+        return [PlanItem(f"{p.key}.{k}", "verify" if p.role == "verify" else by_key[k].role,
+                         by_key[k], p)
+                for p in self.plateaus for k in p.attitudes]
 
     @property
     def sha256(self) -> str:
@@ -212,7 +282,110 @@ def _check_duplicates(doc: TomlDoc, attitudes: list[tuple[Attitude, KeyPath]]) -
 
 
 _DEG = "an angle in degrees"
-_TOP = {"procedure", "settle", "acquisition", "ordering", "attitudes", "grids"}
+_TOP = {"procedure", "settle", "acquisition", "ordering", "attitudes", "grids", "subsets",
+        "soak", "plateau"}
+_SOAK_KEYS = {"band_c", "max_slope_c_per_min", "window_s", "timeout_s"}
+
+
+def _soak_rule(doc: TomlDoc, path: KeyPath, base: SoakRule) -> SoakRule:
+    """A soak rule at `path` (a table), each key defaulting to `base`'s."""
+    doc.known(path, _SOAK_KEYS)
+    window = doc.number((*path, "window_s"), base.window_s, positive=True, min=0,
+                        max=MAX_SOAK_S, what="a window in seconds")
+    timeout = doc.number((*path, "timeout_s"), base.timeout_s, positive=True, min=0,
+                         max=MAX_SOAK_S, what="a timeout in seconds")
+    doc.check((*path, "timeout_s") if doc.has((*path, "timeout_s")) else path,
+              timeout >= window, f"a soak timeout of {timeout:g} s is shorter than its "
+              f"window of {window:g} s; it could never be met")
+    return SoakRule(
+        band_c=doc.number((*path, "band_c"), base.band_c, positive=True, min=0,
+                          max=MAX_SOAK_BAND_C, what="a band in deg C"),
+        max_slope_c_per_min=doc.number((*path, "max_slope_c_per_min"),
+                                       base.max_slope_c_per_min, positive=True, min=0,
+                                       max=MAX_SOAK_SLOPE_C_PER_MIN,
+                                       what="a slope in deg C per minute"),
+        window_s=window, timeout_s=timeout)
+
+
+def _selection(doc: TomlDoc, path: KeyPath, groups: dict[str, list[str]],
+               subsets: dict[str, list[str]], what: str) -> list[str]:
+    """Attitude keys from a list of attitude or grid keys (a grid's or a reversal entry's
+    key selects every attitude it made)."""
+    v = doc.node(path)
+    doc.check(path, isinstance(v, list) and len(v) > 0,
+              f"expected {what}, got {v!r}")
+    out: list[str] = []
+    for i, k in enumerate(v):
+        if not isinstance(k, str) or k not in groups:
+            known = ", ".join(sorted(groups)[:8]) + (", ..." if len(groups) > 8 else "")
+            raise doc.error((*path, i), f"{k!r} is not an attitude or grid key of this "
+                            f"procedure (keys: {known})")
+        out += [x for x in groups[k] if x not in out]
+    return out
+
+
+def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str]
+              ) -> tuple[Plateau, ...]:
+    """The [[plateau]] tables, with [soak] as every plateau's default rule."""
+    subsets: dict[str, list[str]] = {}
+    doc.table(("subsets",), required=False)
+    for name in doc.table(("subsets",), required=False):
+        problem = identifier_problem(name)
+        doc.check(("subsets", name), problem is None,
+                  f"subset name {name!r} is not an identifier ({problem})")
+        subsets[name] = _selection(doc, ("subsets", name), groups, subsets,
+                                   "a list of attitude or grid keys")
+    if not doc.has(("plateau",)):
+        doc.check(("soak",), not doc.has(("soak",)), "a soak rule without [[plateau]]; "
+                  "add plateaus or remove [soak]")
+        doc.check(("subsets",), not subsets, "subsets are chosen by [[plateau]] attitudes; "
+                  "add plateaus or remove [subsets]")
+        return ()
+    listed = doc.node(("plateau",))
+    if not isinstance(listed, list):
+        raise doc.error(("plateau",), "expected an array of tables [[plateau]]")
+    doc.check(("plateau", min(len(listed) - 1, MAX_PLATEAUS)), 0 < len(listed) <= MAX_PLATEAUS,
+              f"{len(listed)} plateaus; a procedure holds 1 to {MAX_PLATEAUS}")
+    default = _soak_rule(doc, ("soak",), SoakRule()) if doc.has(("soak",)) else SoakRule()
+    out: list[Plateau] = []
+    where: dict[str, KeyPath] = {}
+    for i in range(len(listed)):
+        p: KeyPath = ("plateau", i)
+        doc.check(p, isinstance(listed[i], dict), "expected a table with setpoint_c")
+        doc.known(p, {"key", "setpoint_c", "role", "attitudes", "soak"})
+        sp = doc.quantity((*p, "setpoint_c"), TEMPERATURE_C)
+        key = doc.identifier((*p, "key"), f"T{i + 1}")
+        role = doc.string((*p, "role"), "fit", choices=ROLES)
+        if key in where:
+            raise doc.error((*p, "key"), f"plateau key {key!r} is used twice (first at "
+                            f"line {line_of(doc.text, where[key])})")
+        for q in out:
+            doc.check((*p, "setpoint_c"), abs(q.setpoint_c - sp) >= SAME_PLATEAU_C,
+                      f"{sp:g} deg C is plateau {q.key!r}'s setpoint ({q.setpoint_c:g} deg "
+                      f"C, line {line_of(doc.text, where[q.key])}); each plateau once")
+        sel = (*p, "attitudes")
+        if not doc.has(sel) or doc.node(sel) == "all":
+            keys = list(order)
+        elif isinstance(doc.node(sel), str):
+            name = doc.node(sel)
+            if name not in subsets:
+                raise doc.error(sel, f"{name!r} is not \"all\" or a subset name (subsets: "
+                                f"{', '.join(sorted(subsets)) or 'none'})")
+            keys = subsets[name]
+        else:
+            keys = _selection(doc, sel, groups, subsets,
+                              "\"all\", a subset name or a list of attitude or grid keys")
+        chosen = set(keys)
+        keys = [k for k in order if k in chosen]  # procedure order, each once
+        soak = _soak_rule(doc, (*p, "soak"), default) if doc.has((*p, "soak")) else default
+        out.append(Plateau(key, sp, role, tuple(keys), soak))
+        where[key] = p
+    doc.check(("plateau", 0), any(q.role == "fit" for q in out),
+              "every plateau is held out (role = \"verify\"); at least one must be fitted")
+    n = sum(len(q.attitudes) for q in out)
+    doc.check(("plateau", len(out) - 1), n <= MAX_ATTITUDES,
+              f"{n} attitudes over {len(out)} plateaus; a plan holds at most {MAX_ATTITUDES}")
+    return tuple(out)
 
 
 def parse_procedure(text: str, source: str | Path) -> Procedure:
@@ -259,6 +432,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     ordering = doc.string(("ordering", "mode"), "optimised", choices=("optimised", "as-written"))
 
     attitudes: list[tuple[Attitude, KeyPath]] = []
+    groups: dict[str, list[str]] = {}  # a key written in the file -> the attitudes it made
     listed = doc.node(("attitudes",)) if doc.has(("attitudes",)) else []
     if not isinstance(listed, list):
         raise doc.error(("attitudes",), "expected an array of tables [[attitudes]]")
@@ -273,7 +447,11 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
             phi_deg=_norm360(doc.number((*p, "phi"), min=0, max=360, what=_DEG)),
             role=doc.string((*p, "role"), "fit", choices=ROLES),
         )
-        attitudes += [(a, p) for a in _partners(base, _reversal(doc, (*p, "reversal")))]
+        made = _partners(base, _reversal(doc, (*p, "reversal")))
+        attitudes += [(m, p) for m in made]
+        for m in made:
+            groups.setdefault(m.key, []).append(m.key)
+        groups[base.key] = [m.key for m in made]
         _check_size(doc, p, len(attitudes))
     grids = doc.node(("grids",)) if doc.has(("grids",)) else []
     if not isinstance(grids, list):
@@ -290,7 +468,11 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         _check_size(doc, p, len(attitudes) + math.prod(map(len, axes)) * 2 ** len(kinds))
         for n, (a, t, f) in enumerate(itertools.product(*axes)):
             base = Attitude(f"{prefix}-{n + 1:02d}", _norm360(a), t, _norm360(f), role)
-            attitudes += [(x, p) for x in _partners(base, kinds)]
+            made = _partners(base, kinds)
+            attitudes += [(x, p) for x in made]
+            for m in made:
+                groups.setdefault(m.key, []).append(m.key)
+            groups.setdefault(prefix, []).extend(m.key for m in made)
 
     if not attitudes:
         raise doc.error((), "no attitudes: add [[attitudes]] or [[grids]]")
@@ -300,8 +482,9 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
             raise doc.error(where, f"attitude key {att.key!r} is used twice")
         seen[att.key] = where
     _check_duplicates(doc, attitudes)
+    plateaus = _plateaus(doc, groups, [a.key for a, _ in attitudes])
     return Procedure(name, title, tuple(a for a, _ in attitudes), settle, acq, ordering, text,
-                     str(source))
+                     str(source), plateaus)
 
 
 def builtin_names() -> list[str]:

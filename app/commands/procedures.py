@@ -25,23 +25,33 @@ def run(args: argparse.Namespace) -> int:
     from procedures.estimate import estimate_s
     from procedures.procedure import builtin_names, load_procedure
 
+    chamber: dict[str, float] = {}
     if args.bench:
-        kin, where = load_bench(args.bench).kinematics, args.bench
+        bench = load_bench(args.bench)
+        kin, where, chamber = bench.kinematics, args.bench, bench.chamber
     elif args.sim:
-        kin, where = sim_bench().kinematics, "the built-in simulated bench"
+        bench = sim_bench(thermal=True)
+        kin, where, chamber = bench.kinematics, "the built-in simulated bench", bench.chamber
     else:
         kin, where = Kinematics(), "a 20 deg/s, 40 deg/s^2 turntable"
     names = args.files or builtin_names()
     print(f"estimated on {where} ({kin.speed_deg_s:g} deg/s, {kin.accel_deg_s2:g} deg/s^2)")
-    print(f"{'procedure':<16}{'fit':>5}{'held out':>9}{'duration':>10}{'moves':>8}  title")
+    print(f"{'procedure':<16}{'fit':>5}{'held out':>9}{'plateaus':>9}{'duration':>10}"
+          f"{'moves':>8}  title")
     for name in names:
         p = load_procedure(name)
-        total, moves = estimate_s(p, kin)
+        total, moves = estimate_s(p, kin, chamber)
         print(f"{p.name:<16}{len(p.fit_attitudes):>5}{len(p.verify_attitudes):>9}"
-              f"{_mmss(total):>10}{_mmss(moves):>8}  {p.title}")
+              f"{len(p.plateaus) or '-':>9}{_mmss(total):>10}{_mmss(moves):>8}  {p.title}")
+    if any(load_procedure(n).plateaus for n in names):
+        print("durations with plateaus include the soaks (ramp, the probe's lag, the soak "
+              "window)")
     return 0
 
 
 def _mmss(s: float) -> str:
+    """m:ss, or h:mm:ss from an hour on (a thermal procedure takes hours)."""
     s = int(round(s))
+    if s >= 3600:
+        return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
     return f"{s // 60}:{s % 60:02d}"
