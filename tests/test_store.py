@@ -72,7 +72,7 @@ def test_schema_is_versioned_and_wal(tmp_path):
     db = sqlite3.connect(path)
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert [v for v, _ in db.execute("SELECT version, description FROM schema_migrations")] == [
-        1, 2]
+        1, 2, 3]
     db.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x')")
     db.commit()
     db.close()

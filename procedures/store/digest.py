@@ -7,12 +7,15 @@ backend returns the same rows), never from a backend's column order:
     magbench-raw-v1
     session|uid|unit serial|probe model|probe serial|probe firmware|procedure sha|bench sha
     plan|idx|key|role|alpha|theta|phi                       (each planned attitude)
+    plateau|idx|key|role|setpoint|band|slope|window|timeout (a thermal session's only)
+    plan-plateau|plan idx|plateau idx                       (a thermal session's only)
     attempt|id|plan idx|started|alpha|theta|phi|first|last|n (every attempt, in id order)
     reading|id|attempt id|'phase'|host time|seq|t_ms|mx|my|mz|ax|ay|az|temp  (id order)
 
 Floats are written with repr() (the shortest text that round-trips the float64), integers
 in decimal, an incomplete attempt's missing fields as ``None``, the phase as repr() of the
-text (quoted). Text fields are escaped (`escape`) so no field can hold a '|' or a line
+text (quoted). A session without plateaus has no plateau lines: its text is what it
+always was. Text fields are escaped (`escape`) so no field can hold a '|' or a line
 break: a key or serial cannot forge a field or a line.
 """
 
@@ -26,6 +29,8 @@ from collections.abc import Iterator
 from procedures.store.rows import RawData
 
 DIGEST_FORMAT = "magbench-raw-v1"
+#: A plateau's soak rule, in its digest line's order.
+SOAK_FIELDS = ("band_c", "max_slope_c_per_min", "window_s", "timeout_s")
 
 # Characters a text field may not hold as-is: the field separator, the escape itself,
 # and every control or line/paragraph separator character (str.splitlines breaks on some).
@@ -70,6 +75,13 @@ def canonical_lines(raw: RawData) -> Iterator[str]:
         yield "|".join(("plan", str(int(p.idx)), escape(p.key), escape(p.role),
                         _num(float(p.alpha_deg)), _num(float(p.theta_deg)),
                         _num(float(p.phi_deg))))
+    for q in raw.plateaus:
+        yield "|".join(("plateau", str(int(q.idx)), escape(q.key), escape(q.role),
+                        _num(float(q.setpoint_c)),
+                        *(_num(float(q.soak[k])) for k in SOAK_FIELDS)))
+    if raw.plateaus:
+        for p in raw.plan:
+            yield "|".join(("plan-plateau", str(int(p.idx)), _num(p.plateau)))
     for a in raw.attempts:
         actual: tuple[float | None, ...] = (
             (None, None, None) if a.actual is None else tuple(float(x) for x in a.actual))

@@ -21,6 +21,7 @@ from procedures.store.rows import (
     AttemptDone,
     FitRevision,
     PlanEntry,
+    PlateauRow,
     RawData,
     ReadingRow,
     SessionFile,
@@ -52,6 +53,7 @@ class Store(Protocol):
         procedure_text: str, plan: Sequence[tuple[str, str, float, float, float]],
         simulated: bool = False, sim: dict[str, Any] | None = None,
         software_version: str = "", files: Sequence[SessionFile] = (),
+        plateaus: Sequence[PlateauRow] = (), plan_plateaus: Sequence[int | None] = (),
     ) -> int: ...
 
     def add_event(self, session_id: int, kind: str, data: dict[str, Any] | None = None,
@@ -80,6 +82,8 @@ class Store(Protocol):
     def session_files(self, session_id: int) -> list[SessionFile]: ...
 
     def plan(self, session_id: int) -> list[PlanEntry]: ...
+
+    def plateaus(self, session_id: int) -> list[PlateauRow]: ...
 
     def done(self, session_id: int) -> dict[int, AttemptDone]: ...
 

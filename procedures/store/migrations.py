@@ -119,10 +119,33 @@ CREATE TABLE session_files (
 );
 """ + _append_only(("session_files",))
 
+# v3: temperature plateaus; a plan entry run at a plateau has a row in plan_plateau (an
+# entry without one runs at room temperature, as every entry of an older session does).
+_V3 = """
+CREATE TABLE plateaus (
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    idx INTEGER NOT NULL,
+    key TEXT NOT NULL,
+    role TEXT NOT NULL CHECK (role IN ('fit', 'verify')),
+    setpoint_c REAL NOT NULL,
+    soak_json TEXT NOT NULL,
+    PRIMARY KEY (session_id, idx)
+);
+CREATE TABLE plan_plateau (
+    session_id INTEGER NOT NULL,
+    plan_idx INTEGER NOT NULL,
+    plateau_idx INTEGER NOT NULL,
+    PRIMARY KEY (session_id, plan_idx),
+    FOREIGN KEY (session_id, plan_idx) REFERENCES plan(session_id, idx),
+    FOREIGN KEY (session_id, plateau_idx) REFERENCES plateaus(session_id, idx)
+);
+""" + _append_only(("plateaus", "plan_plateau"))
+
 # (version, description, SQL); a new schema version appends here and never edits a row.
 MIGRATIONS: list[tuple[int, str, str]] = [
     (1, "initial schema", _V1),
     (2, "files a session was run with (device profiles)", _V2),
+    (3, "temperature plateaus of a session's plan", _V3),
 ]
 SCHEMA_VERSION = MIGRATIONS[-1][0]
 

@@ -16,6 +16,20 @@ class PlanEntry:
     alpha_deg: float
     theta_deg: float
     phi_deg: float
+    #: the index of its PlateauRow; None: run at room temperature (every older session)
+    plateau: int | None = None
+
+
+@dataclass(frozen=True)
+class PlateauRow:
+    """A temperature plateau of a session: the setpoint (deg C), its role and its soak rule
+    (band_c, max_slope_c_per_min, window_s, timeout_s)."""
+
+    idx: int
+    key: str
+    role: str
+    setpoint_c: float
+    soak: dict[str, float]
 
 
 @dataclass(frozen=True)
@@ -124,6 +138,8 @@ class RawData:
     plan: list[PlanEntry]
     attempts: list[AttemptRecord]
     readings: list[StoredReading]
+    #: a session's plateaus (empty: a room-temperature session, digested as it always was)
+    plateaus: list[PlateauRow] = field(default_factory=list)
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from procedures.store.rows import (
     AttemptRecord,
     FitRevision,
     PlanEntry,
+    PlateauRow,
     RawData,
     ReadingRow,
     SessionFile,
@@ -256,9 +257,14 @@ class SessionStore:
         sim: dict[str, Any] | None = None,
         software_version: str = "",
         files: Sequence[SessionFile] = (),
+        plateaus: Sequence[PlateauRow] = (),
+        plan_plateaus: Sequence[int | None] = (),
     ) -> int:
-        """Record a new session with its plan (key, role, alpha, theta, phi in degrees)
-        and the files it is run with (device profiles), in one transaction."""
+        """Record a new session with its plan (key, role, alpha, theta, phi in degrees),
+        the files it is run with (device profiles) and its temperature plateaus (with the
+        plateau index of each plan entry, None at room temperature), in one transaction."""
+        if plan_plateaus and len(plan_plateaus) != len(plan):
+            raise ValueError("plan_plateaus must give one plateau index per plan entry")
         sha = hashlib.sha256(procedure_text.encode("utf-8")).hexdigest()
         with self._tx() as db:
             cur = db.execute(
@@ -293,6 +299,15 @@ class SessionStore:
             db.executemany(
                 "INSERT INTO session_files VALUES (?,?,?,?,?,?)",
                 [(sid, i, f.kind, f.source, f.sha256, f.text) for i, f in enumerate(files)],
+            )
+            db.executemany(
+                "INSERT INTO plateaus VALUES (?,?,?,?,?,?)",
+                [(sid, q.idx, q.key, q.role, float(q.setpoint_c),
+                  json.dumps(q.soak, sort_keys=True)) for q in plateaus],
+            )
+            db.executemany(
+                "INSERT INTO plan_plateau VALUES (?,?,?)",
+                [(sid, i, q) for i, q in enumerate(plan_plateaus) if q is not None],
             )
         return sid
 
@@ -423,11 +438,24 @@ class SessionStore:
         return [int(r[0]) for r in self._query("SELECT id FROM sessions ORDER BY id")]
 
     def plan(self, session_id: int) -> list[PlanEntry]:
-        """A session's planned attitudes in run order."""
+        """A session's planned attitudes in run order (with the plateau of each)."""
         return [
             PlanEntry(*r)
             for r in self._query(
-                "SELECT idx, key, role, alpha_deg, theta_deg, phi_deg FROM plan "
+                "SELECT p.idx, p.key, p.role, p.alpha_deg, p.theta_deg, p.phi_deg, "
+                "q.plateau_idx FROM plan p LEFT JOIN plan_plateau q "
+                "ON q.session_id = p.session_id AND q.plan_idx = p.idx "
+                "WHERE p.session_id=? ORDER BY p.idx",
+                (session_id,),
+            )
+        ]
+
+    def plateaus(self, session_id: int) -> list[PlateauRow]:
+        """A session's temperature plateaus in run order (none at room temperature)."""
+        return [
+            PlateauRow(int(r[0]), str(r[1]), str(r[2]), float(r[3]), self._json(r[4]))
+            for r in self._query(
+                "SELECT idx, key, role, setpoint_c, soak_json FROM plateaus "
                 "WHERE session_id=? ORDER BY idx",
                 (session_id,),
             )
@@ -613,7 +641,8 @@ class SessionStore:
                 (session_id,),
             )
         ]
-        return RawData(info, self.plan(session_id), attempts, readings)
+        return RawData(info, self.plan(session_id), attempts, readings,
+                       self.plateaus(session_id))
 
     def raw_lines(self, session_id: int) -> Iterator[str]:
         """The canonical serialisation of a session's raw data (procedures.store.digest)."""
