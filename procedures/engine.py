@@ -1,6 +1,17 @@
 """The run engine: a procedure as a generator of steps, executed in a worker thread.
 
-    steps(plan) -> Checkpoint, Move, Settle, Acquire, Record, Checkpoint, Move, ...
+    steps(plan) -> Checkpoint, [Soak], Move, Settle, Acquire, Record, Checkpoint, Move, ...
+
+A plan entry at a temperature plateau (a thermal session) is preceded by a Soak when it
+is the first entry of its plateau in this run segment: the attempt at the entry opens, the
+chamber is set to the setpoint and the engine waits, recording the readings as phase
+"soak", until the probe's own temperature meets the plateau's soak rule (judged on the
+probe's clock, so a simulated world running faster than real time soaks as fast), or its
+timeout is recorded. A resumed run re-soaks the plateau it resumes in, so a kill during a
+soak or mid-plateau never records an attitude away from its temperature. While the
+chamber is in use it is polled; a chamber fault (ChamberError) stops the table and puts
+the heater in its safe state, like a turntable fault; the heater is also made safe when
+the run ends.
 
 Pause takes effect at the next checkpoint (there is one before every move); abort at the
 next checkpoint or during a settle or an acquisition, and stops the table. A driver
@@ -55,10 +66,14 @@ from procedures.events import (
     Settled,
     SettleDwell,
     SettleTimeout,
+    Soaked,
+    Soaking,
+    SoakStarted,
+    SoakTimeout,
 )
 from procedures.ordering import move_time
 from procedures.procedure import Acquisition, SettleRule
-from procedures.store import PlanEntry, ReadingRow, Store
+from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +100,24 @@ class ProbeLike(Protocol):
     def stop(self) -> Any: ...
 
 
+class ChamberLike(Protocol):
+    """The chamber calls the engine makes (drivers.chamber.ChamberDriver)."""
+
+    def set_setpoint(self, celsius: float) -> None: ...
+
+    def set_mode(self, mode: str) -> None: ...
+
+    def check(self) -> Any: ...
+
+    def safe(self, wait: bool = True) -> None: ...
+
+
+#: How often the engine polls the chamber for faults while it is in use, wall seconds.
+CHAMBER_POLL_S = 0.5
+#: How often a soak tells its listeners the probe's temperature, wall seconds.
+SOAK_REPORT_S = 0.5
+
+
 # -- events (the types are in procedures.events) -------------------------------------
 Listener = Callable[[Event], None]
 
@@ -105,6 +138,15 @@ class Checkpoint:
     """A safe place to pause or abort: before every move."""
 
     entry: PlanEntry
+
+
+@dataclass(frozen=True)
+class Soak:
+    """Set the chamber to the entry's plateau and wait until the probe has soaked (opens the
+    attempt at the entry)."""
+
+    entry: PlanEntry
+    plateau: PlateauRow
 
 
 @dataclass(frozen=True)
@@ -137,15 +179,21 @@ class Record:
     entry: PlanEntry
 
 
-Step = Checkpoint | Move | Settle | Acquire | Record
+Step = Checkpoint | Soak | Move | Settle | Acquire | Record
 
 
 def steps(
-    plan: Sequence[PlanEntry], settle: SettleRule, acquisition: Acquisition
+    plan: Sequence[PlanEntry], settle: SettleRule, acquisition: Acquisition,
+    plateaus: dict[int, PlateauRow] | None = None,
 ) -> Iterator[Step]:
-    """The steps of a run over `plan` (the entries still to do, in order)."""
+    """The steps of a run over `plan` (the entries still to do, in order); a soak before
+    the first entry of each plateau (of `plateaus`, by index) met in this segment."""
+    soaked: int | None = None
     for entry in plan:
         yield Checkpoint(entry)
+        if entry.plateau is not None and entry.plateau != soaked:
+            yield Soak(entry, (plateaus or {})[entry.plateau])
+            soaked = entry.plateau
         yield Move(entry)
         yield Settle(entry, settle)
         yield Acquire(entry, acquisition)
@@ -273,6 +321,7 @@ class Engine:
         listeners: Sequence[Listener] = (),
         move_timeout_s: float | None = 120.0,
         silence_s: float = 3.0,
+        chamber: ChamberLike | None = None,
     ) -> None:
         self.store = store
         self.session_id = session_id
@@ -293,6 +342,11 @@ class Engine:
         self._attempt: int | None = None
         self._done_times: list[float] = []
         self._acq_quality: dict[str, int] = {}
+        self.chamber = chamber
+        self._chamber_used = False
+        self._chamber_polled = 0.0
+        self._open_entry: int | None = None  # the plan entry whose attempt is open
+        self._soak_data: dict[str, Any] | None = None
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -349,6 +403,11 @@ class Engine:
         check = getattr(self.probe, "check", None)
         if check is not None:
             check()  # a lost or silent line: stop, keep the data, resume later
+        if self._chamber_used and self.chamber is not None:
+            now = time.monotonic()
+            if now - self._chamber_polled >= CHAMBER_POLL_S:
+                self._chamber_polled = now
+                self.chamber.check()  # an alarm, trip, sensor break or silence: a fault
 
     def _interruptible_sleep(self, seconds: float) -> None:
         end = time.time() + seconds
@@ -395,6 +454,7 @@ class Engine:
     def run(self) -> RunOutcome:
         """Run the remaining plan in the calling thread."""
         plan = self.store.plan(self.session_id)
+        plateaus = {q.idx: q for q in self.store.plateaus(self.session_id)}
         done = self.store.done(self.session_id)
         todo = [e for e in plan if e.idx not in done]
         total = len(plan)
@@ -410,15 +470,25 @@ class Engine:
             log.debug("no start attitude: %s", exc)
         self._publish(Progress(done=n_done, total=total, eta_s=self._eta(len(todo))))
         try:
+            if todo and plateaus and self.chamber is None:
+                raise RunFailed(f"session {self.session_id} has {len(plateaus)} temperature "
+                                "plateaus but no chamber is connected")
             if todo:
                 self._recorder = _Recorder(self.store, self.probe, self._publish)
                 started = False
-                for step in steps(todo, self.settle_rule, self.acquisition):
+                for step in steps(todo, self.settle_rule, self.acquisition, plateaus):
                     if isinstance(step, Checkpoint):
                         self._checkpoint(step.entry)
+                    elif isinstance(step, Soak):
+                        self._open(step.entry, "soak")
+                        if not started:
+                            self._recorder.start()
+                            self.probe.start()
+                            started = True
+                        self._soak_data = self._soak(step.plateau)
                     elif isinstance(step, Move):
-                        self._attempt = self.store.start_attempt(self.session_id, step.entry.idx)
-                        self._recorder.phase(self._attempt, "move")
+                        self._open(step.entry, "move")
+                        assert self._attempt is not None
                         if not started:
                             self._recorder.start()
                             self.probe.start()
@@ -445,10 +515,12 @@ class Engine:
                     elif isinstance(step, Record):
                         assert self._attempt is not None
                         actual = _angles(self.turntable.attitude())
+                        soak = {} if self._soak_data is None else {"soak": self._soak_data}
                         self.store.finish_attempt(self._attempt, actual,
-                                                  {**settle_data, **self._acq_quality},
-                                                  first, last)
+                                                  {**settle_data, **self._acq_quality,
+                                                   **soak}, first, last)
                         self._recorder.phase(self._attempt, "idle")
+                        self._open_entry, self._soak_data = None, None
                         n_done += 1
                         self._done_times.append(time.time())
                         self._publish(Recorded(
@@ -456,13 +528,16 @@ class Engine:
                             actual=list(actual), settle=settle_data))
                         self._publish(Progress(done=n_done, total=total,
                                                eta_s=self._eta(total - n_done)))
+            self._safe_chamber(None)  # the run is over: the heater need not stay on
         except Aborted:
             status = "aborted"
             self._safe_stop_table()
+            self._safe_chamber(None)
             self._record(RunAborted(done=n_done))
         except Exception as exc:  # a hardware fault or a store fault
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             self._safe_stop_table()
+            self._safe_chamber(exc)
             fault = Fault(error=str(exc), type=type(exc).__name__)
             with contextlib.suppress(Exception):  # the store may be what failed
                 self.store.add_event(self.session_id, fault.kind, fault.to_dict(),
@@ -479,6 +554,83 @@ class Engine:
                                     error=error or None))
         self.outcome = RunOutcome(status, self.session_id, n_done, total, error)
         return self.outcome
+
+    def _open(self, entry: PlanEntry, phase: str) -> None:
+        """Open the attempt at `entry` (unless its soak opened it) in `phase`."""
+        assert self._recorder is not None
+        if self._open_entry != entry.idx or self._attempt is None:
+            self._attempt = self.store.start_attempt(self.session_id, entry.idx)
+            self._open_entry = entry.idx
+            self._soak_data = None
+        self._recorder.phase(self._attempt, phase)
+
+    def _safe_chamber(self, exc: BaseException | None) -> None:
+        """The heater to its safe state (mode off), as drivers.guard.safe_on_fault does: a
+        controller that went silent gets the command without a wait for its reply."""
+        if self.chamber is None or not self._chamber_used:
+            return
+        from drivers.errors import ChamberNoResponse
+
+        try:
+            self.chamber.safe(wait=not isinstance(exc, ChamberNoResponse))
+        except Exception as err:
+            log.warning("could not put the chamber's heater safe: %s", err)
+
+    def _soak(self, q: PlateauRow) -> dict[str, Any]:
+        """Set the chamber to the plateau and wait for the probe's temperature to meet the
+        soak rule on the probe's clock (t_ms); the outcome, recorded either way."""
+        assert self._recorder is not None and self._attempt is not None
+        assert self.chamber is not None
+        rule = q.soak
+        band, slope_max = float(rule["band_c"]), float(rule["max_slope_c_per_min"])
+        window_s, timeout_s = float(rule["window_s"]), float(rule["timeout_s"])
+        self._record(SoakStarted(plateau=q.idx, key=q.key, setpoint_c=q.setpoint_c,
+                                 attempt=self._attempt, band_c=band,
+                                 max_slope_c_per_min=slope_max, window_s=window_s,
+                                 timeout_s=timeout_s))
+        self._chamber_used = True
+        self.chamber.set_setpoint(q.setpoint_c)
+        self.chamber.set_mode("auto")
+        t_check = time.time()  # readings from before the setpoint was sent do not count
+        window: deque[tuple[float, float]] = deque()
+        t0: float | None = None
+        n, soaked, slope, reported = 0, False, None, 0.0
+        while True:
+            got = self._next_stored(self._attempt, ("soak",), time.time() + 60.0, "soaking")
+            if got is None:
+                continue
+            _, row = got
+            if row.host_time < t_check:
+                continue
+            t = row.t_ms / 1000.0
+            t0 = t if t0 is None else t0
+            n += 1
+            window.append((t, float(row.temp_c)))
+            while window[0][0] < t - window_s:
+                window.popleft()
+            full = t - t0 >= window_s
+            now = time.time()
+            if full or now - reported >= SOAK_REPORT_S:
+                slope = _slope_per_min(window)
+            if full and slope is not None:
+                temps = [c for _, c in window]
+                soaked = (max(abs(c - q.setpoint_c) for c in temps) <= band
+                          and abs(slope) <= slope_max)
+            if now - reported >= SOAK_REPORT_S:
+                reported = now
+                self._publish(Soaking(plateau=q.idx, probe_c=float(row.temp_c),
+                                      slope_c_per_min=slope, elapsed_s=t - t0))
+            if soaked or t - t0 >= timeout_s:
+                break
+        temps = [c for _, c in window]
+        cls = Soaked if soaked else SoakTimeout
+        outcome = cls(plateau=q.idx, key=q.key, setpoint_c=q.setpoint_c, soaked=soaked,
+                      soak_s=0.0 if t0 is None else t - t0, readings=n,
+                      slope_c_per_min=slope, first_c=temps[0], last_c=temps[-1],
+                      min_c=min(temps), max_c=max(temps),
+                      mean_c=float(np.mean(temps)))
+        self._record(outcome)
+        return outcome.to_dict()
 
     def _safe_stop_table(self) -> None:
         try:
@@ -566,3 +718,17 @@ class Engine:
 
 def _finite(x: float) -> float | None:
     return x if np.isfinite(x) else None
+
+
+def _slope_per_min(window: Sequence[tuple[float, float]]) -> float | None:
+    """The least-squares slope of (seconds, deg C) pairs in deg C per minute (None: too
+    few points or no time span)."""
+    if len(window) < 3:
+        return None
+    t = np.array([w[0] for w in window])
+    c = np.array([w[1] for w in window])
+    dt = t - t.mean()
+    denom = float(dt @ dt)
+    if denom <= 0:
+        return None
+    return float(dt @ (c - c.mean()) / denom * 60.0)

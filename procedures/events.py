@@ -137,6 +137,68 @@ class SettleTimeout(Event):
 
 
 @dataclass(frozen=True)
+class SoakStarted(Event):
+    """The chamber is set to a plateau's setpoint; the probe is soaking (a new attempt at the
+    plateau's first attitude still to do)."""
+
+    kind: ClassVar[str] = "soak_start"
+    plateau: int
+    key: str
+    setpoint_c: float
+    attempt: int
+    band_c: float
+    max_slope_c_per_min: float
+    window_s: float
+    timeout_s: float
+
+
+@dataclass(frozen=True)
+class Soaking(Event):
+    """Soaking: the probe's temperature and its slope over the window so far."""
+
+    kind: ClassVar[str] = "soak"
+    plateau: int
+    probe_c: float
+    slope_c_per_min: float | None
+    elapsed_s: float
+
+
+@dataclass(frozen=True)
+class SoakOutcome(Event):
+    """How a soak ended (`soak_s`: bench seconds from the setpoint to the end; the probe
+    temperatures of the last window: first, last, min, max, mean)."""
+
+    kind: ClassVar[str] = "soak_end"
+    plateau: int
+    key: str
+    setpoint_c: float
+    soaked: bool
+    soak_s: float
+    readings: int
+    slope_c_per_min: float | None
+    first_c: float | None
+    last_c: float | None
+    min_c: float | None
+    max_c: float | None
+    mean_c: float | None
+
+
+@dataclass(frozen=True)
+class Soaked(SoakOutcome):
+    """The probe is at the plateau: inside the band, its slope under the limit over the
+    window."""
+
+    kind: ClassVar[str] = "soaked"
+
+
+@dataclass(frozen=True)
+class SoakTimeout(SoakOutcome):
+    """A plateau did not soak within its timeout (recorded as not soaked; the run goes on)."""
+
+    kind: ClassVar[str] = "soak_timeout"
+
+
+@dataclass(frozen=True)
 class Acquiring(Event):
     """The acquisition of an attitude's readings starts."""
 
@@ -258,4 +320,5 @@ class Notice(Event):
 
 
 STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTimeout, RunAborted,
-                                   Fault, RunStopped, FitFailed)
+                                   Fault, RunStopped, FitFailed, SoakStarted, Soaked,
+                                   SoakTimeout)
