@@ -35,9 +35,9 @@ from procedures.errors import (
 from procedures.events import FitDone, FitFailed, Notice, SessionStarted
 from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
-from procedures.procedure import Procedure, load_procedure, parse_procedure
+from procedures.procedure import PlanItem, Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, unit_truth
-from procedures.store import SessionFile, SessionStore, Store, default_db_path
+from procedures.store import PlateauRow, SessionFile, SessionStore, Store, default_db_path
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,8 @@ class CalibrationOutcome:
     revision: int | None = None
     summary: FitSummary | None = None
     error: str | None = None
+    #: a simulated thermal run: the bench seconds its simulated world stood for
+    simulated_bench_s: float | None = None
 
     @property
     def exit_code(self) -> int:
@@ -82,6 +84,7 @@ class _Devices:
     sim: Any = None  # drivers.sim.SimulatedBench when simulated
     files: list[SessionFile] = dataclasses.field(default_factory=list)  # profiles used
     notices: list[str] = dataclasses.field(default_factory=list)  # e.g. a profile changed
+    chamber: Any = None  # a connected drivers.chamber driver when the run needs one
 
     def description(self) -> str:
         """Where the drivers are connected, in one line (for a status bar or a log)."""
@@ -95,7 +98,7 @@ class _Devices:
 
     def close(self) -> None:
         for f in (getattr(self.probe, "close", None), getattr(self.turntable, "close", None),
-                  getattr(self.sim, "stop", None)):
+                  getattr(self.chamber, "close", None), getattr(self.sim, "stop", None)):
             if f is not None:
                 with contextlib.suppress(Exception):
                     f()
@@ -187,9 +190,27 @@ def device_profiles(bench: Bench, files: Sequence[SessionFile] | None = None
     return tprof, pprof, bench.probe.get("port")
 
 
+def chamber_profile(bench: Bench) -> Any:
+    """The bench's chamber profile ([chamber] profile, default the reference "chamber-tcp")
+    with its connection overrides."""
+    from drivers.errors import ProfileError
+    from drivers.profiles import load_chamber_profile
+
+    path = profile_path(str(bench.chamber.get("profile", "chamber-tcp")), bench, "chamber")
+    try:
+        prof = load_chamber_profile(path)
+    except ProfileError as exc:
+        raise ProceduresInputError(str(exc)) from None
+    overrides = {k: bench.chamber[k] for k in ("host", "port", "serial_port", "device_id")
+                 if k in bench.chamber}
+    return dataclasses.replace(prof, **overrides) if overrides else prof
+
+
 def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
-             stored: Sequence[SessionFile] | None = None) -> _Devices:
-    """Start the simulators (sim) or open the bench's devices, turntable first.
+             stored: Sequence[SessionFile] | None = None, thermal: bool = False
+             ) -> _Devices:
+    """Start the simulators (sim) or open the bench's devices, turntable first (and the
+    chamber last when the run is `thermal`).
 
     `stored`: the files a session was run with (resume): each profile is built from its
     stored text, not re-read relative to the current directory; a session recorded
@@ -214,6 +235,12 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
         with _device_errors():
             dev.turntable.connect()
             dev.probe.open()
+            if thermal:
+                from drivers.chamber import open_chamber
+
+                cprof = simb.chamber_profile if simb is not None else chamber_profile(bench)
+                dev.chamber = open_chamber(cprof)
+                dev.chamber.connect()
     except BaseException:
         dev.close()
         raise
@@ -292,6 +319,7 @@ def prepare_session(
     on_message: Callable[[str], None] | None = None,
     unit_label: str = "--unit",
     files: Sequence[SessionFile] = (),
+    chamber: Any = None,
 ) -> int:
     """Check the serial, ready the bench, order the plan and record a new session; its id.
 
@@ -305,12 +333,10 @@ def prepare_session(
     check_identifier(unit, unit_label)
     preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
         bench, preflight.plan_of(procedure), turntable.profile, getattr(store, "path", None),
-        procedure.plateaus))
+        procedure.plateaus, getattr(chamber, "profile", None)))
     ident = check_serial(probe, unit, f"not {unit_label}")
     start = ready_bench(turntable, probe, procedure, on_message)
-    atts = list(procedure.attitudes)
-    if procedure.ordering == "optimised":
-        atts = [atts[i] for i in optimise(start, [a.angles for a in atts], bench.kinematics)]
+    items = _ordered_plan(procedure, start, bench)
     sim_rec = None
     if sim is not None:
         sim_rec = {**sim.to_dict(), "truth": unit_truth(unit).to_dict()}
@@ -319,10 +345,32 @@ def prepare_session(
         unit_serial=unit, probe_model=ident.model, probe_serial=ident.serial,
         probe_firmware=ident.firmware, bench_id=bench.id, bench=bench.to_dict(),
         procedure_name=procedure.name, procedure_text=procedure.text,
-        plan=[(a.key, a.role, *a.angles) for a in atts],
+        plan=[(i.key, i.role, *i.attitude.angles) for i in items],
         simulated=sim is not None, sim=sim_rec, software_version=software_version(),
         files=files,
+        plateaus=[PlateauRow(n, q.key, q.role, q.setpoint_c, dataclasses.asdict(q.soak))
+                  for n, q in enumerate(procedure.plateaus)],
+        plan_plateaus=([procedure.plateaus.index(i.plateau) for i in items if i.plateau]
+                       if procedure.plateaus else ()),
     )
+
+
+def _ordered_plan(procedure: Procedure, start: tuple[float, float, float],
+                  bench: Bench) -> list[PlanItem]:
+    """The plan in run order: plateau by plateau as written, each plateau's attitudes
+    optimised from where the table is (when the procedure says so)."""
+    items = procedure.plan_items()
+    groups = ([items] if not procedure.plateaus else
+              [[i for i in items if i.plateau is q] for q in procedure.plateaus])
+    out: list[PlanItem] = []
+    for group in groups:
+        if procedure.ordering == "optimised" and group:
+            group = [group[k] for k in optimise(start, [i.attitude.angles for i in group],
+                                                bench.kinematics)]
+        out += group
+        if group:
+            start = group[-1].attitude.angles
+    return out
 
 
 def engine_for(
@@ -335,15 +383,17 @@ def engine_for(
     move_timeout_s: float | None = 120.0,
     procedure: Procedure | None = None,
     bench: Bench | None = None,
+    chamber: Any = None,
 ) -> Engine:
     """The engine for a recorded session: its settle and acquisition rules and the bench's
-    kinematics from `procedure` and `bench`, or else from the text stored with it."""
+    kinematics from `procedure` and `bench`, or else from the text stored with it (and
+    the chamber a session with plateaus needs)."""
     info = store.session(session_id)
     proc = procedure or parse_procedure(info.procedure_text,
                                         f"<session {session_id} procedure>")
     b = bench or Bench.from_dict(info.bench)
     return Engine(store, session_id, turntable, probe, proc.settle, proc.acquisition,
-                  b.kinematics, listeners, move_timeout_s=move_timeout_s)
+                  b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber)
 
 
 def session_started(store: SessionStore, session_id: int,
@@ -358,7 +408,7 @@ def session_started(store: SessionStore, session_id: int,
 def prepare_resume(store: SessionStore, session_id: int, turntable: Any, probe: Any,
                    on_message: Callable[[str], None] | None = None, *,
                    notices: Sequence[str] = (),
-                   listeners: Sequence[Listener] = ()) -> int:
+                   listeners: Sequence[Listener] = (), chamber: Any = None) -> int:
     """Check the serial and ready the bench to continue a session; its next plan index.
 
     The one resume set-up shared by `resume_session` and the GUI: `notices` (which stored
@@ -374,13 +424,20 @@ def prepare_resume(store: SessionStore, session_id: int, turntable: Any, probe: 
         _tell(listeners, notice)
     info = store.session(session_id)
     done = store.done(session_id)
+    rest = [e for e in store.plan(session_id) if e.idx not in done]
+    plateaus = {q.idx: q for q in store.plateaus(session_id)}
+    proc = parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
+    by_key = {q.key: q for q in proc.plateaus}
+    # each attitude still to run once (a thermal plan repeats them, one per plateau)
+    once = {(e.key if e.plateau is None else e.key.split(".", 1)[1]): e for e in rest}
     preflight.require(preflight.before_moving(
         Bench.from_dict(info.bench),
-        [(e.key, e.role, e.alpha_deg, e.theta_deg, e.phi_deg)
-         for e in store.plan(session_id) if e.idx not in done],
-        turntable.profile, getattr(store, "path", None)))
+        [(k, e.role, e.alpha_deg, e.theta_deg, e.phi_deg) for k, e in once.items()],
+        turntable.profile, getattr(store, "path", None),
+        [by_key[plateaus[i].key] for i in sorted({e.plateau for e in rest
+                                                  if e.plateau is not None})],
+        getattr(chamber, "profile", None)))
     check_serial(probe, info.unit_serial, f"but session {session_id} is unit")
-    proc = parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
     ready_bench(turntable, probe, proc, on_message)
     return todo
 
@@ -443,23 +500,44 @@ def run_calibration(
     elif bench is not None:
         b = load_bench(bench)
     elif sim:
-        b = sim_bench()
+        b = sim_bench(thermal=bool(proc.plateaus))
     else:
         raise ProceduresInputError("no bench: give --bench BENCH.toml (or --sim)")
     sim_opt = (sim if isinstance(sim, SimOptions) else SimOptions()) if sim else None
+    thermal = bool(proc.plateaus)
+    if sim_opt is not None and thermal and not sim_opt.chamber:
+        sim_opt = dataclasses.replace(sim_opt, chamber=True)
+    if thermal:  # refused before a simulator starts or a device is opened
+        preflight.require([preflight.plateau_check(b, proc.plateaus)])
     store = db if isinstance(db, SessionStore) else open_store(db)
-    dev = _connect(b, unit, sim_opt, seed)
+    dev = _connect(b, unit, sim_opt, seed, thermal=thermal)
+    clock = _soak_clock(dev, sim_opt)
     try:
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
-                              operator=operator, sim=sim_opt, files=dev.files)
+                              operator=operator, sim=sim_opt, files=dev.files,
+                              chamber=dev.chamber)
         _tell(listeners, session_started(store, sid))
         with session_lock(store, sid):
-            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners,
-                                procedure=proc, bench=b)
+            engine = engine_for(store, sid, dev.turntable, dev.probe,
+                                [*clock, *listeners], procedure=proc, bench=b,
+                                chamber=dev.chamber)
             out = _drive(engine, on_engine)
     finally:
         dev.close()
-    return finish_run(store, sid, out, free, robust, listeners)
+    return _with_bench_time(finish_run(store, sid, out, free, robust, listeners), clock)
+
+
+def _soak_clock(dev: _Devices, sim: SimOptions | None) -> list[Any]:
+    """For a simulated thermal run, the listener that speeds its world through soaks."""
+    if dev.sim is None or dev.chamber is None or sim is None:
+        return []
+    from procedures.simbench import SoakClock
+
+    return [SoakClock(dev.sim.world, sim.soak_time_scale)]
+
+
+def _with_bench_time(out: CalibrationOutcome, clock: list[Any]) -> CalibrationOutcome:
+    return dataclasses.replace(out, simulated_bench_s=clock[0].bench_s) if clock else out
 
 
 def _tell(listeners: Sequence[Listener], event: Any) -> None:
@@ -520,17 +598,21 @@ def resume_session(
             return finish_run(store, sid, RunOutcome("completed", sid, n, n), None, None,
                               listeners)
         sim_opt = SimOptions.from_dict(info.sim) if info.simulated and info.sim else None
-        dev = _connect(b, info.unit_serial, sim_opt, seed, store.session_files(sid))
+        dev = _connect(b, info.unit_serial, sim_opt, seed, store.session_files(sid),
+                       thermal=bool(store.plateaus(sid)))
+        clock = _soak_clock(dev, sim_opt)
         try:
             todo = prepare_resume(store, sid, dev.turntable, dev.probe,
-                                  notices=dev.notices, listeners=listeners)
+                                  notices=dev.notices, listeners=listeners,
+                                  chamber=dev.chamber)
             _tell(listeners, session_started(store, sid, resumed_at=todo))
-            engine = engine_for(store, sid, dev.turntable, dev.probe, listeners,
-                                procedure=proc, bench=b)
+            engine = engine_for(store, sid, dev.turntable, dev.probe,
+                                [*clock, *listeners], procedure=proc, bench=b,
+                                chamber=dev.chamber)
             out = _drive(engine, on_engine)
         finally:
             dev.close()
-    return finish_run(store, sid, out, None, None, listeners)
+    return _with_bench_time(finish_run(store, sid, out, None, None, listeners), clock)
 
 
 def reanalyze(

@@ -116,6 +116,9 @@ class ChamberLike(Protocol):
 CHAMBER_POLL_S = 0.5
 #: How often a soak tells its listeners the probe's temperature, wall seconds.
 SOAK_REPORT_S = 0.5
+#: The probe's rate while soaking, Hz: the temperature moves over minutes, so an hour of
+#: soak is 3600 readings, not 180,000 (and a simulated soak at 100x stays streamable).
+SOAK_RATE_HZ = 1
 
 
 # -- events (the types are in procedures.events) -------------------------------------
@@ -589,6 +592,7 @@ class Engine:
                                  max_slope_c_per_min=slope_max, window_s=window_s,
                                  timeout_s=timeout_s))
         self._chamber_used = True
+        self._set_rate(SOAK_RATE_HZ)
         self.chamber.set_setpoint(q.setpoint_c)
         self.chamber.set_mode("auto")
         t_check = time.time()  # readings from before the setpoint was sent do not count
@@ -622,6 +626,7 @@ class Engine:
                                       slope_c_per_min=slope, elapsed_s=t - t0))
             if soaked or t - t0 >= timeout_s:
                 break
+        self._set_rate(int(round(self.acquisition.rate_hz)))
         temps = [c for _, c in window]
         cls = Soaked if soaked else SoakTimeout
         outcome = cls(plateau=q.idx, key=q.key, setpoint_c=q.setpoint_c, soaked=soaked,
@@ -631,6 +636,12 @@ class Engine:
                       mean_c=float(np.mean(temps)))
         self._record(outcome)
         return outcome.to_dict()
+
+    def _set_rate(self, hz: int) -> None:
+        """Set the probe's stream rate (a probe that cannot keeps its rate)."""
+        set_rate = getattr(self.probe, "set_rate", None)
+        if set_rate is not None:
+            set_rate(hz)
 
     def _safe_stop_table(self) -> None:
         try:

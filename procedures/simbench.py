@@ -42,20 +42,31 @@ class SimOptions:
     model: str = SIM_MODEL
     firmware: str = SIM_FIRMWARE
     faults: tuple[tuple[str, float], ...] = ()
+    #: a thermal run: the chamber simulator too, and the world (table, probe, chamber)
+    #: running `soak_time_scale` times faster than real time during each soak (attitudes
+    #: run in real time), so hours of soak take minutes
+    chamber: bool = False
+    soak_time_scale: float = 1.0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict for the session's sim record."""
-        return {"mag_noise_nt": self.mag_noise_nt, "acc_noise_ms2": self.acc_noise_ms2,
-                "alpha0_deg": self.alpha0_deg, "speed_scale": self.speed_scale,
-                "model": self.model, "firmware": self.firmware,
-                "faults": [list(f) for f in self.faults]}
+        """Plain dict for the session's sim record (a room-temperature session's record
+        holds what it always has)."""
+        d: dict[str, Any] = {
+            "mag_noise_nt": self.mag_noise_nt, "acc_noise_ms2": self.acc_noise_ms2,
+            "alpha0_deg": self.alpha0_deg, "speed_scale": self.speed_scale,
+            "model": self.model, "firmware": self.firmware,
+            "faults": [list(f) for f in self.faults]}
+        if self.chamber:
+            d.update(chamber=True, soak_time_scale=self.soak_time_scale)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SimOptions:
         """Inverse of to_dict."""
         return cls(float(d["mag_noise_nt"]), float(d["acc_noise_ms2"]), float(d["alpha0_deg"]),
                    float(d["speed_scale"]), str(d["model"]), str(d["firmware"]),
-                   tuple((str(a), float(b)) for a, b in d.get("faults", [])))
+                   tuple((str(a), float(b)) for a, b in d.get("faults", [])),
+                   bool(d.get("chamber", False)), float(d.get("soak_time_scale", 1.0)))
 
 
 def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator) -> Any:
@@ -69,8 +80,13 @@ def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator
         alpha0_deg=opt.alpha0_deg,
     )
 
-    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float) -> Any:
+    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float,
+               probe_temp_c: float | None = None) -> Any:
+        # with a chamber simulator the probe reports its simulated core temperature (its
+        # errors here do not depend on it: the thermal truth is drivers.sim.ThermalSource's)
         mag, acc, temp = probe.sample(alpha_deg, theta_deg, phi_deg, t)
+        if probe_temp_c is not None:
+            temp = probe_temp_c
         return (tuple(map(float, mag)), tuple(map(float, acc)), float(temp))
 
     return source
@@ -90,7 +106,31 @@ def start(serial: str, bench: Bench, options: SimOptions | None = None,
         config=TurntableSimConfig(speed_scale=opt.speed_scale),
         faults=dict(opt.faults) or None,
         identity=ProbeIdentityData(model=opt.model, serial=serial, firmware=opt.firmware),
+        chamber=opt.chamber,
     )
+
+
+class SoakClock:
+    """A listener that runs a simulated world `scale` times faster during each soak and in
+    real time otherwise; `bench_s` is the world time the run stood for so far."""
+
+    def __init__(self, world: Any, scale: float) -> None:
+        self.world = world
+        self.scale = scale
+        self.start = world.now()
+
+    @property
+    def bench_s(self) -> float:
+        """Simulated bench seconds since this clock was made."""
+        return float(self.world.now() - self.start)
+
+    def __call__(self, event: Any) -> None:
+        from procedures.events import RunStopped, SoakOutcome, SoakStarted
+
+        if isinstance(event, SoakStarted):
+            self.world.set_time_scale(self.scale)
+        elif isinstance(event, SoakOutcome | RunStopped):
+            self.world.set_time_scale(1.0)
 
 
 def serial_of(sim: Any) -> str:

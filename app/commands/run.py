@@ -26,6 +26,9 @@ def register(subparsers: Any) -> None:
                    help="start the turntable and probe simulators in this process")
     p.add_argument("--operator", help="who runs it (default: $USER)")
     p.add_argument("--seed", type=int, help="seed of the simulated probe's noise")
+    p.add_argument("--soak-time-scale", type=float, default=100.0, metavar="X",
+                   help="with --sim and a procedure with temperature plateaus: the simulated "
+                   "world runs X times faster during soaks (default 100)")
     p.add_argument("--events", metavar="FILE.jsonl",
                    help="append every event (progress, readings, faults) as JSON lines")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -68,12 +71,31 @@ def run(args: argparse.Namespace) -> int:
     progress, listeners = listeners_for(args)
     try:
         with sigterm_as_interrupt():  # SIGTERM while homing ends as Ctrl-C does
-            out = run_calibration(args.procedure, args.unit, bench=args.bench, sim=args.sim,
-                                  db=args.db, operator=args.operator, listeners=listeners,
-                                  seed=args.seed)
+            out = run_calibration(args.procedure, args.unit, bench=args.bench,
+                                  sim=_sim(args), db=args.db, operator=args.operator,
+                                  listeners=listeners, seed=args.seed)
     finally:
         progress.close()
         for listener in listeners[1:]:
             listener.close()
     print_outcome(out)
+    if out.simulated_bench_s is not None:
+        print(f"simulated: {out.simulated_bench_s / 3600:.2f} bench hours (soaks at "
+              f"{args.soak_time_scale:g}x)")
     return out.exit_code
+
+
+def _sim(args: argparse.Namespace) -> Any:
+    """--sim as run_calibration takes it (with the soak time scale, for thermal runs)."""
+    if not args.sim:
+        return False
+    if not (args.soak_time_scale > 0 and args.soak_time_scale <= MAX_SOAK_TIME_SCALE):
+        raise UserError(f"--soak-time-scale: expected a number from 0 to "
+                        f"{MAX_SOAK_TIME_SCALE:g}, got {args.soak_time_scale:g}")
+    from procedures.simbench import SimOptions
+
+    return SimOptions(soak_time_scale=args.soak_time_scale)
+
+
+#: Faster than this, the simulated probe cannot stream its frames in time.
+MAX_SOAK_TIME_SCALE = 1000.0

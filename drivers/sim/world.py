@@ -28,20 +28,37 @@ class World:
                  attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         if not time_scale > 0:
             raise ValueError("time_scale must be > 0")
-        self.time_scale = time_scale
-        self._t0 = time.monotonic()
+        self._clock = (time.monotonic(), time_scale)  # (real origin, scale): one tuple, so
+        # a reader never sees a new scale with the old origin
         self._static = attitude_deg
         self._provider: AttitudeProvider | None = None
         self._thermal: ThermalProvider | None = None
         self.lock = threading.RLock()
 
+    @property
+    def time_scale(self) -> float:
+        """World seconds per real second."""
+        return self._clock[1]
+
+    def set_time_scale(self, time_scale: float) -> None:
+        """Run faster or slower from now on; world time stays continuous (a simulated
+        thermal run speeds through its soaks and runs its attitudes in real time)."""
+        if not time_scale > 0:
+            raise ValueError("time_scale must be > 0")
+        with self.lock:
+            real = time.monotonic()
+            t0, scale = self._clock
+            world = (real - t0) * scale
+            self._clock = (real - world / time_scale, time_scale)
+
     def now(self) -> float:
         """World time in seconds since the world was made."""
-        return (time.monotonic() - self._t0) * self.time_scale
+        t0, scale = self._clock
+        return (time.monotonic() - t0) * scale
 
     def real_delay(self, world_seconds: float) -> float:
         """Real seconds that pass while `world_seconds` of world time pass."""
-        return world_seconds / self.time_scale
+        return world_seconds / self._clock[1]
 
     def attach(self, provider: AttitudeProvider) -> None:
         """Let a turntable simulator own the attitude from now on."""
