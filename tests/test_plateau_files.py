@@ -23,6 +23,7 @@ from procedures.procedure import (
     load_procedure,
     parse_procedure,
 )
+from procedures.store import SessionStore
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ('[procedure]\nname = "t"\n[acquisition]\nreadings = 20\n'
@@ -252,3 +253,18 @@ def test_the_chamber_profiles_own_range_is_checked_too():
     check = plateau_check(sim_bench(thermal=True), load_procedure("thermal-4").plateaus,
                           Narrow())
     assert not check.ok and "the chamber profile's range -40 to 100 deg C" in check.detail
+
+
+def test_magbench_run_refuses_a_plateau_outside_the_probes_range_before_anything_starts(
+        tmp_path):
+    f = tmp_path / "hot.toml"
+    f.write_text(BASE + "[[plateau]]\nsetpoint_c = 25\n[[plateau]]\nsetpoint_c = 200\n")
+    db = tmp_path / "s.sqlite"
+    out = run_cli("run", "--procedure", str(f), "--unit", "SN-HOT", "--sim", "--db", str(db),
+                  "--quiet")
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in out.stderr
+    assert "T2 200 deg C outside the probe's rated range -20 to 175 deg C" in lines[0]
+    assert "nothing was moved or recorded" in lines[0]
+    assert not db.exists() or not SessionStore(db).session_ids()
