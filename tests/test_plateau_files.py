@@ -164,8 +164,8 @@ def test_magbench_procedures_lists_plateaus_and_hours(tmp_path):
     assert out.returncode == 0, out.stderr
     line = next(x for x in out.stdout.splitlines() if x.startswith("thermal-4"))
     fields = line.split()
-    assert fields[3] == "5"  # plateaus
-    h, m, s = (int(x) for x in fields[4].split(":"))
+    assert fields[5] == "5"  # plateaus
+    h, m, s = (int(x) for x in fields[3].split(":"))
     assert h >= 2
 
 

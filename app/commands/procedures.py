@@ -35,17 +35,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         kin, where = Kinematics(), "a 20 deg/s, 40 deg/s^2 turntable"
     names = args.files or builtin_names()
-    print(f"estimated on {where} ({kin.speed_deg_s:g} deg/s, {kin.accel_deg_s2:g} deg/s^2)")
-    print(f"{'procedure':<16}{'fit':>5}{'held out':>9}{'plateaus':>9}{'duration':>10}"
-          f"{'moves':>8}  title")
-    for name in names:
-        p = load_procedure(name)
+    procs = [load_procedure(name) for name in names]
+    soaks = ("; with plateaus including the soaks (ramp, the probe's lag, the window)"
+             if any(p.plateaus for p in procs) else "")
+    print(f"estimated on {where} ({kin.speed_deg_s:g} deg/s, {kin.accel_deg_s2:g} deg/s^2)"
+          + soaks)
+    print(f"{'procedure':<16}{'fit':>5}{'held out':>9}{'duration':>10}{'moves':>8}"
+          f"{'plateaus':>9}  title")
+    for p in procs:
         total, moves = estimate_s(p, kin, chamber)
         print(f"{p.name:<16}{len(p.fit_attitudes):>5}{len(p.verify_attitudes):>9}"
-              f"{len(p.plateaus) or '-':>9}{_mmss(total):>10}{_mmss(moves):>8}  {p.title}")
-    if any(load_procedure(n).plateaus for n in names):
-        print("durations with plateaus include the soaks (ramp, the probe's lag, the soak "
-              "window)")
+              f"{_mmss(total):>10}{_mmss(moves):>8}{len(p.plateaus) or '-':>9}  {p.title}")
     return 0
 
 
