@@ -42,7 +42,7 @@ def test_plateaus_run_in_order_each_after_its_soak(tmp_path):
         assert order[:3] == ["SoakStarted", "Soaked", "AttitudeStarted"]
         assert order[8:11] == ["SoakStarted", "Soaked", "AttitudeStarted"]
         # the probe's temperature at acquisition is the plateau's, within the band
-        for entry, done, rows in store.acquisition(sid):
+        for entry, _done, rows in store.acquisition(sid):
             sp = plateaus[entry.plateau].setpoint_c
             assert all(abs(r.temp_c - sp) <= 1.5 for r in rows), (entry.key, rows[0].temp_c)
         # the first attempt of each plateau keeps its soak record with the attitude

@@ -64,6 +64,8 @@ def checks(args: argparse.Namespace) -> Iterator[Any]:
         else:
             yield Check("procedure", True, f"{proc.name} ({len(proc.attitudes)} attitudes)")
             yield from pf.plan_checks(pf.plan_of(proc), tprof)
+            if proc.plateaus:
+                yield pf.plateau_check(bench, proc.plateaus)
             rate = proc.acquisition.rate_hz
     yield pf.store_check(args.db if args.db is not None else default_db_path())
     yield from pf.turntable_checks(tprof)
