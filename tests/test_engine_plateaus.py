@@ -64,6 +64,7 @@ def _inject_at_second_plateau(rig, fault):
     ("over_temperature", "OverTemperatureTrip"),
     ("sensor_break", "SensorBreak"),
     ("silence", "ChamberNoResponse"),
+    ("frozen_heartbeat", "ChamberHeartbeatFrozen"),
 ])
 def test_a_chamber_fault_stops_the_table_makes_the_heater_safe_and_keeps_everything(
         tmp_path, fault, error):
@@ -81,14 +82,17 @@ def test_a_chamber_fault_stops_the_table_makes_the_heater_safe_and_keeps_everyth
         assert not rig.sim.turntable.moving
         # every reading the engine took is in the store, the soak's too
         assert store.count_readings(sid) > sum(d.n_readings for d in store.done(sid).values())
-        if fault != "silence":
+        if fault == "frozen_heartbeat":
+            rig.sim.chamber.clear(fault)
+            assert rig.sim.chamber.log.names()[-1] == "mode:off"  # heard, then frozen again
+        elif fault != "silence":
             # heater safe: the controller was switched off (a silent one cannot be asked)
             assert rig.sim.chamber.mode == "off"
             assert rig.sim.chamber.log.names()[-1] == "mode:off"
         else:
             rig.sim.chamber.clear("silence")
         # resumable: the fault cleared, the same session runs to the end, nothing repeated
-        if fault != "silence":
+        if fault in ("over_temperature", "sensor_break"):
             rig.sim.chamber.clear(fault)
             rig.chamber.reset_alarm()
         again = rig.engine().run()
