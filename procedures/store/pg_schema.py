@@ -127,10 +127,32 @@ _V2: list[str] = [
 ]
 
 
+_V3: list[str] = [
+    """CREATE TABLE plateaus (
+    session_id BIGINT NOT NULL REFERENCES sessions(id),
+    idx INTEGER NOT NULL,
+    key TEXT NOT NULL,
+    role TEXT NOT NULL CHECK (role IN ('fit', 'verify')),
+    setpoint_c DOUBLE PRECISION NOT NULL,
+    soak_json TEXT NOT NULL,
+    PRIMARY KEY (session_id, idx)
+)""",
+    """CREATE TABLE plan_plateau (
+    session_id BIGINT NOT NULL,
+    plan_idx INTEGER NOT NULL,
+    plateau_idx INTEGER NOT NULL,
+    PRIMARY KEY (session_id, plan_idx),
+    FOREIGN KEY (session_id, plan_idx) REFERENCES plan(session_id, idx),
+    FOREIGN KEY (session_id, plateau_idx) REFERENCES plateaus(session_id, idx)
+)""",
+]
+
+
 # The statements of each version, by version; the list of versions is MIGRATIONS'.
 PG_SQL: dict[int, list[str]] = {
     1: _V1 + _append_only(_V1_TABLES),
     2: _V2 + _append_only(("session_files",)),
+    3: _V3 + _append_only(("plateaus", "plan_plateau")),
 }
 
 PG_MIGRATIONS: list[tuple[int, str, list[str]]] = [

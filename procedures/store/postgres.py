@@ -36,6 +36,7 @@ from procedures.store.rows import (
     AttemptRecord,
     FitRevision,
     PlanEntry,
+    PlateauRow,
     RawData,
     ReadingRow,
     SessionFile,
@@ -250,8 +251,13 @@ class PostgresStore:
         sim: dict[str, Any] | None = None,
         software_version: str = "",
         files: Sequence[SessionFile] = (),
+        plateaus: Sequence[PlateauRow] = (),
+        plan_plateaus: Sequence[int | None] = (),
     ) -> int:
-        """Record a new session with its plan and files, in one transaction."""
+        """Record a new session with its plan, files and temperature plateaus (with the
+        plateau index of each plan entry, None at room temperature), in one transaction."""
+        if plan_plateaus and len(plan_plateaus) != len(plan):
+            raise ValueError("plan_plateaus must give one plateau index per plan entry")
         sha = hashlib.sha256(procedure_text.encode("utf-8")).hexdigest()
         info = SessionInfo(
             id=0, uid=uuid.uuid4().hex, created_at=_now_iso(), operator=operator,
@@ -260,13 +266,15 @@ class PostgresStore:
             procedure_name=procedure_name, procedure_text=procedure_text,
             procedure_sha256=sha, simulated=simulated, sim=sim,
             software_version=software_version)
-        entries = [PlanEntry(i, k, r, float(a), float(t), float(p))
+        entries = [PlanEntry(i, k, r, float(a), float(t), float(p),
+                             plan_plateaus[i] if plan_plateaus else None)
                    for i, (k, r, a, t, p) in enumerate(plan)]
         with self._tx() as db:
-            return self._insert_session(db, info, entries, files)
+            return self._insert_session(db, info, entries, files, plateaus)
 
     def _insert_session(self, db: psycopg.Connection[Any], s: SessionInfo,
-                        plan: Sequence[PlanEntry], files: Sequence[SessionFile]) -> int:
+                        plan: Sequence[PlanEntry], files: Sequence[SessionFile],
+                        plateaus: Sequence[PlateauRow] = ()) -> int:
         row = db.execute(
             "INSERT INTO sessions (uid, created_at, operator, unit_serial, probe_model, "
             "probe_serial, probe_firmware, bench_id, bench_json, procedure_name, "
@@ -290,6 +298,14 @@ class PostgresStore:
                     "INSERT INTO session_files VALUES (%s,%s,%s,%s,%s,%s)",
                     [(sid, i, f.kind, f.source, f.sha256, f.text)
                      for i, f in enumerate(files)])
+            if plateaus:
+                cur.executemany(
+                    "INSERT INTO plateaus VALUES (%s,%s,%s,%s,%s,%s)",
+                    [(sid, q.idx, q.key, q.role, float(q.setpoint_c),
+                      json.dumps(q.soak, sort_keys=True)) for q in plateaus])
+            at = [(sid, p.idx, p.plateau) for p in plan if p.plateau is not None]
+            if at:
+                cur.executemany("INSERT INTO plan_plateau VALUES (%s,%s,%s)", at)
         return sid
 
     def add_event(self, session_id: int, kind: str, data: dict[str, Any] | None = None,
@@ -407,7 +423,8 @@ class PostgresStore:
 
     def _insert_copy(self, db: psycopg.Connection[Any], source: Store, session_id: int,
                      raw: RawData, done: dict[int, AttemptDone]) -> int:
-        sid = self._insert_session(db, raw.session, raw.plan, source.session_files(session_id))
+        sid = self._insert_session(db, raw.session, raw.plan, source.session_files(session_id),
+                                   raw.plateaus)
         last_time: dict[int, float] = {}
         for r in raw.readings:
             last_time[r.attempt_id] = r.reading.host_time
@@ -483,10 +500,19 @@ class PostgresStore:
             "ORDER BY idx", (session_id,))]
 
     def plan(self, session_id: int) -> list[PlanEntry]:
-        """A session's planned attitudes in run order."""
+        """A session's planned attitudes in run order (with the plateau of each)."""
         return [PlanEntry(*r) for r in self._query(
-            "SELECT idx, key, role, alpha_deg, theta_deg, phi_deg FROM plan "
-            "WHERE session_id=%s ORDER BY idx", (session_id,))]
+            "SELECT p.idx, p.key, p.role, p.alpha_deg, p.theta_deg, p.phi_deg, q.plateau_idx "
+            "FROM plan p LEFT JOIN plan_plateau q "
+            "ON q.session_id = p.session_id AND q.plan_idx = p.idx "
+            "WHERE p.session_id=%s ORDER BY p.idx", (session_id,))]
+
+    def plateaus(self, session_id: int) -> list[PlateauRow]:
+        """A session's temperature plateaus in run order (none at room temperature)."""
+        return [PlateauRow(int(r[0]), str(r[1]), str(r[2]), float(r[3]), self._json(r[4]))
+                for r in self._query(
+                    "SELECT idx, key, role, setpoint_c, soak_json FROM plateaus "
+                    "WHERE session_id=%s ORDER BY idx", (session_id,))]
 
     def done(self, session_id: int) -> dict[int, AttemptDone]:
         """The completing attempt of each finished plan entry, by plan index."""
@@ -602,7 +628,8 @@ class PostgresStore:
                 "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
                 "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
         ]
-        return RawData(info, self.plan(session_id), attempts, readings)
+        return RawData(info, self.plan(session_id), attempts, readings,
+                       self.plateaus(session_id))
 
     def raw_lines(self, session_id: int) -> Iterator[str]:
         """The canonical serialisation of a session's raw data (procedures.store.digest)."""
