@@ -38,8 +38,12 @@ def _c_float(x: float) -> str:
 def _c_comment(s: str) -> str:
     """Text inside a one-line ``/* */`` comment: control characters as JSON escapes (a
     newline would start a line of its own), no comment delimiters, no trigraphs."""
-    one_line = json.dumps(s, ensure_ascii=False)[1:-1]
-    return one_line.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+    text = json.dumps(s, ensure_ascii=False)[1:-1]
+    while True:  # until none is left: "???" -> "? ??" still holds a "??" after one pass
+        safe = text.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+        if safe == text:
+            return safe
+        text = safe
 
 
 def _guard(serial: str) -> str:

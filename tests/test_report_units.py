@@ -204,6 +204,9 @@ def test_any_identifier_is_a_c_string_literal_that_reads_back(s):
 
 
 @given(identifiers)
+@example("???")  # one pass of replacements left a "??" here
+@example("*//*/")
+@example("/**/")
 def test_any_identifier_stays_inside_a_one_line_c_comment(s):
     c = firmware._c_comment(s)
     assert not any(x in c for x in ("*/", "/*", "??", "\n", "\r"))
