@@ -493,6 +493,10 @@ class PostgresStore:
         """Every session id, oldest first."""
         return [int(r[0]) for r in self._query("SELECT id FROM sessions ORDER BY id")]
 
+    def session_uids(self) -> dict[str, int]:
+        """Every session's id by its uid, in one query (what `db copy` looks up)."""
+        return {str(r[1]): int(r[0]) for r in self._query("SELECT id, uid FROM sessions")}
+
     def session_files(self, session_id: int) -> list[SessionFile]:
         """The files a session was run with, as stored at `run`."""
         return [SessionFile(*r) for r in self._query(

@@ -1,0 +1,83 @@
+"""Moving a bench onto the lab database: every session of one store copied into a
+PostgreSQL store, idempotently, each copy checked by its raw-data digest.
+
+A session is matched by its uid. Already in the destination with the same digest: left
+alone (a second copy adds nothing). Already there with other data: a conflict. Every
+session is checked before anything is written, so a conflict writes nothing at all;
+then the missing sessions are copied one transaction each, in id order, and each copy's
+digest is compared with the source's. If a copy fails midway (the server goes away, ids
+taken by another bench's sessions), the sessions copied before it stay and a second run
+copies the rest.
+
+Certificates issued from an SQLite store live in the register file next to it; copying
+that register into the database is not done here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from procedures.errors import StoreError
+from procedures.store.interface import Store
+from procedures.store.postgres import PostgresStore
+
+#: how much of a uid a message shows
+UID_SHOWN = 12
+
+
+class CopyConflict(StoreError):
+    """A session with the same uid and different data is in both stores."""
+
+
+@dataclass(frozen=True)
+class CopiedSession:
+    """What happened to one session of the source."""
+
+    uid: str
+    source_id: int
+    dest_id: int
+    copied: bool  # False: it was already there with the same digest
+    digest: str
+
+
+@dataclass(frozen=True)
+class CopyReport:
+    """The outcome of `copy_store`: counts and one entry per source session, in id order."""
+
+    copied: int
+    already_there: int
+    sessions_checked: int
+    sessions: tuple[CopiedSession, ...] = ()
+
+
+def copy_store(source: Store, dest: PostgresStore) -> CopyReport:
+    """Copy every session of `source` missing from `dest` (see the module's docstring);
+    raises CopyConflict, writing nothing, if any session is in both with other data."""
+    there = dest.session_uids()
+    missing: list[tuple[int, str]] = []
+    known: dict[int, CopiedSession] = {}
+    conflicts: list[str] = []
+    for sid in source.session_ids():
+        uid = source.session(sid).uid
+        if uid not in there:
+            missing.append((sid, uid))
+            continue
+        digest = source.raw_digest(sid)
+        if dest.raw_digest(there[uid]) != digest:
+            conflicts.append(uid)
+        else:
+            known[sid] = CopiedSession(uid, sid, there[uid], False, digest)
+    if conflicts:
+        more = f" (and {len(conflicts) - 1} more)" if len(conflicts) > 1 else ""
+        raise CopyConflict(f"session {conflicts[0][:UID_SHOWN]}: in both stores with "
+                           f"different data{more}; nothing was copied")
+    for sid, uid in missing:
+        new = dest.copy_session(source, sid)
+        digest = source.raw_digest(sid)
+        if dest.raw_digest(new) != digest:
+            raise StoreError(f"session {uid[:UID_SHOWN]}: copied as {new} in {dest.identity} "
+                             "but its raw-data digest differs from the source's")
+        known[sid] = CopiedSession(uid, sid, new, True, digest)
+    done = tuple(known[sid] for sid in sorted(known))
+    return CopyReport(copied=len(missing), already_there=len(done) - len(missing),
+                      sessions_checked=len(done), sessions=done)
