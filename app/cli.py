@@ -27,6 +27,7 @@ COMMANDS: list[str] = [
     "certificate",
     "verify",
     "check",
+    "db",
     "gui",
 ]
 
