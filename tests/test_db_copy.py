@@ -122,3 +122,18 @@ def test_a_second_bench_whose_ids_are_taken_is_refused_in_one_line(tmp_path, pg_
     assert magbench("db", "copy", str(a), "--to", pg_url).returncode == 0
     line = one_error_line(magbench("db", "copy", str(b), "--to", pg_url))
     assert "ids are already used here" in line
+
+
+def test_a_refusal_midway_writes_none_of_the_sessions(tmp_path, pg_url):
+    # The lab database already holds a session recorded there whose attempt ids (4..6)
+    # are those of the bench's second session; the first (1..3) is free.
+    path = tmp_path / "bench.sqlite"
+    bench_store(path, n=2)
+    with PostgresStore(pg_url) as dst, psycopg.connect(pg_url, autocommit=True) as conn:
+        conn.execute("SELECT setval(pg_get_serial_sequence('attempts', 'id'), 3)")
+        conn.execute("SELECT setval(pg_get_serial_sequence('readings', 'id'), 1000)")
+        record(dst, unit="SN-lab")
+    before = row_counts(pg_url)
+    line = one_error_line(magbench("db", "copy", str(path), "--to", pg_url))
+    assert "its attempts ids are already used here" in line
+    assert row_counts(pg_url) == before  # not even the first session, whose ids were free

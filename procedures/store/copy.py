@@ -4,10 +4,9 @@ PostgreSQL store, idempotently, each copy checked by its raw-data digest.
 A session is matched by its uid. Already in the destination with the same digest: left
 alone (a second copy adds nothing). Already there with other data: a conflict. Every
 session is checked before anything is written, so a conflict writes nothing at all;
-then the missing sessions are copied one transaction each, in id order, and each copy's
-digest is compared with the source's. If a copy fails midway (the server goes away, ids
-taken by another bench's sessions), the sessions copied before it stay and a second run
-copies the rest.
+then the missing sessions are copied in id order, all in one transaction, and each copy's
+digest is compared with the source's before the commit: any refusal on the way (ids taken
+by another bench's sessions, a digest that differs, the server gone) writes nothing.
 
 Certificates issued from an SQLite store live in the register file next to it; copying
 that register into the database is not done here.
@@ -71,13 +70,10 @@ def copy_store(source: Store, dest: PostgresStore) -> CopyReport:
         more = f" (and {len(conflicts) - 1} more)" if len(conflicts) > 1 else ""
         raise CopyConflict(f"session {conflicts[0][:UID_SHOWN]}: in both stores with "
                            f"different data{more}; nothing was copied")
-    for sid, uid in missing:
-        new = dest.copy_session(source, sid)
-        digest = source.raw_digest(sid)
-        if dest.raw_digest(new) != digest:
-            raise StoreError(f"session {uid[:UID_SHOWN]}: copied as {new} in {dest.identity} "
-                             "but its raw-data digest differs from the source's")
-        known[sid] = CopiedSession(uid, sid, new, True, digest)
+    digests = {sid: source.raw_digest(sid) for sid, _ in missing}
+    new = dest.copy_sessions(source, [sid for sid, _ in missing])  # checks each digest
+    for (sid, uid), dest_id in zip(missing, new, strict=True):
+        known[sid] = CopiedSession(uid, sid, dest_id, True, digests[sid])
     done = tuple(known[sid] for sid in sorted(known))
     return CopyReport(copied=len(missing), already_there=len(done) - len(missing),
                       sessions_checked=len(done), sessions=done)

@@ -405,21 +405,52 @@ class PostgresStore:
         used here are refused with one line. The completion time of an attempt is not part
         of the interface: the copy records the time of the attempt's last reading.
         """
-        raw = source.raw_data(session_id)
-        done = {d.attempt_id: d for d in source.done(session_id).values()}
+        return self.copy_sessions(source, [session_id])[0]
+
+    def copy_sessions(self, source: Store, session_ids: Sequence[int]) -> list[int]:
+        """Copy several sessions as `copy_session` does, all in one transaction: each
+        copy's raw digest is compared with the source's before the commit, and any
+        refusal (a clash, a digest that differs, the server gone) writes none of them.
+        Returns their ids here, in the order given."""
+        new: list[int] = []
         with self._tx() as db:
-            try:
-                with db.transaction():  # a savepoint: a clash says which, in one line
-                    new = self._insert_copy(db, source, session_id, raw, done)
-            except pgerrors.UniqueViolation as exc:
-                clash = ("it is already here" if exc.diag.constraint_name == "sessions_uid_key"
-                         else f"its {exc.diag.table_name or 'row'} ids are already used here")
-                raise StoreError(f"session store {self.url}: cannot copy session "
-                                 f"{raw.session.uid[:12]}: {clash}") from None
+            for session_id in session_ids:
+                raw = source.raw_data(session_id)
+                done = {d.attempt_id: d for d in source.done(session_id).values()}
+                self._check_free(db, raw)
+                try:
+                    with db.transaction():  # a savepoint: a clash says which, in one line
+                        sid = self._insert_copy(db, source, session_id, raw, done)
+                except pgerrors.UniqueViolation as exc:
+                    clash = ("it is already here"
+                             if exc.diag.constraint_name == "sessions_uid_key"
+                             else f"its {exc.diag.table_name or 'row'} ids are already used "
+                                  "here")
+                    raise StoreError(f"session store {self.url}: cannot copy session "
+                                     f"{raw.session.uid[:12]}: {clash}") from None
+                # read back in the same transaction: a copy that differs is never committed
+                if self.raw_digest(sid) != digest.raw_digest(raw):
+                    raise StoreError(f"session store {self.url}: the copy of session "
+                                     f"{raw.session.uid[:12]} has another raw-data digest "
+                                     "than the source's; nothing was copied")
+                new.append(sid)
             for table in ("sessions", "attempts", "readings", "events", "fits"):
                 db.execute(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
                            f"GREATEST((SELECT MAX(id) FROM {table}), 1))")
         return new
+
+    def _check_free(self, db: psycopg.Connection[Any], raw: RawData) -> None:
+        """Refuse, before inserting, a session whose uid, attempt or reading ids are taken
+        here (asked first, not left to the unique index: a violation inside psycopg's
+        pipelined executemany also logs a second line to stderr)."""
+        where = f"session store {self.url}: cannot copy session {raw.session.uid[:12]}"
+        if db.execute("SELECT 1 FROM sessions WHERE uid = %s", (raw.session.uid,)).fetchone():
+            raise StoreError(f"{where}: it is already here")
+        for table, ids in (("attempts", [a.attempt_id for a in raw.attempts]),
+                           ("readings", [r.id for r in raw.readings])):
+            if ids and db.execute(f"SELECT 1 FROM {table} WHERE id = ANY(%s) LIMIT 1",
+                                  (ids,)).fetchone():
+                raise StoreError(f"{where}: its {table} ids are already used here")
 
     def _insert_copy(self, db: psycopg.Connection[Any], source: Store, session_id: int,
                      raw: RawData, done: dict[int, AttemptDone]) -> int:
