@@ -36,11 +36,41 @@ class Check:
                    bool(d["ok"]))
 
 
+@dataclass(frozen=True)
+class PlateauVerdict:
+    """The decision rule applied to the held-out readings of one temperature plateau of a
+    thermal session (the session's verdict passes only if every plateau's does)."""
+
+    setpoint_c: float
+    mean_temp_c: float
+    role: str  # the plateau's role in the procedure: "fit" or "verify"
+    n_attitudes: int
+    passed: bool | None
+    worst_finding: str | None
+    checks: dict[str, Check]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored form."""
+        return {"setpoint_c": self.setpoint_c, "mean_temp_c": self.mean_temp_c,
+                "role": self.role, "n_attitudes": self.n_attitudes, "passed": self.passed,
+                "worst_finding": self.worst_finding,
+                "checks": {q: c.to_dict() for q, c in self.checks.items()}}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> PlateauVerdict:
+        """Inverse of to_dict."""
+        passed = d.get("passed")
+        return cls(float(d["setpoint_c"]), float(d["mean_temp_c"]), str(d["role"]),
+                   int(d["n_attitudes"]), None if passed is None else bool(passed),
+                   d.get("worst_finding"),
+                   {str(q): Check.from_dict(c) for q, c in (d.get("checks") or {}).items()})
+
+
 #: the stored keys FitSummary reads; any other key of a stored summary is kept in `extra`
 _KEYS = ("passed", "verdict", "rule", "decision_rule", "decision_rule_text",
          "axis_accuracy_deg", "findings", "worst_finding", "reasons", "tolerance_model",
          "checks", "verified_on", "n_fit_attitudes", "n_verify_attitudes", "verification",
-         "alpha0_deg", "dip_deg", "raw_sha256")
+         "alpha0_deg", "dip_deg", "raw_sha256", "plateaus")
 
 
 @dataclass(frozen=True)
@@ -65,6 +95,8 @@ class FitSummary:
     alpha0_deg: float | None
     dip_deg: float | None
     raw_sha256: str | None
+    # per plateau of a thermal session, in procedure order; () for a room-temperature one
+    plateaus: tuple[PlateauVerdict, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # keys written by other versions
 
     def to_dict(self) -> dict[str, Any]:
@@ -89,6 +121,7 @@ class FitSummary:
             "alpha0_deg": self.alpha0_deg,
             "dip_deg": self.dip_deg,
             "raw_sha256": self.raw_sha256,
+            **({"plateaus": [p.to_dict() for p in self.plateaus]} if self.plateaus else {}),
         }
 
     @classmethod
@@ -114,6 +147,7 @@ class FitSummary:
             alpha0_deg=d.get("alpha0_deg"),
             dip_deg=d.get("dip_deg"),
             raw_sha256=d.get("raw_sha256"),
+            plateaus=tuple(PlateauVerdict.from_dict(p) for p in d.get("plateaus") or ()),
             extra={k: v for k, v in d.items() if k not in _KEYS},
         )
 

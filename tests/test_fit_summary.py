@@ -56,3 +56,18 @@ def test_any_checks_print_one_line_each(checks):
     lines = s.lines()
     assert [ln.split()[0] for ln in lines[1:]] == list(checks)
     assert FitSummary.from_dict(s.to_dict()) == s
+
+
+def test_a_thermal_summary_keeps_its_plateau_verdicts_typed():
+    d = dict(STORED, plateaus=[
+        {"setpoint_c": 25.0, "mean_temp_c": 25.1, "role": "fit", "n_attitudes": 36,
+         "passed": True, "worst_finding": None,
+         "checks": {"azimuth": {"max_abs": 0.02, "limit": 0.3, "unit": "deg", "ok": True}}},
+        {"setpoint_c": 85.0, "mean_temp_c": 84.7, "role": "verify", "n_attitudes": 12,
+         "passed": False, "worst_finding": "azimuth at attitude 7: ...",
+         "checks": {"azimuth": {"max_abs": 0.4, "limit": 0.3, "unit": "deg", "ok": False}}}])
+    s = FitSummary.from_dict(json.loads(json.dumps(d)))
+    assert [p.setpoint_c for p in s.plateaus] == [25.0, 85.0]
+    assert s.plateaus[1].passed is False and not s.plateaus[1].checks["azimuth"].ok
+    assert "plateaus" not in s.extra and s.to_dict() == d
+    assert "plateaus" not in FitSummary.from_dict(STORED).to_dict()  # older keys unchanged
