@@ -1,7 +1,9 @@
-"""`magbench sim`: start the simulated turntable (Modbus) and probe (pty) and print where
-they listen, until Ctrl+C. The probe's readings come from `calibration.synthetic` with the
+"""`magbench sim`: start the simulated turntable (Modbus) and probe (pty), and with
+`--chamber` the thermal chamber (Modbus, device id 2), and print where they listen, until
+Ctrl+C. The probe's readings come from `calibration.synthetic` with the
 truth given by `--unit-truth` (docs/simulators.md describes the file); it answers ID with
-the serial number given by `--serial`.
+the serial number given by `--serial`. With the chamber the probe reports the temperature
+its core reaches in the simulated chamber (and the truth is evaluated there).
 
 Every option and every number of the truth file is checked here, where it enters: a
 mistake is one line naming the option or the file's field, exit code 2.
@@ -25,7 +27,13 @@ from calibration.errors import CalibrationInputError
 from calibration.reference import FieldReference
 from calibration.synthetic import Drift, Noise, ProbeTruth, SyntheticProbe
 from drivers.identifiers import check_identifier
-from drivers.profiles import load_probe_profile, load_turntable_profile, reference_profile
+from drivers.profiles import (
+    ChamberProfile,
+    load_chamber_profile,
+    load_probe_profile,
+    load_turntable_profile,
+    reference_profile,
+)
 from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
 
 #: the serial number the simulated probe reports without --serial
@@ -37,9 +45,9 @@ SPEED_SCALE_MAX = 1000.0
 def register(subparsers: Any) -> None:
     """Add the `sim` subcommand."""
     p = subparsers.add_parser(
-        "sim", help="run the turntable and probe simulators until Ctrl+C",
-        description="Start the simulated turntable (Modbus TCP or RTU) and probe (a pty) "
-                    "and print where they listen.")
+        "sim", help="run the turntable and probe (and chamber) simulators until Ctrl+C",
+        description="Start the simulated turntable (Modbus TCP or RTU) and probe (a pty), "
+                    "with --chamber the thermal chamber too, and print where they listen.")
     p.add_argument("--unit-truth", metavar="FILE", type=Path,
                    help="JSON truth of the simulated probe (default: an ideal probe)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
@@ -58,6 +66,16 @@ def register(subparsers: Any) -> None:
     p.add_argument("--serial", metavar="SN", default=DEFAULT_SERIAL,
                    help="serial number the simulated probe reports "
                         f"(default {DEFAULT_SERIAL})")
+    p.add_argument("--chamber", action="store_true",
+                   help="start the simulated thermal chamber too (Modbus over --transport, "
+                        "device id 2)")
+    p.add_argument("--chamber-profile", metavar="FILE", type=Path,
+                   help="chamber profile, served on its own transport (implies --chamber; "
+                        "default: the reference chamber-tcp.toml, or chamber-rtu.toml with "
+                        "--transport rtu)")
+    p.add_argument("--chamber-port", type=int, default=None,
+                   help="the chamber's Modbus TCP port (default: the profile's, 5021; "
+                        "0: any free port)")
     p.set_defaults(func=run)
 
 
@@ -73,6 +91,51 @@ def check_speed_scale(value: float) -> float:
         raise UserError(f"--speed-scale: expected a number > 0 and <= {SPEED_SCALE_MAX:g}, "
                         f"got {value:g}")
     return value
+
+
+def check_port(value: int, option: str) -> int:
+    """A TCP port (0: any free one), or a UserError naming `option`."""
+    if not 0 <= value <= 65535:
+        raise UserError(f"{option}: expected 0..65535, got {value}")
+    return value
+
+
+def chamber_profile(args: argparse.Namespace) -> ChamberProfile | None:
+    """The chamber profile to serve (None without --chamber or --chamber-profile): the
+    given file, served on its own transport as a real controller would be, or the
+    reference profile of --transport; either way the printed [chamber] lines fit it."""
+    if args.chamber_profile is None and not args.chamber:
+        return None
+    return load_chamber_profile(args.chamber_profile or reference_profile(
+        "chamber-rtu" if args.transport == "rtu" else "chamber-tcp"))
+
+
+def chamber_line(prof: ChamberProfile, address: str, profile_file: Path | None) -> str:
+    """The chamber's address as printed, then as a bench file's [chamber] takes it
+    (profile and connection override), e.g.
+    `chamber: Modbus TCP 127.0.0.1:5021 device id 2; [chamber] profile = "chamber-tcp",
+    host = "127.0.0.1", port = 5021`."""
+    name = str(profile_file.resolve()) if profile_file is not None else (
+        "chamber-rtu" if prof.transport == "rtu" else "chamber-tcp")
+    if prof.transport == "tcp":
+        kind, where = "Modbus TCP", f'host = "{prof.host}", port = {prof.port}'
+    else:
+        kind, where = "Modbus RTU", f'serial_port = "{prof.serial_port}"'
+    return (f"chamber: {kind} {address} device id {prof.device_id}; "
+            f'[chamber] profile = "{name}", {where}')
+
+
+def probe_source(synthetic: SyntheticProbe, thermal: bool) -> Any:
+    """The probe simulator's source: the synthetic probe, evaluated at the probe core's
+    simulated temperature when a chamber runs (drivers.sim.ThermalSource)."""
+    if not thermal:
+        return synthetic.sample
+
+    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float,
+               probe_temp_c: float | None = None) -> Any:
+        return synthetic.sample(alpha_deg, theta_deg, phi_deg, t, temp_c=probe_temp_c)
+
+    return source
 
 
 def load_truth(path: Path, seed: int) -> SyntheticProbe:
@@ -143,7 +206,7 @@ def _numbers(d: Any, where: str, name: str, keys: set[str], vector: bool) -> dic
 
 
 def run(args: argparse.Namespace) -> int:
-    """Start both simulators, print their addresses, serve until Ctrl+C or SIGTERM."""
+    """Start the simulators, print their addresses, serve until Ctrl+C or SIGTERM."""
     serial = check_serial(args.serial)
     speed_scale = check_speed_scale(args.speed_scale)
     if args.seed < 0:
@@ -153,17 +216,27 @@ def run(args: argparse.Namespace) -> int:
     pprof = load_probe_profile(args.probe_profile or reference_profile("probe-ascii"))
     synthetic = load_truth(args.unit_truth, args.seed) if args.unit_truth else \
         SyntheticProbe(ProbeTruth.ideal(), rng=np.random.default_rng(args.seed))
-    port = tprof.port if args.port is None else args.port
-    if not 0 <= port <= 65535:
-        raise UserError(f"--port: expected 0..65535, got {port}")
+    port = check_port(tprof.port if args.port is None else args.port, "--port")
+    cprof = chamber_profile(args)
+    cport = 0
+    if cprof is not None:
+        cport = check_port(cprof.port if args.chamber_port is None else args.chamber_port,
+                           "--chamber-port")
+    elif args.chamber_port is not None:
+        raise UserError("--chamber-port: given without --chamber")
     try:
         bench = start_simulated_bench(
-            synthetic.sample, seed=args.seed, turntable_profile=tprof, probe_profile=pprof,
+            probe_source(synthetic, cprof is not None), seed=args.seed,
+            turntable_profile=tprof, probe_profile=pprof,
             transport=args.transport, host=args.host, port=port,
             config=TurntableSimConfig(speed_scale=speed_scale),
-            identity=ProbeIdentityData(serial=serial))
+            identity=ProbeIdentityData(serial=serial),
+            chamber=cprof if cprof is not None else False,
+            chamber_transport=cprof.transport if cprof is not None else None,
+            chamber_port=cport)
     except RuntimeError as exc:
-        raise UserError(f"cannot start the simulated turntable on {args.host}:{port} "
+        ports = f"{port}" + (f" and chamber port {cport}" if cprof is not None else "")
+        raise UserError(f"cannot start the simulated turntable on {args.host}:{ports} "
                         f"({exc})") from None
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
@@ -173,6 +246,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"turntable: {kind} {bench.modbus_address} device id {tp.device_id}")
         print(f"probe: {bench.probe_path} ({pprof.framing}, {pprof.baud} baud), "
               f"serial {serial}")
+        if bench.chamber_profile is not None:
+            print(chamber_line(bench.chamber_profile, bench.chamber_address,
+                               args.chamber_profile))
         print("Ctrl+C to stop", flush=True)
         try:
             while not done.wait(0.2):
