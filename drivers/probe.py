@@ -252,10 +252,15 @@ class Probe:
                 self._handle(self._parser.feed(chunk), time.time())
                 if len(chunk) < 256:
                     time.sleep(0.002)   # let a few frames gather: fewer, bigger reads
-            elif self._streaming and now - self._last_rx > self.profile.silence_timeout_s:
+            elif self._streaming and now - self._last_rx > (limit := self.silence_limit_s()):
                 self._lost_line(ProbeSilent(
                     f"probe: no data on {self.port} for {now - self._last_rx:.2f} s "
-                    f"(limit {self.profile.silence_timeout_s:g} s)"))
+                    f"(limit {limit:g} s)"))
+
+    def silence_limit_s(self) -> float:
+        """How long a stream may go without a byte before the probe is silent: the profile's
+        timeout, or two frame periods at a rate too low for it (1 Hz while soaking)."""
+        return max(self.profile.silence_timeout_s, 2.0 / max(self.rate_hz, 1))
 
     def _handle(self, res: ParseResult, host_time: float) -> None:
         st = self.stats
