@@ -426,9 +426,10 @@ CHAMBER_COMMAND_KEYS = ("reset_alarm",)
 CHAMBER_STATUS_KEYS = ("at_setpoint", "ramping", "alarm", "sensor_break", "over_temperature")
 
 
-def load_chamber_profile(path: str | Path) -> ChamberProfile:
-    """Read and validate a thermal chamber profile TOML file."""
-    r = _read(path, "chamber")
+def load_chamber_profile(path: str | Path, text: str | None = None) -> ChamberProfile:
+    """Read and validate a thermal chamber profile TOML file (`text`: its content, read
+    earlier and stored with a session)."""
+    r = _read(path, "chamber", text)
     transport = r.get("transport", "type", str, choices=("tcp", "rtu"))
     tcp = transport == "tcp"
     encoding = r.get("encoding", "value", str, choices=("int16", "float32"))

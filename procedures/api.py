@@ -131,10 +131,15 @@ def profile_path(value: str, bench: Bench, kind: str) -> Path:
         ) from None
 
 
+#: the reference profile a bench file's [turntable], [probe] or [chamber] defaults to
+DEFAULT_PROFILES = {"turntable": "turntable-tcp", "probe": "probe-ascii",
+                    "chamber": "chamber-tcp"}
+
+
 def profile_file(bench: Bench, kind: str) -> SessionFile:
-    """The bench's `kind` ("turntable", "probe") profile as found now: resolved path,
-    text and SHA-256, as `run` stores it with the session."""
-    default = {"turntable": "turntable-tcp", "probe": "probe-ascii"}[kind]
+    """The bench's `kind` ("turntable", "probe", "chamber") profile as found now: resolved
+    path, text and SHA-256, as `run` stores it with the session."""
+    default = DEFAULT_PROFILES[kind]
     path = profile_path(str(getattr(bench, kind).get("profile", default)), bench, kind)
     try:
         text = path.read_text(encoding="utf-8")
@@ -164,14 +169,14 @@ def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def device_files(bench: Bench, stored: Sequence[SessionFile] | None = None
-                 ) -> tuple[list[SessionFile], list[str]]:
-    """The turntable and probe profile files to use: those stored with a session (resume)
-    where there are, else as found now; and a notice per stored file saying how the copy on
-    disk compares."""
+def device_files(bench: Bench, stored: Sequence[SessionFile] | None = None,
+                 thermal: bool = False) -> tuple[list[SessionFile], list[str]]:
+    """The turntable and probe (and, for a `thermal` run, chamber) profile files to use:
+    those stored with a session (resume) where there are, else as found now; and a notice
+    per stored file saying how the copy on disk compares."""
     files: list[SessionFile] = []
     notices: list[str] = []
-    for kind in ("turntable", "probe"):
+    for kind in ("turntable", "probe", "chamber") if thermal else ("turntable", "probe"):
         f, notice = stored_profile(stored or (), kind)
         if f is None:
             f = profile_file(bench, kind)
@@ -188,7 +193,8 @@ def device_profiles(bench: Bench, files: Sequence[SessionFile] | None = None
     `magbench check` talks to."""
     from drivers.profiles import probe_profile_from_text, turntable_profile_from_text
 
-    tf, pf = files if files is not None else device_files(bench)[0]
+    by_kind = {f.kind: f for f in (files if files is not None else device_files(bench)[0])}
+    tf, pf = by_kind["turntable-profile"], by_kind["probe-profile"]
     tprof = turntable_profile_from_text(tf.text, tf.source)
     overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
                  if k in bench.turntable}
@@ -198,15 +204,18 @@ def device_profiles(bench: Bench, files: Sequence[SessionFile] | None = None
     return tprof, pprof, bench.probe.get("port")
 
 
-def chamber_profile(bench: Bench) -> Any:
+def chamber_profile(bench: Bench, files: Sequence[SessionFile] | None = None) -> Any:
     """The bench's chamber profile ([chamber] profile, default the reference "chamber-tcp")
-    with its connection overrides."""
+    with its connection overrides, built from the `chamber-profile` among `files` (the
+    copy stored with a session) when there is one, else from the file as found now."""
     from drivers.errors import ProfileError
     from drivers.profiles import load_chamber_profile
 
-    path = profile_path(str(bench.chamber.get("profile", "chamber-tcp")), bench, "chamber")
+    f = next((x for x in files or () if x.kind == "chamber-profile"), None)
+    if f is None:
+        f = profile_file(bench, "chamber")
     try:
-        prof = load_chamber_profile(path)
+        prof = load_chamber_profile(f.source, f.text)
     except ProfileError as exc:
         raise ProceduresInputError(str(exc)) from None
     overrides = {k: bench.chamber[k] for k in ("host", "port", "serial_port", "device_id")
@@ -236,7 +245,7 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
         simb = simbench.start(unit, bench, sim, seed)
         tprof, pprof, port = simb.turntable_profile, simb.probe_profile, None
     else:
-        files, notices = device_files(bench, stored)
+        files, notices = device_files(bench, stored, thermal)
         tprof, pprof, port = device_profiles(bench, files)
     dev = _Devices(Turntable(tprof), Probe(pprof, port), simb, files, notices)
     try:
@@ -246,7 +255,8 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
             if thermal:
                 from drivers.chamber import open_chamber
 
-                cprof = simb.chamber_profile if simb is not None else chamber_profile(bench)
+                cprof = (simb.chamber_profile if simb is not None
+                         else chamber_profile(bench, files))
                 dev.chamber = open_chamber(cprof)
                 dev.chamber.connect()
     except BaseException:
