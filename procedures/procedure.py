@@ -12,6 +12,8 @@ A procedure is TOML (format 1):
     [soak]        band_c, max_slope_c_per_min, window_s, timeout_s   (plateaus only)
     [[plateau]]   key, setpoint_c, role = "fit" | "verify", attitudes = "all" | a subset
                   name | [attitude or grid keys], [plateau.soak] overrides [soak]
+    [model]       degrees = "auto" | "2,1,1" | "offset=2,sensitivity=1,misalignment=1",
+                  t_ref_c (the temperature model's reference temperature, deg C)
 
 `reversal` lists the partners added to each attitude: "azimuth" (alpha + 180) and
 "zenith" (180 - theta, phi + 180); both together give the four-attitude reversal set
@@ -24,6 +26,11 @@ setpoint, the probe's own temperature is soaked (within `band_c` of the setpoint
 slope under `max_slope_c_per_min` over the last `window_s`; `timeout_s` ends the wait and
 is recorded), then the plateau's attitudes are run. A "verify" plateau is held out: all
 its attitudes are verify attitudes.
+
+`[model]` sets the temperature model the plateaus are fitted with (default: degrees chosen
+automatically, T_ref 25 deg C). A degree d needs fitted readings at d + 1 distinct
+temperatures: a procedure whose fit plateaus cannot support its degrees is refused here,
+before anything moves.
 """
 
 from __future__ import annotations
@@ -37,8 +44,10 @@ from typing import Any
 
 import numpy as np
 
+from calibration.errors import CalibrationInputError
 from calibration.kinematics import dcm
 from calibration.limits import GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
+from calibration.thermal import T_REF_C, find_plateaus, parse_degrees, unsupported_terms
 from drivers.identifiers import identifier_problem
 from procedures.errors import ProceduresInputError
 from procedures.files import KeyPath, TomlDoc, dotted, line_of
@@ -138,6 +147,15 @@ class Plateau:
 
 
 @dataclass(frozen=True)
+class ModelSpec:
+    """[model]: the temperature model's degrees ("auto", or text for
+    calibration.thermal.parse_degrees) and its reference temperature (deg C)."""
+
+    degrees: str = "auto"
+    t_ref_c: float = T_REF_C
+
+
+@dataclass(frozen=True)
 class PlanItem:
     """One entry of a procedure's plan: an attitude, at a plateau (None: room temperature).
     `key` is unique in the plan; `role` is verify at a held-out plateau."""
@@ -161,6 +179,7 @@ class Procedure:
     text: str
     source: str
     plateaus: tuple[Plateau, ...] = ()
+    model: ModelSpec = ModelSpec()
 
     def plan_items(self) -> list[PlanItem]:
         """The plan in procedure order: each attitude once, or each plateau's attitudes
@@ -283,7 +302,7 @@ def _check_duplicates(doc: TomlDoc, attitudes: list[tuple[Attitude, KeyPath]]) -
 
 _DEG = "an angle in degrees"
 _TOP = {"procedure", "settle", "acquisition", "ordering", "attitudes", "grids", "subsets",
-        "soak", "plateau"}
+        "soak", "plateau", "model"}
 _SOAK_KEYS = {"band_c", "max_slope_c_per_min", "window_s", "timeout_s"}
 
 
@@ -388,6 +407,43 @@ def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str]
     return tuple(out)
 
 
+def fit_temperatures(attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]
+                     ) -> list[float]:
+    """The setpoints at which the fit gets readings: fit plateaus with a fit attitude (the
+    bench's room temperature, 25 deg C nominal, for a procedure without plateaus)."""
+    if not plateaus:
+        return [T_REF_C]
+    fit_keys = {a.key for a in attitudes if a.role == "fit"}
+    return [q.setpoint_c for q in plateaus
+            if q.role == "fit" and any(k in fit_keys for k in q.attitudes)]
+
+
+def _model(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]
+           ) -> ModelSpec:
+    """[model], refused when the fit plateaus cannot support its degrees (the fitter's own
+    rule: degree d needs d + 1 plateaus, temperatures closer than its gap being one)."""
+    path: KeyPath = ("model",)
+    doc.known(path, {"degrees", "t_ref_c"})
+    text = doc.string((*path, "degrees"), "auto")
+    try:
+        degrees = parse_degrees(text)
+    except CalibrationInputError as exc:
+        raise doc.error((*path, "degrees"), str(exc).removeprefix("degrees: ")) from None
+    t_ref = doc.quantity((*path, "t_ref_c"), TEMPERATURE_C, T_REF_C)
+    if degrees is not None:
+        temps = find_plateaus(fit_temperatures(attitudes, plateaus))
+        groups = unsupported_terms(degrees, len(temps))
+        n = len(temps)
+        need = max((getattr(degrees, g) for g in groups), default=0) + 1
+        doc.check((*path, "degrees"), not groups,
+                  f"{' and '.join(f'{g} degree {getattr(degrees, g)}' for g in groups)} "
+                  f"need{'s' if len(groups) == 1 else ''} fitted readings at {need} or more "
+                  f"distinct temperatures; this procedure fits at {n} "
+                  f"({temps.describe() if plateaus else 'room temperature, no [[plateau]]'}): "
+                  f"add fit plateaus or lower the degree to {max(n - 1, 0)}")
+    return ModelSpec(text.strip(), t_ref)
+
+
 def parse_procedure(text: str, source: str | Path) -> Procedure:
     """Validate procedure text; every error names the source file and the key's line."""
     doc = TomlDoc.load(source, text)
@@ -483,8 +539,9 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
         seen[att.key] = where
     _check_duplicates(doc, attitudes)
     plateaus = _plateaus(doc, groups, [a.key for a, _ in attitudes])
-    return Procedure(name, title, tuple(a for a, _ in attitudes), settle, acq, ordering, text,
-                     str(source), plateaus)
+    atts = tuple(a for a, _ in attitudes)
+    return Procedure(name, title, atts, settle, acq, ordering, text, str(source), plateaus,
+                     _model(doc, atts, plateaus))
 
 
 def builtin_names() -> list[str]:
