@@ -347,7 +347,7 @@ def prepare_session(
     items = _ordered_plan(procedure, start, bench)
     sim_rec = None
     if sim is not None:
-        sim_rec = {**sim.to_dict(), "truth": unit_truth(unit).to_dict()}
+        sim_rec = {**sim.to_dict(), "truth": unit_truth(unit, sim.chamber).to_dict()}
     return store.create_session(
         operator=operator or os.environ.get("USER", "unknown"),
         unit_serial=unit, probe_model=ident.model, probe_serial=ident.serial,

@@ -2,7 +2,11 @@
 calibration core's synthetic probe, with a truth derived from the unit's serial number.
 
 The truth of a unit is a pure function of its serial (`unit_truth`), so a resumed
-session, `magbench sim`-style tools and tests all see the same probe.
+session, `magbench sim`-style tools and tests all see the same probe. On a bench with a
+chamber the unit's truth is thermal (`unit_truth(serial, thermal=True)`): the same
+room-temperature errors, plus typical temperature coefficients of every parameter
+(calibration.synthetic.random_thermal_truth), evaluated at the probe's simulated core
+temperature for every frame (`probe_source`).
 """
 
 from __future__ import annotations
@@ -14,7 +18,13 @@ from typing import Any
 import numpy as np
 
 from calibration.reference import FieldReference
-from calibration.synthetic import Noise, ProbeTruth, SyntheticProbe, random_truth
+from calibration.synthetic import (
+    Noise,
+    ProbeTruth,
+    SyntheticProbe,
+    random_thermal_truth,
+    random_truth,
+)
 from procedures.bench import Bench
 
 SIM_MODEL = "MB-3"
@@ -26,9 +36,26 @@ def unit_seed(serial: str) -> int:
     return int.from_bytes(hashlib.sha256(serial.encode("utf-8")).digest()[:8], "big")
 
 
-def unit_truth(serial: str) -> ProbeTruth:
-    """The simulated probe's true error model for a serial number."""
-    return random_truth(np.random.default_rng(unit_seed(serial)))
+def unit_truth(serial: str, thermal: bool = False) -> ProbeTruth:
+    """The simulated probe's true error model for a serial number; `thermal`: with the
+    temperature coefficients it shows on a bench with a chamber (its errors at 25 deg C are
+    the room-temperature truth's)."""
+    rng = np.random.default_rng(unit_seed(serial))
+    base = random_truth(rng)
+    return random_thermal_truth(rng, base=base) if thermal else base
+
+
+def probe_source(probe: SyntheticProbe) -> Any:
+    """A drivers.sim ThermalSource from a synthetic probe: with a chamber simulator on the
+    world the probe's errors are those of its truth at the probe's simulated temperature,
+    which it also reports; without one, its own (reference or drift) temperature."""
+
+    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float,
+               probe_temp_c: float | None = None) -> Any:
+        mag, acc, temp = probe.sample(alpha_deg, theta_deg, phi_deg, t, temp_c=probe_temp_c)
+        return (tuple(map(float, mag)), tuple(map(float, acc)), float(temp))
+
+    return source
 
 
 @dataclass(frozen=True)
@@ -70,26 +97,16 @@ class SimOptions:
 
 
 def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator) -> Any:
-    """The readings of unit `serial` on `bench`: a drivers.sim Source."""
-    probe = SyntheticProbe(
-        unit_truth(serial),
+    """The readings of unit `serial` on `bench`: a drivers.sim Source (thermal with a
+    chamber)."""
+    return probe_source(SyntheticProbe(
+        unit_truth(serial, thermal=opt.chamber),
         noise=Noise(opt.mag_noise_nt, opt.acc_noise_ms2),
         rng=rng,
         reference=FieldReference(bench.field.total_nt, bench.field.dip_deg,
                                  bench.field.gravity_ms2),
         alpha0_deg=opt.alpha0_deg,
-    )
-
-    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float,
-               probe_temp_c: float | None = None) -> Any:
-        # with a chamber simulator the probe reports its simulated core temperature (its
-        # errors here do not depend on it: the thermal truth is drivers.sim.ThermalSource's)
-        mag, acc, temp = probe.sample(alpha_deg, theta_deg, phi_deg, t)
-        if probe_temp_c is not None:
-            temp = probe_temp_c
-        return (tuple(map(float, mag)), tuple(map(float, acc)), float(temp))
-
-    return source
+    ))
 
 
 def start(serial: str, bench: Bench, options: SimOptions | None = None,
