@@ -97,10 +97,11 @@ def expanded_uncertainty(axis_accuracy_deg: float | None, type_a: float | None) 
 
 def scatter(v: Verification, readings: Readings) -> list[dict[str, float | None]]:
     """Per attitude (in `v`'s order), the type-A standard uncertainty of each error after
-    correction: std of the per-reading errors at that attitude / sqrt(n) (the error is of
-    the mean reading); None with fewer than two readings."""
+    correction: std of the per-reading errors at that attitude (at one temperature
+    plateau) / sqrt(n) (the error is of the mean reading); None with fewer than two
+    readings."""
     assert v.attitude_id is not None
-    _first, _angles, inverse = readings.attitudes()  # the order verify() used
+    inverse = v.rows_of(readings)  # the grouping verify() used: (attitude, plateau)
     out = []
     for k in range(v.attitude_id.size):
         sel = inverse == k
