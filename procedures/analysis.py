@@ -6,6 +6,12 @@ bench file states (calibration.acceptance: guarded |e| + U <= T by default, or s
 |e| <= T) on every held-out attitude's azimuth, zenith, toolface errors after correction
 against the probe model's tolerances and |T| and dip against the field QC limits; the
 certificate applies the same function to the same rows.
+
+A session with temperature plateaus is fitted with the temperature model (the degrees and
+T_ref its procedure's [model] states, else chosen automatically) over the readings of its
+fit plateaus, verified with each held-out reading corrected at its own temperature, one
+row per (attitude, plateau), and decided plateau by plateau too
+(`FitSummary.plateaus`): the session passes only if every plateau's held-out readings do.
 """
 
 from __future__ import annotations
@@ -19,7 +25,8 @@ import numpy as np
 
 from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
-from procedures.fit_summary import FitSummary
+from procedures.fit_summary import Check, FitSummary, PlateauVerdict
+from procedures.procedure import ModelSpec, parse_procedure
 from procedures.store import Store
 from procedures.version import software_version
 
@@ -42,18 +49,26 @@ class FitReport:
 
 def readings_for(store: Store, session_id: int, role: str) -> Any:
     """calibration Readings of a session's complete attitudes with a role (None if none)."""
+    return readings_and_plateaus(store, session_id, role)[0]
+
+
+def readings_and_plateaus(store: Store, session_id: int, role: str) -> tuple[Any, Any]:
+    """`readings_for` and, per reading, the index of the session's plateau it was taken
+    at (-1: room temperature); (None, None) if none."""
     from calibration.readings import Readings
 
     rows = [(p, rs) for p, _, rs in store.acquisition(session_id) if p.role == role]
     if not rows:
-        return None
+        return None, None
     ang = np.array([(p.alpha_deg, p.theta_deg, p.phi_deg) for p, rs in rows for _ in rs])
     ids = np.array([p.idx for p, rs in rows for _ in rs])
     mag = np.array([r.mag for _, rs in rows for r in rs])
     acc = np.array([r.acc for _, rs in rows for r in rs])
     temp = np.array([r.temp_c for _, rs in rows for r in rs])
+    plateau = np.array([-1 if p.plateau is None else p.plateau for p, rs in rows for _ in rs],
+                       dtype=np.int64)
     return Readings.from_degrees(ang[:, 0], ang[:, 1], ang[:, 2], mag, acc, temp,
-                                 attitude_id=ids)
+                                 attitude_id=ids), plateau
 
 
 def reference_of(bench: Bench) -> Any:
@@ -117,8 +132,10 @@ def analyse(
     bench = Bench.from_dict(info.bench)
     ref = reference_of(bench)
     tol = bench.tolerance_for(info.probe_model)
-    fit_r = readings_for(store, session_id, "fit")
-    ver_r = readings_for(store, session_id, "verify")
+    plateau_rows = store.plateaus(session_id)
+    model = model_of(info.procedure_text, session_id) if plateau_rows else None
+    fit_r, fit_p = readings_and_plateaus(store, session_id, "fit")
+    ver_r, ver_p = readings_and_plateaus(store, session_id, "verify")
     if store.next_plan_index(session_id) is not None:
         raise ProceduresInputError(
             f"session {session_id} is not fully recorded yet: resume it first "
@@ -127,9 +144,13 @@ def analyse(
                                "robust": robust, "reason": reason,
                                "software_version": software_version(),
                                "reference": ref.to_dict()}
+    if model is not None:
+        options.update({"degrees": model.degrees, "t_ref_c": model.t_ref_c})
     if fit_r is not None:
+        spec = model or ModelSpec()
         result = fit(fit_r, ref, free=options["free"], robust=robust,
-                     source=f"session {session_id}")
+                     source=f"session {session_id}",
+                     degrees=None if model is None else spec.degrees, t_ref_c=spec.t_ref_c)
         result_json = result.to_json()
     else:
         # the stored text itself, not a re-serialisation of it
@@ -139,8 +160,8 @@ def analyse(
     verification = None
     in_sample = ver_r is None
     if ver_r is None:
-        ver_r = fit_r
-    verification = verify(ver_r, result, ref)
+        ver_r, ver_p = fit_r, fit_p
+    verification = verify(ver_r, result, ref, plateau=ver_p if plateau_rows else None)
     dec = decide(verification, ver_r, bench, info.probe_model)
     passed = dec.passed
     checks = checks_of(dec, verification, tol)
@@ -165,11 +186,57 @@ def analyse(
         "alpha0_deg": math.degrees(result.alpha0),
         "dip_deg": math.degrees(result.dip),
         "raw_sha256": store.raw_digest(session_id),
+        "plateaus": [p.to_dict() for p in plateau_verdicts(
+            plateau_rows, verification, ver_r, fit_r, fit_p, bench, info.probe_model, tol)],
+        **({"temperature_model": temperature_summary(result)} if plateau_rows else {}),
     })
     summary = FitSummary.from_dict(stored)
     ver_json = json.dumps(_clean(verification.to_dict()))
     rev = store.add_fit(session_id, options, result_json, ver_json, passed, summary.to_dict())
     return FitReport(session_id, rev, passed, summary, result_json, ver_json)
+
+
+def model_of(procedure_text: str, session_id: int) -> ModelSpec:
+    """The [model] of a session's stored procedure (its degrees and T_ref)."""
+    return parse_procedure(procedure_text, f"<session {session_id} procedure>").model
+
+
+def temperature_summary(result: Any) -> dict[str, Any] | None:
+    """What a thermal fit's summary says of its temperature model: T_ref, validity range,
+    how the degrees were chosen and the degrees per triad (the coefficients and their
+    uncertainty are in the result JSON)."""
+    tm = result.temperature
+    if tm is None:
+        return None
+    return {"t_ref_c": tm.t_ref_c, "valid_c": list(tm.valid_c), "choice": tm.choice,
+            "degrees": {name: t.degrees.to_dict() for name, t in tm.triads.items()}}
+
+
+def plateau_verdicts(plateaus: Any, verification: Any, ver_r: Any, fit_r: Any, fit_p: Any,
+                     bench: Bench, probe_model: str, tol: Tolerance) -> list[PlateauVerdict]:
+    """Per plateau of the session (procedure order): the decision rule on its rows of
+    `verification` (its held-out readings); a plateau without any: not decided (None)."""
+    from calibration import acceptance
+
+    out: list[PlateauVerdict] = []
+    for q in sorted(plateaus, key=lambda q: q.idx):
+        rows = np.flatnonzero(verification.plateau == q.idx)
+        if rows.size == 0:
+            temps = (fit_r.temp_c[fit_p == q.idx] if fit_r is not None
+                     and fit_r.temp_c is not None else np.array([]))
+            mean_t = float(np.mean(temps)) if temps.size else float(q.setpoint_c)
+            out.append(PlateauVerdict(q.setpoint_c, mean_t, q.role, 0, None, None, {}))
+            continue
+        v = verification.select(rows)
+        r = ver_r.subset(verification.reading_mask(rows))
+        dec = decide(v, r, bench, probe_model)
+        worst = acceptance.worst(dec.findings)
+        checks = {k: Check.from_dict(_clean(c)) for k, c in checks_of(dec, v, tol).items()}
+        mean_t = (float(np.mean(r.temp_c)) if r.temp_c is not None
+                  and np.all(np.isfinite(r.temp_c)) else float(q.setpoint_c))
+        out.append(PlateauVerdict(q.setpoint_c, mean_t, q.role, int(rows.size), dec.passed,
+                                  None if worst is None else worst.sentence(), checks))
+    return out
 
 
 def _stored_calibration(store: Store, serial: str, not_session: int) -> tuple[str, dict]:

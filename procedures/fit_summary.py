@@ -56,6 +56,18 @@ class PlateauVerdict:
                 "worst_finding": self.worst_finding,
                 "checks": {q: c.to_dict() for q, c in self.checks.items()}}
 
+    def line(self) -> str:
+        """One line: the plateau, its verdict, its worst azimuth error and why it fails."""
+        head = (f"plateau {self.setpoint_c:g} deg C ({self.role}, probe "
+                f"{_num(self.mean_temp_c, 1)} deg C, {self.n_attitudes} held-out "
+                f"attitude{'' if self.n_attitudes == 1 else 's'}): {verdict_word(self.passed)}")
+        az = self.checks.get("azimuth")
+        if az is not None and az.max_abs is not None:
+            head += f", azimuth max |error| {az.max_abs:.4f} {az.unit}"
+        if self.passed is False and self.worst_finding:
+            head += f"; FAIL because {self.worst_finding}"
+        return head
+
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PlateauVerdict:
         """Inverse of to_dict."""
@@ -165,7 +177,8 @@ class FitSummary:
         return "OUT" if not mine or any(f.outside_tolerance for f in mine) else "GUARD BAND"
 
     def lines(self) -> list[str]:
-        """The decision, check by check, in the words both the CLI and the GUI use."""
+        """The decision, check by check, in the words both the CLI and the GUI use; for a
+        thermal session then one line per plateau (`PlateauVerdict.line`)."""
         out = [f"decision rule: {self.decision_rule or 'not stated'}"]
         if not self.passed and self.worst_finding:
             n = len(self.findings)
@@ -180,7 +193,7 @@ class FitSummary:
             out.append(f"azimuth RMS after correction {_num(after.get('rms'), 4)} deg; "
                        f"alpha0 {_num(self.alpha0_deg, 3)} deg, "
                        f"dip {_num(self.dip_deg, 3)} deg")
-        return out
+        return out + [p.line() for p in self.plateaus]
 
 
 def verdict_word(passed: bool | None) -> str:
