@@ -9,16 +9,14 @@ from typing import Any
 import numpy as np
 
 from app.fitting import fit_file, load_readings
-from calibration.correct import correct
 from calibration.error_model import PARAM_NAMES
 from calibration.errors import CalibrationInputError
 from calibration.fit import FREE_CHOICES, ROBUST_CHOICES
 from calibration.limits import ALPHA0_DEG, DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
-from calibration.readings import Readings
 from calibration.reference import STANDARD_GRAVITY
 from calibration.result import CalibrationResult
 from calibration.thermal import T_REF_C, parse_degrees
-from calibration.verify import QUANTITIES, angle_errors, verify
+from calibration.verify import verify
 
 
 def register(subparsers: Any) -> None:
@@ -77,33 +75,6 @@ def _deg(x: float) -> float:
     return math.degrees(x)
 
 
-def thermal_errors(readings: Readings, result: CalibrationResult) -> dict[str, Any]:
-    """RMS errors before and after correction of every fitted reading, each corrected at its
-    own temperature (calibration.verify applies the constants at T_ref, and groups the same
-    commanded attitude at every plateau into one)."""
-    c = correct(result, readings)
-    ref = result.reference
-    a3 = c.acc if c.acc is not None else readings.acc
-    out: dict[str, Any] = {}
-    for label, b3, acc in (("before", readings.mag, readings.acc), ("after", c.mag, a3)):
-        errs = angle_errors(
-            readings.alpha,
-            readings.theta,
-            readings.phi,
-            b3,
-            acc,
-            result.alpha0,
-            ref.total_nt,
-            result.dip,
-        )
-        out[label] = {}
-        for q in QUANTITIES:
-            x = errs.get(q)
-            x = x[np.isfinite(x)]
-            out[label][q] = {"rms": float(np.sqrt(np.mean(x**2))) if x.size else math.nan}
-    return out
-
-
 def summary(result: CalibrationResult, source: str, verification: dict[str, Any] | None) -> str:
     """Readable summary of a result."""
     ref = result.reference
@@ -159,7 +130,8 @@ def summary(result: CalibrationResult, source: str, verification: dict[str, Any]
                 parts.append(f"{q} {b[q]['rms']:.4g} -> {a[q]['rms']:.4g} {unit}")
         thermal = result.temperature is not None and not result.temperature.constant
         where = (
-            "at the fitted readings, each corrected at its own temperature"
+            "at the fitted readings (per attitude and plateau), each corrected at its own "
+            "temperature"
             if thermal
             else "at the fitted attitudes"
         )
@@ -218,10 +190,7 @@ def run(args: argparse.Namespace) -> int:
         t_ref_c=args.t_ref_c,
     )
     readings = load_readings(args.readings)
-    if result.temperature is not None and not result.temperature.constant:
-        v = thermal_errors(readings, result)
-    else:
-        v = verify(readings, result).summary()
+    v = verify(readings, result).summary()  # per plateau, each reading at its temperature
     print(summary(result, args.readings, v))
     print(f"wrote {args.out}")
     return 0
