@@ -13,6 +13,7 @@
     [tolerances.default], [tolerances."<probe model>"]
                  azimuth_deg, zenith_deg, toolface_deg, total_field_nt, dip_deg
     [certificate] template (a restyled typst template; relative to the bench file)
+    [check_standard] serial (the reference probe the lab recalibrates to watch the bench)
 
 A model field records the model, its version and the evaluation date with the session,
 so a certificate can state the reference's traceability.
@@ -98,6 +99,8 @@ class Bench:
     certificate: dict[str, Any] = dc_field(default_factory=dict)
     #: the thermal chamber ([chamber], CHAMBER_KEYS); empty on a bench without one.
     chamber: dict[str, Any] = dc_field(default_factory=dict)
+    #: the serial of the bench's check standard ([check_standard] serial); None: not named.
+    check_standard: str | None = None
 
     def chamber_range(self) -> tuple[float, float] | None:
         """The chamber's rated range stated in the bench file (deg C), if stated."""
@@ -117,6 +120,8 @@ class Bench:
         d = asdict(self)
         if not d["chamber"]:
             del d["chamber"]
+        if d["check_standard"] is None:  # likewise: older benches keep their digest
+            del d["check_standard"]
         return d
 
     @classmethod
@@ -132,6 +137,7 @@ class Bench:
             axis_accuracy_deg=d.get("axis_accuracy_deg"),
             certificate=dict(d.get("certificate") or {}),
             chamber=dict(d.get("chamber") or {}),
+            check_standard=d.get("check_standard"),
         )
 
     def tolerance_limits(self, probe_model: str) -> dict[str, float]:
@@ -213,7 +219,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     """Validate bench text; every error names the file and the key's line."""
     doc = TomlDoc.load(source, text)
     doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances",
-                   "certificate", "chamber"})
+                   "certificate", "chamber", "check_standard"})
     doc.known(("bench",), {"id", "lab"})
     bench_id = doc.identifier(("bench", "id"))
     lab = doc.string(("bench", "lab"))
@@ -309,6 +315,10 @@ def parse_bench(text: str, source: str | Path) -> Bench:
                   f"no template file {str(tpl)!r}")
         cert["template"] = str(tpl)
 
+    doc.known(("check_standard",), {"serial"})
+    check_standard = (doc.identifier(("check_standard", "serial"))
+                      if doc.has(("check_standard",)) else None)
+
     tolerances: dict[str, Tolerance] = {}
     for model in doc.table(("tolerances",), required=False):
         if model == "decision_rule":
@@ -325,7 +335,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
             for k in sorted(_TOL_KEYS)
         })
     return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source),
-                 rule, accuracy, cert, chamber)
+                 rule, accuracy, cert, chamber, check_standard)
 
 
 def _rated(doc: TomlDoc, path: tuple[str, ...], whose: str) -> dict[str, float]:
