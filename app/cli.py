@@ -28,6 +28,8 @@ COMMANDS: list[str] = [
     "verify",
     "check",
     "db",
+    "history",
+    "control_chart",
     "gui",
 ]
 

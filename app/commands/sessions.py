@@ -24,6 +24,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--unit", metavar="SN", help="only this probe serial")
     p.add_argument("--status", help="only this status (complete, interrupted, failed, ...)")
     p.add_argument("--procedure", metavar="NAME", help="only this procedure")
+    p.add_argument("--bench", metavar="ID", help="only sessions run on this bench (its id)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_db(p)
     p.set_defaults(func=run)
@@ -52,11 +53,14 @@ def run(args: argparse.Namespace) -> int:
             continue
         if args.procedure and s.info.procedure_name != args.procedure:
             continue
+        if args.bench and bench_id(s.info) != args.bench:
+            continue
         rows.append(s)
     if args.json:
         json.dump([{"id": s.info.id, "uid": s.info.uid, "created_at": s.info.created_at,
                     "unit": s.info.unit_serial, "model": s.info.probe_model,
-                    "procedure": s.info.procedure_name, "status": s.status,
+                    "procedure": s.info.procedure_name, "bench": bench_id(s.info),
+                    "status": s.status,
                     "done": s.n_done, "planned": s.n_planned, "readings": s.n_readings,
                     "fit_revision": s.last_fit_revision, "passed": s.last_fit_passed,
                     "simulated": s.info.simulated} for s in rows], sys.stdout, indent=2)
@@ -72,6 +76,11 @@ def run(args: argparse.Namespace) -> int:
               f"{f'{s.n_done}/{s.n_planned}':>9} {s.n_readings:>9}  {res}"
               f"{'  (sim)' if s.info.simulated else ''}")
     return 0
+
+
+def bench_id(info: Any) -> str:
+    """The bench a session ran on, as its stored bench file names it."""
+    return str(info.bench.get("id", info.bench_id))
 
 
 def _show(store: Any, sid: int, as_json: bool) -> int:
