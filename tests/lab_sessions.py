@@ -40,14 +40,17 @@ def shifted(truth: ProbeTruth, mag_offset_x_nt: float) -> ProbeTruth:
 
 
 def record(store: Store, truth: ProbeTruth, *, seed: int, serial: str = SERIAL,
-           on: Bench | None = None, per_attitude: int = 3, n_verify: int = 8) -> int:
-    """Record one calibration session of `truth` on bench `on` (default SIM-1) and fit it."""
+           on: Bench | None = None, per_attitude: int = 3, n_verify: int = 8,
+           fit_attitudes: bool = True) -> int:
+    """Record one calibration session of `truth` on bench `on` (default SIM-1) and fit it
+    (without `fit_attitudes`: a verification only, verify-only against the stored one)."""
     b = on or sim_bench()
     rng = np.random.default_rng(seed)
     ref = FieldReference(b.field.total_nt, b.field.dip_deg, b.field.gravity_ms2)
     probe = SyntheticProbe(truth, Noise(mag_nt=10.0, acc_ms2=0.002, temp_c=0.05),
                            rng=rng, reference=ref, alpha0_deg=3.0)
-    plan = [(f"fit-{i}", "fit", *map(float, row)) for i, row in enumerate(standard_36())]
+    plan = [(f"fit-{i}", "fit", *map(float, row)) for i, row in enumerate(standard_36())
+            if fit_attitudes]
     plan += [(f"verify-{i}", "verify", *map(float, row))
              for i, row in enumerate(heldout_36()[:n_verify])]
     sid = store.create_session(
@@ -69,3 +72,12 @@ def record(store: Store, truth: ProbeTruth, *, seed: int, serial: str = SERIAL,
         store.finish_attempt(att, (a, th, p), {"stable": True}, ids[0], ids[-1])
     analyse(store, sid)
     return sid
+
+
+def calibrations(store: Store, n: int = 6, jump_nt: float = 100.0) -> list[int]:
+    """`n` calibrations of SERIAL alternating between benches SIM-1 and LAB-2 (both naming
+    it their check standard), the last after its x offset jumped by `jump_nt`."""
+    truth = unit()
+    return [record(store, shifted(truth, jump_nt) if i == n - 1 else truth, seed=100 + i,
+                   on=bench("LAB-2" if i % 2 else "SIM-1", check_standard=SERIAL))
+            for i in range(n)]
