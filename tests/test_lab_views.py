@@ -87,12 +87,13 @@ def test_history_cli_table_json_and_plot(recorded: tuple[str, list[int]],
                                          tmp_path: Path) -> None:
     url, sids = recorded
     png = tmp_path / "history.png"
-    r = magbench("history", lab.SERIAL, "--db", url, "--png", str(png))
+    plot = [] if "://" in url else ["--png", str(png)]  # the plot is the same on either
+    r = magbench("history", lab.SERIAL, "--db", url, *plot)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith(f"unit {lab.SERIAL}: 6 calibration(s) in 6 session(s)")
     flagged = [ln for ln in r.stdout.splitlines() if "SIGNIFICANT" in ln]
     assert any(ln.split()[0] == str(sids[-1]) and "drift +" in ln for ln in flagged)
-    assert png.read_bytes().startswith(PNG_MAGIC)
+    assert not plot or png.read_bytes().startswith(PNG_MAGIC)
     j = json.loads(magbench("history", lab.SERIAL, "--json", "--db", url).stdout)
     assert [c["session"] for c in j["calibrations"]] == sids
     assert [c["bench"] for c in j["calibrations"]] == ["SIM-1", "LAB-2"] * 3
@@ -106,7 +107,8 @@ def test_control_chart_cli_csv_and_png(recorded: tuple[str, list[int]],
                                        tmp_path: Path) -> None:
     url, sids = recorded
     png, out = tmp_path / "cc.png", tmp_path / "cc.csv"
-    r = magbench("control-chart", lab.SERIAL, "--db", url, "--png", str(png), "--csv", str(out))
+    plot = [] if "://" in url else ["--png", str(png)]  # the plot is the same on either
+    r = magbench("control-chart", lab.SERIAL, "--db", url, *plot, "--csv", str(out))
     assert r.returncode == 1, r.stderr  # a flagged point
     assert f"{lab.SERIAL} is the check standard of bench SIM-1, LAB-2" in r.stdout
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("mag.offset_x"))
@@ -121,7 +123,7 @@ def test_control_chart_cli_csv_and_png(recorded: tuple[str, list[int]],
         lo, mean, hi = (float(row[k]) for k in ("lcl_3s", "mean", "ucl_3s"))
         assert lo < mean < hi and hi - mean == pytest.approx(3 * float(row["sigma"]))
     assert float(offx[-1]["value"]) > float(offx[-1]["ucl_3s"])
-    assert png.read_bytes().startswith(PNG_MAGIC)
+    assert not plot or png.read_bytes().startswith(PNG_MAGIC)
     # the other unit is no bench's check standard and has too few calibrations
     assert "needs at least" in one_error_line(
         magbench("control-chart", "OTHER-1", "--db", url))

@@ -147,8 +147,14 @@ def figure(n_panels: int, title: str) -> tuple[Any, list[Any]]:
 
     cols = min(4, max(1, n_panels))
     rows = max(1, math.ceil(n_panels / cols))
-    fig = Figure(figsize=(4.2 * cols, 2.8 * rows), layout="constrained")
+    # fixed margins: constrained layout took over 30 s for 26 panels on a loaded machine
+    fig = Figure(figsize=(4.2 * cols, 2.8 * rows + 0.6))
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.6 / (2.8 * rows + 0.6),
+                        top=1 - 0.9 / (2.8 * rows + 0.6), wspace=0.35, hspace=0.55)
     axes = [fig.add_subplot(rows, cols, i + 1) for i in range(n_panels)]
+    for ax in axes:
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.set_xlabel("session", fontsize=7)
     fig.suptitle(title)
     return fig, axes
 
@@ -157,7 +163,7 @@ def history_png(h: UnitHistory) -> bytes:
     """Every parameter of the unit against its calibrations, with U (k=2) bars."""
     names = h.parameter_names()
     fig, axes = figure(len(names), f"unit {h.serial}: calibration history (U, k=2)")
-    labels = [f"{c.session_id}\n{c.date}" for c in h.calibrations]
+    labels = [str(c.session_id) for c in h.calibrations]
     for ax, name in zip(axes, names, strict=True):
         xs = [i for i, c in enumerate(h.calibrations) if name in c.parameters]
         ps = [h.calibrations[i].parameters[name] for i in xs]

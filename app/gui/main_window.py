@@ -40,6 +40,7 @@ from PySide6.QtWidgets import (
 
 from app.gui.attitude_panel import AttitudePanel
 from app.gui.attitude_table import AttitudeTableModel
+from app.gui.lab_panel import LabPanel
 from app.gui.live_plot import LivePlot
 from app.gui.messages import user_message, user_message_for
 from app.gui.results_panel import ResultsPanel, ResultSummary
@@ -212,6 +213,8 @@ class MainWindow(QMainWindow):
         self.tabs.addTab(self.results, "Results")
         self.sessions = SessionsBrowser()
         self.tabs.addTab(self.sessions, "Sessions")
+        self.lab = LabPanel(lambda: self.services.store)
+        self.tabs.addTab(self.lab, "Lab")
 
         menu = self.menuBar().addMenu("&File")
         self.open_db_action = QAction("Open database…", self)
