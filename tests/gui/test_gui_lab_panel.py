@@ -58,3 +58,26 @@ def test_too_few_calibrations_for_a_chart_say_so(qtbot: Any, tmp_path: Path) -> 
         assert "needs at least" in panel.status.text() and panel.flagged == []
     finally:
         store.close()
+
+
+def test_the_main_window_has_a_lab_tab_on_its_store(qtbot: Any, tmp_path: Path) -> None:
+    from app.gui.main_window import MainWindow
+    from app.gui.services import GuiServices
+
+    db = tmp_path / "sessions.sqlite"
+    with open_store(db) as store:
+        lab.record(store, lab.unit(), seed=1)
+    services = GuiServices(db_path=db, certificate_dir=tmp_path / "certificates",
+                           open_files=False)
+    w = MainWindow(services, sim=True)
+    qtbot.addWidget(w)
+    try:
+        names = [w.tabs.tabText(i) for i in range(w.tabs.count())]
+        assert "Lab" in names
+        w.tabs.setCurrentIndex(names.index("Lab"))
+        w.lab.serial.setText(lab.SERIAL)
+        w.lab.show_unit()
+        assert w.lab.table.rowCount() == 1
+        assert w.lab.table.item(0, COLUMNS.index("bench")).text() == "SIM-1"
+    finally:
+        services.close()
