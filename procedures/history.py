@@ -5,13 +5,22 @@ give the same history. A unit's calibration is the latest fit revision of a sess
 is not verify-only (a verify-only revision reuses another session's calibration, it is
 not a new measurement of the unit). Parameters come from the stored result JSON with
 their standard uncertainty; degrees and nT as in RESULT.json.
+
+From a production script (docs/lab.md):
+
+    from procedures.history import read_charts, read_history
+    h = read_history("CS-0042", db="postgresql://lab@db/magbench")
+    print([d for d in h.drifts if d.significant])
+    view = read_charts("CS-0042", db="lab.sqlite")  # view.charts, view.check_standard_of
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 from procedures import control_chart
 from procedures.errors import ProceduresInputError
@@ -206,3 +215,51 @@ def control_charts(history: UnitHistory) -> list[QuantityChart]:
         out.append(QuantityChart(name, unit, tuple(c for c, _ in pts),
                                  control_chart.chart([v for _, v in pts])))
     return out
+
+
+@dataclass(frozen=True)
+class UnitCharts:
+    """A unit's history, its control charts and the benches that name it their check
+    standard."""
+
+    history: UnitHistory
+    charts: list[QuantityChart]
+    check_standard_of: list[str]
+
+
+@contextmanager
+def _reading(db: str | Path | Store | None) -> Iterator[Store]:
+    """The store given, or the one `db` names opened for reading (never created) and closed."""
+    if db is not None and not isinstance(db, str | Path):
+        yield db
+        return
+    from procedures.store.select import open_store
+
+    store = open_store(db, create=False)
+    try:
+        yield store
+    finally:
+        store.close()
+
+
+def read_history(serial: str, db: str | Path | Store | None = None) -> UnitHistory:
+    """`unit_history` of the store `db` names (an SQLite file, a postgresql:// URL, an open
+    Store; default MAGBENCH_DB, else the default file)."""
+    with _reading(db) as store:
+        return unit_history(store, serial)
+
+
+def read_charts(serial: str, db: str | Path | Store | None = None) -> UnitCharts:
+    """The unit's history and control charts (a ProceduresInputError below MIN_POINTS
+    calibrations) and the benches naming it their check standard."""
+    with _reading(db) as store:
+        h = unit_history(store, serial)
+        benches = check_standard_benches(store, serial)
+    try:
+        charts = control_charts(h)
+    except ProceduresInputError as exc:
+        if not benches:
+            raise
+        raise ProceduresInputError(f"{exc} (it is the check standard of bench "
+                                   f"{', '.join(benches)})") from None
+    return UnitCharts(h, charts, benches)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from procedures.control_chart import (
@@ -18,6 +18,8 @@ from procedures.control_chart import (
     run_rules,
 )
 
+# timing is no pass/fail criterion: a loaded machine must not fail a property
+no_deadline = settings(deadline=None)
 LIM = Limits(10.0, 1.0)  # every constructed series below is in sigmas about 10
 
 
@@ -85,6 +87,7 @@ finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 series_st = st.lists(finite, min_size=MIN_POINTS, max_size=40)
 
 
+@no_deadline
 @given(st.lists(st.integers(-10_000, 10_000), min_size=MIN_POINTS, max_size=40),
        st.integers(-20, 20), st.integers(-10_000, 10_000))
 def test_flags_do_not_depend_on_units_or_origin(ints: list[int], exp: int,
@@ -105,29 +108,34 @@ def test_flags_do_not_depend_on_units_or_origin(ints: list[int], exp: int,
             assert a.flags[i] == b.flags[i]
 
 
+@no_deadline
 @given(series_st)
 def test_mirrored_series_breaks_the_same_rules(xs: list[float]) -> None:
     lim = Limits(0.0, 1.0)
     assert run_rules(xs, lim) == run_rules([-x for x in xs], lim)
 
 
+@no_deadline
 @given(series_st, series_st)
 def test_later_points_never_change_earlier_flags(xs: list[float], more: list[float]) -> None:
     lim = Limits(0.0, 1.0)
     assert run_rules(xs + more, lim)[:len(xs)] == run_rules(xs, lim)
 
 
+@no_deadline
 @given(st.lists(st.floats(-0.99, 0.99), min_size=1, max_size=40))
 def test_inside_1_sigma_only_rule_4_can_fire(xs: list[float]) -> None:
     for f in run_rules(xs, Limits(0.0, 1.0)):
         assert f <= {"4"}
 
 
+@no_deadline
 @given(st.lists(st.floats(-2.99, 2.99), min_size=1, max_size=40))
 def test_rule_1_never_fires_inside_3_sigma(xs: list[float]) -> None:
     assert all("1" not in f for f in run_rules(xs, Limits(0.0, 1.0)))
 
 
+@no_deadline
 @given(st.lists(st.floats(3.01, 100), min_size=1, max_size=20))
 def test_every_point_beyond_3_sigma_is_flagged_by_rule_1(xs: list[float]) -> None:
     assert all("1" in f for f in run_rules(xs, Limits(0.0, 1.0)))

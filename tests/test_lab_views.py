@@ -15,7 +15,7 @@ from procedures.analysis import analyse
 from procedures.bench import parse_bench, sim_bench
 from procedures.control_chart import MIN_POINTS
 from procedures.errors import ProceduresInputError
-from procedures.history import control_charts, unit_history
+from procedures.history import control_charts, read_charts, unit_history
 from procedures.store.select import open_store
 from tests import lab_sessions as lab
 from tests.test_store_cli_faults import magbench, one_error_line
@@ -63,7 +63,9 @@ def test_history_lists_every_calibration_across_benches_with_its_drift(store_url
 def test_the_offset_jump_is_out_of_control(store_url: str) -> None:
     with open_store(store_url) as store:
         sids = lab.calibrations(store)
-        charts = {q.quantity: q for q in control_charts(unit_history(store, lab.SERIAL))}
+    view = read_charts(lab.SERIAL, db=store_url)  # the Python API, by the store's name
+    assert view.check_standard_of == ["SIM-1", "LAB-2"]
+    charts = {q.quantity: q for q in view.charts}
     q = charts["mag.offset_x"]
     assert [c.session_id for c in q.calibrations] == sids
     assert q.chart.out_of_control == [len(sids) - 1] and "1" in q.chart.flags[-1]
@@ -153,11 +155,17 @@ def test_outputs_never_over_the_store_or_each_other(tmp_path: Path) -> None:
     assert db.read_bytes() == before
 
 
-def test_too_few_calibrations_for_a_chart() -> None:
+def test_too_few_calibrations_for_a_chart(tmp_path: Path) -> None:
     from procedures.history import UnitHistory
 
     with pytest.raises(ProceduresInputError, match=f"needs at least {MIN_POINTS}"):
         control_charts(UnitHistory("SN-1", 2, (), ()))
+    db = tmp_path / "s.sqlite"
+    with open_store(db) as store:
+        lab.record(store, lab.unit(), seed=1, on=lab.bench("LAB-9", check_standard=lab.SERIAL))
+    line = one_error_line(magbench("control-chart", lab.SERIAL, "--db", str(db)))
+    assert f"1 calibration(s) in the store; a control chart needs at least {MIN_POINTS}" in line
+    assert "check standard of bench LAB-9" in line
 
 
 def test_check_standard_in_a_bench_file() -> None:

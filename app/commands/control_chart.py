@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from app.commands._store_args import add_db
-from app.commands.history import figure, open_unit_store, png_bytes, protected_outputs
+from app.commands.history import figure, png_bytes, protected_outputs
 from procedures.control_chart import MIN_POINTS, RULES
 from procedures.history import QuantityChart
 
@@ -38,7 +38,7 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench control-chart`."""
     from app.errors import UserError
-    from procedures.history import check_standard_benches, control_charts, unit_history
+    from procedures.history import read_charts
     from procedures.outputs import check_output, same_file, write_atomic
 
     protected = protected_outputs(args.db)
@@ -47,15 +47,10 @@ def run(args: argparse.Namespace) -> int:
         check_output(p, protected)
     if len(outs) == 2 and same_file(args.png, args.csv):
         raise UserError(f"--png and --csv name the same file {args.csv}; give two files")
-    store = open_unit_store(args.db)
-    try:
-        h = unit_history(store, args.serial)
-        benches = check_standard_benches(store, args.serial)
-    finally:
-        store.close()
-    if benches:
-        print(f"{args.serial} is the check standard of bench {', '.join(benches)}")
-    charts = control_charts(h)
+    view = read_charts(args.serial, args.db)
+    h, charts = view.history, view.charts
+    if view.check_standard_of:
+        print(f"{args.serial} is the check standard of bench {', '.join(view.check_standard_of)}")
     flagged = 0
     for q in charts:
         lim = q.chart.limits

@@ -38,26 +38,15 @@ def protected_outputs(db: str | Path | None) -> list[tuple[str, str | Path]]:
                                              for p in store_files(where)]
 
 
-def open_unit_store(db: str | Path | None) -> Any:
-    """The store to read, never created by a command that only reads it."""
-    from procedures.api import open_store
-
-    return open_store(db, create=False)
-
-
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench history`."""
-    from procedures.history import unit_history
+    from procedures.history import read_history
     from procedures.outputs import check_output, write_atomic
 
     protected = protected_outputs(args.db)
     if args.png is not None:  # refused before anything is read
         check_output(args.png, protected)
-    store = open_unit_store(args.db)
-    try:
-        h = unit_history(store, args.serial)
-    finally:
-        store.close()
+    h = read_history(args.serial, args.db)
     if args.json:
         json.dump(to_json(h), sys.stdout, indent=2)
         sys.stdout.write("\n")
