@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from app.commands._store_args import add_db
+from procedures.fit_summary import verdict_word
 from procedures.history import UnitHistory
 
 
@@ -98,7 +99,7 @@ def table(h: UnitHistory) -> list[str]:
     out.append(f"{'session':>7}  {'date':<10}  {'bench':<12} {'rev':>3}  {'verdict':<12}"
                f" {'az RMS':>8} {'az max':>8}  (deg, after correction)")
     for c in cals:
-        verdict = {True: "PASS", False: "FAIL"}.get(c.passed, "NOT VERIFIED")  # type: ignore[arg-type]
+        verdict = verdict_word(c.passed)
         rms, mx = c.verification["azimuth_rms_after"], c.verification["azimuth_max_after"]
         out.append(f"{c.session_id:>7}  {c.date:<10}  {c.bench_id:<12} {c.revision:>3}  "
                    f"{verdict:<12} {rms:>8.4f} {mx:>8.4f}")
