@@ -58,6 +58,13 @@ def probe_source(probe: SyntheticProbe) -> Any:
     return source
 
 
+#: While soaking the simulated probe streams 1 frame per simulated second, so X frames per
+#: wall second at soak time scale X; the reference probe's 115200 baud line carries about
+#: 160 of its ~70-byte frames a second, and at 200 the command replies queue behind them
+#: until the run ends in ProbeNoReply. 120 leaves the line a margin.
+MAX_SOAK_TIME_SCALE = 120.0
+
+
 @dataclass(frozen=True)
 class SimOptions:
     """How the simulated probe behaves (stored with the session, so resume matches)."""

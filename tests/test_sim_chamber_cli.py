@@ -126,3 +126,15 @@ def test_bad_chamber_option_is_one_line_exit_2(args: list[str], message: str):
                        cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and r.stdout == "", (r.stdout, r.stderr)
     assert len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
+
+
+def test_a_soak_time_scale_the_probe_line_cannot_carry_is_refused_before_anything_runs(tmp_path):
+    db = tmp_path / "s.sqlite"
+    r = subprocess.run([sys.executable, "-m", "app.cli", "run", "--procedure", "thermal-4",
+                        "--unit", "SN-FAST", "--sim", "--soak-time-scale", "300",
+                        "--db", str(db)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [
+        "magbench: error: --soak-time-scale: expected a number above 0 and at most 120, "
+        "got 300"]
+    assert not db.exists()

@@ -89,13 +89,11 @@ def _sim(args: argparse.Namespace) -> Any:
     """--sim as run_calibration takes it (with the soak time scale, for thermal runs)."""
     if not args.sim:
         return False
+    from procedures.simbench import MAX_SOAK_TIME_SCALE, SimOptions
+
     if not (args.soak_time_scale > 0 and args.soak_time_scale <= MAX_SOAK_TIME_SCALE):
-        raise UserError(f"--soak-time-scale: expected a number from 0 to "
+        raise UserError(f"--soak-time-scale: expected a number above 0 and at most "
                         f"{MAX_SOAK_TIME_SCALE:g}, got {args.soak_time_scale:g}")
-    from procedures.simbench import SimOptions
 
     return SimOptions(soak_time_scale=args.soak_time_scale)
 
-
-#: Faster than this, the simulated probe cannot stream its frames in time.
-MAX_SOAK_TIME_SCALE = 1000.0
