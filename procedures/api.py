@@ -31,6 +31,7 @@ from procedures.errors import (
     ProceduresInputError,
     RunFailed,
     SerialMismatchError,
+    StoreError,
 )
 from procedures.events import FitDone, FitFailed, Notice, SessionStarted
 from procedures.fit_summary import FitSummary
@@ -563,9 +564,14 @@ def finish_run(store: Store, sid: int, out: RunOutcome,
     """
     from calibration.errors import CalibrationError
 
-    uid = store.session(sid).uid
     if out.status != "completed":
+        # The store may be what stopped the run (a database server gone): the outcome
+        # still says how to resume, with the uid left out when the store cannot give it.
+        uid = ""
+        with contextlib.suppress(StoreError):
+            uid = store.session(sid).uid
         return CalibrationOutcome(sid, uid, out.status, out.done, out.total, error=out.error)
+    uid = store.session(sid).uid
     try:
         rep = analyse(store, sid, free=free, robust=robust)
     except CalibrationError as exc:

@@ -85,14 +85,34 @@ def start(directory: str | Path, durable: bool = False) -> str:
           "--auth=scram-sha-256", "-E", "UTF8", "--locale=C", "--no-sync"])
     port = _free_port()
     (d / "port").write_text(f"{port}\n")
+    (d / "durable").write_text(f"{int(durable)}\n")
+    _serve(d)
+    return url(d)
+
+
+def _serve(d: Path) -> None:
+    """Start the server of the cluster made in `d`, on its port, with its durability."""
+    port = (d / "port").read_text().strip()
+    durable = (d / "durable").read_text().strip() == "1"
     # fsync off: a test cluster is thrown away; sockets in the temp dir, not /var/run.
     opts = (f"-c listen_addresses=127.0.0.1 -c port={port} -c unix_socket_directories={d} "
             "-c max_connections=100")
     if not durable:
         opts += " -c fsync=off -c synchronous_commit=off -c full_page_writes=off"
-    _run([str(b / "pg_ctl"), "-D", str(data), "-l", str(d / "server.log"), "-o", opts,
-          "-w", "-t", "60", "start"])
-    return url(d)
+    _run([str(bindir() / "pg_ctl"), "-D", str(d / "data"), "-l", str(d / "server.log"),
+          "-o", opts, "-w", "-t", "60", "start"])
+
+
+def crash(directory: str | Path) -> None:
+    """Stop the server as a power cut would (`pg_ctl stop -m immediate`: no checkpoint,
+    every connection cut); `restart` brings it back through crash recovery."""
+    _run([str(bindir() / "pg_ctl"), "-D", str(Path(directory) / "data"), "-m", "immediate",
+          "-w", "stop"])
+
+
+def restart(directory: str | Path) -> None:
+    """Start again the stopped server of a cluster `start` made (same port and options)."""
+    _serve(Path(directory))
 
 
 def stop(directory: str | Path) -> None:
