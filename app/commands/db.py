@@ -1,5 +1,6 @@
 """`magbench db`: operations on whole stores; `db copy` moves a bench's SQLite store
-onto the lab's PostgreSQL database (procedures.store.copy)."""
+onto the lab's PostgreSQL database (procedures.store.copy), `db roles` makes its bench and
+viewer roles (procedures.store.pg_roles)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from typing import Any
 
 def register(subparsers: Any) -> None:
     """Add the `db` subcommand group."""
-    p = subparsers.add_parser("db", help="copy a store onto the lab database",
+    p = subparsers.add_parser("db", help="copy a store onto the lab database, make its roles",
                               description="Operations on whole session stores.")
     sub = p.add_subparsers(dest="db_command", metavar="ACTION", required=True)
     c = sub.add_parser(
@@ -24,6 +25,21 @@ def register(subparsers: Any) -> None:
     c.add_argument("--to", required=True, metavar="URL",
                    help="the lab database, a postgresql:// URL")
     c.set_defaults(func=run_copy)
+    r = sub.add_parser(
+        "roles", help="make the lab database's bench and viewer roles",
+        description="Make (if missing, without a login) and grant the roles of a lab "
+                    "database: a bench role may read and insert but never update or delete "
+                    "(a run records, a resume continues, a refit adds a revision), a viewer "
+                    "role may only read. Run it as the database's owner; it creates or "
+                    "migrates the magbench schema first. Give each bench or person a login "
+                    "in a role: CREATE ROLE bench3 LOGIN PASSWORD '...' IN ROLE NAME.")
+    r.add_argument("url", metavar="URL", help="the lab database, a postgresql:// URL of its "
+                                              "owner")
+    r.add_argument("--bench-role", metavar="NAME", default=None,
+                   help="the role benches record as (select, insert)")
+    r.add_argument("--viewer-role", metavar="NAME", default=None,
+                   help="the role viewers read as (select)")
+    r.set_defaults(func=run_roles)
 
 
 def run_copy(args: argparse.Namespace) -> int:
@@ -53,4 +69,34 @@ def run_copy(args: argparse.Namespace) -> int:
         print(f"session {s.source_id} ({s.uid[:UID_SHOWN]}): {what}, digest {s.digest[:12]}")
     print(f"copied {report.copied} sessions, {report.already_there} already there, "
           f"digests equal ({report.sessions_checked} checked)")
+    return 0
+
+
+def run_roles(args: argparse.Namespace) -> int:
+    """Handle `magbench db roles`."""
+    from app.errors import UserError
+    from procedures.store.pg_roles import check_role_name
+    from procedures.store.postgres import PostgresStore
+    from procedures.store.select import is_url
+
+    if not is_url(args.url):
+        raise UserError(f"db roles: {args.url!r} is not a postgresql:// URL (roles are "
+                        "PostgreSQL's; an SQLite store has none)")
+    if args.bench_role is None and args.viewer_role is None:
+        raise UserError("db roles: give --bench-role NAME, --viewer-role NAME or both")
+    bench = None if args.bench_role is None else check_role_name(args.bench_role,
+                                                                 "--bench-role")
+    viewer = None if args.viewer_role is None else check_role_name(args.viewer_role,
+                                                                   "--viewer-role")
+    with PostgresStore(args.url) as store:
+        done = store.grant_roles(bench, viewer)
+        where = store.url
+    for g in done:
+        what = ("select, insert (never update, delete)" if g.kind == "bench"
+                else "select only")
+        how = "made without a login" if g.created else "existing role"
+        print(f"{g.kind} role {g.role} ({how}): {what} on {where}")
+    made = [g.role for g in done if g.created]
+    if made:
+        print(f"give logins with: CREATE ROLE NAME LOGIN PASSWORD '...' IN ROLE {made[0]}")
     return 0

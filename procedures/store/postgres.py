@@ -28,7 +28,7 @@ from psycopg import errors as pgerrors
 from psycopg.conninfo import conninfo_to_dict
 
 from procedures.errors import StoreError, UnknownSessionError
-from procedures.store import derived, digest
+from procedures.store import derived, digest, pg_roles
 from procedures.store.interface import Store
 from procedures.store.pg_schema import APPEND_ONLY_SQLSTATE, PG_MIGRATIONS
 from procedures.store.rows import (
@@ -49,6 +49,7 @@ from procedures.store.rows import (
 # (or 0 for schema migrations), so locks of other applications never collide with ours.
 _LOCK_CLASS = 0x6D616762
 _MIGRATION_LOCK = 0
+_FIT_LOCK_CLASS = 0x6D616766  # 'magf': the fit revisions of the session (second key)
 
 _CONNECT_TIMEOUT_S = 10
 _LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
@@ -209,6 +210,21 @@ class PostgresStore:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def grant_roles(self, bench: str | None = None,
+                    viewer: str | None = None) -> list[pg_roles.RoleGrant]:
+        """Make (if missing) and grant a bench role (select and insert, never update or
+        delete) and a viewer role (select), in one transaction (`procedures.store.pg_roles`)."""
+        where = f"session store {self.url}"
+        try:
+            with self._lock, self._db.transaction():
+                return pg_roles.grant_roles(self._db, where, bench, viewer)
+        except pgerrors.InsufficientPrivilege as exc:
+            raise StoreError(f"{where}: this role may not make roles or grant on the magbench "
+                             f"tables ({_first_line(exc)}); run it as the database's owner "
+                             "with CREATEROLE, or a superuser (nothing was changed)") from None
+        except psycopg.Error as exc:
+            raise self._fault(exc) from exc
 
     @contextlib.contextmanager
     def lock_session(self, session_id: int) -> Iterator[None]:
@@ -385,7 +401,9 @@ class PostgresStore:
     @staticmethod
     def _insert_fit(db: psycopg.Connection[Any], session_id: int, f: FitRevision) -> int:
         # Serialise revisions of one session: two benches refitting at once get 1 and 2.
-        db.execute("SELECT id FROM sessions WHERE id=%s FOR UPDATE", (session_id,))
+        # An advisory lock, not SELECT ... FOR UPDATE: that needs UPDATE privilege, which a
+        # bench role (pg_roles) never has.
+        db.execute("SELECT pg_advisory_xact_lock(%s, %s)", (_FIT_LOCK_CLASS, session_id))
         row = db.execute(
             "INSERT INTO fits (session_id, revision, created_at, options_json, result_json, "
             "verification_json, passed, summary_json) SELECT %s, "
