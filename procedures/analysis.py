@@ -100,6 +100,19 @@ def _clean(x: Any) -> Any:
     return x
 
 
+@dataclass(frozen=True)
+class PendingFit:
+    """A fit revision computed and not yet stored (what `store_fit` writes): a process of a
+    parallel reanalysis computes it, the one that stores keeps the order of revisions."""
+
+    session_id: int
+    options: dict[str, Any]
+    result_json: str
+    verification_json: str
+    passed: bool | None
+    summary: FitSummary
+
+
 def analyse(
     store: Store,
     session_id: int,
@@ -108,6 +121,31 @@ def analyse(
     reason: str = "run",
 ) -> FitReport:
     """Fit the stored raw data, verify on the held-out attitudes, store a new revision."""
+    return store_fit(store, prepare_fit(store, session_id, free, robust, reason))
+
+
+def store_fit(store: Store, p: PendingFit) -> FitReport:
+    """Store a computed fit as its session's next revision."""
+    rev = store.add_fit(p.session_id, p.options, p.result_json, p.verification_json,
+                        p.passed, p.summary.to_dict())
+    return FitReport(p.session_id, rev, p.passed, p.summary, p.result_json,
+                     p.verification_json)
+
+
+def verifies_another_calibration(store: Store, session_id: int) -> bool:
+    """Whether a session has no fit attitudes: its fit is another session's stored one (so
+    it depends on what the store holds of that unit when it is analysed)."""
+    return not any(p.role == "fit" for p in store.plan(session_id))
+
+
+def prepare_fit(
+    store: Store,
+    session_id: int,
+    free: tuple[str, ...] | None = None,
+    robust: str | None = None,
+    reason: str = "run",
+) -> PendingFit:
+    """Fit the stored raw data and verify on the held-out attitudes; nothing is stored."""
     from calibration import acceptance
     from calibration.fit import fit
     from calibration.result import CalibrationResult
@@ -168,8 +206,7 @@ def analyse(
     })
     summary = FitSummary.from_dict(stored)
     ver_json = json.dumps(_clean(verification.to_dict()))
-    rev = store.add_fit(session_id, options, result_json, ver_json, passed, summary.to_dict())
-    return FitReport(session_id, rev, passed, summary, result_json, ver_json)
+    return PendingFit(session_id, options, result_json, ver_json, passed, summary)
 
 
 def _stored_calibration(store: Store, serial: str, not_session: int) -> tuple[str, dict]:

@@ -28,8 +28,21 @@ def register(subparsers: Any) -> None:
     p.add_argument("--robust", nargs="?", const=DEFAULT_ROBUST, default=None,
                    choices=ROBUST_CHOICES,
                    help=f"robust loss ({DEFAULT_ROBUST} when given without a value)")
+    p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
+                   help="processes computing the fits of --all (default: one per core); the "
+                   "revisions are stored in session order whatever N")
     add_db(p)
     p.set_defaults(func=run)
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 256:
+        raise argparse.ArgumentTypeError(f"--jobs {text!r}: a number of processes, 1 to 256")
+    return n
 
 
 def _free(text: str | None) -> tuple[str, ...] | None:
@@ -58,9 +71,12 @@ def _changes(old: FitSummary, new: FitSummary) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench reanalyze`."""
-    from procedures.api import open_store, reanalyze
+    from procedures.api import open_store
+    from procedures.reanalysis import default_jobs, reanalyze_many
+    from procedures.store.select import resolve_db
 
-    store = open_store(args.db, create=False)
+    db = resolve_db(args.db)
+    store = open_store(db, create=False)
     if args.all:
         targets = [sid for sid in store.session_ids() if store.next_plan_index(sid) is None]
         if not targets:
@@ -68,9 +84,11 @@ def run(args: argparse.Namespace) -> int:
             return 0
     else:
         targets = [store.resolve(args.session)]
+    jobs = default_jobs() if args.jobs is None else args.jobs
     worst = 0
-    for sid in targets:
-        new, prev = reanalyze(sid, db=store, free=_free(args.free), robust=args.robust)
+    for new, prev in reanalyze_many(store, db, targets, jobs, free=_free(args.free),
+                                    robust=args.robust):
+        sid = new.session_id
         print_fit(sid, new.revision, new.summary)
         if prev is not None:
             verdict = ("unchanged" if prev.passed == new.passed else
