@@ -95,7 +95,6 @@ def _closed_port() -> int:
 def test_every_bad_store_given_to_run_is_one_line_and_writes_nothing(tmp_path, pg_url):
     (tmp_path / "fast.toml").write_text(fast_procedure_text(readings=20))
     base = pg_url.rsplit("/", 1)[0]
-    host_port = base.rsplit("@", 1)[1]
     ok = magbench("run", "--procedure", str(tmp_path / "fast.toml"), "--unit", "SN-1", "--sim",
                   "--db", pg_url, "--quiet", timeout=240)
     assert ok.returncode in (0, 1), ok.stderr
@@ -125,7 +124,6 @@ def test_every_bad_store_given_to_run_is_one_line_and_writes_nothing(tmp_path, p
                                    "--unit", "SN-3", "--sim", "--db", pg_url, "--quiet"))
     assert "schema version 99" in line and "upgrade magbench" in line, line
     assert _counts(pg_url) == before  # nothing written by any refused run
-    assert host_port in pg_url
 
 
 @pytest.mark.parametrize("args, said", [
