@@ -35,6 +35,7 @@ from drivers.profiles import (
     reference_profile,
 )
 from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
+from procedures.simbench import probe_source
 
 #: the serial number the simulated probe reports without --serial
 DEFAULT_SERIAL = ProbeIdentityData().serial
@@ -125,19 +126,6 @@ def chamber_line(prof: ChamberProfile, address: str, profile_file: Path | None) 
             f'[chamber] profile = "{name}", {where}')
 
 
-def probe_source(synthetic: SyntheticProbe, thermal: bool) -> Any:
-    """The probe simulator's source: the synthetic probe, evaluated at the probe core's
-    simulated temperature when a chamber runs (drivers.sim.ThermalSource)."""
-    if not thermal:
-        return synthetic.sample
-
-    def source(alpha_deg: float, theta_deg: float, phi_deg: float, t: float,
-               probe_temp_c: float | None = None) -> Any:
-        return synthetic.sample(alpha_deg, theta_deg, phi_deg, t, temp_c=probe_temp_c)
-
-    return source
-
-
 def load_truth(path: Path, seed: int) -> SyntheticProbe:
     """A SyntheticProbe from a truth JSON file (per triad matrix K and offset o, noise)."""
     where = str(path)
@@ -226,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--chamber-port: given without --chamber")
     try:
         bench = start_simulated_bench(
-            probe_source(synthetic, cprof is not None), seed=args.seed,
+            probe_source(synthetic), seed=args.seed,
             turntable_profile=tprof, probe_profile=pprof,
             transport=args.transport, host=args.host, port=port,
             config=TurntableSimConfig(speed_scale=speed_scale),
