@@ -20,6 +20,7 @@ from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
 from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
+from procedures.fit_summary import FitSummary, PlateauVerdict
 from procedures.outputs import check_output, same_file, store_files, write_atomic
 from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
 from reports import (
@@ -324,7 +325,21 @@ def certificate_inputs(
         replaces=tuple(replaces),
         source=source,
         verified_on=rec.verified_on,
+        temperature=assemble.thermal_input(res, plateau_decisions(rec.fit)),
     )
+
+
+def plateau_decision(p: PlateauVerdict) -> content.PlateauDecision:
+    """A stored plateau verdict as the certificate's plain input."""
+    return content.PlateauDecision(
+        setpoint_c=p.setpoint_c, mean_temp_c=p.mean_temp_c, role=p.role,
+        n_attitudes=p.n_attitudes, passed=p.passed, worst_finding=p.worst_finding,
+        checks={q: (c.max_abs, c.limit, c.unit, c.ok) for q, c in p.checks.items()})
+
+
+def plateau_decisions(fit: FitRevision) -> list[content.PlateauDecision]:
+    """The per-plateau decisions the stored fit revision made (none at room temperature)."""
+    return [plateau_decision(p) for p in FitSummary.from_dict(fit.summary).plateaus]
 
 
 def _revision(f: FitRevision) -> dict[str, Any]:
@@ -656,10 +671,12 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
                 what = reading_changes(then[idx], now[idx]) or [
                     "its plan entry or attempt record changed"]
                 rep.altered.append(f"{where}: {'; '.join(what)}")
+    # rebuilt in the schema version the file states (a v1 certificate has no temperature
+    # section and the attitudes' verdict alone)
     rebuilt = digest.seal(content.build(certificate_inputs(
         rec, _meta_from_certificate(cert, rec), number, cert["certificate"]["issued"],
         cert["certificate"]["replaces"],
-    )))
+    ), schema_version=jsonfile.version_of(cert, str(cert_path))))
     body = {k: v for k, v in cert.items()}
     body["digests"] = {k: v for k, v in cert["digests"].items() if k != "content"}
     rebuilt["digests"].pop("content", None)

@@ -69,9 +69,9 @@ def _is_certificate(path: str) -> bool:
         return False
     if b'"$schema"' not in head:
         return False
-    from reports.jsonfile import schema  # only then: the schema file is the one source
+    from reports.jsonfile import schema_ids  # only then: the schema files are the one source
 
-    return str(schema()["$id"]).encode("utf-8") in head
+    return any(i.encode("utf-8") in head for i in schema_ids())
 
 
 def check_output(

@@ -3,16 +3,34 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from calibration import acceptance
-from calibration.error_model import AXES, MISALIGNMENT_NAMES
+from calibration.error_model import AXES, MISALIGNMENT_NAMES, PARAM_NAMES, TriadParams
 from calibration.kinematics import dcm
 from calibration.readings import Readings
-from calibration.result import CalibrationResult, TriadResult
+from calibration.result import COVERAGE_K, RAW_UNITS, CalibrationResult, TriadResult
 from calibration.verify import Verification
-from reports.content import AttitudeCheck, AttitudeResidual, FitInput, TriadInput
+from reports.content import (
+    AttitudeCheck,
+    AttitudeResidual,
+    Coefficient,
+    FitInput,
+    ParametersAt,
+    ParameterValue,
+    PlateauDecision,
+    PlateauDiagnostic,
+    ThermalInput,
+    ThermalTriadInput,
+    TriadInput,
+)
+
+#: points at which each parameter is stated along the validity range (the PDF plots them)
+CURVE_POINTS = 13
+#: a decision plateau within this of a fitted plateau's mean is that plateau (deg C)
+SAME_PLATEAU_C = 2.0
 
 
 def triad_input(t: TriadResult) -> TriadInput:
@@ -111,3 +129,77 @@ def attitude_checks(v: Verification, readings: Readings) -> list[AttitudeCheck]:
         )
         for k in range(v.attitude_id.size)
     ]
+
+
+def parameter_values(params: TriadParams, sigma: Sequence[float] | np.ndarray, raw_unit: str,
+                     k: float = COVERAGE_K) -> list[ParameterValue]:
+    """The 12 physical parameters (PARAM_NAMES order) with U = k sigma; misalignments in
+    degrees, sensitivities in raw units per physical unit, offsets in raw units."""
+    v = params.vector()
+    out = []
+    for i, name in enumerate(PARAM_NAMES):
+        if name.startswith("misalignment"):
+            out.append(ParameterValue(name, math.degrees(v[i]), math.degrees(k * sigma[i]),
+                                      "deg"))
+        else:
+            unit = raw_unit if name.startswith("offset") else "1"
+            out.append(ParameterValue(name, float(v[i]), k * float(sigma[i]), unit))
+    return out
+
+
+def _at(result: CalibrationResult, temp_c: float) -> dict[str, list[ParameterValue]]:
+    tm = result.temperature
+    assert tm is not None
+    out = {}
+    for name, tri in tm.triads.items():
+        params, cov = tri.params_at(temp_c)
+        sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        out[name] = parameter_values(params, sigma, tri.unit)
+    return out
+
+
+def thermal_input(result: CalibrationResult,
+                  decisions: Sequence[PlateauDecision] = ()) -> ThermalInput | None:
+    """The temperature model of a result as certificate input; None for a room-temperature
+    result (no model, or every degree 0). ``decisions``: the stored per-plateau verdicts."""
+    tm = result.temperature
+    if tm is None or tm.constant:
+        return None
+    lo, hi = tm.valid_c
+    temps = np.linspace(lo, hi, CURVE_POINTS)
+    triads: dict[str, ThermalTriadInput] = {}
+    for name, tri in tm.triads.items():
+        d = tri.to_dict()
+        curve = [_at(result, float(t))[name] for t in temps]
+        triads[name] = ThermalTriadInput(
+            unit=tri.unit,
+            raw_unit=tri.unit,
+            degrees=tri.degrees.to_dict(),
+            coefficients=[Coefficient(str(c["term"]), int(c["power"]), float(c["value"]),
+                                      float(c["U_k2"]), str(c["unit"]))
+                          for c in d["coefficients"]],
+            selection=[(deg.to_dict(), float(bic)) for deg, bic in tm.selection.get(name, ())],
+            curve_temps_c=[float(t) for t in temps],
+            curve=curve,
+        )
+    plateaus = [
+        PlateauDiagnostic(
+            mean_c=p.mean_c, min_c=p.min_c, max_c=p.max_c, n_readings=p.n_readings,
+            n_attitudes=p.n_attitudes, residual_rms=dict(p.joint_rms),
+            # the plateau-alone fit's sigma is 1-sigma: stated as U (k=2) like the rest
+            alone={n: parameter_values(ps, p.sigma[n], RAW_UNITS.get(n, "raw"))
+                   for n, ps in p.params.items()},
+            error=p.error,
+        )
+        for p in tm.plateaus
+    ]
+    # parameters at every fitted plateau, and at every decided plateau that is not one
+    points = [(p.mean_c, "fit") for p in tm.plateaus]
+    for dec in decisions:
+        if all(abs(dec.mean_temp_c - t) > SAME_PLATEAU_C for t, _ in points):
+            points.append((dec.mean_temp_c, dec.role))
+    points.sort()
+    at = [ParametersAt(t, role, bool(tm.in_range(t)), _at(result, t)) for t, role in points]
+    return ThermalInput(t_ref_c=tm.t_ref_c, valid_c=(lo, hi), choice=tm.choice,
+                        triads=triads, plateaus=plateaus, parameters_at=at,
+                        decisions=list(decisions))

@@ -1,4 +1,5 @@
-"""The certificate's content as plain, versioned data (``certificate-v1``).
+"""The certificate's content as plain, versioned data (``certificate-v2``; v1 rebuilt for
+the certificates issued before the temperature model).
 
 Built once from plain inputs (fit result, verification, session metadata); every number
 is rounded here through :mod:`reports.numbers`, so the JSON, the PDF and the firmware
@@ -16,8 +17,22 @@ from typing import Any
 from reports import decision, numbers
 from reports.errors import ReportInputError
 
-SCHEMA_ID = "https://magbench.example/schema/certificate-v1.json"
-SCHEMA_VERSION = 1
+#: the schema id of each certificate version this code writes or rebuilds (verify rebuilds
+#: a certificate in the version it states, so an old file still compares field by field).
+SCHEMA_IDS = {1: "https://magbench.example/schema/certificate-v1.json",
+              2: "https://magbench.example/schema/certificate-v2.json"}
+SCHEMA_VERSION = 2  # 2: the "temperature" section (null at room temperature)
+SCHEMA_ID = SCHEMA_IDS[SCHEMA_VERSION]
+#: the verdict word of a plateau whose stored fit made no decision
+NOT_VERIFIED = "NOT VERIFIED"
+#: how a thermal certificate's verdict combines the plateaus (the certificate states it)
+PLATEAU_RULE = ("A certificate over temperature is PASS only if the decision rule passes at "
+                "every temperature plateau (and on the verification attitudes); a plateau "
+                "that FAILs or was not verified makes it FAIL.")
+#: how the degrees were chosen, in words (calibration.thermal_result.CHOICES)
+CHOICE_TEXTS = {"bic": "chosen automatically per triad by the Bayesian information criterion "
+                       "(lowest BIC among the degrees the plateaus support)",
+                "given": "given by the procedure or the operator"}
 
 #: the six misalignment angles of a triad, in the order TriadParams holds them.
 MISALIGNMENT_NAMES = ("x toward y", "x toward z", "y toward x", "y toward z", "z toward x",
@@ -88,6 +103,94 @@ class FitInput:
 
 
 @dataclass(frozen=True)
+class ParameterValue:
+    """A physical parameter (calibration.error_model.PARAM_NAMES) at one temperature:
+    misalignments in degrees, U with k=2 in the value's unit."""
+
+    name: str
+    value: float
+    u_k2: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class Coefficient:
+    """Coefficient of dT^power (dT = T - T_ref) in one model element (K_xy, offset_x)."""
+
+    element: str
+    power: int
+    value: float
+    u_k2: float
+    unit: str
+
+
+@dataclass(frozen=True)
+class ThermalTriadInput:
+    """One triad's temperature model: degrees per group, coefficients, the degrees the
+    choice compared (degrees, BIC) and each parameter along the validity range."""
+
+    unit: str
+    raw_unit: str
+    degrees: Mapping[str, int]
+    coefficients: Sequence[Coefficient]
+    selection: Sequence[tuple[Mapping[str, int], float]]
+    curve_temps_c: Sequence[float]
+    curve: Sequence[Sequence[ParameterValue]]  # per temperature, the 12 parameters
+
+
+@dataclass(frozen=True)
+class PlateauDiagnostic:
+    """One fitted plateau: its temperatures, the joint model's residual RMS on its readings
+    per triad, and (diagnostic) the parameters of a fit of its readings alone."""
+
+    mean_c: float
+    min_c: float
+    max_c: float
+    n_readings: int
+    n_attitudes: int
+    residual_rms: Mapping[str, float]
+    alone: Mapping[str, Sequence[ParameterValue]]
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class ParametersAt:
+    """The model's parameters at one plateau temperature (``role`` fit or verify)."""
+
+    temp_c: float
+    role: str
+    in_range: bool
+    triads: Mapping[str, Sequence[ParameterValue]]
+
+
+@dataclass(frozen=True)
+class PlateauDecision:
+    """The stored fit's decision at one plateau (procedures.fit_summary.PlateauVerdict as
+    plain data): ``checks`` maps a quantity to (max |error|, limit, unit, ok)."""
+
+    setpoint_c: float
+    mean_temp_c: float
+    role: str
+    n_attitudes: int
+    passed: bool | None
+    worst_finding: str | None
+    checks: Mapping[str, tuple[float | None, float, str, bool]]
+
+
+@dataclass(frozen=True)
+class ThermalInput:
+    """A certificate's temperature model (absent for a room-temperature calibration)."""
+
+    t_ref_c: float
+    valid_c: tuple[float, float]
+    choice: str
+    triads: Mapping[str, ThermalTriadInput]
+    plateaus: Sequence[PlateauDiagnostic]
+    parameters_at: Sequence[ParametersAt]
+    decisions: Sequence[PlateauDecision]
+
+
+@dataclass(frozen=True)
 class CertificateInputs:
     """Everything a certificate is made of, as plain data the app gathers from the store."""
 
@@ -106,6 +209,7 @@ class CertificateInputs:
     replaces: Sequence[str] = ()
     source: str = "session metadata"
     verified_on: str = "held-out verification attitudes"
+    temperature: ThermalInput | None = None
 
 
 # (dotted field, expected type, what it should hold) for every metadata field a
@@ -221,7 +325,7 @@ def _stats(values: Sequence[float | None], q: str) -> dict[str, float | None]:
     return {"rms": numbers.error(rms, unit), "max": numbers.error(max(xs), unit)}
 
 
-def _verification(inp: CertificateInputs) -> dict[str, Any]:
+def _verification(inp: CertificateInputs, with_plateaus: bool = True) -> dict[str, Any]:
     spec = inp.meta["specification"]
     qs = decision.QUANTITIES
     tol = {q: float(spec[decision.SPEC_KEYS[q]]) for q in qs}
@@ -257,6 +361,9 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
         stage: {q: _stats([r[stage][q] for r in rows], q) for q in qs}
         for stage in ("before", "after")
     }
+    verdict, reasons = dec.verdict, dec.reasons()
+    if with_plateaus and inp.temperature is not None:
+        verdict, reasons = _plateau_verdict(verdict, reasons, inp.temperature.decisions)
     return {
         "basis": inp.verified_on,
         "attitudes": rows,
@@ -267,9 +374,28 @@ def _verification(inp: CertificateInputs) -> dict[str, Any]:
             **{decision.SPEC_KEYS[q]: numbers.error(tol[q], decision.UNITS[q]) for q in qs},
         },
         "decision_rule": {"key": rule, "name": dec.rule_name, "text": dec.rule_text},
-        "verdict": dec.verdict,
-        "reasons": dec.reasons(),
+        "verdict": verdict,
+        "reasons": reasons,
     }
+
+
+def plateau_verdict_word(passed: bool | None) -> str:
+    """PASS, FAIL or NOT VERIFIED for one plateau."""
+    return NOT_VERIFIED if passed is None else "PASS" if passed else "FAIL"
+
+
+def _plateau_verdict(verdict: str, reasons: list[str],
+                     decisions: Sequence[PlateauDecision]) -> tuple[str, list[str]]:
+    """The certificate's verdict over temperature: PASS only if every plateau passes."""
+    out = list(reasons)
+    for d in decisions:
+        if d.passed:
+            continue
+        word = plateau_verdict_word(d.passed)
+        why = f": {d.worst_finding}" if d.worst_finding else ""
+        out.append(f"plateau {numbers.text(_temp(d.setpoint_c))} deg C ({d.role}, mean "
+                   f"{numbers.text(_temp(d.mean_temp_c))} deg C): {word}{why}")
+    return ("FAIL" if len(out) > len(reasons) else verdict), out
 
 
 def _pick(meta: Mapping[str, Any], key: str, fields: Sequence[str]) -> dict[str, Any]:
@@ -281,8 +407,16 @@ def _num(x: Any, digits: int = 6) -> float | None:
     return None if x is None else numbers.significant(float(x), digits)
 
 
-def build(inp: CertificateInputs) -> dict[str, Any]:
-    """The certificate content dict (JSON types only), without its content digest."""
+def build(inp: CertificateInputs, schema_version: int = SCHEMA_VERSION) -> dict[str, Any]:
+    """The certificate content dict (JSON types only), without its content digest.
+
+    ``schema_version`` 1 rebuilds a certificate as the code before the temperature model
+    made it (no temperature section, the verdict of the attitudes alone), so that `verify`
+    compares an old file with what it was issued as."""
+    if schema_version not in SCHEMA_IDS:
+        raise ReportInputError(f"{inp.source}: unknown certificate schema version "
+                               f"{schema_version!r} (this magbench reads "
+                               f"{', '.join(map(str, SCHEMA_IDS))})")
     meta = inp.meta
     check_meta(meta, inp.source)
     cond = meta["conditions"]
@@ -294,9 +428,9 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
     results: dict[str, Any] = {"magnetometer": _triad(inp.magnetometer, "magnetometer")}
     if inp.accelerometer is not None:
         results["accelerometer"] = _triad(inp.accelerometer, "accelerometer")
-    return {
-        "$schema": SCHEMA_ID,
-        "schema_version": SCHEMA_VERSION,
+    out = {
+        "$schema": SCHEMA_IDS[schema_version],
+        "schema_version": schema_version,
         "certificate": {
             "number": inp.number,
             "issued": inp.issued,
@@ -336,7 +470,7 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
         },
         "results": results,
         "fit": _fit(inp.fit),
-        "verification": _verification(inp),
+        "verification": _verification(inp, with_plateaus=schema_version >= 2),
         "revisions": [_revision(r) for r in inp.revisions],
         "software": {"name": "magbench", "version": inp.software_version},
         "digests": {
@@ -348,6 +482,95 @@ def build(inp: CertificateInputs) -> dict[str, Any]:
                 for k, v in inp.raw_data.get("attitudes", {}).items()
             },
         },
+    }
+    if schema_version >= 2:
+        # after "results", where a reader looks for the coefficients (the dict keeps order)
+        items = list(out.items())
+        at = [k for k, _ in items].index("fit")
+        temperature = None if inp.temperature is None else _temperature(inp.temperature)
+        out = dict([*items[:at], ("temperature", temperature), *items[at:]])
+    return out
+
+
+def _temp(x: float) -> float:
+    """A temperature in deg C as a certificate shows it (0.01 deg C)."""
+    return numbers.temperature(x)
+
+
+def _params(ps: Sequence[ParameterValue]) -> list[dict[str, Any]]:
+    out = []
+    for p in ps:
+        v, u = numbers.with_uncertainty(p.value, p.u_k2)
+        out.append({"name": p.name, "value": v, "u_k2": u, "unit": p.unit})
+    return out
+
+
+def _thermal_triad(t: ThermalTriadInput) -> dict[str, Any]:
+    names = [p.name for p in t.curve[0]] if t.curve else []
+    return {
+        "unit": t.unit,
+        "raw_unit": t.raw_unit,
+        "degrees": {g: int(d) for g, d in t.degrees.items()},
+        # coefficients at coefficient resolution (they are applied, like M and o), U to two
+        # significant digits
+        "coefficients": [
+            {"element": c.element, "power": int(c.power),
+             "value": numbers.coefficient(c.value),
+             "u_k2": numbers.significant(abs(c.u_k2), numbers.UNCERTAINTY_DIGITS)
+             if c.u_k2 else 0.0,
+             "unit": c.unit}
+            for c in t.coefficients
+        ],
+        "selection": [{"degrees": {g: int(d) for g, d in deg.items()},
+                       "bic": numbers.significant(bic, 7)} for deg, bic in t.selection],
+        "curve": {
+            "temp_c": [_temp(x) for x in t.curve_temps_c],
+            "parameters": [
+                {"name": n, "unit": t.curve[0][i].unit,
+                 "value": [q["value"] for q in qs], "u_k2": [q["u_k2"] for q in qs]}
+                for i, n in enumerate(names)
+                for qs in [[_params([row[i]])[0] for row in t.curve]]
+            ],
+        },
+    }
+
+
+def _temperature(th: ThermalInput) -> dict[str, Any]:
+    lo, hi = th.valid_c
+    if th.choice not in CHOICE_TEXTS:
+        raise ReportInputError(f"temperature model: unknown degree choice {th.choice!r}")
+    return {
+        "t_ref_c": _temp(th.t_ref_c),
+        # the limits exactly as the calibration applies them (shortest repr of the double),
+        # so the firmware's range check flags the same readings as `magbench correct`
+        "valid_c": {"min": numbers.exact(lo), "max": numbers.exact(hi)},
+        "degree_choice": {"key": th.choice, "text": CHOICE_TEXTS[th.choice]},
+        "triads": {name: _thermal_triad(t) for name, t in th.triads.items()},
+        "plateaus": [
+            {"mean_c": _temp(p.mean_c), "min_c": _temp(p.min_c), "max_c": _temp(p.max_c),
+             "n_readings": int(p.n_readings), "n_attitudes": int(p.n_attitudes),
+             "residual_rms": {k: numbers.significant(v, 3) for k, v in p.residual_rms.items()},
+             "alone": {k: _params(v) for k, v in p.alone.items()},
+             "error": p.error}
+            for p in th.plateaus
+        ],
+        "parameters_at": [
+            {"temp_c": _temp(a.temp_c), "role": a.role, "in_range": bool(a.in_range),
+             "triads": {k: _params(v) for k, v in a.triads.items()}}
+            for a in th.parameters_at
+        ],
+        "decisions": [
+            {"setpoint_c": _temp(d.setpoint_c), "mean_temp_c": _temp(d.mean_temp_c),
+             "role": d.role, "n_attitudes": int(d.n_attitudes),
+             "verdict": plateau_verdict_word(d.passed), "worst_finding": d.worst_finding,
+             "checks": [
+                 {"quantity": q, "max_abs": None if m is None else numbers.error(m, unit),
+                  "limit": numbers.error(lim, unit), "unit": unit, "ok": bool(ok)}
+                 for q, (m, lim, unit, ok) in d.checks.items()
+             ]}
+            for d in th.decisions
+        ],
+        "decision_rule": PLATEAU_RULE,
     }
 
 

@@ -76,3 +76,18 @@ def with_uncertainty(x: float, u_k2: float) -> tuple[float, float]:
     # Recompute the position from the rounded U (0.0996 -> 0.10 keeps two digits, 0.1).
     decimals = _decimal_position(u_r, UNCERTAINTY_DIGITS)
     return _canonical(round(float(x), decimals)), _canonical(round(u_r, decimals))
+
+
+#: decimals kept for temperatures in deg C (plateau means, T_ref, curve points).
+TEMPERATURE_DECIMALS = 2
+
+
+def temperature(x_c: float) -> float:
+    """A temperature in deg C, rounded for the certificate."""
+    return _canonical(round(float(x_c), TEMPERATURE_DECIMALS))
+
+
+def exact(x: float) -> float:
+    """A number the certificate states unrounded (a limit a tool applies as it is, such as
+    the validity range of a temperature model): repr gives the double back exactly."""
+    return _canonical(float(x))
