@@ -137,6 +137,61 @@ def test_the_verdict_is_pass_only_if_every_plateau_passes(tmp_path):
     assert why.startswith("plateau 100.0 deg C (fit") and "azimuth error 0.61 deg" in why
 
 
+def pdftotext(pdf: Path) -> str:
+    return subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True,
+                          check=True).stdout
+
+
+SECTIONS = ("Temperature model", "Coefficients of the temperature model",
+            "Parameters at each plateau temperature", "Decision per plateau",
+            "Per-plateau diagnostics", "Residual against temperature",
+            "Parameters against temperature")
+
+
+def test_the_pdf_shows_the_temperature_model_as_the_json_states_it(thermal):
+    _, _, files, cert = thermal
+    text = pdftotext(files.pdf)
+    words = text.split()
+    for name in SECTIONS:
+        assert name in text, name
+    t = cert["temperature"]
+    assert f"{t['valid_c']['min']!r} °C to {t['valid_c']['max']!r} °C" in text
+    assert "Tref = 25.0 °C" in text
+    for name, tri in t["triads"].items():
+        for c in tri["coefficients"]:
+            assert repr(c["value"]) in words, (name, c)
+            assert repr(c["u_k2"]) in words, (name, c)
+    for a in t["parameters_at"]:
+        assert f"{a['temp_c']!r} °C ({a['role']})" in text
+        for q in a["triads"]["magnetometer"]:
+            assert f"{q['value']!r} ± {q['u_k2']!r}" in text, q
+    for d in t["decisions"]:
+        assert repr(d["setpoint_c"]) in words and repr(d["mean_temp_c"]) in words
+    assert words.count("PASS") >= 1 + len(t["decisions"])  # the statement and each plateau
+    # a plot per parameter of each triad, titled with its name
+    for q in t["triads"]["accelerometer"]["curve"]["parameters"]:
+        assert q["name"].replace("_", " ") in text
+
+
+def test_a_failed_plateau_is_shown_fail_in_the_pdf_and_a_room_temperature_pdf_has_none(
+        tmp_path):
+    write_lab(tmp_path)
+    sid = record_thermal_session(tmp_path / "s.sqlite", per_attitude=2,
+                                 passed=(True, False, True, True))
+    text = pdftotext(issue(tmp_path / "s.sqlite", sid, tmp_path / "out").pdf)
+    # the table, up to the rule stated under it
+    decisions = text[text.index("Decision per plateau"):
+                     text.index("A certificate over temperature is PASS only")]
+    assert decisions.split().count("FAIL") == 1 and decisions.split().count("PASS") == 3
+    assert "azimuth error 0.61 deg at attitude 7" in decisions
+    assert "Why FAIL" in text and "plateau 60.0 deg C (fit" in text
+    sid = record_session(tmp_path / "r.sqlite", per_attitude=2, n_verify=4)
+    (tmp_path / "lab.toml").rename(tmp_path / "lab2.toml")
+    write_lab(tmp_path)
+    room = pdftotext(issue(tmp_path / "r.sqlite", sid, tmp_path / "out2").pdf)
+    assert not any(name in room for name in SECTIONS)
+
+
 def test_a_plateau_without_a_decision_is_not_a_pass(tmp_path):
     write_lab(tmp_path)
     sid = record_thermal_session(tmp_path / "s.sqlite", per_attitude=2,

@@ -1,4 +1,5 @@
-// magbench calibration certificate, template for certificate-v1.
+// magbench calibration certificate, template for certificate-v2 (and v1: a certificate
+// without a "temperature" section, or with it null, has no temperature pages).
 //
 // A lab restyles its certificate by copying this file and pointing its bench file at the
 // copy ([certificate] template = "..."). The data arrive as `sys.inputs.cert`: the
@@ -9,6 +10,7 @@
 #let C = json(bytes(sys.inputs.at("cert")))
 #let V = C.verification
 #let R = C.results
+#let TM = C.at("temperature", default: none)
 #let dash = "—"
 #let s(x) = if x == none { dash } else { x }
 #let f(x) = if x == none { none } else { float(x) }
@@ -133,6 +135,76 @@
       #h(1fr)
       #for sr in series [#box(rect(width: 6pt, height: 4pt, fill: sr.color, stroke: none)) #sr.name #h(6pt)]
       #if band != none [#box(line(length: 8pt, stroke: (paint: fail-col, thickness: 0.6pt, dash: "dashed"))) tolerance]]]
+  ]
+}
+
+// numeric x axis (probe temperature): series of (name, color, kind: "line"|"points", xs, ys);
+// band: (xs, lo, hi) drawn as a shaded area (the U interval of a curve)
+#let xychart(title: "", unit: "", series: (), band: none, wd: 38mm, ht: 20mm,
+  xlabel: "probe temperature / °C", legend: true) = {
+  let xs = series.map(x => x.xs).flatten()
+  let ys = series.map(x => x.ys).flatten().filter(v => v != none)
+  if band != none { xs += band.xs; ys += band.lo + band.hi }
+  if ys.len() == 0 { ys = (0.0, 1.0) }
+  let x0 = calc.min(..xs)
+  let x1 = calc.max(..xs)
+  if x1 - x0 == 0 { x1 = x0 + 1.0 }
+  // a margin, so that a point at the first or last plateau is not cut by the frame
+  let margin = (x1 - x0) * 0.04
+  x0 = x0 - margin
+  x1 = x1 + margin
+  let lo = calc.min(..ys)
+  let hi = calc.max(..ys)
+  if hi - lo == 0 { hi = lo + calc.max(calc.abs(lo) * 1e-6, 1e-12); lo = lo - (hi - lo) }
+  let step = nice-step(hi - lo, 3)
+  let y0 = calc.floor(lo / step + 1e-9) * step
+  let y1 = calc.ceil(hi / step - 1e-9) * step
+  if y1 - y0 == 0 { y1 = y0 + step }
+  let xstep = nice-step(x1 - x0, 3)
+  let X(v) = wd * (v - x0) / (x1 - x0)
+  let Y(v) = ht * (1 - (v - y0) / (y1 - y0))
+  let body = {
+    let k = 0
+    while y0 + k * step <= y1 + step * 1e-6 {
+      let v = y0 + k * step
+      place(line(start: (0pt, Y(v)), end: (wd, Y(v)), stroke: 0.3pt + grid-col))
+      place(dx: -1.2mm - 14mm, dy: Y(v) - 1.0mm,
+        box(width: 14mm, align(right, text(size: 5.5pt, tick-label(v, step)))))
+      k += 1
+    }
+    let k = calc.ceil(x0 / xstep - 1e-9)
+    while k * xstep <= x1 + xstep * 1e-6 {
+      let v = k * xstep
+      place(line(start: (X(v), 0pt), end: (X(v), ht), stroke: 0.3pt + grid-col))
+      place(dx: X(v) - 5mm, dy: ht + 0.6mm, box(width: 10mm, align(center, text(size: 5.5pt, tick-label(v, xstep)))))
+      k += 1
+    }
+    if band != none {
+      let up = band.xs.zip(band.hi).map(((x, y)) => (X(x), Y(y)))
+      let down = band.xs.zip(band.lo).rev().map(((x, y)) => (X(x), Y(y)))
+      let pts = up + down
+      place(curve(fill: after-col.lighten(80%), stroke: none, curve.move(pts.first()),
+        ..pts.slice(1).map(p => curve.line(p)), curve.close()))
+    }
+    for sr in series {
+      let pts = sr.xs.zip(sr.ys).filter(((x, y)) => y != none).map(((x, y)) => (X(x), Y(y)))
+      if sr.kind == "line" and pts.len() > 1 {
+        place(curve(stroke: 0.7pt + sr.color, curve.move(pts.first()), ..pts.slice(1).map(p => curve.line(p))))
+      } else {
+        for p in pts { place(dx: p.at(0) - 1.3pt, dy: p.at(1) - 1.3pt, rect(width: 2.6pt, height: 2.6pt, fill: sr.color, stroke: none)) }
+      }
+    }
+    place(rect(width: wd, height: ht, stroke: 0.5pt + luma(120)))
+  }
+  block(breakable: false)[
+    #text(size: 7pt, weight: "bold")[#title] #text(size: 6pt)[(#unit)]
+    #v(-3pt)
+    #pad(left: 13mm, bottom: 3.2mm)[#box(width: wd, height: ht, body)]
+    #if legend [
+      #v(-3pt)
+      #pad(left: 13mm)[#text(size: 5.5pt)[#xlabel #h(1fr)
+        #for sr in series [#box(rect(width: 5pt, height: 3.5pt, fill: sr.color, stroke: none)) #sr.name #h(4pt)]]]
+    ]
   ]
 }
 
@@ -290,6 +362,123 @@
         series: ((name: "residual", color: ink, kind: "bar", ys: FR.map(a => f(a.acc))),))
     },
   )
+}
+
+// ---------------------------------------------------------------- temperature model
+#let pname(n) = n.replace("_", " ")
+#let elname(e, p) = {
+  let base = if e.starts-with("K_") [K#sub(e.slice(2))] else [o#sub(e.slice(7))]
+  if p == "0" { base } else if p == "1" [#base · ΔT] else [#base · ΔT#super(p)]
+}
+#let tri-name(k) = if k == "magnetometer" { "Magnetometer" } else { "Accelerometer" }
+#let pm(q) = [#q.value ± #q.u_k2]
+#if TM != none {
+  pagebreak()
+  [= Temperature model]
+  kv(
+    ([Reference temperature], [T#sub[ref] = #TM.t_ref_c °C; ΔT = T − T#sub[ref], T the probe's own temperature reading]),
+    ([Validity range], [#TM.valid_c.min °C to #TM.valid_c.max °C (the probe temperatures fitted; a reading outside it is flagged, never silently extrapolated)]),
+    ([Model], [every element of K and o in raw = K v + o is a polynomial in ΔT, fitted jointly over all readings of all plateaus; the tool applies v = K(T)#super[−1] (raw − o(T))]),
+    ([Degrees], [#TM.triads.pairs().map(((k, t)) => [#tri-name(k): offset #t.degrees.offset, sensitivity #t.degrees.sensitivity, misalignment #t.degrees.misalignment]).join([; ])]),
+    ([How chosen], [#TM.degree_choice.text]),
+  )
+  [= Coefficients of the temperature model (U is the expanded uncertainty, k=2)]
+  {
+    set text(size: 6.5pt)
+    set table(inset: (x: 3pt, y: 1.2pt))
+    grid(columns: TM.triads.len() * (1fr,), column-gutter: 4mm,
+      ..TM.triads.pairs().map(((k, t)) => [
+        #text(weight: "bold", size: 7.5pt)[#tri-name(k)]
+        #table(columns: (auto, 1fr, 1fr, auto), align: (left, right, right, left),
+          hdr[term][value][U (k=2)][unit],
+          ..t.coefficients.map(c => (elname(c.element, c.power), text(font: "DejaVu Sans Mono", size: 6.5pt, c.value), c.u_k2, unit(c.unit))).flatten())
+      ]))
+  }
+  if TM.triads.values().any(t => t.selection.len() > 0) {
+    text(size: 7pt)[Degrees compared (BIC, lower is better): #TM.triads.pairs().filter(((k, t)) => t.selection.len() > 0).map(((k, t)) => [#tri-name(k): #t.selection.map(r => [#r.degrees.offset,#r.degrees.sensitivity,#r.degrees.misalignment → #r.bic]).join(", ")]).join([; ])]
+  }
+
+  [= Parameters at each plateau temperature (value ± U, k=2)]
+  {
+    set text(size: 6.5pt)
+    set table(inset: (x: 3pt, y: 1.2pt))
+    let P = TM.parameters_at
+    for (k, t) in TM.triads.pairs() {
+      let names = P.first().triads.at(k).map(q => q.name)
+      block(breakable: false)[
+        #text(weight: "bold", size: 7.5pt)[#tri-name(k)]
+        #table(columns: (auto, auto) + P.len() * (1fr,), align: (left, left) + P.len() * (right,),
+          hdr(..([parameter], [unit]), ..P.map(a => [#a.temp_c °C (#a.role)#if not a.in_range [, outside the range]])),
+          ..names.enumerate().map(((i, n)) => (
+            pname(n), unit(P.first().triads.at(k).at(i).unit),
+            ..P.map(a => pm(a.triads.at(k).at(i))),
+          )).flatten())
+      ]
+    }
+  }
+
+  [= Decision per plateau]
+  {
+    set text(size: 7pt)
+    let D = TM.decisions
+    if D.len() == 0 [
+      The stored fit made no per-plateau decision (fitted before magbench decided per
+      plateau); the verdict is that of the verification attitudes alone.
+    ] else {
+      table(columns: (auto, auto, auto, auto, auto, 1fr), align: (right, right, left, right, center, left),
+        hdr[setpoint / °C][mean / °C][role][attitudes][verdict][worst finding; checks (max |error| / limit)],
+        ..D.map(d => (
+          d.setpoint_c, d.mean_temp_c, d.role, d.n_attitudes,
+          if d.verdict == "PASS" { text(fill: pass-col)[PASS] } else { text(fill: fail-col, weight: "bold", d.verdict) },
+          [#if d.worst_finding != none [#d.worst_finding \ ]#d.checks.map(c => [#c.quantity #s(c.max_abs) / #c.limit #c.unit #if c.ok [ok] else [*not ok*]]).join("; ")],
+        )).flatten())
+    }
+    text(size: 7pt)[#TM.decision_rule Certificate verdict: *#V.verdict*.]
+  }
+
+  [= Per-plateau diagnostics]
+  {
+    set text(size: 7pt)
+    table(columns: (auto, auto, auto, auto) + TM.triads.len() * (1fr,) + (2fr,),
+      align: (right, right, right, right) + TM.triads.len() * (right,) + (left,),
+      hdr(..([mean / °C], [range / °C], [readings], [attitudes]),
+        ..TM.triads.keys().map(k => [#tri-name(k) residual RMS]), [plateau fitted alone]),
+      ..TM.plateaus.map(p => (
+        p.mean_c, [#p.min_c … #p.max_c], p.n_readings, p.n_attitudes,
+        ..TM.triads.pairs().map(((k, t)) => [#s(p.residual_rms.at(k, default: none)) #unit(t.unit)]),
+        if p.error != none { p.error } else { [fitted (points in the plots below)] },
+      )).flatten())
+  }
+
+  [= Residual against temperature]
+  {
+    let xs = TM.plateaus.map(p => float(p.mean_c))
+    grid(columns: TM.triads.len() * (1fr,),
+      ..TM.triads.pairs().map(((k, t)) => xychart(
+        title: tri-name(k) + " joint-model residual RMS per plateau", unit: unit(t.unit),
+        wd: 62mm, ht: 24mm,
+        series: ((name: "residual RMS", color: ink, kind: "points", xs: xs,
+          ys: TM.plateaus.map(p => f(p.residual_rms.at(k, default: none)))),))))
+  }
+  [= Parameters against temperature (model: line, U band k=2; squares: each plateau fitted alone)]
+  for (k, t) in TM.triads.pairs() {
+    text(weight: "bold", size: 8pt)[#tri-name(k)]
+    let cv = t.curve
+    let xs = cv.temp_c.map(float)
+    grid(columns: (1fr, 1fr, 1fr, 1fr), row-gutter: 0.5mm,
+      ..cv.parameters.enumerate().map(((i, q)) => {
+        let ys = q.value.map(float)
+        let us = q.u_k2.map(float)
+        let alone = TM.plateaus.filter(p => k in p.alone)
+        xychart(title: pname(q.name), unit: unit(q.unit), wd: 26mm, ht: 15mm, legend: false,
+          band: (xs: xs, lo: ys.zip(us).map(((y, u)) => y - u), hi: ys.zip(us).map(((y, u)) => y + u)),
+          series: (
+            (name: "model", color: after-col, kind: "line", xs: xs, ys: ys),
+            (name: "plateau alone", color: before-col, kind: "points",
+              xs: alone.map(p => float(p.mean_c)), ys: alone.map(p => float(p.alone.at(k).at(i).value))),
+          ))
+      }))
+  }
 }
 
 // ---------------------------------------------------------------- page 3: per attitude
