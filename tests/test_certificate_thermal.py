@@ -355,3 +355,14 @@ def test_the_coefficient_file_holds_the_polynomials_as_the_json(thermal):
     table = np.array(lines["mag_poly"].split(), float).reshape(12, width)
     for c in mag["coefficients"]:
         assert table[firmware.ELEMENTS.index(c["element"]), c["power"]] == c["value"]
+
+
+def test_a_v1_certificate_is_still_never_written_over(tmp_path):
+    for f in V1.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    cert = tmp_path / "TCL-000001.json"
+    before = cert.read_bytes()
+    r = cli("export", 1, "--csv", cert, "--db", tmp_path / "session.sqlite")
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert r.stderr.startswith("magbench: error: ") and str(cert) in r.stderr
+    assert cert.read_bytes() == before

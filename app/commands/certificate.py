@@ -15,7 +15,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "certificate",
         help="issue a calibration certificate (PDF, JSON, C header, coefficient file)",
         description="Issue a calibration certificate for a session's fit revision: a PDF "
-        "for people, a JSON file for machines (schema certificate-v1) and coefficient "
+        "for people, a JSON file for machines (schema certificate-v2) and coefficient "
         "files for firmware. Each takes the lab's next certificate number. Files are "
         "written atomically and never over an existing file, the store or the register.",
     )
