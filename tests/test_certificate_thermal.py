@@ -285,11 +285,11 @@ int main(void)
 """
 
 
-def readings_csv(temps: list[float], seed: int = 3) -> str:
+def readings_csv(temps: list[float], seed: int = 3, acc_thermal: bool = True) -> str:
     """Raw readings of the certified probe (its truth) at `temps`, every number by repr."""
     bench = sim_bench()
     ref = FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
-    probe = SyntheticProbe(truth_of(seed), Noise(mag_nt=10.0, acc_ms2=0.002),
+    probe = SyntheticProbe(truth_of(seed, acc_thermal), Noise(mag_nt=10.0, acc_ms2=0.002),
                            rng=np.random.default_rng(99), reference=ref, alpha0_deg=3.0)
     lines = ["alpha_deg,theta_deg,phi_deg,mx,my,mz,ax,ay,az,temp_c"]
     design = heldout_36()[:6]
@@ -300,16 +300,43 @@ def readings_csv(temps: list[float], seed: int = 3) -> str:
     return "\n".join(lines) + "\n"
 
 
+@pytest.fixture(scope="module")
+def thermal_auto(tmp_path_factory):
+    """Degrees chosen by BIC, for a probe whose accelerometer does not move with
+    temperature: its triad comes out constant inside a thermal model."""
+    d = tmp_path_factory.mktemp("thermal-auto")
+    write_lab(d)
+    sid = record_thermal_session(d / "s.sqlite", seed=5, degrees="auto", acc_thermal=False)
+    files = issue(d / "s.sqlite", sid, d / "out")
+    return d, sid, files, json.loads(files.json.read_text())
+
+
+def test_automatic_degrees_are_stated_with_the_bic_they_were_chosen_by(thermal_auto):
+    _, _, files, cert = thermal_auto
+    t = cert["temperature"]
+    assert t["degree_choice"]["key"] == "bic"
+    for tri in t["triads"].values():
+        bics = {json.dumps(r["degrees"], sort_keys=True): r["bic"] for r in tri["selection"]}
+        assert bics[json.dumps(tri["degrees"], sort_keys=True)] == min(bics.values())
+    assert t["triads"]["accelerometer"]["degrees"] == {
+        "offset": 0, "sensitivity": 0, "misalignment": 0}
+    assert "#define ACC_THERMAL 0" in files.header.read_text()
+    assert "#define MAG_THERMAL 1" in files.header.read_text()
+
+
+@pytest.mark.parametrize("session", ["thermal", "thermal_auto"])
 def test_the_c_function_corrects_as_magbench_correct_does_and_flags_the_same_rows(
-        thermal, tmp_path):
-    d, sid, files, cert = thermal
+        session, request, tmp_path):
+    d, sid, files, cert = request.getfixturevalue(session)
+    acc_thermal = session == "thermal"
     lo, hi = cert["temperature"]["valid_c"]["min"], cert["temperature"]["valid_c"]["max"]
     # outside below and above, inside (between and at plateaus), and both limits exactly
     # with the doubles just outside them
     temps = [10.0, math.nextafter(lo, -math.inf), lo, 42.5, 87.0, 150.0, hi,
              math.nextafter(hi, math.inf), 171.0]
     csv_path = tmp_path / "readings.csv"
-    csv_path.write_text(readings_csv(temps), encoding="utf-8")
+    csv_path.write_text(readings_csv(temps, 3 if acc_thermal else 5, acc_thermal),
+                        encoding="utf-8")
     result = tmp_path / "result.json"
     with SessionStore(d / "s.sqlite", create=False) as store:
         result.write_text(store.fits(sid)[-1].result_json, encoding="utf-8")

@@ -15,7 +15,13 @@ import numpy as np
 from calibration.designs import heldout_36, standard_36
 from calibration.fit import fit
 from calibration.reference import FieldReference
-from calibration.synthetic import Noise, ProbeTruth, SyntheticProbe, random_thermal_truth
+from calibration.synthetic import (
+    Noise,
+    ProbeTruth,
+    SyntheticProbe,
+    TriadTruth,
+    random_thermal_truth,
+)
 from procedures.analysis import DEFAULT_FREE, readings_for
 from procedures.bench import sim_bench
 from procedures.fit_summary import Check, PlateauVerdict
@@ -39,9 +45,13 @@ def plateau_verdicts(passed: Sequence[bool | None]) -> tuple[PlateauVerdict, ...
     return tuple(out)
 
 
-def truth_of(seed: int) -> ProbeTruth:
-    """The thermal probe truth a session of `seed` is recorded with."""
-    return random_thermal_truth(np.random.default_rng(seed))
+def truth_of(seed: int, acc_thermal: bool = True) -> ProbeTruth:
+    """The thermal probe truth a session of `seed` is recorded with (`acc_thermal` False:
+    an accelerometer that does not move with temperature)."""
+    truth = random_thermal_truth(np.random.default_rng(seed))
+    if acc_thermal:
+        return truth
+    return ProbeTruth(truth.mag, TriadTruth(truth.acc.matrix, truth.acc.offset))
 
 
 def record_thermal_session(
@@ -52,6 +62,7 @@ def record_thermal_session(
     degrees: str = "2,1,1",
     passed: Sequence[bool | None] | None = (True, True, True, True),
     serial: str = "SN-THERM-1",
+    acc_thermal: bool = True,
 ) -> int:
     """Record 36 fit attitudes at each of SETPOINTS_C and 12 held-out ones at 25 deg C, fit
     them at `degrees` and store the fit (with plateau verdicts `passed`, None: no plateaus
@@ -59,7 +70,8 @@ def record_thermal_session(
     bench = sim_bench()
     ref = FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
     rng = np.random.default_rng(seed + 1000)
-    probe = SyntheticProbe(truth_of(seed), Noise(mag_nt=10.0, acc_ms2=0.002, temp_c=0.02),
+    probe = SyntheticProbe(truth_of(seed, acc_thermal),
+                           Noise(mag_nt=10.0, acc_ms2=0.002, temp_c=0.02),
                            rng=rng, reference=ref, alpha0_deg=3.0)
     plan: list[tuple[str, str, float, float, float]] = []
     plan_plateaus: list[int | None] = []
