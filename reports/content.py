@@ -363,7 +363,7 @@ def _verification(inp: CertificateInputs, with_plateaus: bool = True) -> dict[st
     }
     verdict, reasons = dec.verdict, dec.reasons()
     if with_plateaus and inp.temperature is not None:
-        verdict, reasons = _plateau_verdict(verdict, reasons, inp.temperature.decisions)
+        verdict, reasons = over_plateaus(verdict, reasons, inp.temperature.decisions)
     return {
         "basis": inp.verified_on,
         "attitudes": rows,
@@ -384,7 +384,7 @@ def plateau_verdict_word(passed: bool | None) -> str:
     return NOT_VERIFIED if passed is None else "PASS" if passed else "FAIL"
 
 
-def _plateau_verdict(verdict: str, reasons: list[str],
+def over_plateaus(verdict: str, reasons: list[str],
                      decisions: Sequence[PlateauDecision]) -> tuple[str, list[str]]:
     """The certificate's verdict over temperature: PASS only if every plateau passes."""
     out = list(reasons)
