@@ -403,7 +403,8 @@
     set text(size: 6.5pt)
     set table(inset: (x: 3pt, y: 1.2pt))
     let P = TM.parameters_at
-    for (k, t) in TM.triads.pairs() {
+    if P.len() == 0 [No plateau temperatures recorded.]
+    for (k, t) in TM.triads.pairs().filter(_ => P.len() > 0) {
       let names = P.first().triads.at(k).map(q => q.name)
       block(breakable: false)[
         #text(weight: "bold", size: 7.5pt)[#tri-name(k)]
@@ -451,7 +452,7 @@
   }
 
   [= Residual against temperature]
-  {
+  if TM.plateaus.len() > 0 {
     let xs = TM.plateaus.map(p => float(p.mean_c))
     grid(columns: TM.triads.len() * (1fr,),
       ..TM.triads.pairs().map(((k, t)) => xychart(
