@@ -10,13 +10,17 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from calibration.correct import correct
+from calibration.error_model import TriadParams
 from calibration.readings import Readings
-from calibration.result import CalibrationResult
+from calibration.result import CalibrationResult, TriadResult
 from calibration.verify import Verification, verify
 from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
@@ -121,8 +125,35 @@ def reading_changes(then: Mapping[str, Any], now: Mapping[str, Any]) -> list[str
 
 def verification_of(readings: Readings, result: CalibrationResult, bench: Bench) -> Verification:
     """Verification at the given readings' attitudes against the bench's reference (as
-    procedures.analysis does when it stores a fit)."""
-    return verify(readings, result, reference_of(bench))
+    procedures.analysis does when it stores a fit).
+
+    calibration.verify applies the stored M and o, which for a model over temperature are
+    the triads at T_ref; such a model is applied at each reading's own temperature
+    (calibration.correct, as `magbench correct` and the firmware do) and the corrected
+    readings verified through an identity correction."""
+    ref = reference_of(bench)
+    raw = verify(readings, result, ref)
+    tm = result.temperature
+    if tm is None or tm.constant:
+        return raw
+    fixed = correct(result, readings)
+    corrected = replace(readings, mag=fixed.mag,
+                        acc=readings.acc if fixed.acc is None else fixed.acc)
+    done = verify(corrected, _identity(result), ref)
+    return replace(raw, after=done.after, after_readings=done.after_readings)
+
+
+def _identity(result: CalibrationResult) -> CalibrationResult:
+    """`result` with every triad's correction the identity (for readings already corrected)."""
+    unit = TriadParams.from_matrix(np.eye(3), np.zeros(3))
+
+    def ident(t: TriadResult | None) -> TriadResult | None:
+        return None if t is None else TriadResult(t.name, unit, np.zeros((12, 12)), t.residuals)
+
+    mag = ident(result.magnetometer)
+    assert mag is not None
+    return replace(result, magnetometer=mag, accelerometer=ident(result.accelerometer),
+                   temperature=None)
 
 
 def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:

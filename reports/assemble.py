@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from calibration import acceptance
+from calibration.correct import correct
 from calibration.error_model import AXES, MISALIGNMENT_NAMES, PARAM_NAMES, TriadParams
 from calibration.kinematics import dcm
 from calibration.readings import Readings
@@ -58,7 +59,8 @@ def attitude_residuals(readings: Readings, result: CalibrationResult) -> list[At
     """|M (mean raw - o) - reference in R3| at each attitude of `readings` (physical units).
 
     The reference uses the fit's own bench quantities (dip, azimuth zero alpha0), so this
-    is what the fit left unexplained, attitude by attitude.
+    is what the fit left unexplained, attitude by attitude. A model over temperature is
+    evaluated at each reading's temperature (the mean of the corrected readings).
     """
     first, angles, inverse = readings.attitudes()
     assert readings.attitude_id is not None
@@ -66,15 +68,25 @@ def attitude_residuals(readings: Readings, result: CalibrationResult) -> list[At
     C = dcm(angles[:, 0] + result.alpha0, angles[:, 1], angles[:, 2])
     b_ref = C @ result.reference.field_vector(result.dip)
     g_ref = C @ result.reference.gravity_vector()
+    tm = result.temperature
+    # A model over temperature is applied at each reading's own temperature, as
+    # calibration.correct does (the stored M and o are the triads at T_ref only).
+    thermal = correct(result, readings) if tm is not None and not tm.constant else None
     out: list[AttitudeResidual] = []
     for k in range(len(first)):
         sel = inverse == k
         mag = result.magnetometer
-        r_mag = mag.matrix @ (readings.mag[sel].mean(axis=0) - mag.offset) - b_ref[k]
+        if thermal is not None:
+            r_mag = thermal.mag[sel].mean(axis=0) - b_ref[k]
+        else:
+            r_mag = mag.matrix @ (readings.mag[sel].mean(axis=0) - mag.offset) - b_ref[k]
         r_acc: float | None = None
         if result.accelerometer is not None and readings.acc is not None:
             acc = result.accelerometer
-            r = acc.matrix @ (readings.acc[sel].mean(axis=0) - acc.offset) - g_ref[k]
+            if thermal is not None and thermal.acc is not None:
+                r = thermal.acc[sel].mean(axis=0) - g_ref[k]
+            else:
+                r = acc.matrix @ (readings.acc[sel].mean(axis=0) - acc.offset) - g_ref[k]
             r_acc = float(np.linalg.norm(r))
         out.append(AttitudeResidual(
             id=int(ids[k]),

@@ -192,6 +192,22 @@ def test_a_failed_plateau_is_shown_fail_in_the_pdf_and_a_room_temperature_pdf_ha
     assert not any(name in room for name in SECTIONS)
 
 
+def test_held_out_attitudes_and_fit_residuals_are_corrected_at_their_own_temperature(
+        tmp_path):
+    # held out at 100 deg C, 75 deg C from T_ref: the T_ref coefficients would be degrees off
+    write_lab(tmp_path)
+    sid = record_thermal_session(tmp_path / "s.sqlite", per_attitude=3, verify_c=100.0)
+    cert = json.loads(issue(tmp_path / "s.sqlite", sid, tmp_path / "out").json.read_text())
+    v = cert["verification"]
+    spec = v["specification"]
+    assert v["summary"]["after"]["azimuth"]["max"] < spec["azimuth_deg"] / 2
+    assert v["summary"]["after"]["total_field"]["max"] < spec["total_field_nt"] / 2
+    assert v["verdict"] == "PASS", v["reasons"]
+    # the fit's residual at every attitude of every plateau is noise, not drift
+    assert max(r["mag"] for r in cert["fit"]["residuals"]) < 60.0
+    assert max(r["acc"] for r in cert["fit"]["residuals"]) < 0.02
+
+
 def test_a_plateau_without_a_decision_is_not_a_pass(tmp_path):
     write_lab(tmp_path)
     sid = record_thermal_session(tmp_path / "s.sqlite", per_attitude=2,

@@ -63,8 +63,9 @@ def record_thermal_session(
     passed: Sequence[bool | None] | None = (True, True, True, True),
     serial: str = "SN-THERM-1",
     acc_thermal: bool = True,
+    verify_c: float = SETPOINTS_C[0],
 ) -> int:
-    """Record 36 fit attitudes at each of SETPOINTS_C and 12 held-out ones at 25 deg C, fit
+    """Record 36 fit attitudes at each of SETPOINTS_C and 12 held-out ones at `verify_c`, fit
     them at `degrees` and store the fit (with plateau verdicts `passed`, None: no plateaus
     in the summary, as a fit made before the thermal analysis)."""
     bench = sim_bench()
@@ -82,9 +83,9 @@ def record_thermal_session(
             plan_plateaus.append(q)
             temps.append(t)
     for i, row in enumerate(heldout_36()[:12]):
-        plan.append((f"T25-verify-{i}", "verify", *map(float, row)))
-        plan_plateaus.append(0)
-        temps.append(SETPOINTS_C[0])
+        plan.append((f"T{verify_c:g}-verify-{i}", "verify", *map(float, row)))
+        plan_plateaus.append(SETPOINTS_C.index(verify_c) if verify_c in SETPOINTS_C else None)
+        temps.append(verify_c)
     plateaus = [PlateauRow(q, f"T{t:g}", "fit", t, SOAK) for q, t in enumerate(SETPOINTS_C)]
     with SessionStore(db) as store:
         sid = store.create_session(
