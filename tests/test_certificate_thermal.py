@@ -254,7 +254,8 @@ def test_an_unknown_schema_version_is_one_line(tmp_path):
     c["schema_version"] = 7
     p = tmp_path / "c.json"
     p.write_text(json.dumps(c))
-    r = cli("verify", p, "--db", V1 / "session.sqlite")
+    shutil.copy(V1 / "session.sqlite", tmp_path / "session.sqlite")
+    r = cli("verify", p, "--db", tmp_path / "session.sqlite")
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
     assert "field 'schema_version': 7 is not a certificate schema version" in r.stderr
