@@ -13,6 +13,7 @@ from calibration.error_model import AXES, MISALIGNMENT_NAMES, PARAM_NAMES, Triad
 from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.result import COVERAGE_K, RAW_UNITS, CalibrationResult, TriadResult
+from calibration.thermal import PLATEAU_GAP_C
 from calibration.verify import Verification
 from reports.content import (
     AttitudeCheck,
@@ -30,8 +31,6 @@ from reports.content import (
 
 #: points at which each parameter is stated along the validity range (the PDF plots them)
 CURVE_POINTS = 13
-#: a decision plateau within this of a fitted plateau's mean is that plateau (deg C)
-SAME_PLATEAU_C = 2.0
 
 
 def triad_input(t: TriadResult) -> TriadInput:
@@ -208,7 +207,8 @@ def thermal_input(result: CalibrationResult,
     # parameters at every fitted plateau, and at every decided plateau that is not one
     points = [(p.mean_c, "fit") for p in tm.plateaus]
     for dec in decisions:
-        if all(abs(dec.mean_temp_c - t) > SAME_PLATEAU_C for t, _ in points):
+        # within the plateau gap of a fitted plateau's mean: that plateau
+        if all(abs(dec.mean_temp_c - t) > PLATEAU_GAP_C for t, _ in points):
             points.append((dec.mean_temp_c, dec.role))
     points.sort()
     at = [ParametersAt(t, role, bool(tm.in_range(t)), _at(result, t)) for t, role in points]
