@@ -312,7 +312,9 @@
 
 #pagebreak()
 = Results: correction coefficients
-#let triad-block(name, T) = [
+#if TM != none [*This calibration is valid over temperature:* the coefficients below are those at T#sub[ref] = #TM.t_ref_c °C; from #TM.valid_c.min °C to #TM.valid_c.max °C the tool applies the temperature model (section Temperature model).
+
+]#let triad-block(name, T) = [
   #text(weight: "bold")[#name] (corrected unit #unit(T.unit), raw unit #unit(T.raw_unit); fit residual RMS #T.residual_rms #unit(T.unit))
   #v(-2pt)
   #grid(columns: (1fr, 1fr), column-gutter: 6mm,
