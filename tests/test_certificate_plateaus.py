@@ -4,7 +4,7 @@ the firmware's polynomial table, as pure functions."""
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from calibration.thermal import Degrees, model_at
@@ -18,6 +18,7 @@ def decision(t: float, passed: bool | None) -> PlateauDecision:
                            checks={})
 
 
+@settings(deadline=None)  # timing is never a pass/fail assertion
 @given(st.sampled_from(["PASS", "FAIL"]), st.lists(st.sampled_from([True, False, None]),
                                                    max_size=6))
 def test_pass_only_when_the_attitudes_and_every_plateau_pass(attitudes, passed):
@@ -34,6 +35,7 @@ def test_pass_only_when_the_attitudes_and_every_plateau_pass(attitudes, passed):
         assert plateau_verdict_word(d.passed) in line
 
 
+@settings(deadline=None, max_examples=300)
 @given(st.integers(0, 4), st.integers(0, 4), st.integers(0, 4),
        st.floats(-120.0, 150.0), st.integers(0, 2**32 - 1))
 def test_the_firmware_table_evaluates_to_the_models_k_and_o(off, sens, mis, dt, seed):
