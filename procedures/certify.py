@@ -332,9 +332,15 @@ def certificate_inputs(
     issued: str,
     replaces: Iterable[str] = (),
     source: str = "certificate metadata",
+    schema_version: int = content.SCHEMA_VERSION,
 ) -> content.CertificateInputs:
-    """Everything the certificate is built from."""
+    """Everything the certificate is built from; `schema_version` 1 as the code before
+    certificate-v2 built it (a model over temperature applied as its T_ref constants), so
+    `check` compares a v1 file with what it was issued as."""
     res = rec.result
+    at_temperature = schema_version >= 2
+    verification = rec.verification if at_temperature else verify(
+        rec.verify_readings or rec.fit_readings, res, reference_of(rec.bench))
     return content.CertificateInputs(
         number=number,
         session=rec.info.uid,
@@ -344,9 +350,9 @@ def certificate_inputs(
         magnetometer=assemble.triad_input(res.magnetometer),
         accelerometer=(None if res.accelerometer is None
                        else assemble.triad_input(res.accelerometer)),
-        fit=assemble.fit_input(res, rec.fit_readings),
+        fit=assemble.fit_input(res, rec.fit_readings, at_temperature),
         checks=assemble.attitude_checks(
-            rec.verification, rec.verify_readings or rec.fit_readings
+            verification, rec.verify_readings or rec.fit_readings
         ),
         revisions=[_revision(f) for f in rec.fits],
         raw_data={"sha256": rec.raw_digest,
@@ -703,11 +709,12 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
                     "its plan entry or attempt record changed"]
                 rep.altered.append(f"{where}: {'; '.join(what)}")
     # rebuilt in the schema version the file states (a v1 certificate has no temperature
-    # section and the attitudes' verdict alone)
+    # section, the attitudes' verdict alone and a thermal model applied at T_ref)
+    version = jsonfile.version_of(cert, str(cert_path))
     rebuilt = digest.seal(content.build(certificate_inputs(
         rec, _meta_from_certificate(cert, rec), number, cert["certificate"]["issued"],
-        cert["certificate"]["replaces"],
-    ), schema_version=jsonfile.version_of(cert, str(cert_path))))
+        cert["certificate"]["replaces"], schema_version=version,
+    ), schema_version=version))
     body = {k: v for k, v in cert.items()}
     body["digests"] = {k: v for k, v in cert["digests"].items() if k != "content"}
     rebuilt["digests"].pop("content", None)

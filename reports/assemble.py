@@ -54,12 +54,14 @@ def triad_input(t: TriadResult) -> TriadInput:
     )
 
 
-def attitude_residuals(readings: Readings, result: CalibrationResult) -> list[AttitudeResidual]:
+def attitude_residuals(readings: Readings, result: CalibrationResult,
+                       at_temperature: bool = True) -> list[AttitudeResidual]:
     """|M (mean raw - o) - reference in R3| at each attitude of `readings` (physical units).
 
     The reference uses the fit's own bench quantities (dip, azimuth zero alpha0), so this
     is what the fit left unexplained, attitude by attitude. A model over temperature is
-    evaluated at each reading's temperature (the mean of the corrected readings).
+    evaluated at each reading's temperature (the mean of the corrected readings); with
+    ``at_temperature`` False the stored M and o are used, as certificate-v1 did.
     """
     first, angles, inverse = readings.attitudes()
     assert readings.attitude_id is not None
@@ -70,7 +72,8 @@ def attitude_residuals(readings: Readings, result: CalibrationResult) -> list[At
     tm = result.temperature
     # A model over temperature is applied at each reading's own temperature, as
     # calibration.correct does (the stored M and o are the triads at T_ref only).
-    thermal = correct(result, readings) if tm is not None and not tm.constant else None
+    thermal = (correct(result, readings)
+               if at_temperature and tm is not None and not tm.constant else None)
     out: list[AttitudeResidual] = []
     for k in range(len(first)):
         sel = inverse == k
@@ -98,8 +101,9 @@ def attitude_residuals(readings: Readings, result: CalibrationResult) -> list[At
     return out
 
 
-def fit_input(result: CalibrationResult, readings: Readings) -> FitInput:
-    """The fit's settings, bench quantities and per-attitude residuals."""
+def fit_input(result: CalibrationResult, readings: Readings,
+              at_temperature: bool = True) -> FitInput:
+    """The fit's settings, bench quantities and per-attitude residuals (`attitude_residuals`)."""
     bench: dict[str, tuple[float, float, str, bool]] = {}
     for name, q in result.bench.items():
         d = q.to_dict()  # degrees for angles
@@ -110,7 +114,7 @@ def fit_input(result: CalibrationResult, readings: Readings) -> FitInput:
         n_readings=len(readings),
         n_attitudes=readings.n_attitudes,
         bench=bench,
-        residuals=attitude_residuals(readings, result),
+        residuals=attitude_residuals(readings, result, at_temperature),
     )
 
 

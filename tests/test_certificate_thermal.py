@@ -30,6 +30,10 @@ from reports import digest, firmware, jsonfile
 
 REPO = Path(__file__).resolve().parent.parent
 V1 = Path(__file__).parent / "data" / "cert_v1"  # issued by magbench before certificate-v2
+# a v1 certificate of a thermal session (held out at 100 deg C), issued before v2 applied
+# the temperature model on certificates (it verified with the T_ref constants: FAIL); its
+# PDF is left out to keep the repository small
+V1_THERMAL = Path(__file__).parent / "data" / "cert_v1_thermal"
 
 
 def cli(*args):
@@ -247,6 +251,18 @@ def test_a_v1_certificate_issued_before_v2_still_loads_and_verifies(tmp_path):
     r = cli("verify", tmp_path / "TCL-000001.json", "--db", tmp_path / "session.sqlite")
     assert r.returncode == 1
     assert "results.magnetometer.offset_vector[0]: certificate says" in r.stdout
+
+
+def test_a_v1_certificate_of_a_thermal_session_is_rebuilt_as_it_was_issued(tmp_path):
+    for f in V1_THERMAL.iterdir():
+        shutil.copy(f, tmp_path / f.name)
+    cert = tmp_path / "TCL-000001.json"
+    assert json.loads(cert.read_text())["verification"]["verdict"] == "FAIL"
+    r = cli("verify", cert, "--db", tmp_path / "session.sqlite")
+    assert r.returncode == 3, r.stdout + r.stderr  # only the PDF is not there to check
+    assert "ALTERED" not in r.stdout
+    assert "ok: content matches session 1 fit revision 1 recomputed from the store" in r.stdout
+    assert "not checked: no PDF at" in r.stdout
 
 
 def test_an_unknown_schema_version_is_one_line(tmp_path):
