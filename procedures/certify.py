@@ -10,16 +10,21 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from calibration.correct import correct
+from calibration.error_model import TriadParams
 from calibration.readings import Readings
-from calibration.result import CalibrationResult
+from calibration.result import CalibrationResult, TriadResult
 from calibration.verify import Verification, verify
 from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
+from procedures.fit_summary import FitSummary, PlateauVerdict
 from procedures.outputs import check_output, same_file, store_files, write_atomic
 from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
 from reports import (
@@ -120,8 +125,35 @@ def reading_changes(then: Mapping[str, Any], now: Mapping[str, Any]) -> list[str
 
 def verification_of(readings: Readings, result: CalibrationResult, bench: Bench) -> Verification:
     """Verification at the given readings' attitudes against the bench's reference (as
-    procedures.analysis does when it stores a fit)."""
-    return verify(readings, result, reference_of(bench))
+    procedures.analysis does when it stores a fit).
+
+    calibration.verify applies the stored M and o, which for a model over temperature are
+    the triads at T_ref; such a model is applied at each reading's own temperature
+    (calibration.correct, as `magbench correct` and the firmware do) and the corrected
+    readings verified through an identity correction."""
+    ref = reference_of(bench)
+    raw = verify(readings, result, ref)
+    tm = result.temperature
+    if tm is None or tm.constant:
+        return raw
+    fixed = correct(result, readings)
+    corrected = replace(readings, mag=fixed.mag,
+                        acc=readings.acc if fixed.acc is None else fixed.acc)
+    done = verify(corrected, _identity(result), ref)
+    return replace(raw, after=done.after, after_readings=done.after_readings)
+
+
+def _identity(result: CalibrationResult) -> CalibrationResult:
+    """`result` with every triad's correction the identity (for readings already corrected)."""
+    unit = TriadParams.from_matrix(np.eye(3), np.zeros(3))
+
+    def ident(t: TriadResult | None) -> TriadResult | None:
+        return None if t is None else TriadResult(t.name, unit, np.zeros((12, 12)), t.residuals)
+
+    mag = ident(result.magnetometer)
+    assert mag is not None
+    return replace(result, magnetometer=mag, accelerometer=ident(result.accelerometer),
+                   temperature=None)
 
 
 def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:
@@ -300,9 +332,15 @@ def certificate_inputs(
     issued: str,
     replaces: Iterable[str] = (),
     source: str = "certificate metadata",
+    schema_version: int = content.SCHEMA_VERSION,
 ) -> content.CertificateInputs:
-    """Everything the certificate is built from."""
+    """Everything the certificate is built from; `schema_version` 1 as the code before
+    certificate-v2 built it (a model over temperature applied as its T_ref constants), so
+    `check` compares a v1 file with what it was issued as."""
     res = rec.result
+    at_temperature = schema_version >= 2
+    verification = rec.verification if at_temperature else verify(
+        rec.verify_readings or rec.fit_readings, res, reference_of(rec.bench))
     return content.CertificateInputs(
         number=number,
         session=rec.info.uid,
@@ -312,9 +350,9 @@ def certificate_inputs(
         magnetometer=assemble.triad_input(res.magnetometer),
         accelerometer=(None if res.accelerometer is None
                        else assemble.triad_input(res.accelerometer)),
-        fit=assemble.fit_input(res, rec.fit_readings),
+        fit=assemble.fit_input(res, rec.fit_readings, at_temperature),
         checks=assemble.attitude_checks(
-            rec.verification, rec.verify_readings or rec.fit_readings
+            verification, rec.verify_readings or rec.fit_readings
         ),
         revisions=[_revision(f) for f in rec.fits],
         raw_data={"sha256": rec.raw_digest,
@@ -324,7 +362,21 @@ def certificate_inputs(
         replaces=tuple(replaces),
         source=source,
         verified_on=rec.verified_on,
+        temperature=assemble.thermal_input(res, plateau_decisions(rec.fit)),
     )
+
+
+def plateau_decision(p: PlateauVerdict) -> content.PlateauDecision:
+    """A stored plateau verdict as the certificate's plain input."""
+    return content.PlateauDecision(
+        setpoint_c=p.setpoint_c, mean_temp_c=p.mean_temp_c, role=p.role,
+        n_attitudes=p.n_attitudes, passed=p.passed, worst_finding=p.worst_finding,
+        checks={q: (c.max_abs, c.limit, c.unit, c.ok) for q, c in p.checks.items()})
+
+
+def plateau_decisions(fit: FitRevision) -> list[content.PlateauDecision]:
+    """The per-plateau decisions the stored fit revision made (none at room temperature)."""
+    return [plateau_decision(p) for p in FitSummary.from_dict(fit.summary).plateaus]
 
 
 def _revision(f: FitRevision) -> dict[str, Any]:
@@ -656,10 +708,13 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
                 what = reading_changes(then[idx], now[idx]) or [
                     "its plan entry or attempt record changed"]
                 rep.altered.append(f"{where}: {'; '.join(what)}")
+    # rebuilt in the schema version the file states (a v1 certificate has no temperature
+    # section, the attitudes' verdict alone and a thermal model applied at T_ref)
+    version = jsonfile.version_of(cert, str(cert_path))
     rebuilt = digest.seal(content.build(certificate_inputs(
         rec, _meta_from_certificate(cert, rec), number, cert["certificate"]["issued"],
-        cert["certificate"]["replaces"],
-    )))
+        cert["certificate"]["replaces"], schema_version=version,
+    ), schema_version=version))
     body = {k: v for k, v in cert.items()}
     body["digests"] = {k: v for k, v in cert["digests"].items() if k != "content"}
     rebuilt["digests"].pop("content", None)
