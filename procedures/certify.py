@@ -15,12 +15,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from calibration.correct import correct
-from calibration.error_model import TriadParams
 from calibration.readings import Readings
-from calibration.result import CalibrationResult, TriadResult
+from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
 from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
@@ -124,36 +120,10 @@ def reading_changes(then: Mapping[str, Any], now: Mapping[str, Any]) -> list[str
 
 
 def verification_of(readings: Readings, result: CalibrationResult, bench: Bench) -> Verification:
-    """Verification at the given readings' attitudes against the bench's reference (as
-    procedures.analysis does when it stores a fit).
-
-    calibration.verify applies the stored M and o, which for a model over temperature are
-    the triads at T_ref; such a model is applied at each reading's own temperature
-    (calibration.correct, as `magbench correct` and the firmware do) and the corrected
-    readings verified through an identity correction."""
-    ref = reference_of(bench)
-    raw = verify(readings, result, ref)
-    tm = result.temperature
-    if tm is None or tm.constant:
-        return raw
-    fixed = correct(result, readings)
-    corrected = replace(readings, mag=fixed.mag,
-                        acc=readings.acc if fixed.acc is None else fixed.acc)
-    done = verify(corrected, _identity(result), ref)
-    return replace(raw, after=done.after, after_readings=done.after_readings)
-
-
-def _identity(result: CalibrationResult) -> CalibrationResult:
-    """`result` with every triad's correction the identity (for readings already corrected)."""
-    unit = TriadParams.from_matrix(np.eye(3), np.zeros(3))
-
-    def ident(t: TriadResult | None) -> TriadResult | None:
-        return None if t is None else TriadResult(t.name, unit, np.zeros((12, 12)), t.residuals)
-
-    mag = ident(result.magnetometer)
-    assert mag is not None
-    return replace(result, magnetometer=mag, accelerometer=ident(result.accelerometer),
-                   temperature=None)
+    """Verification at the given readings' attitudes against the bench's reference, as
+    procedures.analysis does when it stores a fit (calibration.verify applies a model over
+    temperature at each reading's own temperature)."""
+    return verify(readings, result, reference_of(bench))
 
 
 def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:
@@ -339,8 +309,10 @@ def certificate_inputs(
     `check` compares a v1 file with what it was issued as."""
     res = rec.result
     at_temperature = schema_version >= 2
+    # v1 applied a model over temperature as its T_ref constants: the result without it
     verification = rec.verification if at_temperature else verify(
-        rec.verify_readings or rec.fit_readings, res, reference_of(rec.bench))
+        rec.verify_readings or rec.fit_readings, replace(res, temperature=None),
+        reference_of(rec.bench))
     return content.CertificateInputs(
         number=number,
         session=rec.info.uid,
