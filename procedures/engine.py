@@ -52,6 +52,7 @@ from procedures.estimate import per_attitude_s
 from procedures.events import (
     Acquiring,
     AttitudeStarted,
+    ChamberPolled,
     Event,
     Fault,
     Moved,
@@ -410,7 +411,8 @@ class Engine:
             now = time.monotonic()
             if now - self._chamber_polled >= CHAMBER_POLL_S:
                 self._chamber_polled = now
-                self.chamber.check()  # an alarm, trip, sensor break or silence: a fault
+                # an alarm, trip, sensor break or silence: a fault; else heard by listeners
+                self._publish(ChamberPolled.of(self.chamber.check()))
 
     def _interruptible_sleep(self, seconds: float) -> None:
         end = time.time() + seconds

@@ -199,6 +199,33 @@ class SoakTimeout(SoakOutcome):
 
 
 @dataclass(frozen=True)
+class ChamberPolled(Event):
+    """One poll of the chamber while a run uses it (soaks and the attitudes after): air
+    and working setpoint deg C (`air_c` None: broken sensor), heater output % (negative
+    while cooling) and the controller's status bits. For listeners only (a plot of the
+    air against the probe's temperature), not stored: it comes every CHAMBER_POLL_S."""
+
+    kind: ClassVar[str] = "chamber"
+    air_c: float | None
+    working_setpoint_c: float
+    heater_pct: float
+    at_setpoint: bool
+    ramping: bool
+    alarm: bool
+    sensor_break: bool
+    over_temperature: bool
+
+    @classmethod
+    def of(cls, status: Any) -> ChamberPolled:
+        """The event of a `drivers.types.ChamberStatus`."""
+        return cls(air_c=status.air_c, working_setpoint_c=float(status.working_setpoint_c),
+                   heater_pct=float(status.heater_pct), at_setpoint=bool(status.at_setpoint),
+                   ramping=bool(status.ramping), alarm=bool(status.alarm),
+                   sensor_break=bool(status.sensor_break),
+                   over_temperature=bool(status.over_temperature))
+
+
+@dataclass(frozen=True)
 class Acquiring(Event):
     """The acquisition of an attitude's readings starts."""
 
