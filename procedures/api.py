@@ -260,14 +260,21 @@ BenchDevices = _Devices
 
 
 def connect_bench(bench: Bench, unit: str, sim: SimOptions | None = None,
-                  seed: int | None = None) -> BenchDevices:
-    """Connect a bench's turntable and probe as `magbench run` does (the GUI too).
+                  seed: int | None = None, thermal: bool = False) -> BenchDevices:
+    """Connect a bench's turntable and probe as `magbench run` does (the GUI too), and
+    its chamber when `thermal` (`sim` then has `chamber` set, so its simulator starts).
 
     With `sim`, start the simulators for `unit` first; otherwise open the devices the
     bench file names, its [turntable]/[probe] address overrides applied. Driver errors
     are RunFailed; on any error nothing is left open.
     """
-    return _connect(bench, unit, sim, seed)
+    return _connect(bench, unit, sim, seed, thermal=thermal)
+
+
+def run_listeners(dev: BenchDevices, sim: SimOptions | None) -> list[Listener]:
+    """The listeners a run on `dev` needs besides the caller's: for a simulated bench with
+    a chamber, the clock that speeds its world through soaks (as `magbench run` has)."""
+    return _soak_clock(dev, sim)
 
 
 @contextlib.contextmanager
