@@ -47,6 +47,7 @@ from app.gui.run_bridge import RunBridge
 from app.gui.services import Devices, GuiServices, RunJob
 from app.gui.sessions_browser import SessionsBrowser
 from app.gui.status_lights import StatusLights
+from app.gui.thermal_panel import ThermalPanel
 from app.gui.worker import Background
 from procedures import simbench
 from procedures.events import Fault, Moved, Recorded, Settled, SettleDwell
@@ -195,7 +196,14 @@ class MainWindow(QMainWindow):
         lower = QSplitter(Qt.Orientation.Horizontal)
         self.plot = LivePlot()
         self.plot.feed = self.bridge.take_readings
-        lower.addWidget(self.plot)
+        # the chamber's status and temperatures under the live plot, shown with a chamber
+        self.thermal = ThermalPanel()
+        self.thermal.plot.feed = self.bridge.take_temperatures
+        self.thermal.hide()
+        plots = QSplitter(Qt.Orientation.Vertical)
+        plots.addWidget(self.plot)
+        plots.addWidget(self.thermal)
+        lower.addWidget(plots)
         self.table_model = AttitudeTableModel(self)
         self.table_view = QTableView()
         self.table_view.setModel(self.table_model)
@@ -253,6 +261,8 @@ class MainWindow(QMainWindow):
         b.resumed.connect(lambda: self._set_run_state("running"))
         b.message.connect(lambda text: self.statusBar().showMessage(text, 10000))
         b.finished.connect(self._on_finished)
+        b.chamber.connect(self.thermal.show_polled)
+        b.soak.connect(self.thermal.plot.show_soak)
         self._poll = QTimer(self)
         self._poll.setInterval(250)
         self._poll.timeout.connect(self._poll_devices)
@@ -315,10 +325,15 @@ class MainWindow(QMainWindow):
     def connect_devices(self) -> None:
         """Connect to the bench hardware, or start the simulators and connect to them."""
         sim = self.mode.currentData() == "sim"
+        procedure = str(self.procedure.currentData())
         self.clear_error()
         self.statusBar().showMessage("connecting…")
         self.background.run(
-            lambda: self.services.connect(sim=sim, unit=self.unit.text().strip() or None),
+            lambda: self.services.connect(
+                sim=sim,
+                unit=self.unit.text().strip() or None,
+                thermal=self.services.is_thermal(procedure),
+            ),
             self._connected,
             self._device_error,
             name="magbench-connect",
@@ -331,8 +346,16 @@ class MainWindow(QMainWindow):
             return
         self.devices = devices
         self.lights.show_identity(devices.identity)
+        self._show_chamber(devices)
         self.statusBar().showMessage(f"connected: {devices.description}", 10000)
         self._update_buttons()
+
+    def _show_chamber(self, devices: Devices) -> None:
+        """The thermal panel while a chamber is connected (practice mode may have just
+        started or stopped its simulator for the procedure)."""
+        self.thermal.setVisible(devices.chamber is not None)
+        if devices.chamber is None:
+            self.thermal.box.show_disconnected()
 
     def _device_error(self, exc: BaseException) -> None:
         self.show_error(exc)
@@ -344,6 +367,7 @@ class MainWindow(QMainWindow):
         devices, self.devices = self.devices, None
         devices.close()
         self.lights.show_disconnected()
+        self.thermal.box.show_disconnected()
         self.statusBar().showMessage("disconnected", 5000)
         self._update_buttons()
 
@@ -382,6 +406,9 @@ class MainWindow(QMainWindow):
             self._on_turntable(status)
         rate = self.bridge.rate_hz if self.running() else 0.0
         self.lights.show_probe(devices.probe_stats(), rate)
+        chamber = devices.chamber_view()
+        if chamber is not None:
+            self.thermal.box.show_view(chamber)
         self._update_buttons()
 
     def _on_turntable(self, status: Any) -> None:
@@ -401,6 +428,7 @@ class MainWindow(QMainWindow):
             return
         self.clear_error()
         self.plot.clear()
+        self.thermal.plot.clear()
         self.results.clear()
         devices = self.devices
         procedure = str(self.procedure.currentData())
@@ -410,6 +438,8 @@ class MainWindow(QMainWindow):
         self._set_run_state("preparing the session…")
 
         def prepare() -> RunJob:
+            # practice mode: the chamber's simulator too for a thermal procedure
+            self.services.ready_devices(devices, self.services.is_thermal(procedure))
             self._practice_unit(devices, unit)
             return self.services.start_run(
                 devices, procedure=procedure, unit=unit, operator=operator, bridge=self.bridge
@@ -438,6 +468,7 @@ class MainWindow(QMainWindow):
         self._preparing = False
         if self.devices is not None:
             self.lights.show_identity(self.devices.identity)
+            self._show_chamber(self.devices)
         self.job = job
         self._set_run_state("running")
         if self._closing:  # the window was closed while the session was being prepared
@@ -445,6 +476,8 @@ class MainWindow(QMainWindow):
 
     def _start_failed(self, exc: BaseException) -> None:
         self._preparing = False
+        if self.devices is not None:
+            self._show_chamber(self.devices)
         self._set_run_state("idle")
         self.show_error(exc)  # a bad serial, a bad procedure: explained, nothing runs
         if self._closing:
@@ -459,6 +492,7 @@ class MainWindow(QMainWindow):
             return
         self.clear_error()
         self.plot.clear()
+        self.thermal.plot.clear()
         self.results.clear()
         devices = self.devices
         self.tabs.setCurrentIndex(0)
@@ -467,6 +501,7 @@ class MainWindow(QMainWindow):
         unit = next((r.unit_serial for r in self.sessions.rows if r.id == session_id), None)
 
         def prepare() -> RunJob:
+            self.services.ready_devices(devices, bool(self.services.store.plateaus(session_id)))
             self._practice_unit(devices, unit)
             return self.services.resume_run(devices, session_id, bridge=self.bridge)
 
@@ -716,6 +751,7 @@ class MainWindow(QMainWindow):
         """Stop timers, wait for background calls, end the run, close devices."""
         self._poll.stop()
         self.plot.stop()
+        self.thermal.plot.stop()
         if self.job is not None:
             self.job.abort()
             self.job.join(timeout)

@@ -21,6 +21,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
+from app.gui.thermal_results import ParameterCurve, TemperatureCurvesPlot
 from reports import numbers
 
 
@@ -52,6 +53,8 @@ class ResultSummary:
     az_before_deg: list[float] = field(default_factory=list)
     az_after_deg: list[float] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    # a thermal result: each parameter against temperature (empty at room temperature)
+    curves: list[ParameterCurve] = field(default_factory=list)
 
 
 def parameter_texts(p: ParameterRow) -> tuple[str, str]:
@@ -142,8 +145,12 @@ class ResultsPanel(QWidget):
         self.res_plot.showGrid(y=True, alpha=0.3)
         grid.addWidget(self.az_plot, 0, 1)
         grid.addWidget(self.res_plot, 1, 1)
+        self.temperature_plot = TemperatureCurvesPlot()
+        self.temperature_plot.hide()  # shown for a thermal result
+        grid.addWidget(self.temperature_plot, 0, 2, 2, 1)
         grid.setColumnStretch(0, 1)
         grid.setColumnStretch(1, 1)
+        grid.setColumnStretch(2, 1)
         box = QGroupBox("Fit")
         box.setLayout(grid)
         outer.addWidget(box, 1)
@@ -169,6 +176,7 @@ class ResultsPanel(QWidget):
         self.az_plot.clear()
         self.res_plot.clear()
         self.stats.setText("")
+        self.temperature_plot.set_curves([])
         self.certificate_button.setEnabled(False)
 
     def show_result(self, s: ResultSummary) -> None:
@@ -208,4 +216,5 @@ class ResultsPanel(QWidget):
             f"max after: {max((abs(v) for v in s.az_after_deg), default=float('nan')):.3f}°   "
             f"magnetometer residual RMS: {_rms(s.mag_residual_nt):.1f} nT"
         )
+        self.temperature_plot.set_curves(s.curves)
         self.certificate_button.setEnabled(True)

@@ -5,11 +5,13 @@ in the GUI thread, so every signal emitted from the worker is delivered through 
 thread's event queue (a queued connection): slots never run on the worker, the worker
 never waits for the GUI. Live readings skip the signal queue altogether: they go into
 a lock-protected list that the live plot takes at its frame rate, so 1000 readings/s cost
-the event loop nothing per reading.
+the event loop nothing per reading. The probe's temperature is kept the same way, one
+value per THERMAL_STEP_S (it moves over minutes), for the thermal plot.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any
@@ -19,6 +21,7 @@ from PySide6.QtCore import QObject, Signal
 from procedures.events import (
     Acquiring,
     AttitudeStarted,
+    ChamberPolled,
     Event,
     Fault,
     Moved,
@@ -30,7 +33,13 @@ from procedures.events import (
     Settled,
     SettleDwell,
     SettleTimeout,
+    Soaking,
+    SoakOutcome,
+    SoakStarted,
 )
+
+#: the thermal plot keeps one probe temperature per this many wall seconds
+THERMAL_STEP_S = 0.5
 
 
 class RunBridge(QObject):
@@ -47,6 +56,8 @@ class RunBridge(QObject):
     paused = Signal()
     resumed = Signal()
     message = Signal(str)
+    chamber = Signal(object)  # procedures.events.ChamberPolled (the engine's chamber poll)
+    soak = Signal(object)  # procedures.events.SoakStarted, Soaking, Soaked or SoakTimeout
     finished = Signal(object)  # dict: state, session_id, error, ...
 
     def __init__(self, parent: QObject | None = None) -> None:
@@ -57,6 +68,8 @@ class RunBridge(QObject):
         self._rate_t0 = time.monotonic()
         self._rate_n = 0
         self.rate_hz = 0.0
+        self._temps: list[tuple[float, float]] = []
+        self._temp_t = -math.inf
 
     def take_readings(self) -> list[tuple[float, Any, Any]]:
         """(host_time, mag, acc) of every reading since the last call (GUI thread)."""
@@ -64,10 +77,19 @@ class RunBridge(QObject):
             out, self._pending = self._pending, []
         return out
 
+    def take_temperatures(self) -> list[tuple[float, float]]:
+        """(host_time, probe deg C) kept since the last call (GUI thread)."""
+        with self._lock:
+            out, self._temps = self._temps, []
+        return out
+
     # --- called from the engine's threads ----------------------------------------------
     def _reading(self, e: Reading) -> None:
         with self._lock:
             self._pending.append((e.host_time, e.mag, e.acc))
+            if e.host_time - self._temp_t >= THERMAL_STEP_S:
+                self._temp_t = e.host_time
+                self._temps.append((e.host_time, e.temp_c))
             self.readings_seen += 1
             self._rate_n += 1
             now = time.monotonic()
@@ -105,5 +127,9 @@ class RunBridge(QObject):
                 self.resumed.emit()
             case Fault():
                 self.fault.emit(event)
+            case ChamberPolled():
+                self.chamber.emit(event)
+            case SoakStarted() | Soaking() | SoakOutcome():
+                self.soak.emit(event)
             case SettleTimeout():
                 self.message.emit("an attitude did not settle within the settle timeout")

@@ -10,6 +10,7 @@ window makes them through `Background` or a `RunJob` thread, never on the GUI th
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import threading
@@ -20,10 +21,24 @@ from typing import Any
 
 from app.gui.results_panel import ParameterRow, ResultSummary
 from app.gui.sessions_browser import CompareRow, SessionRow
+from app.gui.thermal_results import parameter_curves
 from procedures.events import Fault
 from procedures.fit_summary import FitSummary
 
 SIM_UNIT = "SIM-0001"
+#: practice mode's soaks run this many times faster than real time, as `magbench run
+#: --sim` does by default, so a thermal procedure takes minutes, not hours
+PRACTICE_SOAK_TIME_SCALE = 100.0
+
+
+@dataclass(frozen=True)
+class ChamberView:
+    """What the chamber lights show: the last status read and the controller's settings
+    (either None until first read)."""
+
+    status: Any = None  # drivers.types.ChamberStatus
+    settings: Any = None  # drivers.types.ChamberSettings
+    error: str = ""  # why the last poll failed ("" when it did not)
 
 
 @dataclass
@@ -37,24 +52,58 @@ class Devices:
     sim: Any = None  # drivers.sim.SimulatedBench when simulated
     sim_options: Any = None
     files: list[Any] = field(default_factory=list)  # the profiles connected with (stored)
+    chamber: Any = None  # a connected drivers.chamber driver when the bench has [chamber]
+    #: listeners every run on these devices needs (a simulated chamber's soak clock)
+    run_listeners: list[Any] = field(default_factory=list)
     _status: Any = None
+    _chamber_view: ChamberView = field(default_factory=ChamberView)
     _stop: threading.Event = field(default_factory=threading.Event)
     _poller: threading.Thread | None = None
 
+    def take_over(self, other: Devices) -> None:
+        """Become `other` (newly opened, not polling) and poll it; this one was closed."""
+        for name in ("turntable", "probe", "identity", "description", "sim", "sim_options",
+                     "files", "chamber", "run_listeners"):
+            setattr(self, name, getattr(other, name))
+        self._status, self._chamber_view = None, ChamberView()
+        self._stop, self._poller = threading.Event(), None
+        self.start_polling()
+
     def start_polling(self, interval_s: float = 0.5) -> None:
-        """Read the turntable's status in a thread (the driver serialises its requests)."""
+        """Read the turntable's (and chamber's) status in a thread (the drivers serialise
+        their requests)."""
         self.turntable.on_status = self._remember  # also hears the engine's own polls
+        if self.chamber is not None:
+            self.chamber.on_status = self._remember_chamber
 
         def loop() -> None:
             while not self._stop.wait(interval_s):
                 with contextlib.suppress(Exception):  # shown by the run, if it matters
                     self.turntable.status()
+                if self.chamber is not None:
+                    self._poll_chamber()
 
         self._poller = threading.Thread(target=loop, name="magbench-status-poll", daemon=True)
         self._poller.start()
 
     def _remember(self, status: Any) -> None:
         self._status = status
+
+    def _remember_chamber(self, status: Any) -> None:
+        self._chamber_view = dataclasses.replace(self._chamber_view, status=status, error="")
+
+    def _poll_chamber(self) -> None:
+        try:
+            settings = self.chamber.settings()
+            self.chamber.status()  # heard by _remember_chamber
+        except Exception as exc:  # a silent controller: its light shows it
+            self._chamber_view = dataclasses.replace(self._chamber_view, error=str(exc))
+            return
+        self._chamber_view = dataclasses.replace(self._chamber_view, settings=settings)
+
+    def chamber_view(self) -> ChamberView | None:
+        """The chamber's last status and settings (None: no chamber connected)."""
+        return None if self.chamber is None else self._chamber_view
 
     def last_status(self) -> Any:
         """The most recent turntable status read by anyone (None before the first)."""
@@ -77,11 +126,14 @@ class Devices:
         self.turntable.status()
 
     def close(self) -> None:
-        """Stop polling, close both drivers, stop the simulators."""
+        """Stop polling, close the drivers, stop the simulators."""
         self._stop.set()
         if self._poller is not None:
             self._poller.join(5)
-        for step in (self.probe.close, self.turntable.close):
+        steps = [self.probe.close, self.turntable.close]
+        if self.chamber is not None:
+            steps.append(self.chamber.close)
+        for step in steps:
             with contextlib.suppress(Exception):
                 step()
         if self.sim is not None:
@@ -106,8 +158,9 @@ class RunJob:
             session_id,
             devices.turntable,
             devices.probe,
-            [bridge.listener],
+            [*devices.run_listeners, bridge.listener],
             move_timeout_s=services.move_timeout_s,
+            chamber=devices.chamber,
         )
         self.pause_requested = False
         self._thread = threading.Thread(target=self._run, name="magbench-run", daemon=True)
@@ -212,6 +265,20 @@ class GuiServices:
             self._bench = load_bench(self.bench_path) if self.bench_path else sim_bench()
         return self._bench
 
+    def bench_for(self, thermal: bool) -> Any:
+        """The bench a run records: the bench file's, or as `magbench run --sim` builds
+        it (the built-in simulated bench, with its chamber for a `thermal` procedure)."""
+        if self.bench_path is not None:
+            return self.bench()
+        from procedures.bench import sim_bench
+
+        return sim_bench(thermal=True) if thermal else self.bench()
+
+    def needs_chamber(self, thermal: bool) -> bool:
+        """Whether to connect the chamber: always when the bench file has [chamber];
+        on the built-in simulated bench, for a `thermal` procedure (as the CLI does)."""
+        return bool(self.bench_for(thermal).chamber)
+
     def bench_label(self) -> str:
         """One line saying which bench file is in use."""
         return (
@@ -242,17 +309,38 @@ class GuiServices:
             )
         return [(name, label) for _, name, label in rows] + extra
 
+    def is_thermal(self, procedure: str) -> bool:
+        """Whether a procedure (name or file) has temperature plateaus."""
+        from procedures.procedure import load_procedure
+
+        return bool(load_procedure(procedure).plateaus)
+
     # --- devices ---------------------------------------------------------------------------
-    def connect(self, sim: bool, unit: str | None = None) -> Devices:
+    def connect(self, sim: bool, unit: str | None = None, thermal: bool = False) -> Devices:
         """Connect the bench as `magbench run` does (the bench file's profiles and address
-        overrides); with `sim`, start the simulators first (the probe reports `unit`)."""
+        overrides), the chamber too when `needs_chamber(thermal)`; with `sim`, start the
+        simulators first (the probe reports `unit`; the chamber's soaks run faster)."""
+        devices = self._open(sim, unit, thermal)
+        devices.start_polling()
+        return devices
+
+    def _open(self, sim: bool, unit: str | None, thermal: bool) -> Devices:
         from procedures import simbench
-        from procedures.api import connect_bench
+        from procedures.api import connect_bench, run_listeners
         from procedures.errors import RunFailed
 
-        options = (self.sim_options or simbench.SimOptions()) if sim else None
+        chamber = self.needs_chamber(thermal)
+        options = None
+        if sim:
+            options = self.sim_options or simbench.SimOptions(
+                soak_time_scale=PRACTICE_SOAK_TIME_SCALE
+            )
+            if chamber and not options.chamber:  # as run_calibration does
+                options = dataclasses.replace(options, chamber=True)
         try:
-            bench = connect_bench(self.bench(), unit or SIM_UNIT, options)
+            bench = connect_bench(
+                self.bench_for(thermal), unit or SIM_UNIT, options, thermal=chamber
+            )
         except RunFailed as exc:
             # nothing ran yet: the window explains the driver's own error (no answer at
             # the address, a wrong port), not "the run stopped"
@@ -264,12 +352,22 @@ class GuiServices:
         except BaseException:
             bench.close()
             raise
-        devices = Devices(
+        return Devices(
             bench.turntable, bench.probe, identity, bench.description(), bench.sim, options,
-            bench.files,
+            bench.files, bench.chamber, run_listeners(bench, options),
         )
-        devices.start_polling()
-        return devices
+
+    def ready_devices(self, devices: Devices, thermal: bool) -> None:
+        """Practice mode: the simulators `magbench run --sim` starts for a procedure that is
+        `thermal` or not (the chamber's with a thermal one); those running are restarted
+        in place when they differ. Blocks (call it off the GUI thread)."""
+        from procedures import simbench
+
+        if devices.sim is None or (devices.chamber is not None) == self.needs_chamber(thermal):
+            return
+        unit = simbench.serial_of(devices.sim)
+        devices.close()
+        devices.take_over(self._open(True, unit, thermal))
 
     # --- runs ------------------------------------------------------------------------------
     def start_run(
@@ -292,7 +390,7 @@ class GuiServices:
             self.store,
             devices.turntable,
             devices.probe,
-            self.bench(),
+            self.bench_for(bool(proc.plateaus)),
             proc,
             unit,
             operator=operator,
@@ -300,6 +398,7 @@ class GuiServices:
             on_message=bridge.message.emit,
             unit_label="the unit entered",
             files=devices.files,
+            chamber=devices.chamber,
         )
         return self._start(RunJob(self, devices, sid, bridge))
 
@@ -328,7 +427,12 @@ class GuiServices:
         from procedures.api import prepare_resume
 
         prepare_resume(
-            self.store, session_id, devices.turntable, devices.probe, bridge.message.emit
+            self.store,
+            session_id,
+            devices.turntable,
+            devices.probe,
+            bridge.message.emit,
+            chamber=devices.chamber,
         )
         return self._start(RunJob(self, devices, session_id, bridge))
 
@@ -458,6 +562,7 @@ class GuiServices:
             az_before_deg=before,
             az_after_deg=after,
             notes=summ.lines(),  # the words `magbench` prints under its verdict
+            curves=parameter_curves(result),
         )
 
     def compare(self, session_id: int, rev_a: int, rev_b: int) -> list[CompareRow]:
