@@ -3,8 +3,10 @@
     python scripts/screenshots.py [--out docs/screenshots]
 
 Runs the real window against the in-process simulators: a quick-12 run (screenshot
-mid-run and of its results), a reanalysis compared with the first fit, and a second run
-stopped by an emergency stop. Takes about a minute.
+mid-run and of its results), a reanalysis compared with the first fit, a second run
+stopped by an emergency stop, and a two-plateau thermal run (tests/gui/thermal-2.toml:
+mid-soak with the chamber and temperatures, then parameters against temperature). Takes
+about two minutes.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from app.gui.main_window import MainWindow  # noqa: E402
 from app.gui.services import GuiServices  # noqa: E402
 
 UNIT = "SN-20431"
+THERMAL = ROOT / "tests" / "gui" / "thermal-2.toml"
 
 
 def wait(pred: Callable[[], bool], timeout: float) -> None:
@@ -59,7 +62,9 @@ def main() -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     _app = QApplication.instance() or QApplication(["magbench"])  # kept alive until exit
     tmp = Path(tempfile.mkdtemp(prefix="magbench-shots-"))
-    services = GuiServices(db_path=tmp / "sessions.sqlite", open_files=False)
+    services = GuiServices(
+        db_path=tmp / "sessions.sqlite", open_files=False, procedure_files=(THERMAL,)
+    )
     w = MainWindow(services, sim=True)
     w.resize(1480, 920)
     w.show()
@@ -99,6 +104,22 @@ def main() -> int:
     w.tabs.setCurrentIndex(0)
     wait(lambda: w.lights.estop.state == "bad", 10)
     shoot(w, args.out / "fault.png")
+
+    # 5. a thermal run: the chamber, the probe and air temperatures while soaking ...
+    w.reset_fault()
+    wait(lambda: w.lights.estop.state != "bad" and not w.background.busy(), 30)
+    w.last_outcome = None
+    w.procedure.setCurrentIndex(w.procedure.findData(str(THERMAL)))
+    w.start_button.click()
+    wait(lambda: w.thermal.plot.soak_state == "soaking" and w.thermal.plot.plateau_key == "T36",
+         180)
+    wait(lambda: len(w.thermal.plot.probe_c) > 0 and w.thermal.plot.probe_c[-1] > 30.0, 120)
+    shoot(w, args.out / "thermal.png")
+    # ... and its result: a parameter against temperature
+    wait(lambda: w.last_outcome is not None and not w.running(), 240)
+    wait(lambda: w.tabs.currentWidget() is w.results, 10)
+    w.results.temperature_plot.select("magnetometer offset_x")
+    shoot(w, args.out / "thermal-results.png")
 
     w.confirm = lambda *a: True  # type: ignore[method-assign]
     w.shutdown()
