@@ -75,6 +75,7 @@ def main() -> int:
     w.procedure.setCurrentIndex(w.procedure.findData("quick-12"))
 
     # 1. mid-run: live plots, attitude, table filling
+    wait(w.start_button.isEnabled, 30)  # enabled once the last background call ended
     w.start_button.click()
     wait(lambda: w.table_model.count("done") >= 7, 120)
     shoot(w, args.out / "run.png")
@@ -96,6 +97,7 @@ def main() -> int:
 
     # 4. a fault: the emergency stop pressed during a second run
     w.last_outcome = None
+    wait(w.start_button.isEnabled, 30)  # enabled once the last background call ended
     w.start_button.click()
     wait(lambda: w.table_model.count("done") >= 3, 120)
     assert w.devices is not None and w.devices.sim is not None
@@ -110,6 +112,7 @@ def main() -> int:
     wait(lambda: w.lights.estop.state != "bad" and not w.background.busy(), 30)
     w.last_outcome = None
     w.procedure.setCurrentIndex(w.procedure.findData(str(THERMAL)))
+    wait(w.start_button.isEnabled, 30)  # enabled once the last background call ended
     w.start_button.click()
     wait(lambda: w.thermal.plot.soak_state == "soaking" and w.thermal.plot.plateau_key == "T36",
          180)

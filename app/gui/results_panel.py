@@ -150,7 +150,7 @@ class ResultsPanel(QWidget):
         grid.addWidget(self.temperature_plot, 0, 2, 2, 1)
         grid.setColumnStretch(0, 1)
         grid.setColumnStretch(1, 1)
-        grid.setColumnStretch(2, 1)
+        self._grid = grid
         box = QGroupBox("Fit")
         box.setLayout(grid)
         outer.addWidget(box, 1)
@@ -176,7 +176,7 @@ class ResultsPanel(QWidget):
         self.az_plot.clear()
         self.res_plot.clear()
         self.stats.setText("")
-        self.temperature_plot.set_curves([])
+        self._show_curves([])
         self.certificate_button.setEnabled(False)
 
     def show_result(self, s: ResultSummary) -> None:
@@ -216,5 +216,10 @@ class ResultsPanel(QWidget):
             f"max after: {max((abs(v) for v in s.az_after_deg), default=float('nan')):.3f}°   "
             f"magnetometer residual RMS: {_rms(s.mag_residual_nt):.1f} nT"
         )
-        self.temperature_plot.set_curves(s.curves)
+        self._show_curves(s.curves)
         self.certificate_button.setEnabled(True)
+
+    def _show_curves(self, curves: list[ParameterCurve]) -> None:
+        """Parameters against temperature in a third column, only for a thermal result."""
+        self.temperature_plot.set_curves(curves)
+        self._grid.setColumnStretch(2, 1 if curves else 0)
