@@ -131,6 +131,7 @@ class ThermalPlot(QWidget):
         self.plot.showGrid(x=True, y=True, alpha=0.3)
         self.plot.setLabel("left", "temperature", units="°C")
         self.plot.setLabel("bottom", "time since the run started (min)")
+        self.plot.getAxis("bottom").enableAutoSIPrefix(False)  # no "(x0.001)" minutes
         self.plot.getPlotItem().hideButtons()
         self.probe_curve = self.plot.plot(name="probe", pen=pg.mkPen(PROBE_COLOUR, width=2))
         self.air_curve = self.plot.plot(name="chamber air", pen=pg.mkPen(AIR_COLOUR, width=1))
@@ -251,15 +252,23 @@ class ThermalPlot(QWidget):
             self.redraw()
 
     def redraw(self) -> None:
-        """Hand the points to the curves (minutes since the first point)."""
+        """Hand the points to the curves (minutes since the first point), at most about
+        two per pixel column: a temperature moves over minutes, and an 8-hour run holds
+        57,600 points per curve (400 ms a paint undecimated, on the GUI thread)."""
         self._dirty = False
         t0 = self._t0 or 0.0
+        width = max(int(self.plot.getPlotItem().getViewBox().width()), 100)
         for curve, t, c in (
             (self.probe_curve, self.probe_t, self.probe_c),
             (self.air_curve, self.air_t, self.air_c),
         ):
-            x = (np.asarray(t, dtype=float) - t0) / 60.0
-            curve.setData(x, np.asarray(c, dtype=float), connect="finite")
+            step = max(1, len(t) // (2 * width))
+            x = (np.asarray(t[::step], dtype=float) - t0) / 60.0
+            y = np.asarray(c[::step], dtype=float)
+            if step > 1 and len(t) and (len(t) - 1) % step:  # the newest point always shown
+                x = np.append(x, (t[-1] - t0) / 60.0)
+                y = np.append(y, c[-1])
+            curve.setData(x, y, connect="finite")
 
     def stop(self) -> None:
         """Stop the redraw timer (the widget is going away)."""

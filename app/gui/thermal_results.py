@@ -99,16 +99,23 @@ class TemperatureCurvesPlot(QWidget):
         super().__init__(parent)
         layout = QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
+        # nothing here may widen the Results tab's third column past the window: the
+        # combo box and caption shrink, the title is short
         self.choice = QComboBox()
+        self.choice.setSizeAdjustPolicy(
+            QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+        )
+        self.choice.setMinimumContentsLength(24)
         self.choice.currentIndexChanged.connect(self._draw)
         self.caption = QLabel("")
+        self.caption.setWordWrap(True)
         self.plot = pg.PlotWidget(name="parameter against temperature")
         self.plot.setBackground("w")
         self.plot.showGrid(x=True, y=True, alpha=0.3)
         self.plot.setLabel("bottom", "probe temperature", units="°C")
         self.plot.setTitle(
-            'model <span style="color:#1f77b4">&#9644;</span> with its k=2 band, '
-            'each plateau fitted alone <span style="color:#d62728">&#9679;</span> (± k=2)',
+            '<span style="color:#1f77b4">&#9644;</span> model ± k=2 '
+            '<span style="color:#d62728">&#9679;</span> plateau alone',
             color="k",
         )
         layout.addWidget(self.choice)

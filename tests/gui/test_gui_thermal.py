@@ -97,9 +97,11 @@ def test_a_thermal_run_from_the_window_shows_the_chamber_and_the_temperatures(
     assert len(air_c) > 20 and np.isfinite(air_c).all()
     assert air_c.max() == pytest.approx(36.0, abs=1.5)
     # the curves on screen hold those points (minutes since the first point)
+    plot.redraw()
     x, y = plot.probe_curve.getData()
-    assert len(x) == len(c) and np.allclose(y, c) and x[-1] > 0
-    assert len(plot.air_curve.getData()[0]) == len(air_c)
+    assert len(x) >= min(len(c), 200) and np.isin(y, c).all() and y[-1] == c[-1]
+    assert x[-1] - x[0] == pytest.approx((t[-1] - t[0]) / 60.0)  # minutes
+    assert len(plot.air_curve.getData()[0]) >= min(len(air_c), 200)
     assert plot.soak_state == "soaked"
     assert "T36 soaked" in plot.soak_label.text()
     # the run made the heater safe at its end: the poller shows mode off
@@ -169,6 +171,27 @@ def test_practice_mode_starts_the_chamber_for_a_thermal_procedure_chosen_after_c
     assert w.last_outcome["status"] == "aborted", w.last_outcome
     # the heater is made safe on the abort
     qtbot.waitUntil(lambda: w.thermal.box.mode.text() == "off", timeout=5000)
+
+
+def test_a_long_run_is_drawn_decimated_to_the_plot_width_with_its_newest_point(
+    qtbot: Any,
+) -> None:
+    from app.gui.thermal_panel import ThermalPlot
+
+    plot = ThermalPlot()
+    qtbot.addWidget(plot)
+    plot.resize(600, 300)
+    plot.show()
+    t = np.arange(57_601) * 0.5  # 8 hours, one probe temperature per half second
+    temps = 23.0 + 127.0 * (1 - np.exp(-t / 3600.0))
+    plot.add_probe(list(zip(t, temps, strict=True)))
+    plot.redraw()
+    x, y = plot.probe_curve.getData()
+    width = plot.plot.getPlotItem().getViewBox().width()
+    assert 100 <= len(x) <= 3 * max(width, 100)  # about two per pixel column
+    assert x[0] == 0.0 and x[-1] == pytest.approx(480.0)  # minutes
+    assert y[-1] == temps[-1] and np.all(np.diff(y) > 0)
+    plot.stop()
 
 
 def _thermal_result() -> tuple[Any, CalibrationResult]:
