@@ -154,7 +154,7 @@ def start(qtbot: Any, w: MainWindow) -> None:
     assert w.running(), w.errors_shown
 
 
-def test_practice_mode_starts_the_chamber_for_a_thermal_procedure_chosen_after_connecting(
+def test_practice_mode_starts_the_chamber_for_a_thermal_procedure_then_resumes_it(
     qtbot: Any, window: MainWindow
 ) -> None:
     w = window
@@ -171,6 +171,16 @@ def test_practice_mode_starts_the_chamber_for_a_thermal_procedure_chosen_after_c
     assert w.last_outcome["status"] == "aborted", w.last_outcome
     # the heater is made safe on the abort
     qtbot.waitUntil(lambda: w.thermal.box.mode.text() == "off", timeout=5000)
+    # resumed from the Sessions tab: the plateau is soaked again, the run completes
+    sid = int(w.last_outcome["session_id"])
+    w.last_outcome = None
+    w.sessions.resume_requested.emit(sid)
+    qtbot.waitUntil(lambda: w.last_outcome is not None and not w.running(), timeout=RUN_TIMEOUT_MS)
+    assert w.last_outcome["status"] == "completed", (w.last_outcome, w.errors_shown)
+    store = w.services.store
+    assert len(store.done(sid)) == len(store.plan(sid)) == 28
+    kinds = [kind for _, kind, _, _ in store.events(sid)]
+    assert kinds.count("soak_start") == 3 and kinds.count("soaked") == 2
 
 
 def test_a_long_run_is_drawn_decimated_to_the_plot_width_with_its_newest_point(
