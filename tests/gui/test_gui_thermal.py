@@ -263,3 +263,37 @@ def test_a_result_at_one_temperature_has_no_curves() -> None:
     result = fit(probe.readings(standard_36(), 5, temp_c=25.0), FieldReference(50_000.0, 65.0))
     assert result.temperature is not None  # the degree-0 case of the same model
     assert parameter_curves(result) == []
+
+
+def test_a_bench_file_with_a_chamber_connects_it_where_its_overrides_say(
+    tmp_path: Path,
+) -> None:
+    """Hardware mode: [chamber] host/port override the chamber profile's address; the GUI
+    connects the chamber for any procedure (its status is shown between runs too)."""
+    from drivers.sim import start_simulated_bench
+    from tests.test_cli_store import bench_on
+
+    with start_simulated_bench(chamber=True) as sim:
+        assert sim.chamber_profile is not None
+        chamber = (f'[chamber]\nprofile = "chamber-tcp"\nhost = "127.0.0.1"\n'
+                   f"port = {sim.chamber_profile.port}\nmin_c = -40\nmax_c = 180\n")
+        bench_file = tmp_path / "bench.toml"
+        bench_file.write_text(bench_on(sim, "B-CHAMBER", tail=chamber))
+        services = GuiServices(db_path=tmp_path / "gui.sqlite", bench_path=bench_file,
+                               open_files=False)
+        try:
+            devices = services.connect(sim=False)  # not a thermal procedure: still connected
+            try:
+                assert devices.chamber is not None
+                assert devices.chamber.profile.port == sim.chamber_profile.port
+                assert devices.run_listeners == []  # real hardware: no simulated clock
+                st = devices.chamber.status()
+                assert st.air_c == pytest.approx(ROOM_C, abs=2.0)
+                view = devices.chamber_view()
+                # heard through on_status (this read or the poller's since)
+                assert view is not None and view.status is not None
+                assert view.status.air_c == pytest.approx(st.air_c, abs=0.5)
+            finally:
+                devices.close()
+        finally:
+            services.close()
