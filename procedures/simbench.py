@@ -63,6 +63,8 @@ def probe_source(probe: SyntheticProbe) -> Any:
 #: 160 of its ~70-byte frames a second, and at 200 the command replies queue behind them
 #: until the run ends in ProbeNoReply. 120 leaves the line a margin.
 MAX_SOAK_TIME_SCALE = 120.0
+#: `magbench run --sim` and the GUI's practice mode: hours of soak in minutes
+DEFAULT_SOAK_TIME_SCALE = 100.0
 
 
 @dataclass(frozen=True)

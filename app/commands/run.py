@@ -9,6 +9,7 @@ from typing import Any
 from app.commands._store_args import Progress, add_db, print_outcome
 from app.errors import UserError
 from procedures.events import Event
+from procedures.simbench import DEFAULT_SOAK_TIME_SCALE, MAX_SOAK_TIME_SCALE
 
 
 def register(subparsers: Any) -> None:
@@ -26,9 +27,10 @@ def register(subparsers: Any) -> None:
                    help="start the turntable and probe simulators in this process")
     p.add_argument("--operator", help="who runs it (default: $USER)")
     p.add_argument("--seed", type=int, help="seed of the simulated probe's noise")
-    p.add_argument("--soak-time-scale", type=float, default=100.0, metavar="X",
-                   help="with --sim and a procedure with temperature plateaus: the simulated "
-                   "world runs X times faster during soaks (default 100)")
+    p.add_argument("--soak-time-scale", type=float, default=DEFAULT_SOAK_TIME_SCALE,
+                   metavar="X", help="with --sim and a procedure with temperature plateaus: "
+                   "the simulated world runs X times faster during soaks (default "
+                   f"{DEFAULT_SOAK_TIME_SCALE:g}, at most {MAX_SOAK_TIME_SCALE:g})")
     p.add_argument("--events", metavar="FILE.jsonl",
                    help="append every event (progress, readings, faults) as JSON lines")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -89,7 +91,7 @@ def _sim(args: argparse.Namespace) -> Any:
     """--sim as run_calibration takes it (with the soak time scale, for thermal runs)."""
     if not args.sim:
         return False
-    from procedures.simbench import MAX_SOAK_TIME_SCALE, SimOptions
+    from procedures.simbench import SimOptions
 
     if not (args.soak_time_scale > 0 and args.soak_time_scale <= MAX_SOAK_TIME_SCALE):
         raise UserError(f"--soak-time-scale: expected a number above 0 and at most "

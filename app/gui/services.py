@@ -26,9 +26,6 @@ from procedures.events import Fault
 from procedures.fit_summary import FitSummary
 
 SIM_UNIT = "SIM-0001"
-#: practice mode's soaks run this many times faster than real time, as `magbench run
-#: --sim` does by default, so a thermal procedure takes minutes, not hours
-PRACTICE_SOAK_TIME_SCALE = 100.0
 
 
 @dataclass(frozen=True)
@@ -333,7 +330,7 @@ class GuiServices:
         options = None
         if sim:
             options = self.sim_options or simbench.SimOptions(
-                soak_time_scale=PRACTICE_SOAK_TIME_SCALE
+                soak_time_scale=simbench.DEFAULT_SOAK_TIME_SCALE
             )
             if chamber and not options.chamber:  # as run_calibration does
                 options = dataclasses.replace(options, chamber=True)
