@@ -7,9 +7,10 @@ to reports. The CLI (app/commands/certificate.py, verify.py) and the GUI only ad
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -21,7 +22,8 @@ from calibration.verify import Verification, verify
 from procedures.analysis import readings_for, reference_of, software_version
 from procedures.bench import Bench
 from procedures.outputs import check_output, same_file, store_files, write_atomic
-from procedures.store import FitRevision, PlanEntry, SessionInfo, SessionStore
+from procedures.store import FitRevision, PlanEntry, SessionInfo, Store
+from procedures.store.select import is_url, open_store
 from reports import (
     assemble,
     content,
@@ -124,14 +126,15 @@ def verification_of(readings: Readings, result: CalibrationResult, bench: Bench)
     return verify(readings, result, reference_of(bench))
 
 
-def load_session(store: SessionStore, ref: str | int, revision: int | None) -> SessionRecord:
+def load_session(store: Store, ref: str | int, revision: int | None) -> SessionRecord:
     """Read a session and one fit revision (the latest when `revision` is None)."""
     sid = store.resolve(ref)
     info = store.session(sid)
     fits = store.fits(sid)
     if not fits:
         raise ReportInputError(
-            f"session {sid} in {store.path} has no fit yet: run `magbench reanalyze {sid}` first"
+            f"session {sid} in {store.identity} has no fit yet: run "
+            f"`magbench reanalyze {sid}` first"
         )
     if revision is None:
         fit = fits[-1]
@@ -361,10 +364,13 @@ class IssuedFiles:
     coefficients: Path
 
 
-def find_lab_file(lab: Path | None, db: Path) -> Path:
-    """The lab file to use: --lab, else lab.toml next to the session store."""
+def find_lab_file(lab: Path | None, db: str | Path) -> Path:
+    """The lab file to use: --lab, else lab.toml next to the session store (a file)."""
     if lab is not None:
         return lab
+    if is_url(db):
+        raise ReportInputError("no lab file: pass --lab FILE (the session store is a "
+                               "PostgreSQL database, with no folder to find lab.toml in)")
     here = Path(db).resolve().parent / "lab.toml"
     if here.is_file():
         return here
@@ -382,8 +388,45 @@ def _register_path(db: Path, register_path: Path | None) -> Path:
     return reg
 
 
+def _check_store(db: str | Path) -> None:
+    if not is_url(db) and not Path(db).is_file():
+        raise ReportInputError(f"--db {db}: no session store there")
+
+
+@contextlib.contextmanager
+def _opened(db: str | Path) -> Iterator[Store]:
+    store = open_store(db, create=False)
+    try:
+        yield store
+    finally:
+        store.close()
+
+
+def open_register(db: str | Path, store: Store, register_path: Path | None = None,
+                  readonly: bool = False) -> register.Register:
+    """The register certificates of store `db` are numbered in: with a PostgreSQL store
+    the lab register in its database (shared by every bench); with an SQLite store the
+    file `register_path`, else certificates.sqlite next to the store. `verify` may name a
+    register file with a PostgreSQL store too: the one a bench issued from before its
+    store was copied into the lab database."""
+    if is_url(db) and (register_path is None or not readonly):
+        if register_path is not None:
+            raise ReportInputError(
+                f"--register {register_path}: the session store {store.identity} numbers "
+                "certificates in the lab register in its database; --register names an "
+                "SQLite store's register file")
+        from reports.lab_register import LabRegister  # psycopg only when asked for
+
+        return LabRegister(str(db), store.identity, readonly=readonly)
+    if is_url(db):
+        assert register_path is not None
+        return register.CertificateRegister(register_path, readonly=True)
+    return register.CertificateRegister(_register_path(Path(db), register_path),
+                                        readonly=readonly)
+
+
 def issue(
-    db: Path,
+    db: str | Path,
     session: str | int,
     out_dir: Path,
     revision: int | None = None,
@@ -397,62 +440,69 @@ def issue(
     """Build, number, seal and write a certificate for a session's fit revision.
 
     Each file is written atomically and never over an existing file, the store, the
-    register, the lab file or the template (procedures.outputs)."""
-    if not Path(db).is_file():
-        raise ReportInputError(f"--db {db}: no session store there")
+    register, the lab file or the template (procedures.outputs). `db` is an SQLite file
+    or a PostgreSQL URL (then the number comes from the lab register in that database)."""
+    _check_store(db)
     lab_file = find_lab_file(lab_path, db)
-    reg_path = _register_path(db, register_path)
+    url = is_url(db)
+    reg_files = [] if url else store_files(_register_path(Path(db), register_path))
     lab = labfile.load(lab_file)
-    with SessionStore(db, create=False) as store:
+    protected: list[tuple[str, str | Path]] = [
+        *(("the session store", p) for p in ([] if url else store_files(Path(db)))),
+        *(("the certificate register", p) for p in reg_files),
+        ("the lab file", lab_file)]
+    with _opened(db) as store:
         rec = load_session(store, session, revision)
-    meta = session_meta(rec, lab, customer, authoriser)
-    source = f"session {rec.info.id} with lab file {lab_file}"
-    content.check_meta(meta, source)  # before a number is taken
+        meta = session_meta(rec, lab, customer, authoriser)
+        source = f"session {rec.info.id} with lab file {lab_file}"
+        content.check_meta(meta, source)  # before a number is taken
+        with contextlib.closing(open_register(db, store, register_path)) as reg:
+            return _issue(rec, reg, lab, meta, source, out_dir, template, now, protected)
+
+
+def _issue(rec: SessionRecord, reg: register.Register, lab: Mapping[str, Any],
+           meta: Mapping[str, Any], source: str, out_dir: Path, template: Path | None,
+           now: datetime | None, protected: list[tuple[str, str | Path]]) -> IssuedFiles:
     # --template, else the session's bench file's [certificate] template, else the lab's
     tpl_text = rec.bench.certificate.get("template") or lab.get("certificate", {}).get(
         "template")
     tpl = template or (Path(tpl_text) if tpl_text else None)
     issued_at = (now or datetime.now(UTC)).isoformat(timespec="seconds")
-    protected: list[tuple[str, str | Path]] = [
-        *(("the session store", p) for p in store_files(db)),
-        *(("the certificate register", p) for p in store_files(reg_path)),
-        ("the lab file", lab_file),
-        *([("the certificate template", tpl)] if tpl is not None else []),
-    ]
+    if tpl is not None:
+        protected = [*protected, ("the certificate template", tpl)]
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ReportInputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") \
             from None
-    with register.CertificateRegister(reg_path) as reg:
-        replaces = [i.number for i in reg.issued_for(rec.info.uid)]
-        number = reg.reserve(str(lab["lab"]["code"]), rec.info.uid, rec.fit.revision)
-        cert = digest.seal(content.build(
-            certificate_inputs(rec, meta, number, issued_at, replaces, source)
-        ))
-        jsonfile.validate(cert, f"certificate {number}")
-        pdf_bytes = pdf.render(cert, tpl)  # shows the content digest, so rendered first
-        cert["digests"]["pdf_sha256"] = digest.sha256_hex(pdf_bytes)
-        jsonfile.validate(cert, f"certificate {number}")
-        stem = out_dir / number
-        files = IssuedFiles(
-            number=number,
-            verdict=cert["verification"]["verdict"],
-            json=stem.with_suffix(".json"),
-            pdf=stem.with_suffix(".pdf"),
-            header=out_dir / f"{number}_coefficients.h",
-            coefficients=out_dir / f"{number}_coefficients.txt",
-        )
-        outputs: list[tuple[Path, str | bytes]] = [
-            (files.json, jsonfile.dumps(cert)), (files.pdf, pdf_bytes),
-            (files.header, firmware.c_header(cert)),
-            (files.coefficients, firmware.coefficient_file(cert))]
-        for path, _ in outputs:  # all refused before any is written
-            check_output(path, protected, exclusive=True)
-        # A failure from here on leaves the number void in the register, never reused.
-        for path, data in outputs:
-            write_atomic(path, data, protected, exclusive=True)
-        reg.mark_issued(number, cert["digests"]["content"], cert["digests"]["pdf_sha256"])
+    replaces = [i.number for i in reg.issued_for(rec.info.uid)]
+    number = reg.reserve(str(lab["lab"]["code"]), rec.info.uid, rec.fit.revision)
+    cert = digest.seal(content.build(
+        certificate_inputs(rec, meta, number, issued_at, replaces, source)
+    ))
+    jsonfile.validate(cert, f"certificate {number}")
+    pdf_bytes = pdf.render(cert, tpl)  # shows the content digest, so rendered first
+    cert["digests"]["pdf_sha256"] = digest.sha256_hex(pdf_bytes)
+    jsonfile.validate(cert, f"certificate {number}")
+    stem = out_dir / number
+    files = IssuedFiles(
+        number=number,
+        verdict=cert["verification"]["verdict"],
+        json=stem.with_suffix(".json"),
+        pdf=stem.with_suffix(".pdf"),
+        header=out_dir / f"{number}_coefficients.h",
+        coefficients=out_dir / f"{number}_coefficients.txt",
+    )
+    outputs: list[tuple[Path, str | bytes]] = [
+        (files.json, jsonfile.dumps(cert)), (files.pdf, pdf_bytes),
+        (files.header, firmware.c_header(cert)),
+        (files.coefficients, firmware.coefficient_file(cert))]
+    for path, _ in outputs:  # all refused before any is written
+        check_output(path, protected, exclusive=True)
+    # A failure from here on leaves the number void in the register, never reused.
+    for path, data in outputs:
+        write_atomic(path, data, protected, exclusive=True)
+    reg.mark_issued(number, cert["digests"]["content"], cert["digests"]["pdf_sha256"])
     return files
 
 
@@ -550,17 +600,20 @@ def _meta_from_certificate(cert: Mapping[str, Any], rec: SessionRecord) -> dict[
     return meta
 
 
-def _check_register(rep: CheckReport, cert: Mapping[str, Any], reg_path: Path) -> str | None:
+def _check_register(rep: CheckReport, cert: Mapping[str, Any], db: str | Path, store: Store,
+                    register_path: Path | None) -> str | None:
     """The register's checks; returns the PDF digest it recorded (None if none)."""
     number = cert["certificate"]["number"]
     stated = cert["digests"]["content"]
-    if not reg_path.is_file():
+    file = (register_path if is_url(db) else _register_path(Path(db), register_path))
+    if file is not None and not file.is_file():
         rep.unchecked.append(
-            f"no certificate register at {reg_path}: whether {number} was issued, and with "
+            f"no certificate register at {file}: whether {number} was issued, and with "
             "this content, was not checked (a resealed edit of customer, authoriser, "
             "accreditation or dates would go unseen); pass --register FILE")
         return None
-    with register.CertificateRegister(reg_path, readonly=True) as reg:
+    with contextlib.closing(open_register(db, store, register_path, readonly=True)) as reg:
+        reg_path = reg.where
         known = reg.issued(number)
         reserved = known is not None or reg.reserved(number)
     if known is None and reserved:
@@ -607,14 +660,14 @@ def _check_pdf(rep: CheckReport, cert: Mapping[str, Any], pdf_path: Path,
                            f"{expected}")
 
 
-def check(cert_path: Path, db: Path, register_path: Path | None = None,
+def check(cert_path: Path, db: str | Path, register_path: Path | None = None,
           limit: int = 12, pdf_path: Path | None = None) -> CheckReport:
-    """Recompute a certificate's digests and content from the session store and compare;
-    check the register's issue record and the PDF (`pdf_path`, default: the .pdf next to
-    the JSON). What could not be checked is listed in `unchecked`, never passed over."""
+    """Recompute a certificate's digests and content from the session store (an SQLite
+    file or a PostgreSQL URL) and compare; check the register's issue record (`open_register`)
+    and the PDF (`pdf_path`, default: the .pdf next to the JSON). What could not be
+    checked is listed in `unchecked`, never passed over."""
     cert = jsonfile.load(cert_path)
-    if not Path(db).is_file():
-        raise ReportInputError(f"--db {db}: no session store there")
+    _check_store(db)
     number = cert["certificate"]["number"]
     rep = CheckReport(number)
     stated = cert["digests"]["content"]
@@ -626,10 +679,10 @@ def check(cert_path: Path, db: Path, register_path: Path | None = None,
             f"{cert_path}: content altered: its SHA-256 is {actual}, the certificate states "
             f"{stated}"
         )
-    registered_pdf = _check_register(rep, cert, _register_path(db, register_path))
-    _check_pdf(rep, cert, pdf_path or Path(cert_path).with_suffix(".pdf"), registered_pdf,
-               named=pdf_path is not None)
-    with SessionStore(db, create=False) as store:
+    with _opened(db) as store:
+        registered_pdf = _check_register(rep, cert, db, store, register_path)
+        _check_pdf(rep, cert, pdf_path or Path(cert_path).with_suffix(".pdf"), registered_pdf,
+                   named=pdf_path is not None)
         uid = cert["certificate"]["session"]
         rec = load_session(store, uid, cert["certificate"]["fit_revision"])
         plan = {str(p.idx): p for p in rec.plan}

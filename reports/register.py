@@ -1,11 +1,16 @@
 """Certificate numbers: sequential per lab, surviving restarts, never reused.
 
-A small SQLite file (by default next to the session store, shared by every bench of a lab
-that points at it). A number is *reserved* in one ``BEGIN IMMEDIATE`` transaction (so two
-processes never take the same one) before the certificate is built, because the number is
-part of the content the digest covers; it is marked *issued* with that digest once the
-files are written. A reserved number whose certificate failed stays void and is never
-handed out again. Triggers make both tables append-only.
+`Register` is what certification asks of a register; two keep one: this module's SQLite
+file (`CertificateRegister`, for a bench with an SQLite session store) and the lab
+database's tables (`reports.lab_register.LabRegister`, for a PostgreSQL store, shared by
+every bench of the lab). Both hand out the same numbers the same way.
+
+The SQLite register is a small file (by default next to the session store, shared by every
+bench of a lab that points at it). A number is *reserved* in one ``BEGIN IMMEDIATE``
+transaction (so two processes never take the same one) before the certificate is built,
+because the number is part of the content the digest covers; it is marked *issued* with
+that digest once the files are written. A reserved number whose certificate failed stays
+void and is never handed out again. Triggers make both tables append-only.
 
 Versions (``PRAGMA user_version``): 0 the first; 1 adds ``issued.pdf_sha256`` (the SHA-256
 of the PDF issued, NULL for certificates issued before). A register is migrated when it is
@@ -19,6 +24,7 @@ import sqlite3
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 from reports.errors import RegisterError, ReportInputError
 
@@ -65,6 +71,47 @@ class Issued:
     pdf_sha256: str | None = None  # None: issued before the register recorded it
 
 
+class Register(Protocol):
+    """A certificate-number register: numbers reserved in a transaction (never the same
+    twice, a void one never handed out again), marked issued once, read back."""
+
+    #: where the register is, for messages (a file's path, a database's URL)
+    where: str
+
+    def reserve(self, lab: str, session: str, fit_revision: int) -> str:
+        """Take the lab's next number for a session's fit revision."""
+        ...
+
+    def mark_issued(self, number: str, content_sha256: str,
+                    pdf_sha256: str | None = None) -> None:
+        """Record that `number` went out with this content digest (and this PDF)."""
+        ...
+
+    def issued(self, number: str) -> Issued | None:
+        """What was issued under a number, or None."""
+        ...
+
+    def reserved(self, number: str) -> bool:
+        """True when the register handed out `number` (issued or void)."""
+        ...
+
+    def issued_for(self, session: str) -> list[Issued]:
+        """Every certificate issued for a session (by uid), oldest first."""
+        ...
+
+    def close(self) -> None:
+        """Let the register go."""
+        ...
+
+
+def check_lab_code(lab: str) -> None:
+    """Refuse a lab code a certificate number cannot start with."""
+    if not _LAB_CODE.match(lab):
+        raise ReportInputError(
+            f"lab code {lab!r}: expected 1-16 upper-case letters, digits or '-'"
+        )
+
+
 def format_number(lab: str, seq: int) -> str:
     """The certificate number of a lab's seq-th certificate, e.g. ``BSCL-000042``."""
     return f"{lab}-{seq:06d}"
@@ -80,6 +127,7 @@ class CertificateRegister:
 
     def __init__(self, path: str | Path, timeout: float = 10.0, readonly: bool = False) -> None:
         self.path = Path(path)
+        self.where = str(self.path)
         self.readonly = readonly
         try:
             if readonly:  # verify: never creates, migrates or writes a register
@@ -132,10 +180,7 @@ class CertificateRegister:
 
     def reserve(self, lab: str, session: str, fit_revision: int) -> str:
         """Take the lab's next number for a session's fit revision."""
-        if not _LAB_CODE.match(lab):
-            raise ReportInputError(
-                f"lab code {lab!r}: expected 1-16 upper-case letters, digits or '-'"
-            )
+        check_lab_code(lab)
         try:
             self._db.execute("BEGIN IMMEDIATE")
             try:
@@ -200,3 +245,7 @@ class CertificateRegister:
 
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+if TYPE_CHECKING:  # mypy checks that the file register is a complete `Register`
+    _conforms: Register = CertificateRegister("certificates.sqlite")

@@ -14,7 +14,8 @@ from calibration.reference import FieldReference
 from calibration.synthetic import Noise, SyntheticProbe, random_truth
 from procedures.analysis import analyse
 from procedures.bench import sim_bench
-from procedures.store import ReadingRow, SessionStore
+from procedures.store import ReadingRow
+from procedures.store.select import open_store
 
 LAB_TOML = """\
 [lab]
@@ -48,7 +49,7 @@ def write_lab(folder: Path) -> Path:
 
 
 def record_session(
-    db: Path,
+    db: Path | str,
     *,
     seed: int = 1,
     per_attitude: int = 5,
@@ -59,7 +60,8 @@ def record_session(
     fits: int = 1,
     key_prefix: str = "",
 ) -> int:
-    """Record a simulated session (36 fit + n_verify held-out attitudes) and fit it."""
+    """Record a simulated session (36 fit + n_verify held-out attitudes) and fit it, in
+    the store `db` names (an SQLite file or a postgresql:// URL)."""
     rng = np.random.default_rng(seed)
     bench = sim_bench()
     ref = FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
@@ -70,7 +72,8 @@ def record_session(
             for i, row in enumerate(standard_36())]
     plan += [(f"{key_prefix}verify-{i}", "verify", *map(float, row))
              for i, row in enumerate(heldout_36()[:n_verify])]
-    with SessionStore(db) as store:
+    store = open_store(db)
+    try:
         sid = store.create_session(
             operator="A. Operator", unit_serial=serial, probe_model=model, probe_serial=serial,
             probe_firmware="2.4.1", bench_id=bench.id, bench=bench.to_dict(),
@@ -96,4 +99,6 @@ def record_session(
         for n in range(fits):
             analyse(store, sid, robust=None if n == 0 else "huber",
                     reason="run" if n == 0 else "refit")
+    finally:
+        store.close()
     return sid

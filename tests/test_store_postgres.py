@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from procedures.errors import StoreError
 from procedures.store import MIGRATIONS, ReadingRow, SessionStore
+from procedures.store.pg_schema import PG_MIGRATIONS, PG_ONLY
 from procedures.store.postgres import PostgresStore
 from tests.test_store_cli_faults import magbench, one_error_line
 from tests.test_store_digest import record
@@ -45,7 +46,10 @@ def test_schema_has_the_sqlite_versions_and_refuses_a_newer_one(pg_url):
     with psycopg.connect(pg_url, autocommit=True) as conn:
         rows = conn.execute("SELECT version, description FROM schema_migrations "
                             "ORDER BY version").fetchall()
-        assert rows == [(v, d) for v, d, _ in MIGRATIONS]
+        # every SQLite version, and the lab database's own (the certificate register)
+        assert rows == [(v, d) for v, d, _ in PG_MIGRATIONS]
+        assert set(rows) >= {(v, d) for v, d, _ in MIGRATIONS}
+        assert {v for v, _ in rows} - {v for v, _, _ in MIGRATIONS} == set(PG_ONLY)
         conn.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x')")
     with pytest.raises(StoreError, match="schema version 99.*upgrade magbench"):
         PostgresStore(pg_url)

@@ -5,8 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from app.commands._store_args import file_store
-from procedures.store.select import db_arg
+from procedures.store.select import db_arg, resolve_db
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -26,10 +25,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "     could not be checked (each is named)",
     )
     p.add_argument("certificate", type=Path, metavar="CERT.json")
-    p.add_argument("--db", type=db_arg, default=None, help="session store file")
+    p.add_argument("--db", type=db_arg, default=None, metavar="PATH|URL",
+                   help="session store: an SQLite file or a postgresql:// URL")
     p.add_argument("--register", type=Path, default=None, metavar="FILE",
-                   help="certificate-number register (default: certificates.sqlite next to "
-                   "the session store)")
+                   help="certificate-number register file (default: certificates.sqlite "
+                   "next to an SQLite store; with a PostgreSQL store the lab register in "
+                   "its database, or the file a bench issued from before it moved there)")
     p.add_argument("--pdf", type=Path, default=None, metavar="FILE",
                    help="the certificate's PDF (default: the .pdf next to CERT.json)")
     p.set_defaults(func=run)
@@ -39,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     """Print what was checked; the exit code says intact, altered or not fully checked."""
     from procedures.certify import check
 
-    rep = check(args.certificate, file_store(args.db, "verify"), args.register,
+    rep = check(args.certificate, resolve_db(args.db), args.register,
                 pdf_path=args.pdf)
     print(f"{rep.number}: {rep.verdict}")
     for line in rep.altered:

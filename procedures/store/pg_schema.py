@@ -1,4 +1,5 @@
-"""The session store's schema in PostgreSQL's dialect: the same versions as `MIGRATIONS`.
+"""The session store's schema in PostgreSQL's dialect: the same versions as `MIGRATIONS`,
+and the lab database's own (`PG_ONLY`: the lab-wide certificate register).
 
 A migration's version and description come from `procedures.store.migrations`; only the SQL
 differs: identity columns for SQLite's INTEGER PRIMARY KEY, DOUBLE PRECISION for SQLite's
@@ -148,17 +149,70 @@ _V3: list[str] = [
 ]
 
 
-# The statements of each version, by version; the list of versions is MIGRATIONS'.
+# v4 (the lab database only): the lab-wide certificate register, and the ids a copied
+# session's attempts and readings had in the store they were recorded in.
+#
+# The register is the SQLite register file's two tables (reports.lab_register: a
+# reservation holds an advisory lock per lab, so benches reserving at once are served one
+# after the other). A number is reserved in certificate_numbers and *issued* by a row in
+# certificate_issued, so the reserved -> issued transition is an INSERT and both tables
+# are append-only like the others: a void reservation stays in certificate_numbers, and
+# MAX(seq) + 1 never hands it out again.
+#
+# origin_id: NULL for a row recorded here (its id is the one the raw digest holds); for a
+# row `db copy` brought from a bench's store, the id it had there. The raw digest
+# (magbench-raw-v1) holds attempt and reading ids, which a second bench's store numbers
+# from 1 as the first bench's did: the copy takes new ids here and keeps the old ones in
+# origin_id, so every digest stays what its certificates state (docs/procedures.md,
+# "Moving a bench onto the lab database"). attempt_done's first/last_reading_id are in the
+# ids the readings were recorded with, like the digest's.
+_V4: list[str] = [
+    """CREATE TABLE certificate_numbers (
+    lab TEXT NOT NULL,
+    seq BIGINT NOT NULL CHECK (seq > 0),
+    number TEXT NOT NULL UNIQUE,
+    session TEXT NOT NULL,
+    fit_revision INTEGER NOT NULL,
+    reserved_at TEXT NOT NULL,
+    PRIMARY KEY (lab, seq)
+)""",
+    "CREATE INDEX certificate_numbers_session ON certificate_numbers(session, lab, seq)",
+    """CREATE TABLE certificate_issued (
+    number TEXT PRIMARY KEY REFERENCES certificate_numbers(number),
+    content_sha256 TEXT NOT NULL,
+    issued_at TEXT NOT NULL,
+    pdf_sha256 TEXT
+)""",
+    "ALTER TABLE attempts ADD COLUMN origin_id BIGINT",
+    "ALTER TABLE readings ADD COLUMN origin_id BIGINT",
+]
+
+#: the lab register's tables (append-only like the session tables)
+REGISTER_TABLES = ("certificate_numbers", "certificate_issued")
+
+# The statements of each version, by version: every version of MIGRATIONS (the same
+# tables on both backends), and the lab database's own (PG_ONLY, with no SQLite
+# counterpart: an SQLite store's register is the file beside it, and nothing is ever
+# copied into an SQLite store). One numbering: SQLite's next migration is 5.
+PG_ONLY: dict[int, tuple[str, list[str]]] = {
+    4: ("the lab's certificate register; the origin ids of copied attempts and readings",
+        _V4 + _append_only(REGISTER_TABLES)),
+}
 PG_SQL: dict[int, list[str]] = {
     1: _V1 + _append_only(_V1_TABLES),
     2: _V2 + _append_only(("session_files",)),
     3: _V3 + _append_only(("plateaus", "plan_plateau")),
+    **{v: sql for v, (_, sql) in PG_ONLY.items()},
 }
 
-PG_MIGRATIONS: list[tuple[int, str, list[str]]] = [
-    (version, description, PG_SQL[version]) for version, description, _ in MIGRATIONS
-]
+PG_MIGRATIONS: list[tuple[int, str, list[str]]] = sorted(
+    [(version, description, PG_SQL[version]) for version, description, _ in MIGRATIONS]
+    + [(version, description, sql) for version, (description, sql) in PG_ONLY.items()]
+)
 
-# A migration added to MIGRATIONS without its PostgreSQL SQL must not import silently.
-if set(PG_SQL) != {v for v, _, _ in MIGRATIONS}:  # pragma: no cover - a developer's slip
-    raise RuntimeError("pg_schema.PG_SQL must give SQL for every version in MIGRATIONS")
+# A migration added to MIGRATIONS without its PostgreSQL SQL, or under a number the lab
+# database already gave its own, must not import silently.
+_SHARED = {v for v, _, _ in MIGRATIONS}
+if set(PG_SQL) != _SHARED | set(PG_ONLY) or _SHARED & set(PG_ONLY):  # pragma: no cover
+    raise RuntimeError("pg_schema.PG_SQL must give SQL for every version in MIGRATIONS, "
+                       "and MIGRATIONS must not reuse a PG_ONLY version (take the next)")
