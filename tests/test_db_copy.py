@@ -7,7 +7,9 @@ from __future__ import annotations
 import re
 
 import psycopg
+import pytest
 
+from procedures.errors import StoreError
 from procedures.store import SessionStore
 from procedures.store.postgres import PostgresStore
 from tests.test_store_cli_faults import magbench, one_error_line
@@ -113,27 +115,34 @@ def test_a_bad_destination_is_one_line(tmp_path, pg_url):
     assert "give the bench's SQLite store file" in line
 
 
-def test_a_second_bench_whose_ids_are_taken_is_refused_in_one_line(tmp_path, pg_url):
-    # The digest holds the attempt and reading ids, so a copy keeps them; a second bench's
-    # file numbers its attempts from 1 too, which the first bench's copy already holds.
+def test_a_second_bench_whose_ids_are_taken_here_is_copied_with_its_digests(tmp_path, pg_url):
+    # The digest holds the attempt and reading ids; a second bench's file numbers them from
+    # 1 too, which the first bench's copy already holds: the copy renumbers them here and
+    # keeps the bench's as origin ids, which the digest uses.
     a, b = tmp_path / "a.sqlite", tmp_path / "b.sqlite"
     bench_store(a, n=1)
-    bench_store(b, n=1)
+    bench_store(b, n=2)
     assert magbench("db", "copy", str(a), "--to", pg_url).returncode == 0
-    line = one_error_line(magbench("db", "copy", str(b), "--to", pg_url))
-    assert "ids are already used here" in line
+    r = magbench("db", "copy", str(b), "--to", pg_url)
+    assert r.returncode == 0, r.stderr
+    assert summary(r.stdout) == (2, 0)
+    with SessionStore(b, create=False) as src, PostgresStore(pg_url, create=False) as dst:
+        uids = dst.session_uids()
+        for sid in src.session_ids():
+            new = uids[src.session(sid).uid]
+            assert dst.raw_digest(new) == src.raw_digest(sid)
+            assert [(t, k, d) for t, k, _, d in dst.events(new)] == [
+                (t, k, d) for t, k, _, d in src.events(sid)]
 
 
 def test_a_refusal_midway_writes_none_of_the_sessions(tmp_path, pg_url):
-    # The lab database already holds a session recorded there whose attempt ids (4..6)
-    # are those of the bench's second session; the first (1..3) is free.
+    # The second session of the bench is already in the lab database: copying both in one
+    # call is refused at the second, and the first (free) is not written either.
     path = tmp_path / "bench.sqlite"
-    bench_store(path, n=2)
-    with PostgresStore(pg_url) as dst, psycopg.connect(pg_url, autocommit=True) as conn:
-        conn.execute("SELECT setval(pg_get_serial_sequence('attempts', 'id'), 3)")
-        conn.execute("SELECT setval(pg_get_serial_sequence('readings', 'id'), 1000)")
-        record(dst, unit="SN-lab")
-    before = row_counts(pg_url)
-    line = one_error_line(magbench("db", "copy", str(path), "--to", pg_url))
-    assert "its attempts ids are already used here" in line
-    assert row_counts(pg_url) == before  # not even the first session, whose ids were free
+    ids = bench_store(path, n=2)
+    with SessionStore(path, create=False) as src, PostgresStore(pg_url) as dst:
+        dst.copy_sessions(src, [ids[1]])
+        before = row_counts(pg_url)
+        with pytest.raises(StoreError, match="it is already here"):
+            dst.copy_sessions(src, ids)
+    assert row_counts(pg_url) == before

@@ -77,12 +77,14 @@ def test_a_session_copied_from_sqlite_has_the_same_digest(tmp_path, pg_url):
         dst.copy_session(src, sid)
     assert "\n" not in str(exc.value)
     assert dst.session_ids() == [new]
-    # another session whose attempt and reading ids are taken here is refused, saying so
+    # another session whose attempt and reading ids are taken here (attempt 4 was just
+    # recorded) is copied under new ids, digested with the ones it was recorded with
     other = record(src)
-    assert src.raw_data(other).attempts[0].attempt_id == 4  # the id recorded above
-    with pytest.raises(StoreError, match="its attempts ids are already used here"):
-        dst.copy_session(src, other)
-    assert dst.session_ids() == [new]
+    assert src.raw_data(other).attempts[0].attempt_id == 4
+    copied = dst.copy_session(src, other)
+    assert list(dst.raw_lines(copied)) == list(src.raw_lines(other))
+    assert dst.readings_fingerprint(copied) == src.readings_fingerprint(other)
+    assert dst.session_ids() == [new, copied]
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False)

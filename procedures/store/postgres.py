@@ -51,6 +51,13 @@ _LOCK_CLASS = 0x6D616762
 _MIGRATION_LOCK = 0
 
 _CONNECT_TIMEOUT_S = 10
+
+# The id the raw digest holds for an attempt or a reading: the one it was recorded with
+# (origin_id, kept by `db copy` from a bench's store), else its id here (pg_schema, v4).
+# Rows are still read in their order here, which a copy made that of the source.
+_READING_ID = "COALESCE(origin_id, id)"
+_READING_ID_R = "COALESCE(r.origin_id, r.id)"
+_ATTEMPT_ID_A = "COALESCE(a.origin_id, a.id)"
 _LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
 
 
@@ -369,7 +376,8 @@ class PostgresStore:
                      first_reading_id: int, last_reading_id: int) -> None:
         db.execute(
             "INSERT INTO attempt_done SELECT %s, %s, %s, %s, %s, %s, %s, %s, COUNT(*) "
-            "FROM readings WHERE attempt_id=%s AND phase='acquire' AND id BETWEEN %s AND %s",
+            f"FROM readings WHERE attempt_id=%s AND phase='acquire' AND {_READING_ID} "
+            "BETWEEN %s AND %s",
             (attempt_id, done_at, *map(float, actual), json.dumps(settle, sort_keys=True),
              first_reading_id, last_reading_id, attempt_id, first_reading_id,
              last_reading_id))
@@ -400,9 +408,10 @@ class PostgresStore:
         """Copy one session from another store, row by row through the Store interface,
         in one transaction; returns its id here.
 
-        The uid, times and the attempt and reading ids are kept, so the raw digest (which
-        holds them) is the same and the session's certificates still verify; ids already
-        used here are refused with one line. The completion time of an attempt is not part
+        The uid and times are kept; attempts and readings take new ids here and keep the
+        ids they were recorded with as their origin ids, which the raw digest holds: the
+        digest is the same and the session's certificates still verify, whichever bench's
+        sessions the database already holds. The completion time of an attempt is not part
         of the interface: the copy records the time of the attempt's last reading.
         """
         return self.copy_sessions(source, [session_id])[0]
@@ -410,77 +419,82 @@ class PostgresStore:
     def copy_sessions(self, source: Store, session_ids: Sequence[int]) -> list[int]:
         """Copy several sessions as `copy_session` does, all in one transaction: each
         copy's raw digest is compared with the source's before the commit, and any
-        refusal (a clash, a digest that differs, the server gone) writes none of them.
-        Returns their ids here, in the order given."""
+        refusal (a uid already here, a digest that differs, the server gone) writes none
+        of them. Returns their ids here, in the order given."""
         new: list[int] = []
         with self._tx() as db:
             for session_id in session_ids:
                 raw = source.raw_data(session_id)
-                done = {d.attempt_id: d for d in source.done(session_id).values()}
-                self._check_free(db, raw)
-                try:
-                    with db.transaction():  # a savepoint: a clash says which, in one line
-                        sid = self._insert_copy(db, source, session_id, raw, done)
-                except pgerrors.UniqueViolation as exc:
-                    clash = ("it is already here"
-                             if exc.diag.constraint_name == "sessions_uid_key"
-                             else f"its {exc.diag.table_name or 'row'} ids are already used "
-                                  "here")
-                    raise StoreError(f"session store {self.url}: cannot copy session "
-                                     f"{raw.session.uid[:12]}: {clash}") from None
+                where = (f"session store {self.url}: cannot copy session "
+                         f"{raw.session.uid[:12]}")
+                # asked first, not left to the unique index: a violation inside psycopg's
+                # pipelined executemany also logs a second line to stderr
+                if db.execute("SELECT 1 FROM sessions WHERE uid = %s",
+                              (raw.session.uid,)).fetchone():
+                    raise StoreError(f"{where}: it is already here")
+                sid = self._insert_copy(db, source, session_id, raw)
                 # read back in the same transaction: a copy that differs is never committed
                 if self.raw_digest(sid) != digest.raw_digest(raw):
                     raise StoreError(f"session store {self.url}: the copy of session "
                                      f"{raw.session.uid[:12]} has another raw-data digest "
                                      "than the source's; nothing was copied")
                 new.append(sid)
-            for table in ("sessions", "attempts", "readings", "events", "fits"):
-                db.execute(f"SELECT setval(pg_get_serial_sequence('{table}', 'id'), "
-                           f"GREATEST((SELECT MAX(id) FROM {table}), 1))")
         return new
 
-    def _check_free(self, db: psycopg.Connection[Any], raw: RawData) -> None:
-        """Refuse, before inserting, a session whose uid, attempt or reading ids are taken
-        here (asked first, not left to the unique index: a violation inside psycopg's
-        pipelined executemany also logs a second line to stderr)."""
-        where = f"session store {self.url}: cannot copy session {raw.session.uid[:12]}"
-        if db.execute("SELECT 1 FROM sessions WHERE uid = %s", (raw.session.uid,)).fetchone():
-            raise StoreError(f"{where}: it is already here")
-        for table, ids in (("attempts", [a.attempt_id for a in raw.attempts]),
-                           ("readings", [r.id for r in raw.readings])):
-            if ids and db.execute(f"SELECT 1 FROM {table} WHERE id = ANY(%s) LIMIT 1",
-                                  (ids,)).fetchone():
-                raise StoreError(f"{where}: its {table} ids are already used here")
+    @staticmethod
+    def _new_ids(db: psycopg.Connection[Any], table: str, n: int) -> list[int]:
+        """`n` fresh ids of `table`, ascending (so rows keep their order here)."""
+        if n == 0:
+            return []
+        return sorted(int(x[0]) for x in db.execute(
+            f"SELECT nextval(pg_get_serial_sequence('{table}', 'id')) "
+            "FROM generate_series(1, %s)", (n,)))
 
     def _insert_copy(self, db: psycopg.Connection[Any], source: Store, session_id: int,
-                     raw: RawData, done: dict[int, AttemptDone]) -> int:
+                     raw: RawData) -> int:
         sid = self._insert_session(db, raw.session, raw.plan, source.session_files(session_id),
                                    raw.plateaus)
+        # The source's own attempt ids (what its events and done records name) in the same
+        # order as the raw data's (the ids recorded with, which a PostgreSQL source may
+        # hold as origin ids): both are in the source's id order.
+        native = [a for a, _, _ in source.attempts(session_id)]
+        if len(native) != len(raw.attempts):
+            raise StoreError(f"session store {self.url}: cannot copy session "
+                             f"{raw.session.uid[:12]}: its attempts changed while copying")
+        attempt_ids = self._new_ids(db, "attempts", len(raw.attempts))
+        here = dict(zip(native, attempt_ids, strict=True))
+        by_origin = {a.attempt_id: new for a, new in zip(raw.attempts, attempt_ids,
+                                                         strict=True)}
+        reading_ids = self._new_ids(db, "readings", len(raw.readings))
         last_time: dict[int, float] = {}
         for r in raw.readings:
             last_time[r.attempt_id] = r.reading.host_time
         with db.cursor() as cur:
             if raw.attempts:
                 cur.executemany(
-                    "INSERT INTO attempts (id, session_id, plan_idx, started_at) "
-                    "VALUES (%s,%s,%s,%s)",
-                    [(a.attempt_id, sid, a.plan_idx, a.started_at) for a in raw.attempts])
+                    "INSERT INTO attempts (id, session_id, plan_idx, started_at, origin_id) "
+                    "VALUES (%s,%s,%s,%s,%s)",
+                    [(new, sid, a.plan_idx, a.started_at, a.attempt_id)
+                     for a, new in zip(raw.attempts, attempt_ids, strict=True)])
             if raw.readings:
                 cur.executemany(
                     "INSERT INTO readings (id, attempt_id, phase, host_time, seq, t_ms, mx, my, "
-                    "mz, ax, ay, az, temp_c) VALUES (%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s)",
-                    [(r.id, r.attempt_id, r.phase, r.reading.host_time, r.reading.seq,
-                      r.reading.t_ms, *r.reading.mag, *r.reading.acc, r.reading.temp_c)
-                     for r in raw.readings])
-        for a in raw.attempts:
-            if a.attempt_id in done:
-                d = done[a.attempt_id]
-                self._insert_done(db, d.attempt_id, last_time.get(a.attempt_id, a.started_at),
-                                  d.actual, d.settle, d.first_reading_id, d.last_reading_id)
+                    "mz, ax, ay, az, temp_c, origin_id) "
+                    "VALUES (%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s,%s)",
+                    [(new, by_origin[r.attempt_id], r.phase, r.reading.host_time,
+                      r.reading.seq, r.reading.t_ms, *r.reading.mag, *r.reading.acc,
+                      r.reading.temp_c, r.id)
+                     for r, new in zip(raw.readings, reading_ids, strict=True)])
+        # first/last_reading_id are in the ids the readings were recorded with (as here)
+        for d in sorted(source.done(session_id).values(), key=lambda d: d.attempt_id):
+            a = raw.attempts[native.index(d.attempt_id)]
+            self._insert_done(db, here[d.attempt_id], last_time.get(a.attempt_id, a.started_at),
+                              d.actual, d.settle, d.first_reading_id, d.last_reading_id)
         for t, kind, attempt_id, data in source.events(session_id):
             db.execute("INSERT INTO events (session_id, host_time, kind, attempt_id, data_json) "
                        "VALUES (%s,%s,%s,%s,%s)",
-                       (sid, t, kind, attempt_id, json.dumps(data, sort_keys=True)))
+                       (sid, t, kind, None if attempt_id is None else here[attempt_id],
+                        json.dumps(data, sort_keys=True)))
         for f in source.fits(session_id):
             self._insert_fit(db, sid, f)
         return sid
@@ -582,7 +596,8 @@ class PostgresStore:
         for idx, d in sorted(self.done(session_id).items()):
             rows = self._query(
                 "SELECT host_time, seq, t_ms, mx, my, mz, ax, ay, az, temp_c FROM readings "
-                "WHERE attempt_id=%s AND phase='acquire' AND id BETWEEN %s AND %s ORDER BY id",
+                f"WHERE attempt_id=%s AND phase='acquire' AND {_READING_ID} BETWEEN %s AND %s "
+                "ORDER BY id",
                 (d.attempt_id, d.first_reading_id, d.last_reading_id))
             out.append((plan[idx], d, [
                 ReadingRow(r[0], int(r[1]), int(r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]),
@@ -602,8 +617,8 @@ class PostgresStore:
             int(row[0]): hashlib.sha256(repr(tuple(
                 int(v) if isinstance(v, int) else v for v in row)).encode()).hexdigest()[:16]
             for row in self._query(
-                "SELECT r.id, r.attempt_id, r.phase, r.host_time, r.seq, r.t_ms, "
-                "r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
+                f"SELECT {_READING_ID_R}, {_ATTEMPT_ID_A}, r.phase, r.host_time, r.seq, "
+                "r.t_ms, r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
                 "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
                 "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
         }
@@ -648,8 +663,9 @@ class PostgresStore:
                 last_reading_id=None if r[7] is None else int(r[7]),
                 n_readings=None if r[8] is None else int(r[8]))
             for r in self._query(
-                "SELECT a.id, a.plan_idx, a.started_at, d.actual_alpha_deg, d.actual_theta_deg, "
-                "d.actual_phi_deg, d.first_reading_id, d.last_reading_id, d.n_readings "
+                f"SELECT {_ATTEMPT_ID_A}, a.plan_idx, a.started_at, d.actual_alpha_deg, "
+                "d.actual_theta_deg, d.actual_phi_deg, d.first_reading_id, d.last_reading_id, "
+                "d.n_readings "
                 "FROM attempts a LEFT JOIN attempt_done d ON d.attempt_id = a.id "
                 "WHERE a.session_id=%s ORDER BY a.id", (session_id,))
         ]
@@ -658,8 +674,8 @@ class PostgresStore:
                 float(r[3]), int(r[4]), int(r[5]), (float(r[6]), float(r[7]), float(r[8])),
                 (float(r[9]), float(r[10]), float(r[11])), float(r[12])))
             for r in self._query(
-                "SELECT r.id, r.attempt_id, r.phase, r.host_time, r.seq, r.t_ms, "
-                "r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
+                f"SELECT {_READING_ID_R}, {_ATTEMPT_ID_A}, r.phase, r.host_time, r.seq, "
+                "r.t_ms, r.mx, r.my, r.mz, r.ax, r.ay, r.az, r.temp_c "
                 "FROM readings r JOIN attempts a ON a.id = r.attempt_id "
                 "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
         ]
