@@ -12,6 +12,7 @@ import sys
 
 import psycopg
 import pytest
+from cert_sessions import write_lab
 
 from procedures.preflight import store_check
 from procedures.store.postgres import PostgresStore
@@ -92,14 +93,26 @@ def test_the_pre_flight_store_check_names_the_database(pg_url):
     assert not bad.ok and "wrong user name or password" in bad.detail
 
 
-@pytest.mark.parametrize("command", [["certificate", "1", "--out", "OUT"],
-                                     ["verify", "CERT.json"], ["gui"]])
+@pytest.mark.parametrize("command", [["gui"]])
 def test_file_only_commands_refuse_a_database_in_one_line_without_its_password(
         tmp_path, pg_url, command):
-    args = [a.replace("OUT", str(tmp_path / "out")).replace("CERT.json",
-                                                           str(tmp_path / "c.json"))
-            for a in command]
-    line = one_error_line(magbench(*args, "--db", pg_url))
+    line = one_error_line(magbench(*command, "--db", pg_url))
     assert "is a PostgreSQL database" in line and "SQLite store file only" in line
     assert "magbench-test" not in line  # the password
     assert list(tmp_path.iterdir()) == []  # nothing made, no 'postgresql:' folder
+
+
+def test_certificate_and_verify_on_a_database_with_wrong_credentials_are_one_line(
+        tmp_path, pg_url):
+    PostgresStore(pg_url).close()
+    lab = write_lab(tmp_path)
+    cert = tmp_path / "c.json"
+    for args in (["certificate", "1", "--lab", str(lab), "--out", str(tmp_path / "out")],
+                 ["verify", str(cert)]):
+        if args[0] == "verify":
+            cert.write_text("{}")
+        line = one_error_line(magbench(*args, "--db", with_password(pg_url, "wrong")))
+        assert "magbench-test" not in line and ":wrong@" not in line  # no password
+        if args[0] == "certificate":
+            assert "wrong user name or password" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json", "lab.toml"]
