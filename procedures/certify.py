@@ -425,6 +425,19 @@ def open_register(db: str | Path, store: Store, register_path: Path | None = Non
                                         readonly=readonly)
 
 
+def import_register(url: str, where: str, register_path: Path) -> tuple[int, int, int]:
+    """Bring a bench's register file into the lab register of the database at `url`
+    (`magbench db copy`): (numbers added, issue records added, entries already there).
+    The file is only read; a second import adds nothing."""
+    from reports.lab_register import LabRegister  # psycopg only when asked for
+
+    with register.CertificateRegister(register_path, readonly=True) as bench:
+        entries = bench.entries()
+    with LabRegister(url, where) as lab:
+        got = lab.import_entries(entries, str(Path(register_path).resolve()))
+    return got.numbers, got.issued, got.already_there
+
+
 def issue(
     db: str | Path,
     session: str | int,
@@ -614,8 +627,9 @@ def _check_register(rep: CheckReport, cert: Mapping[str, Any], db: str | Path, s
         return None
     with contextlib.closing(open_register(db, store, register_path, readonly=True)) as reg:
         reg_path = reg.where
-        known = reg.issued(number)
-        reserved = known is not None or reg.reserved(number)
+        uid = cert["certificate"]["session"]
+        known = reg.issued(number, uid)
+        reserved = known is not None or reg.reserved(number, uid)
     if known is None and reserved:
         rep.altered.append(f"{number} was reserved but never issued by the register "
                            f"{reg_path} (its issue failed: the number is void)")

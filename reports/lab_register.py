@@ -17,6 +17,8 @@ bench role may change).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
@@ -24,7 +26,7 @@ import psycopg
 from psycopg import errors as pgerrors
 
 from reports.errors import RegisterError
-from reports.register import Issued, Register, check_lab_code, format_number
+from reports.register import Entry, Issued, Register, check_lab_code, format_number
 
 # The first key of the register's advisory lock ('magr'; the store's are 'magb'); the
 # second is hashtext(lab): two labs sharing a hash only wait for each other.
@@ -33,6 +35,20 @@ _LOCK_CLASS = 0x6D616772
 _SELECT = ("SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at, "
            "i.pdf_sha256 FROM certificate_issued i "
            "JOIN certificate_numbers n ON n.number = i.number ")
+# What db copy brought from benches' register files (the same columns)
+_SELECT_IMPORTED = (
+    "SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at, "
+    "i.pdf_sha256 FROM certificate_imported_issued i JOIN certificate_imported n "
+    "ON n.number = i.number AND n.session = i.session ")
+
+
+@dataclass(frozen=True)
+class Imported:
+    """What `import_entries` added: numbers and issue records new to the lab register."""
+
+    numbers: int
+    issued: int
+    already_there: int
 
 
 def _now() -> str:
@@ -99,9 +115,11 @@ class LabRegister:
             with self._db.transaction():
                 self._db.execute("SELECT pg_advisory_xact_lock(%s, hashtext(%s))",
                                  (_LOCK_CLASS, lab))
+                # after every number the lab gave out, here or from a bench's file
                 row = self._db.execute(
-                    "SELECT COALESCE(MAX(seq), 0) + 1 FROM certificate_numbers WHERE lab=%s",
-                    (lab,)).fetchone()
+                    "SELECT GREATEST((SELECT MAX(seq) FROM certificate_numbers WHERE lab=%s), "
+                    "(SELECT MAX(seq) FROM certificate_imported WHERE lab=%s), 0) + 1",
+                    (lab, lab)).fetchone()
                 seq = int(row[0])  # type: ignore[index]
                 number = format_number(lab, seq)
                 self._db.execute(
@@ -128,20 +146,61 @@ class LabRegister:
         except psycopg.Error as exc:
             raise self._fault(exc) from None
 
-    def issued(self, number: str) -> Issued | None:
-        """What was issued under a number, or None."""
-        rows = self._query(_SELECT + "WHERE i.number=%s", (number,))
-        return _issued(rows[0]) if rows else None
+    def issued(self, number: str, session: str | None = None) -> Issued | None:
+        """What was issued under a number, or None: the lab's own, else one brought from
+        a bench's file; where a number went out more than once, the one of `session`."""
+        rows = [_issued(r) for r in self._query(_SELECT + "WHERE i.number=%s", (number,))]
+        rows += [_issued(r) for r in self._query(_SELECT_IMPORTED + "WHERE i.number=%s",
+                                                 (number,))]
+        found = [r for r in rows if r.session == session] or rows
+        return found[0] if found else None
 
-    def reserved(self, number: str) -> bool:
-        """True when the register handed out `number` (issued or void)."""
-        return bool(self._query("SELECT 1 FROM certificate_numbers WHERE number=%s",
-                                (number,)))
+    def reserved(self, number: str, session: str | None = None) -> bool:
+        """True when the register handed out `number` (issued or void), here or in a
+        bench's file it holds."""
+        return bool(self._query(
+            "SELECT 1 FROM certificate_numbers WHERE number=%s UNION ALL "
+            "SELECT 1 FROM certificate_imported WHERE number=%s AND "
+            "(%s::text IS NULL OR session=%s)", (number, number, session, session)))
 
     def issued_for(self, session: str) -> list[Issued]:
-        """Every certificate issued for a session, oldest first."""
-        return [_issued(r) for r in self._query(
-            _SELECT + "WHERE n.session=%s ORDER BY n.lab, n.seq", (session,))]
+        """Every certificate issued for a session (here or from its bench's file), oldest
+        first."""
+        rows = self._query(
+            f"SELECT * FROM ({_SELECT} WHERE n.session=%s UNION ALL "
+            f"{_SELECT_IMPORTED} WHERE n.session=%s) AS c ORDER BY issued_at, number",
+            (session, session))
+        return [_issued(r) for r in rows]
+
+    def import_entries(self, entries: Iterable[Entry], source: str) -> Imported:
+        """Bring a bench's register file's numbers and issue records in (`magbench db
+        copy`), in one transaction; what is already here is left alone, so a second
+        import adds nothing. `source` names the file."""
+        numbers = issued = seen = 0
+        try:
+            with self._db.transaction():
+                for e in entries:
+                    cur = self._db.execute(
+                        "INSERT INTO certificate_imported (number, session, lab, seq, "
+                        "fit_revision, reserved_at, register, imported_at) VALUES "
+                        "(%s,%s,%s,%s,%s,%s,%s,%s) ON CONFLICT DO NOTHING",
+                        (e.number, e.session, e.lab, e.seq, e.fit_revision, e.reserved_at,
+                         source, _now()))
+                    numbers += cur.rowcount
+                    added = cur.rowcount
+                    if e.issued is not None:
+                        cur = self._db.execute(
+                            "INSERT INTO certificate_imported_issued (number, session, "
+                            "content_sha256, issued_at, pdf_sha256) VALUES (%s,%s,%s,%s,%s) "
+                            "ON CONFLICT DO NOTHING",
+                            (e.number, e.session, e.issued.content_sha256,
+                             e.issued.issued_at, e.issued.pdf_sha256))
+                        issued += cur.rowcount
+                        added += cur.rowcount
+                    seen += not added
+        except psycopg.Error as exc:
+            raise self._fault(exc) from None
+        return Imported(numbers, issued, seen)
 
 
 if TYPE_CHECKING:  # mypy checks that the lab register is a complete `Register`

@@ -71,6 +71,19 @@ class Issued:
     pdf_sha256: str | None = None  # None: issued before the register recorded it
 
 
+@dataclass(frozen=True)
+class Entry:
+    """One number a register handed out, with its issue record (None: void or pending)."""
+
+    lab: str
+    seq: int
+    number: str
+    session: str
+    fit_revision: int
+    reserved_at: str
+    issued: Issued | None
+
+
 class Register(Protocol):
     """A certificate-number register: numbers reserved in a transaction (never the same
     twice, a void one never handed out again), marked issued once, read back."""
@@ -87,11 +100,13 @@ class Register(Protocol):
         """Record that `number` went out with this content digest (and this PDF)."""
         ...
 
-    def issued(self, number: str) -> Issued | None:
-        """What was issued under a number, or None."""
+    def issued(self, number: str, session: str | None = None) -> Issued | None:
+        """What was issued under a number, or None. `session` (a uid) picks the one of
+        that session where a number went out more than once (the lab register holding
+        two benches' files)."""
         ...
 
-    def reserved(self, number: str) -> bool:
+    def reserved(self, number: str, session: str | None = None) -> bool:
         """True when the register handed out `number` (issued or void)."""
         ...
 
@@ -218,8 +233,9 @@ class CertificateRegister:
         return ("SELECT n.number, n.session, n.fit_revision, i.content_sha256, i.issued_at, "
                 f"{pdf} FROM issued i JOIN numbers n ON n.number = i.number ")
 
-    def issued(self, number: str) -> Issued | None:
-        """What was issued under a number, or None."""
+    def issued(self, number: str, session: str | None = None) -> Issued | None:
+        """What was issued under a number, or None (a file never gives out a number
+        twice, so `session` is not needed to tell which)."""
         try:
             row = self._db.execute(self._select() + "WHERE i.number=?", (number,)).fetchone()
         except sqlite3.DatabaseError as exc:
@@ -227,7 +243,7 @@ class CertificateRegister:
         return None if row is None else Issued(row[0], row[1], int(row[2]), row[3], row[4],
                                                row[5])
 
-    def reserved(self, number: str) -> bool:
+    def reserved(self, number: str, session: str | None = None) -> bool:
         """True when the register handed out `number` (issued or void)."""
         try:
             row = self._db.execute("SELECT 1 FROM numbers WHERE number=?", (number,)).fetchone()
@@ -241,6 +257,21 @@ class CertificateRegister:
             self._select() + "WHERE n.session=? ORDER BY n.lab, n.seq", (session,)
         ).fetchall()
         return [Issued(r[0], r[1], int(r[2]), r[3], r[4], r[5]) for r in rows]
+
+    def entries(self) -> list[Entry]:
+        """Every number the file handed out, in order, with its issue record (what
+        `magbench db copy` brings into the lab register)."""
+        pdf = "i.pdf_sha256" if self._has_pdf() else "NULL"
+        try:
+            rows = self._db.execute(
+                "SELECT n.lab, n.seq, n.number, n.session, n.fit_revision, n.reserved_at, "
+                f"i.content_sha256, i.issued_at, {pdf} FROM numbers n "
+                "LEFT JOIN issued i ON i.number = n.number ORDER BY n.lab, n.seq").fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise RegisterError(f"certificate register {self.path}: {exc}") from None
+        return [Entry(r[0], int(r[1]), r[2], r[3], int(r[4]), r[5],
+                      None if r[6] is None else Issued(r[2], r[3], int(r[4]), r[6], r[7], r[8]))
+                for r in rows]
 
 
 def _now() -> str:

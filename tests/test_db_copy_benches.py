@@ -2,10 +2,12 @@
 sessions, certificates issued from each bench's own register) copied into one PostgreSQL
 database through `magbench db copy`. Each bench numbered its attempts and readings from 1,
 so the second copy used to be refused; the copies keep their digests, every certificate
-verifies against the lab database, and a second copy adds nothing."""
+verifies against the lab database (whose register received each bench's file), and a
+second copy adds nothing."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import psycopg
@@ -54,21 +56,46 @@ def test_two_benches_copied_into_one_lab_database_keep_digests_and_certificates(
         for db, _ in benches.values():
             for uid, d in digests(db).items():
                 assert lab.raw_digest(here[uid]) == d
-    for name, (db, certs) in benches.items():
+    # every certificate verifies against the lab database alone: its register holds both
+    # benches' numbers (the same TCL-000001 twice, told apart by the session)
+    for name, (_db, certs) in benches.items():
         for cert in certs:
-            r = magbench("verify", str(cert), "--db", pg_url, "--register",
-                         str(db.parent / "certificates.sqlite"), timeout=300)
+            r = magbench("verify", str(cert), "--db", pg_url, timeout=300)
             assert r.returncode == 0, (name, r.stdout, r.stderr)
             assert r.stdout.splitlines()[0].endswith(": intact")
             assert "raw-data digest matches" in r.stdout
+            assert "issued with this digest" in r.stdout
 
-    before = row_counts(pg_url)
+    before = row_counts(pg_url), register_counts(pg_url)
+    assert before[1] == {"certificate_imported": 4, "certificate_imported_issued": 4}
     for db, _ in benches.values():
         again = magbench("db", "copy", str(db), "--to", pg_url, timeout=300)
         assert again.returncode == 0, again.stderr
         assert summary(again.stdout) == (0, 2)
-    assert row_counts(pg_url) == before
-    assert before["sessions"] == 4 and set(before) == set(TABLES)
+        assert "0 numbers and 0 issue records added to the lab register, 2 already" in (
+            again.stdout)
+    assert (row_counts(pg_url), register_counts(pg_url)) == before
+    assert before[0]["sessions"] == 4 and set(before[0]) == set(TABLES)
+
+    # a new certificate of a copied session, issued on the lab database, takes a number
+    # none of the benches gave out, and replaces the one its bench issued
+    lab = write_lab(tmp_path)
+    first = benches["a"][1][0]
+    uid = json.loads(first.read_text())["certificate"]["session"]
+    r = magbench("certificate", uid, "--db", pg_url, "--lab", str(lab), "--out",
+                 str(tmp_path / "lab-certs"), timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("certificate TCL-000003:")
+    new = json.loads((tmp_path / "lab-certs" / "TCL-000003.json").read_text())
+    assert new["certificate"]["replaces"] == [first.stem]
+    ok = magbench("verify", str(tmp_path / "lab-certs" / "TCL-000003.json"), "--db", pg_url)
+    assert ok.returncode == 0, ok.stdout
+
+
+def register_counts(url: str) -> dict[str, int]:
+    with psycopg.connect(url, autocommit=True) as conn:
+        return {t: conn.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0]
+                for t in ("certificate_imported", "certificate_imported_issued")}
 
 
 def test_a_copied_session_keeps_its_ids_where_its_certificate_names_them(tmp_path, pg_url):

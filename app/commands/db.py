@@ -18,11 +18,17 @@ def register(subparsers: Any) -> None:
         description="Copy every session (with its fits and events) of an SQLite store into "
                     "a PostgreSQL database, checking each copy's raw-data digest. A second "
                     "copy adds nothing; a session in both with different data is refused "
-                    "and nothing is written. The SQLite file is only read. Certificates "
-                    "issued from the file stay in the register next to it.")
+                    "and nothing is written. The SQLite file is only read. The numbers and "
+                    "issue records of the bench's certificate register (certificates.sqlite "
+                    "next to the file, or --register) go into the lab register, so its "
+                    "certificates verify against the database and no new number repeats "
+                    "one of them.")
     c.add_argument("source", metavar="SQLITE_FILE", help="the bench's session store file")
     c.add_argument("--to", required=True, metavar="URL",
                    help="the lab database, a postgresql:// URL")
+    c.add_argument("--register", type=Path, default=None, metavar="FILE",
+                   help="the bench's certificate register (default: certificates.sqlite "
+                   "next to SQLITE_FILE, if there is one)")
     c.set_defaults(func=run_copy)
 
 
@@ -39,11 +45,19 @@ def run_copy(args: argparse.Namespace) -> int:
                         "URL; give the bench's SQLite store file")
     if not is_url(args.to):
         raise UserError(f"db copy: --to {args.to!r} is not a postgresql:// URL")
+    from procedures.certify import import_register
+    from reports.register import default_path
+
+    reg = args.register or default_path(Path(args.source))
+    if args.register is not None and not reg.is_file():
+        raise UserError(f"db copy: --register {reg}: no such file")
     source = SessionStore(Path(args.source), create=False)  # never created nor initialised
     try:
         dest = PostgresStore(args.to)
         try:
             report = copy_store(source, dest)
+            imported = (import_register(args.to, dest.identity, reg) if reg.is_file()
+                        else None)
         finally:
             dest.close()
     finally:
@@ -53,4 +67,8 @@ def run_copy(args: argparse.Namespace) -> int:
         print(f"session {s.source_id} ({s.uid[:UID_SHOWN]}): {what}, digest {s.digest[:12]}")
     print(f"copied {report.copied} sessions, {report.already_there} already there, "
           f"digests equal ({report.sessions_checked} checked)")
+    if imported is not None:
+        numbers, issued, there = imported
+        print(f"certificate register {reg}: {numbers} numbers and {issued} issue records "
+              f"added to the lab register, {there} already there")
     return 0

@@ -11,8 +11,8 @@ readings take new ids in the database and keep the ids they were recorded with, 
 raw digest holds (`PostgresStore.copy_sessions`), so a second bench's store, numbered from
 1 like the first's, copies into a database that holds the first's.
 
-Certificates issued from an SQLite store live in the register file next to it; copying
-that register into the database is not done here.
+Certificates issued from an SQLite store live in the register file next to it; `magbench
+db copy` brings that into the lab register (procedures.certify.import_register).
 """
 
 from __future__ import annotations

@@ -183,12 +183,38 @@ _V4: list[str] = [
     issued_at TEXT NOT NULL,
     pdf_sha256 TEXT
 )""",
+    # What `db copy` brings from a bench's register file: its numbers (a bench's file and
+    # the lab's, or two benches' files, may each have given out TCL-000001: the session
+    # tells them apart) and their issue records. New lab numbers continue after them.
+    """CREATE TABLE certificate_imported (
+    number TEXT NOT NULL,
+    session TEXT NOT NULL,
+    lab TEXT NOT NULL,
+    seq BIGINT NOT NULL,
+    fit_revision INTEGER NOT NULL,
+    reserved_at TEXT NOT NULL,
+    register TEXT NOT NULL,
+    imported_at TEXT NOT NULL,
+    PRIMARY KEY (number, session)
+)""",
+    "CREATE INDEX certificate_imported_lab ON certificate_imported(lab, seq)",
+    "CREATE INDEX certificate_imported_session ON certificate_imported(session)",
+    """CREATE TABLE certificate_imported_issued (
+    number TEXT NOT NULL,
+    session TEXT NOT NULL,
+    content_sha256 TEXT NOT NULL,
+    issued_at TEXT NOT NULL,
+    pdf_sha256 TEXT,
+    PRIMARY KEY (number, session),
+    FOREIGN KEY (number, session) REFERENCES certificate_imported(number, session)
+)""",
     "ALTER TABLE attempts ADD COLUMN origin_id BIGINT",
     "ALTER TABLE readings ADD COLUMN origin_id BIGINT",
 ]
 
 #: the lab register's tables (append-only like the session tables)
-REGISTER_TABLES = ("certificate_numbers", "certificate_issued")
+REGISTER_TABLES = ("certificate_numbers", "certificate_issued", "certificate_imported",
+                   "certificate_imported_issued")
 
 # The statements of each version, by version: every version of MIGRATIONS (the same
 # tables on both backends), and the lab database's own (PG_ONLY, with no SQLite
