@@ -44,8 +44,7 @@ def file_store(db: str | Path | None, command: str) -> Path:
     where = resolve_db(db)
     if isinstance(where, str):
         raise UserError(f"{command}: the session store {shown_url(where)} is a PostgreSQL "
-                        f"database; {command} works on an SQLite store file only for now "
-                        "(the lab-wide certificate register is not built yet)")
+                        f"database; {command} works on an SQLite store file only for now")
     return where
 
 
