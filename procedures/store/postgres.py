@@ -51,6 +51,7 @@ _LOCK_CLASS = 0x6D616762
 _MIGRATION_LOCK = 0
 
 _CONNECT_TIMEOUT_S = 10
+_LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
 
 # The id the raw digest holds for an attempt or a reading: the one it was recorded with
 # (origin_id, kept by `db copy` from a bench's store), else its id here (pg_schema, v4).
@@ -58,7 +59,6 @@ _CONNECT_TIMEOUT_S = 10
 _READING_ID = "COALESCE(origin_id, id)"
 _READING_ID_R = "COALESCE(r.origin_id, r.id)"
 _ATTEMPT_ID_A = "COALESCE(a.origin_id, a.id)"
-_LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
 
 
 def _now_iso() -> str:
