@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from procedures.errors import StoreError
 from procedures.store import MIGRATIONS, ReadingRow, SessionStore
+from procedures.store.pg_schema import PG_MIGRATIONS, PG_ONLY
 from procedures.store.postgres import PostgresStore
 from tests.test_store_cli_faults import magbench, one_error_line
 from tests.test_store_digest import record
@@ -45,7 +46,10 @@ def test_schema_has_the_sqlite_versions_and_refuses_a_newer_one(pg_url):
     with psycopg.connect(pg_url, autocommit=True) as conn:
         rows = conn.execute("SELECT version, description FROM schema_migrations "
                             "ORDER BY version").fetchall()
-        assert rows == [(v, d) for v, d, _ in MIGRATIONS]
+        # every SQLite version, and the lab database's own (the certificate register)
+        assert rows == [(v, d) for v, d, _ in PG_MIGRATIONS]
+        assert set(rows) >= {(v, d) for v, d, _ in MIGRATIONS}
+        assert {v for v, _ in rows} - {v for v, _, _ in MIGRATIONS} == set(PG_ONLY)
         conn.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x')")
     with pytest.raises(StoreError, match="schema version 99.*upgrade magbench"):
         PostgresStore(pg_url)
@@ -73,12 +77,14 @@ def test_a_session_copied_from_sqlite_has_the_same_digest(tmp_path, pg_url):
         dst.copy_session(src, sid)
     assert "\n" not in str(exc.value)
     assert dst.session_ids() == [new]
-    # another session whose attempt and reading ids are taken here is refused, saying so
+    # another session whose attempt and reading ids are taken here (attempt 4 was just
+    # recorded) is copied under new ids, digested with the ones it was recorded with
     other = record(src)
-    assert src.raw_data(other).attempts[0].attempt_id == 4  # the id recorded above
-    with pytest.raises(StoreError, match="its attempts ids are already used here"):
-        dst.copy_session(src, other)
-    assert dst.session_ids() == [new]
+    assert src.raw_data(other).attempts[0].attempt_id == 4
+    copied = dst.copy_session(src, other)
+    assert list(dst.raw_lines(copied)) == list(src.raw_lines(other))
+    assert dst.readings_fingerprint(copied) == src.readings_fingerprint(other)
+    assert dst.session_ids() == [new, copied]
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
