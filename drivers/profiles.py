@@ -19,7 +19,7 @@ from typing import Any, Literal
 from drivers.errors import ProfileError
 
 REFERENCE_PROFILES = ("turntable-tcp", "turntable-rtu", "probe-ascii", "probe-binary",
-                      "chamber-tcp", "chamber-rtu")
+                      "chamber-tcp", "chamber-rtu", "refmag")
 
 # Units the probe may report in, and the factor to the driver's units (nT, m/s^2).
 MAG_UNITS = {"nT": 1.0, "uT": 1000.0, "mG": 100.0, "G": 100000.0}
@@ -119,6 +119,31 @@ class ProbeProfile:
     def acc_factor(self) -> float:
         """Multiply a raw accelerometer reading by this to get m/s^2."""
         return ACC_UNITS[self.acc_unit]
+
+
+# --- reference magnetometer -------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RefmagProfile:
+    """Everything the reference magnetometer driver needs: its line, its rate, the ranges
+    a frame's numbers must lie in to be believed."""
+
+    path: str
+    name: str
+    port: str
+    baud: int
+    parity: str
+    stopbits: int
+    bytesize: int
+    max_line: int
+    rate_hz: int
+    timeout_s: float
+    silence_timeout_s: float
+    reconnect_interval_s: float
+    max_field_nt: float   # |bx|, |by|, |bz| above this: the frame is out of range
+    min_temp_c: float
+    max_temp_c: float
 
 
 # --- thermal chamber ------------------------------------------------------------------
@@ -415,6 +440,31 @@ def turntable_profile_from_text(text: str, source: str) -> TurntableProfile:
 def probe_profile_from_text(text: str, source: str) -> ProbeProfile:
     """A probe profile from its TOML text; errors name `source` (where it came from)."""
     return load_probe_profile(source, text)
+
+
+def load_refmag_profile(path: str | Path, text: str | None = None) -> RefmagProfile:
+    """Read and validate a reference magnetometer profile TOML file (or `text`)."""
+    r = _read(path, "refmag", text)
+    min_temp = r.get("range", "min_temp_c", float, min=-273.15)
+    profile = RefmagProfile(
+        path=r.path,
+        name=r.get("device", "name", str, default=Path(r.path).stem),
+        port=r.get("serial", "port", str),
+        baud=r.get("serial", "baud", int, positive=True),
+        parity=r.get("serial", "parity", str, default="N", choices=("N", "E", "O")),
+        stopbits=r.get("serial", "stopbits", int, default=1, choices=(1, 2)),
+        bytesize=r.get("serial", "bytesize", int, default=8, choices=(7, 8)),
+        max_line=r.get("framing", "max_line", int, default=256, min=32, max=4096),
+        rate_hz=r.get("timing", "rate_hz", int, min=1, max=100),
+        timeout_s=r.get("timing", "timeout_s", float, positive=True),
+        silence_timeout_s=r.get("timing", "silence_timeout_s", float, positive=True),
+        reconnect_interval_s=r.get("timing", "reconnect_interval_s", float, positive=True),
+        max_field_nt=r.get("range", "max_field_nt", float, positive=True),
+        min_temp_c=min_temp,
+        max_temp_c=r.get("range", "max_temp_c", float, min=min_temp),
+    )
+    r.check_unknown()
+    return profile
 
 
 CHAMBER_HOLDING_KEYS = ("setpoint", "ramp_rate", "mode", "command")
