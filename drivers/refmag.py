@@ -275,9 +275,9 @@ class Refmag:
 
     def start(self) -> None:
         """Start the data stream."""
-        self.command("CMD,START", "ACK,START")
-        self._since_good = RefStats()
+        self._since_good = RefStats()   # before: frames may come with the ACK
         self._last_good = time.monotonic()
+        self.command("CMD,START", "ACK,START")
         self._streaming = True
 
     def stop(self) -> None:
