@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import math
 import queue
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -37,6 +38,8 @@ SEQ_MOD = 1 << 32
 MIN_UTC_MS = 946_684_800_000
 MAX_UTC_MS = 4_102_444_800_000
 RATE_RANGE = (1, 100)   # $CMD,RATE,<hz>: what the protocol allows
+# A decimal number as a reference writes it; float() would also take '1_000', ' 1', 'nan'.
+NUMBER = re.compile(r"-?[0-9]+(\.[0-9]+)?([eE][-+]?[0-9]+)?")
 
 
 # --- faults --------------------------------------------------------------------------
@@ -136,10 +139,9 @@ def parse_ref_body(body: str, profile: RefmagProfile
         return "malformed"
     if len(seq_s) > 10 or len(utc_s) > 13:   # before int(): no huge numbers parsed
         return "out_of_range"
-    try:
-        values = [float(x) for x in parts[3:]]
-    except ValueError:
+    if not all(NUMBER.fullmatch(x) for x in parts[3:]):
         return "malformed"
+    values = [float(x) for x in parts[3:]]
     seq, utc_ms = int(seq_s), int(utc_s)
     bx, by, bz, temp = values
     lim = profile.max_field_nt

@@ -56,8 +56,7 @@ def test_checksums_here_match_the_scripted_ones():
 @pytest.mark.parametrize("body", [
     b"REF,1," + UTC + b",100001,0,0,20",          # field beyond max_field_nt
     b"REF,1," + UTC + b",0,-1e6,0,20",
-    b"REF,1," + UTC + b",0,0,nan,20",             # not finite
-    b"REF,1," + UTC + b",0,0,inf,20",
+    b"REF,1," + UTC + b",0,0,1e400,20",           # not finite once parsed
     b"REF,1," + UTC + b",0,0,0,120",              # temperature beyond max_temp_c
     b"REF,1,12345,0,0,0,20",                      # a clock that was never set (1970)
     b"REF,1,9999999999999,0,0,0,20",              # year 2286
@@ -81,6 +80,11 @@ def test_a_frame_out_of_range_is_counted_and_dropped(body):
     b"REF,-1," + UTC + b",0,0,0,20",
     b"REF,1,1.5e12,0,0,0,20",
     b"REF,1," + UTC + b",0,zero,0,20",
+    b"REF,1," + UTC + b",0,0,nan,20",             # no number a reference writes
+    b"REF,1," + UTC + b",0,0,inf,20",
+    b"REF,1," + UTC + b",20_000,0,0,20",          # Python's float() takes these; no
+    b"REF,1," + UTC + b", 20000,0,0,20",          # reference sends them
+    b"REF,1," + UTC + b",0,0,0,\xd9\xa1",           # an Arabic-Indic digit one
 ])
 def test_a_malformed_frame_is_counted_and_dropped(body):
     good = xor_frame(b"REF,2," + UTC + b",20000,0,45000,21")
