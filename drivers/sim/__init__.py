@@ -29,6 +29,7 @@ from drivers.sim.chamber_sim import (
     ChamberSimulator,
     ThermalState,
 )
+from drivers.sim.field_variation import FieldVariation, Step, Storm
 from drivers.sim.modbus_server import ModbusSimServer, ModbusTurntableServer
 from drivers.sim.probe_sim import (
     ProbeIdentityData,
@@ -37,18 +38,25 @@ from drivers.sim.probe_sim import (
     ThermalSource,
     ideal_source,
 )
+from drivers.sim.refmag_sim import REFMAG_FAULTS, RefmagSimConfig, RefmagSimulator
 from drivers.sim.turntable_sim import TurntableSimConfig, TurntableSimulator
 from drivers.sim.world import World
 
 __all__ = [
     "CHAMBER_FAULTS",
+    "REFMAG_FAULTS",
     "ChamberSimConfig",
     "ChamberSimulator",
+    "FieldVariation",
     "ModbusSimServer",
     "ModbusTurntableServer",
     "ProbeIdentityData",
     "ProbeSimulator",
+    "RefmagSimConfig",
+    "RefmagSimulator",
     "SimulatedBench",
+    "Step",
+    "Storm",
     "ThermalSource",
     "ThermalState",
     "TurntableSimConfig",
