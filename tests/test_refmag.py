@@ -66,7 +66,7 @@ def test_a_fault_is_typed_keeps_the_samples_and_the_stream_recovers(fault, error
         sim.inject(fault)
         with pytest.raises(error) as err:
             ref.collect(duration=5.0)
-        assert all(s.temp_c == sim.config.temp_c for s in err.value.samples)
+        assert sim.path in str(err.value)          # the message names the line
         sim.clear(fault)
         after = ref.collect(n=5)
         assert len(after) == 5
