@@ -108,3 +108,13 @@ def test_the_clock_offset_is_found_within_10_ms(offset_s):
 def test_a_clock_offset_beyond_5_s_is_refused():
     with pytest.raises(ValueError, match="clock_offset_s"):
         RefmagSimConfig(clock_offset_s=5.5)
+
+
+def test_a_missing_line_and_a_silent_reference_are_typed(tmp_path):
+    from drivers.refmag import RefmagDisconnected, RefmagNoReply
+    with RefmagSimulator() as sim:
+        with pytest.raises(RefmagDisconnected, match="cannot open"):
+            Refmag(dataclasses.replace(sim.profile, port=str(tmp_path / "none"))).open()
+        sim.inject("silence")
+        with _driver(sim) as ref, pytest.raises(RefmagNoReply, match=r"\$CMD,ID"):
+            ref.identify()
