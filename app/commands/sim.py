@@ -1,9 +1,9 @@
 """`magbench sim`: start the simulated turntable (Modbus) and probe (pty), and with
 `--chamber` the thermal chamber (Modbus, device id 2), and print where they listen, until
-Ctrl+C. The probe's readings come from `calibration.synthetic` with the
-truth given by `--unit-truth` (docs/simulators.md describes the file); it answers ID with
-the serial number given by `--serial`. With the chamber the probe reports the temperature
-its core reaches in the simulated chamber (and the truth is evaluated there).
+Ctrl+C. The probe's readings come from `calibration.synthetic` with the truth given by
+`--unit-truth` (docs/calibration.md, "Simulated truth file"); it answers ID with the
+serial number given by `--serial`. With the chamber the probe reports the temperature its
+core reaches in the simulated chamber (and the truth is evaluated there).
 
 Every option and every number of the truth file is checked here, where it enters: a
 mistake is one line naming the option or the file's field, exit code 2.
