@@ -51,6 +51,15 @@ _LOCK_CLASS = 0x6D616762
 _MIGRATION_LOCK = 0
 _FIT_LOCK_CLASS = 0x6D616766  # 'magf': the fit revisions of the session (second key)
 
+# add_readings' one statement: the readings of a batch from binary arrays, in order.
+_INSERT_READINGS = (
+    "INSERT INTO readings (attempt_id, phase, host_time, seq, t_ms, mx, my, mz, ax, ay, az, "
+    "temp_c) SELECT %s, u.phase, u.host_time, u.seq, u.t_ms, u.mx, u.my, u.mz, u.ax, u.ay, "
+    "u.az, u.temp_c FROM unnest(%b::text[], %b::float8[], %b::bigint[], %b::bigint[], "
+    "%b::float8[], %b::float8[], %b::float8[], %b::float8[], %b::float8[], %b::float8[], "
+    "%b::float8[]) WITH ORDINALITY AS u(phase, host_time, seq, t_ms, mx, my, mz, ax, ay, az, "
+    "temp_c, ord) ORDER BY u.ord RETURNING id")
+
 _CONNECT_TIMEOUT_S = 10
 _LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
 
@@ -142,6 +151,13 @@ class PostgresStore:
         """One write transaction (committed on leaving, rolled back on an exception)."""
         with self._lock, self._errors(), self._db.transaction():
             yield self._db
+
+    def _write1(self, sql: str, params: Sequence[Any]) -> list[tuple[Any, ...]]:
+        """One write statement, prepared, as its own transaction (the connection is in
+        autocommit): all-or-nothing like `_tx`, in one round trip instead of three;
+        returns its RETURNING rows."""
+        with self._lock, self._errors():
+            return list(self._db.execute(sql, params, prepare=True).fetchall())
 
     def _query(self, sql: str, params: Sequence[Any] = ()) -> list[tuple[Any, ...]]:
         with self._lock, self._errors():
@@ -337,11 +353,12 @@ class PostgresStore:
 
     def start_attempt(self, session_id: int, plan_idx: int) -> int:
         """Open a new attempt at a planned attitude; returns its id."""
-        with self._tx() as db:
-            row = db.execute(
-                "INSERT INTO attempts (session_id, plan_idx, started_at) VALUES (%s,%s,%s) "
-                "RETURNING id", (session_id, plan_idx, time.time())).fetchone()
-            return int(row[0])  # type: ignore[index]
+        # One statement on the autocommit connection is its own transaction: one round
+        # trip, not BEGIN, INSERT, COMMIT (each waits for a CPU on a loaded machine).
+        row = self._write1(
+            "INSERT INTO attempts (session_id, plan_idx, started_at) VALUES (%s,%s,%s) "
+            "RETURNING id", (session_id, plan_idx, time.time()))
+        return int(row[0][0])
 
     def add_readings(self, attempt_id: int,
                      rows: Iterable[tuple[str, ReadingRow]]) -> list[int]:
@@ -349,34 +366,24 @@ class PostgresStore:
         rows = list(rows)
         if not rows:
             return []
-        # Two round trips whatever the batch size: take the ids from the sequence, then one
-        # INSERT from arrays sent in binary (exact float8, and no text quoting to scan).
         cols: list[list[Any]] = [[] for _ in range(11)]
         for phase, r in rows:
             for col, v in zip(cols, (phase, float(r.host_time), int(r.seq), int(r.t_ms),
                                      *map(float, r.mag), *map(float, r.acc),
                                      float(r.temp_c)), strict=True):
                 col.append(v)
-        with self._tx() as db:
-            ids = sorted(int(x[0]) for x in db.execute(
-                "SELECT nextval(pg_get_serial_sequence('readings', 'id')) "
-                "FROM generate_series(1, %s)", (len(rows),)))
-            db.execute(
-                "INSERT INTO readings (id, attempt_id, phase, host_time, seq, t_ms, mx, my, mz, "
-                "ax, ay, az, temp_c) SELECT u.id, %s, u.phase, u.host_time, u.seq, u.t_ms, "
-                "u.mx, u.my, u.mz, u.ax, u.ay, u.az, u.temp_c FROM unnest(%b::bigint[], "
-                "%b::text[], %b::float8[], %b::bigint[], %b::bigint[], %b::float8[], "
-                "%b::float8[], %b::float8[], %b::float8[], %b::float8[], %b::float8[], "
-                "%b::float8[]) AS u(id, phase, host_time, seq, t_ms, mx, my, mz, ax, ay, az, "
-                "temp_c)", (attempt_id, ids, *cols))
-        return ids
+        # One round trip whatever the batch size: a single INSERT (its own transaction,
+        # so the batch is all-or-nothing) from arrays sent in binary (exact float8, no
+        # text to quote or scan), the ids from the identity default, handed out in the
+        # rows' order (ORDER BY ordinality): sorted, they are the rows' ids in order.
+        return sorted(int(x[0]) for x in self._write1(_INSERT_READINGS, (attempt_id, *cols)))
 
     def finish_attempt(self, attempt_id: int, actual: tuple[float, float, float],
                        settle: dict[str, Any], first_reading_id: int,
                        last_reading_id: int) -> None:
         """Mark an attempt complete: its acquisition readings are ids first..last."""
-        with self._tx() as db:
-            self._insert_done(db, attempt_id, time.time(), actual, settle,
+        with self._lock, self._errors():  # one statement: its own transaction
+            self._insert_done(self._db, attempt_id, time.time(), actual, settle,
                               first_reading_id, last_reading_id)
 
     @staticmethod
