@@ -93,7 +93,7 @@ def grant_roles(db: psycopg.Connection[Any], where: str, bench: str | None,
         db.execute(sql.SQL("GRANT {} ON ALL TABLES IN SCHEMA {} TO {}").format(tables, s, r))
         db.execute(sql.SQL("ALTER DEFAULT PRIVILEGES IN SCHEMA {} GRANT {} ON TABLES "
                            "TO {}").format(s, tables, r))
-        if kind == "bench":  # identity columns and add_readings' nextval
+        if kind == "bench":  # the identity columns' sequences (every INSERT draws its id there)
             db.execute(sql.SQL("GRANT USAGE ON ALL SEQUENCES IN SCHEMA {} TO {}")
                        .format(s, r))
             db.execute(sql.SQL("ALTER DEFAULT PRIVILEGES IN SCHEMA {} GRANT USAGE ON "
