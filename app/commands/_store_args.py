@@ -6,7 +6,6 @@ import argparse
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any, TextIO
 
 from procedures import events
@@ -25,27 +24,16 @@ from procedures.events import (
 )
 from procedures.fit_summary import FitSummary
 from procedures.store import default_db_path
-from procedures.store.select import DB_ENV, db_arg, resolve_db
+from procedures.store.select import DB_ENV, db_arg
+
+#: what --db takes, for every command that opens a store (the GUI too)
+DB_HELP = ("session store: an SQLite file or a postgresql:// URL "
+           f"(default: ${DB_ENV}, else {default_db_path()})")
 
 
 def add_db(p: argparse.ArgumentParser) -> None:
     """The --db option every store command takes after the subcommand."""
-    p.add_argument("--db", type=db_arg, default=None, metavar="PATH|URL",
-                   help="session store: an SQLite file or a postgresql:// URL "
-                        f"(default: ${DB_ENV}, else {default_db_path()})")
-
-
-def file_store(db: str | Path | None, command: str) -> Path:
-    """The SQLite file a command that only works on a file store uses (`db`, else
-    MAGBENCH_DB, else the default file); a PostgreSQL URL is refused in one line."""
-    from app.errors import UserError
-    from procedures.store.postgres import shown_url
-
-    where = resolve_db(db)
-    if isinstance(where, str):
-        raise UserError(f"{command}: the session store {shown_url(where)} is a PostgreSQL "
-                        f"database; {command} works on an SQLite store file only for now")
-    return where
+    p.add_argument("--db", type=db_arg, default=None, metavar="PATH|URL", help=DB_HELP)
 
 
 def _clock(seconds: float) -> str:

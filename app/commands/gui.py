@@ -1,12 +1,12 @@
-"""`magbench gui [--sim] [--bench BENCH.toml] [--db PATH]`: the technician's window."""
+"""`magbench gui [--sim] [--bench BENCH.toml] [--db PATH|URL]`: the technician's window."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from app.commands._store_args import file_store
-from procedures.store.select import db_arg
+from app.commands._store_args import DB_HELP
+from procedures.store.select import db_arg, resolve_db
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,18 +21,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="practice mode: start the simulators in-process and connect to them")
     p.add_argument("--bench", type=Path, default=None, metavar="BENCH.toml",
                    help="bench file (default: the built-in simulated bench)")
-    p.add_argument("--db", type=db_arg, default=None, metavar="PATH",
-                   help="session store (default: one file in the user's data directory)")
+    p.add_argument("--db", type=db_arg, default=None, metavar="PATH|URL", help=DB_HELP)
     p.add_argument("--lab", type=Path, default=None, metavar="FILE",
                    help="lab file for certificates (default: lab.toml next to the store)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the services (bench file and store are checked first), then run the window."""
+    """Build the services (bench file and store are checked first: a bad URL, a server
+    that does not answer or refused credentials is one line, exit 2, no window), then run
+    the window."""
     from app.gui.services import GuiServices
 
-    services = GuiServices(db_path=file_store(args.db, "gui"), bench_path=args.bench,
+    services = GuiServices(db_path=resolve_db(args.db), bench_path=args.bench,
                            lab_path=args.lab)
     services.bench()  # a bad bench file is a one-line error before any window opens
     from PySide6.QtWidgets import QApplication

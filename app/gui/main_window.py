@@ -233,7 +233,7 @@ class MainWindow(QMainWindow):
         dev = self.menuBar().addMenu("&Devices")
         self.sim_action = QAction("Start simulators and connect", self)
         dev.addAction(self.sim_action)
-        self.statusBar().showMessage(f"database: {self.services.db_path}")
+        self.statusBar().showMessage(self._store_line())
 
     def _wire(self) -> None:
         self.connect_button.clicked.connect(self.connect_devices)
@@ -691,11 +691,18 @@ class MainWindow(QMainWindow):
             name="magbench-certificate",
         )
 
+    def _store_line(self) -> str:
+        """The status bar's line naming the store and the register certificates use."""
+        return f"database: {self.services.db_label()}; {self.services.register_label()}"
+
     def _open_db(self) -> None:
+        # a file dialog opens files: on a PostgreSQL store it starts in the default folder
+        from procedures.store import default_db_path
+
         path, _ = QFileDialog.getOpenFileName(
             self,
             "Open session database",
-            str(self.services.db_path.parent),
+            str((self.services.db_path or default_db_path()).parent),
             "SQLite (*.sqlite *.db);;All files (*)",
         )
         if not path:
@@ -705,7 +712,7 @@ class MainWindow(QMainWindow):
         except Exception as exc:
             self.show_error(exc)
             return
-        self.statusBar().showMessage(f"database: {path}")
+        self.statusBar().showMessage(self._store_line())
         self.sessions.refresh()
 
     # --- closing -----------------------------------------------------------------------

@@ -229,7 +229,7 @@ class GuiServices:
 
     def __init__(
         self,
-        db_path: Path | None = None,
+        db_path: str | Path | None = None,
         bench_path: Path | None = None,
         certificate_dir: Path | None = None,
         sim_options: Any = None,
@@ -238,11 +238,18 @@ class GuiServices:
         lab_path: Path | None = None,
         procedure_files: tuple[Path, ...] = (),
     ) -> None:
-        from procedures.store import SessionStore, default_db_path
+        """`db_path` is an SQLite file or a postgresql:// URL (None: the default file)."""
+        from procedures.store import default_db_path
+        from procedures.store.select import is_url, open_store
 
-        self.db_path = Path(db_path) if db_path else default_db_path()
-        self.db_path.parent.mkdir(parents=True, exist_ok=True)
-        self.store = SessionStore(self.db_path)
+        self.db: str | Path = (
+            db_path
+            if isinstance(db_path, str) and is_url(db_path)
+            else Path(db_path) if db_path else default_db_path()
+        )
+        if isinstance(self.db, Path):
+            self.db.parent.mkdir(parents=True, exist_ok=True)
+        self.store = open_store(self.db)  # a bad URL or server: one line, before any window
         self.bench_path = Path(bench_path) if bench_path else None
         self._certificate_dir = certificate_dir
         self.sim_options = sim_options
@@ -465,6 +472,7 @@ class GuiServices:
                     n_planned=s.n_planned,
                     revision=s.last_fit_revision,
                     passed=s.last_fit_passed,
+                    bench=str(s.info.bench.get("id", s.info.bench_id)),
                 )
             )
         return rows
@@ -588,34 +596,61 @@ class GuiServices:
         )
         return rows
 
-    # --- certificates ----------------------------------------------------------------------
+    # --- certificates ---------------------------------------------------------------------
+    @property
+    def db_path(self) -> Path | None:
+        """The SQLite store file (None when the store is a PostgreSQL database)."""
+        return self.db if isinstance(self.db, Path) else None
+
+    def db_label(self) -> str:
+        """The store as the window names it: the file, or the URL without its password."""
+        return str(self.store.identity if self.db_path is None else self.db)
+
     def certificate_dir(self) -> Path:
-        """Where certificates go: next to the database unless told otherwise."""
-        return self._certificate_dir or (self.db_path.parent / "certificates")
+        """Where certificates go: next to the store file unless told otherwise; with a
+        PostgreSQL store (no folder of its own), beside the user's default store file."""
+        from procedures.store import default_db_path
+
+        if self._certificate_dir is not None:
+            return self._certificate_dir
+        return (self.db_path or default_db_path()).parent / "certificates"
+
+    def register_label(self) -> str:
+        """Which register numbers the GUI's certificates (for the status bar)."""
+        if self.db_path is None:
+            return f"lab register in {self.store.identity}"
+        from reports import register
+
+        return f"register {register.default_path(self.db_path)}"
 
     def certificate(self, session_id: str | int, revision: int | None, out_dir: Path) -> list[Path]:
-        """Issue the certificate of a fit revision (PDF, JSON, firmware files); their paths."""
+        """Issue the certificate of a fit revision (PDF, JSON, firmware files); their paths.
+
+        On a PostgreSQL store the number comes from the lab register in that database
+        (`procedures.certify.issue`); the lab file is `--lab` (there is no folder to find
+        lab.toml in), practice sessions falling back on the example lab as on a file."""
         from procedures.certify import issue
 
         lab = self.lab_path
-        if lab is None and not (self.db_path.parent / "lab.toml").is_file():
+        beside = self.db_path is not None and (self.db_path.parent / "lab.toml").is_file()
+        if lab is None and not beside:
             info = self.store.session(int(session_id))
             if info.simulated:  # practice runs certify against the example lab
                 lab = Path(__file__).resolve().parents[2] / "reports" / "example-lab.toml"
-        files = issue(self.db_path, int(session_id), out_dir, revision=revision, lab_path=lab)
+        files = issue(self.db, int(session_id), out_dir, revision=revision, lab_path=lab)
         return [files.pdf, files.json, files.header, files.coefficients]
 
     # --- store -------------------------------------------------------------------------------
-    def open_db(self, path: Path) -> None:
-        """Switch to another session database."""
-        from procedures.store import SessionStore
+    def open_db(self, db: str | Path) -> None:
+        """Switch to another session store (a file or a postgresql:// URL)."""
+        from procedures.store.select import is_url, open_store
 
-        store = SessionStore(path)
+        where: str | Path = db if isinstance(db, str) and is_url(db) else Path(db)
+        store = open_store(where)
         self.store.close()
-        self.store, self.db_path = store, path
+        self.store, self.db = store, where
 
     def close(self) -> None:
         """Close the store."""
         with contextlib.suppress(Exception):
             self.store.close()
-

@@ -14,6 +14,7 @@ from PySide6.QtWidgets import (
     QGroupBox,
     QHBoxLayout,
     QLabel,
+    QLineEdit,
     QPushButton,
     QTableWidget,
     QTableWidgetItem,
@@ -38,6 +39,14 @@ class SessionRow:
     n_planned: int
     revision: int | None
     passed: bool | None
+    bench: str = ""  # the id the session's bench file gives (several benches share a lab store)
+
+    def matches(self, text: str) -> bool:
+        """Whether the filter `text` (words, any case) is in the unit, bench, operator,
+        procedure or status of this session; every word must be found."""
+        hay = " ".join((self.unit_serial, self.bench, self.operator, self.procedure,
+                        self.status)).lower()
+        return all(w in hay for w in text.lower().split())
 
 
 @dataclass(frozen=True)
@@ -110,6 +119,7 @@ class SessionsBrowser(QWidget):
     HEADERS = (
         "id",
         "date",
+        "bench",
         "unit",
         "operator",
         "procedure",
@@ -131,6 +141,11 @@ class SessionsBrowser(QWidget):
         for b in (self.refresh_button, self.show_button, self.reanalyse_button, self.resume_button):
             bar.addWidget(b)
         bar.addStretch(1)
+        bar.addWidget(QLabel("filter"))
+        self.filter = QLineEdit()
+        self.filter.setPlaceholderText("unit, bench, operator, procedure, status")
+        self.filter.setClearButtonEnabled(True)
+        bar.addWidget(self.filter)
         layout.addLayout(bar)
         self.table = QTableWidget(0, len(self.HEADERS))
         self.table.setHorizontalHeaderLabels(self.HEADERS)
@@ -169,6 +184,7 @@ class SessionsBrowser(QWidget):
         self.resume_button.clicked.connect(self._resume)
         self.compare_button.clicked.connect(self.compare)
         self.table.itemSelectionChanged.connect(self._selection_changed)
+        self.filter.textChanged.connect(self.refresh)
 
     def set_backend(self, backend: SessionsBackend | None) -> None:
         """Use `backend` (None: no database open) and refresh."""
@@ -190,13 +206,15 @@ class SessionsBrowser(QWidget):
     def refresh(self) -> None:
         """Reload the sessions list from the store, keeping the selection."""
         keep = self.selected_id()
-        self.rows = self.backend.list_sessions() if self.backend else []
+        every = self.backend.list_sessions() if self.backend else []
+        self.rows = [r for r in every if r.matches(self.filter.text())]
         self.table.setRowCount(len(self.rows))
         for i, r in enumerate(self.rows):
             result = {True: "PASS", False: "FAIL", None: ""}[r.passed]
             cells = (
                 str(r.id),
                 r.created_at[:19].replace("T", " "),
+                r.bench,
                 r.unit_serial,
                 r.operator,
                 r.procedure,
@@ -207,7 +225,7 @@ class SessionsBrowser(QWidget):
             )
             for j, text in enumerate(cells):
                 item = QTableWidgetItem(text)
-                if j == 8 and r.passed is not None:
+                if j == 9 and r.passed is not None:
                     item.setForeground(Qt.GlobalColor.darkGreen if r.passed else Qt.GlobalColor.red)
                 self.table.setItem(i, j, item)
         self.table.resizeColumnsToContents()
