@@ -93,15 +93,6 @@ def test_the_pre_flight_store_check_names_the_database(pg_url):
     assert not bad.ok and "wrong user name or password" in bad.detail
 
 
-@pytest.mark.parametrize("command", [["gui"]])
-def test_file_only_commands_refuse_a_database_in_one_line_without_its_password(
-        tmp_path, pg_url, command):
-    line = one_error_line(magbench(*command, "--db", pg_url))
-    assert "is a PostgreSQL database" in line and "SQLite store file only" in line
-    assert "magbench-test" not in line  # the password
-    assert list(tmp_path.iterdir()) == []  # nothing made, no 'postgresql:' folder
-
-
 def test_certificate_and_verify_on_a_database_with_wrong_credentials_are_one_line(
         tmp_path, pg_url):
     PostgresStore(pg_url).close()

@@ -115,7 +115,7 @@ def test_an_unreachable_server_named_by_magbench_db_is_one_line(tmp_path: Path) 
     url = f"postgresql://magbench:{PASSWORD}@127.0.0.1:{_closed_port()}/lab"
     line = one_error_line(_gui(env={"MAGBENCH_DB": url}))
     assert "cannot reach the database server" in line and PASSWORD not in line
-    assert list(tmp_path.iterdir()) == []  # nothing made, no 'postgresql:' folder
+    assert not (Path(ROOT) / "postgresql:").exists()  # no SQLite file made of the URL
 
 
 def test_a_malformed_url_is_one_line(tmp_path: Path) -> None:
