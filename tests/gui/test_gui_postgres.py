@@ -17,8 +17,10 @@ import psycopg
 import pytest
 from PySide6.QtCore import Qt
 
+from app.gui.lab_panel import COLUMNS
 from app.gui.main_window import MainWindow
 from app.gui.services import GuiServices
+from procedures.errors import StoreError
 from procedures.simbench import SimOptions
 from procedures.store.postgres import PostgresStore
 from tests.gui.test_gui_window import (
@@ -60,6 +62,13 @@ def test_a_practice_run_from_the_window_is_recorded_listed_and_certified_in_post
     assert list(tmp_path.iterdir()) == []  # no file store made beside anything
     connect(qtbot, w)
     start(qtbot, w)
+    # while the window records, the session is locked in the database for every process
+    assert w.job is not None
+    with PostgresStore(pg_url, create=False) as other:
+        with pytest.raises(StoreError, match="being recorded by another magbench process"):
+            with other.lock_session(w.job.session_id):
+                pass
+    assert w.running()  # the refusal above was during the run, not after it
     out = wait_finished(qtbot, w)
     assert out["status"] == "completed", out
     sid = out["session_id"]
@@ -82,6 +91,11 @@ def test_a_practice_run_from_the_window_is_recorded_listed_and_certified_in_post
     assert w.sessions.rows == [] and w.sessions.table.rowCount() == 0
     w.sessions.filter.clear()
     assert [r.id for r in w.sessions.rows] == [sid]
+    # the Lab tab reads the unit's calibrations from the same database
+    w.lab.serial.setText(UNIT)
+    w.lab.show_unit()
+    assert w.lab.table.rowCount() == 1
+    assert w.lab.table.item(0, COLUMNS.index("bench")).text() == row.bench
     # a certificate by click, numbered by the lab register in the database
     qtbot.mouseClick(w.results.certificate_button, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: bool(w.last_certificate) or len(w.errors_shown) > 0, timeout=60_000)
@@ -111,13 +125,13 @@ def test_wrong_credentials_are_one_line_without_the_password_before_any_window(
     assert ":wrong@" not in line and "wrong@" not in line.replace("wrong user", "")
 
 
-def test_an_unreachable_server_named_by_magbench_db_is_one_line(tmp_path: Path) -> None:
+def test_an_unreachable_server_named_by_magbench_db_is_one_line() -> None:
     url = f"postgresql://magbench:{PASSWORD}@127.0.0.1:{_closed_port()}/lab"
     line = one_error_line(_gui(env={"MAGBENCH_DB": url}))
     assert "cannot reach the database server" in line and PASSWORD not in line
     assert not (Path(ROOT) / "postgresql:").exists()  # no SQLite file made of the URL
 
 
-def test_a_malformed_url_is_one_line(tmp_path: Path) -> None:
+def test_a_malformed_url_is_one_line() -> None:
     line = one_error_line(_gui("--db", "postgresql://magbench:secret@/?nonsense=1"))
     assert "secret" not in line and "session store" in line
