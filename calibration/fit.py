@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from calibration.error_model import AXES, TriadParams, physical_jacobian
@@ -465,6 +465,8 @@ def fit(
     source: str = "readings",
     degrees: Degrees | str | None = None,
     t_ref_c: float = T_REF_C,
+    field_blocks: ArrayLike | None = None,
+    block_quantities: Iterable[str] | str = ("total_field", "dip"),
 ) -> CalibrationResult:
     """Fit K, o of the magnetometer (and accelerometer when present) and the free bench
     quantities; refuses attitude sets that cannot separate them.
@@ -477,7 +479,20 @@ def fit(
     temperature model: each of K and o a polynomial in ``T - t_ref_c`` fitted jointly over
     every reading. Default: chosen by the BIC when the readings span two or more
     temperature plateaus, else the room-temperature model (degree 0).
+
+    With ``readings.field_variation_nt`` each reading expects the site field plus its
+    variation; ``field_blocks`` (a label per reading) floats ``block_quantities`` (total
+    field, dip) per block (`calibration.field_variation`; the result's ``field_model``).
     """
+    if readings.field_variation_nt is not None or field_blocks is not None:
+        from calibration.field_variation import fit_in_varying_field
+
+        return fit_in_varying_field(
+            readings, reference, field_blocks, block_quantities, source,
+            free=free, robust=robust, alpha0_deg=alpha0_deg,
+            fit_accelerometer=fit_accelerometer, f_scale=f_scale, degrees=degrees,
+            t_ref_c=t_ref_c,
+        )
     bench = parse_free(free)
     if robust is not None and robust not in ROBUST_CHOICES:
         raise CalibrationInputError(

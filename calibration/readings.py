@@ -14,6 +14,7 @@ from calibration.limits import RAW_READING, TURN_ANGLE_DEG, ZENITH_DEG
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+FIELD_VARIATION_MAX_NT = 5000.0  # beyond the worst storm: a whole field passed by mistake
 
 
 def _group_attitudes(alpha: FloatArray, theta: FloatArray, phi: FloatArray) -> IntArray:
@@ -31,6 +32,9 @@ class Readings:
 
     ``attitude_id`` groups readings taken at one attitude; ``row`` is where each reading came
     from (e.g. the line in a CSV file), used to name readings in messages.
+    ``field_variation_nt`` (n,3), optional: the geomagnetic variation (nT, R0 north-east-
+    down) a reference magnetometer saw at each reading, time-aligned; the fit then expects
+    the site field plus it (`calibration.field_variation`).
     """
 
     alpha: FloatArray
@@ -41,6 +45,7 @@ class Readings:
     temp_c: FloatArray | None = None
     attitude_id: IntArray | None = None
     row: IntArray | None = None
+    field_variation_nt: FloatArray | None = None
 
     def __post_init__(self) -> None:
         alpha = np.asarray(self.alpha, dtype=float).reshape(-1)
@@ -63,12 +68,27 @@ class Readings:
         temp = None if self.temp_c is None else np.asarray(self.temp_c, dtype=float).reshape(-1)
         if temp is not None and temp.shape != (n,):
             raise CalibrationInputError(f"readings: temp_c has {temp.size} values, expected {n}")
+        var = (
+            None
+            if self.field_variation_nt is None
+            else np.asarray(self.field_variation_nt, dtype=float)
+        )
+        if var is not None and var.shape != (n, 3):
+            raise CalibrationInputError(
+                f"readings: field_variation_nt has shape {var.shape}, expected {(n, 3)}"
+            )
+        if var is not None and var.size and np.abs(var).max() > FIELD_VARIATION_MAX_NT:
+            raise CalibrationInputError(
+                f"readings: field_variation_nt has values beyond +-{FIELD_VARIATION_MAX_NT:g} nT "
+                "(a geomagnetic variation, not a field)"
+            )
         checked: tuple[tuple[str, FloatArray | None], ...] = (
             ("alpha", alpha),
             ("theta", theta),
             ("phi", phi),
             ("mag", mag),
             ("acc", acc),
+            ("field_variation_nt", var),
         )
         for name, val in checked:
             if val is not None and not np.all(np.isfinite(val)):
@@ -110,6 +130,7 @@ class Readings:
             ("temp_c", temp),
             ("attitude_id", att),
             ("row", row),
+            ("field_variation_nt", var),
         ):
             object.__setattr__(self, name, value)
 
@@ -124,6 +145,7 @@ class Readings:
         temp_c: ArrayLike | None = None,
         attitude_id: ArrayLike | None = None,
         row: ArrayLike | None = None,
+        field_variation_nt: ArrayLike | None = None,
     ) -> Readings:
         """Readings with commanded angles in degrees."""
         return cls(
@@ -135,6 +157,9 @@ class Readings:
             temp_c=None if temp_c is None else np.asarray(temp_c, dtype=float),
             attitude_id=None if attitude_id is None else np.asarray(attitude_id),
             row=None if row is None else np.asarray(row),
+            field_variation_nt=(
+                None if field_variation_nt is None else np.asarray(field_variation_nt, float)
+            ),
         )
 
     def __len__(self) -> int:
@@ -165,6 +190,9 @@ class Readings:
             temp_c=None if self.temp_c is None else self.temp_c[idx],
             attitude_id=None if self.attitude_id is None else self.attitude_id[idx],
             row=None if self.row is None else self.row[idx],
+            field_variation_nt=(
+                None if self.field_variation_nt is None else self.field_variation_nt[idx]
+            ),
         )
 
 
@@ -190,4 +218,5 @@ def concatenate(parts: list[Readings]) -> Readings:
         temp_c=cat("temp_c"),
         attitude_id=cat("attitude_id"),
         row=rows,
+        field_variation_nt=cat("field_variation_nt"),
     )

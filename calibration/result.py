@@ -25,6 +25,7 @@ from calibration.errors import CalibrationInputError, parse_json
 from calibration.reference import FieldReference
 
 if TYPE_CHECKING:
+    from calibration.field_model import FieldModel
     from calibration.thermal_result import TemperatureModel
 
 FloatArray = NDArray[np.float64]
@@ -284,6 +285,7 @@ class CalibrationResult:
     notes: dict[str, Any] = field(default_factory=dict)
     temperature: TemperatureModel | None = None
     version: int = VERSION
+    field_model: FieldModel | None = None  # None: the constant site field (files before "field")
 
     def triads(self) -> dict[str, TriadResult]:
         """The fitted triads by name."""
@@ -325,6 +327,7 @@ class CalibrationResult:
             "bench": {k: v.to_dict() for k, v in self.bench.items()},
             **{name: t.to_dict() for name, t in self.triads().items()},
             "temperature": None if self.temperature is None else self.temperature.to_dict(),
+            **({"field": self.field_model.to_dict()} if self.field_model is not None else {}),
             **({"notes": self.notes} if self.notes else {}),
         }
 
@@ -344,8 +347,12 @@ class CalibrationResult:
             )
         if "magnetometer" not in d:
             raise CalibrationInputError(f"{where}: missing field 'magnetometer'")
+        from calibration.field_model import FieldModel
         from calibration.thermal_result import TemperatureModel
 
+        field_model = (
+            FieldModel.from_dict(d["field"], where) if d.get("field") is not None else None
+        )
         temperature = (
             TemperatureModel.from_dict(d["temperature"], where)
             if d.get("temperature") is not None
@@ -372,6 +379,7 @@ class CalibrationResult:
                 notes=dict(d.get("notes", {})),
                 temperature=temperature,
                 version=version,
+                field_model=field_model,
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise CalibrationInputError(f"{where}: missing or bad field {exc}") from None

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,6 +27,9 @@ from calibration.reference import FieldReference
 from calibration.thermal import MAX_DEGREE, T_REF_C
 
 FloatArray = NDArray[np.float64]
+# Geomagnetic variation: times (n,) s -> (n, 3) nT in R0 (north-east-down), added to the site
+# field before the sensor model.
+Variation = Callable[[FloatArray], FloatArray]
 TRUTH_SCHEMA = "magbench.probe-truth"
 TRUTH_VERSION = 2  # 2: optional temperature polynomials; version 1 files still load
 REFERENCE_TEMP_C = T_REF_C  # the truth's matrix and offset hold at this temperature
@@ -322,6 +326,7 @@ class SyntheticProbe:
     The probe's true temperature is ``temp_c`` when a sample is asked for at one, else the
     drift's ramp at time ``t``, else the truth's reference temperature; a temperature-
     dependent truth is evaluated there. The temperature it reports adds ``Noise.temp_c``.
+    With ``variation`` the field at time ``t`` is the site field plus ``variation(t)``.
     """
 
     def __init__(
@@ -332,8 +337,10 @@ class SyntheticProbe:
         rng: np.random.Generator | None = None,
         reference: FieldReference | None = None,
         alpha0_deg: float = 0.0,
+        variation: Variation | None = None,
     ) -> None:
         self.truth = truth
+        self.variation = variation
         self.noise = noise if noise is not None else Noise()
         self.drift = drift
         self.rng = rng if rng is not None else np.random.default_rng()
@@ -353,6 +360,18 @@ class SyntheticProbe:
         if self.drift is not None:
             return self.drift.temperature(t)
         return np.full(np.shape(t), REFERENCE_TEMP_C)
+
+    def variation_at(self, t: ArrayLike) -> FloatArray:
+        """The field's variation (n, 3) nT (R0) at times ``t`` (s); zeros without one."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        if self.variation is None:
+            return np.zeros((tt.size, 3))
+        v = np.asarray(self.variation(tt), dtype=float)
+        if v.shape != (tt.size, 3) or not np.all(np.isfinite(v)):
+            raise CalibrationInputError(
+                f"variation: expected finite (n, 3) nT for n times, got shape {v.shape}"
+            )
+        return v
 
     def _models(self, temp: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """True K and o of both triads at each temperature ((n,3,3), (n,3) each)."""
@@ -400,6 +419,8 @@ class SyntheticProbe:
             ]
         )
         gv = np.array([-cp * st * g, sp * st * g, ct * g])
+        if self.variation is not None:
+            b = b + dcm(np.array([a]), np.array([th]), np.array([p]))[0] @ self.variation_at(t)[0]
         n = self.rng.standard_normal(6) * self._sig
         temp = float(self._true_temp(t, temp_c))
         Km, om, Ka, oa = self._Km, self._om, self._Ka, self._oa
@@ -439,6 +460,8 @@ class SyntheticProbe:
         a, th, p, tt = (x.reshape(-1) for x in (a, th, p, tt))
         C = dcm(np.radians(a + self.alpha0_deg), np.radians(th), np.radians(p))
         b = C @ self._t0
+        if self.variation is not None:
+            b = b + np.einsum("nij,nj->ni", C, self.variation_at(tt))
         gv = C @ self._g0
         temp = np.broadcast_to(self._true_temp(tt, temp_c), a.shape).astype(float)
         Km, om, Ka, oa = self._models(temp)
@@ -463,16 +486,31 @@ class SyntheticProbe:
         rate_hz: float = 10.0,
         settle_s: float = 5.0,
         temp_c: ArrayLike | None = None,
+        t0_s: float = 0.0,
+        tell_variation: bool = False,
     ) -> Readings:
         """Readings at each attitude of ``design_deg`` ((m,3) alpha, theta, phi in degrees);
-        ``temp_c``: the probe's true temperature (one value, or one per reading)."""
+        ``temp_c``: the probe's true temperature (one value, or one per reading). The first
+        is taken at time ``t0_s`` (`reading_times`); ``tell_variation`` records the true
+        field variation with each reading (what a perfect reference would have seen)."""
         design = np.asarray(design_deg, dtype=float).reshape(-1, 3)
         m = design.shape[0]
         rep = np.repeat(design, per_attitude, axis=0)
-        k = np.tile(np.arange(per_attitude), m)
         att = np.repeat(np.arange(m), per_attitude)
-        t = att * (per_attitude / rate_hz + settle_s) + k / rate_hz
+        t = reading_times(m, per_attitude, rate_hz, settle_s, t0_s)
         mag, acc, temp = self.sample_many(rep[:, 0], rep[:, 1], rep[:, 2], t, temp_c)
         return Readings.from_degrees(
-            rep[:, 0], rep[:, 1], rep[:, 2], mag, acc, temp, attitude_id=att
+            rep[:, 0], rep[:, 1], rep[:, 2], mag, acc, temp, attitude_id=att,
+            field_variation_nt=self.variation_at(t) if tell_variation else None,
         )
+
+
+def reading_times(
+    n_attitudes: int, per_attitude: int, rate_hz: float = 10.0, settle_s: float = 5.0,
+    t0_s: float = 0.0,
+) -> FloatArray:
+    """When `SyntheticProbe.readings` takes each reading (s): a settle at every attitude,
+    then ``per_attitude`` samples at ``rate_hz``."""
+    k = np.tile(np.arange(per_attitude), n_attitudes)
+    att = np.repeat(np.arange(n_attitudes), per_attitude)
+    return np.asarray(t0_s + att * (per_attitude / rate_hz + settle_s) + k / rate_hz, float)
