@@ -160,3 +160,23 @@ def test_hostile_field_inputs_are_one_line():
         fit(r, SITE, field_blocks=[0, 1])
     with pytest.raises(CalibrationInputError, match="unknown 'declination'"):
         fit(r, SITE, field_blocks=np.arange(len(r)) % 2, block_quantities="declination")
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    st.integers(0, 10_000),
+    st.lists(st.floats(-300.0, 300.0), min_size=3, max_size=3),
+    st.lists(st.floats(-100.0, 100.0), min_size=3, max_size=3),
+)
+def test_any_told_variation_noise_free_gives_the_truth(seed, slope, step):
+    slope_v, step_v = np.array(slope), np.array(step)
+
+    def var(t):
+        t = np.asarray(t, float)[:, None]
+        return t / 360.0 * slope_v + (t > 180.0) * step_v
+
+    p = probe(seed, var, Noise(0.0, 0.0))
+    res = fit(p.readings(standard_36(), 2, tell_variation=True), SITE)
+    err = res.magnetometer.params.vector() - p.truth.mag.params.vector()
+    assert np.abs(err[:9]).max() < 1e-7 and np.abs(err[9:]).max() < 1e-3
+    assert abs(np.degrees(res.alpha0) - 7.0) < 1e-6 and abs(np.degrees(res.dip) - 65.0) < 1e-6
