@@ -19,7 +19,8 @@ within 1.2x of told. Then the k=2 coverage of the 48 parameters (both triads at 
 plateau, a 200 nT storm ramp over the 6-minute run; float = four blocks of 9 attitudes).
 
 Usage: python bench/bench_field_variation.py [probes 30] [readings per attitude 50]
-       [coverage probes thermal 200] [coverage probes room 400]   (0 skips a part)
+       [coverage probes thermal 200] [coverage probes room 400] [parts room,thermal]
+       (0 probes skips a part)
 """
 
 from __future__ import annotations
@@ -213,14 +214,15 @@ def main() -> int:
     per = int(sys.argv[2]) if len(sys.argv) > 2 else 50
     n_cov = int(sys.argv[3]) if len(sys.argv) > 3 else 200
     n_room = int(sys.argv[4]) if len(sys.argv) > 4 else 400
+    parts = sys.argv[5] if len(sys.argv) > 5 else "room,thermal"
     rng = np.random.default_rng(20261218)
-    if n:
+    if n and "room" in parts:
         accuracy("room temperature, 200 nT storm ramp", room_probe, n, per, rng)
-    if n_room:
+    if n_room and "room" in parts:
         coverage_run("room temperature", room_probe, n_room, per, (25.0,), rng)
-    if n:
+    if n and "thermal" in parts:
         accuracy("thermal, 40 nT Sq + two 30 nT steps", thermal_probe, n, per, rng)
-    if n_cov:
+    if n_cov and "thermal" in parts:
         coverage_run("thermal", thermal_probe, n_cov, per, HELD_C, rng)
     return 0
 
