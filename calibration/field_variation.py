@@ -252,8 +252,11 @@ def fit_in_varying_field(
                 check=it == 0,
             )
             offsets = offsets + step
-            moved = float(np.max(np.abs(step)))
-        if change < TOL_NT and (field_blocks is None or moved < TOL_NT * 1e-4):
+            # In nT of field: a dip step moves the field by T times it.
+            scale = np.array([1.0 if q == "total_field" else reference.total_nt
+                              for q in quantities])
+            moved = float(np.max(np.abs(step) * scale))
+        if change < TOL_NT and moved < TOL_NT:
             break
     blocks: tuple[FieldBlock, ...] = ()
     if field_blocks is not None:
