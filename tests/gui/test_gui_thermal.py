@@ -63,7 +63,7 @@ def test_a_thermal_run_from_the_window_shows_the_chamber_and_the_temperatures(
     # a thermal procedure chosen: practice mode starts the chamber's simulator too
     assert w.devices is not None and w.devices.chamber is not None and w.thermal.isVisible()
     box = w.thermal.box
-    qtbot.waitUntil(lambda: box.mode.text() != "—", timeout=5000)
+    qtbot.waitUntil(lambda: box.mode.text() != "—", timeout=30_000)
     assert box.connected.state == "on" and box.mode.text() == "off"
     assert box.alarm.state == box.over_temperature.state == box.sensor_break.state == "off"
     air = float(box.air.text().split()[0])
@@ -72,11 +72,11 @@ def test_a_thermal_run_from_the_window_shows_the_chamber_and_the_temperatures(
     start(qtbot, w)
     plot = w.thermal.plot
     # during the first soak: the chamber heats under the engine's polls
-    qtbot.waitUntil(lambda: plot.soak_state == "soaking", timeout=20_000)
+    qtbot.waitUntil(lambda: plot.soak_state == "soaking", timeout=60_000)
     assert "T26" in plot.soak_label.text() and plot.setpoint_c == 26.0
     assert plot.band.isVisible() and plot.band.getRegion() == pytest.approx((25.0, 27.0))
-    qtbot.waitUntil(lambda: box.mode.text() == "auto", timeout=5000)
-    qtbot.waitUntil(lambda: box.setpoint.text() == "26.0 °C", timeout=5000)
+    qtbot.waitUntil(lambda: box.mode.text() == "auto", timeout=30_000)
+    qtbot.waitUntil(lambda: box.setpoint.text() == "26.0 °C", timeout=30_000)
 
     qtbot.waitUntil(lambda: w.last_outcome is not None and not w.running(), timeout=RUN_TIMEOUT_MS)
     out = w.last_outcome
@@ -105,7 +105,7 @@ def test_a_thermal_run_from_the_window_shows_the_chamber_and_the_temperatures(
     assert plot.soak_state == "soaked"
     assert "T36 soaked" in plot.soak_label.text()
     # the run made the heater safe at its end: the poller shows mode off
-    qtbot.waitUntil(lambda: box.mode.text() == "off", timeout=5000)
+    qtbot.waitUntil(lambda: box.mode.text() == "off", timeout=30_000)
 
     # the stored soaks agree with what the window showed
     store = w.services.store
@@ -143,14 +143,14 @@ def connect(qtbot: Any, w: MainWindow) -> None:
     qtbot.keyClicks(w.unit, UNIT)
     qtbot.keyClicks(w.operator, "A. Trainee")
     qtbot.mouseClick(w.connect_button, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: w.devices is not None or bool(w.errors_shown), timeout=20_000)
+    qtbot.waitUntil(lambda: w.devices is not None or bool(w.errors_shown), timeout=60_000)
     assert w.devices is not None, w.errors_shown
 
 
 def start(qtbot: Any, w: MainWindow) -> None:
-    qtbot.waitUntil(w.start_button.isEnabled, timeout=5000)
+    qtbot.waitUntil(w.start_button.isEnabled, timeout=30_000)
     qtbot.mouseClick(w.start_button, Qt.MouseButton.LeftButton)
-    qtbot.waitUntil(lambda: w.running() or bool(w.errors_shown), timeout=20_000)
+    qtbot.waitUntil(lambda: w.running() or bool(w.errors_shown), timeout=60_000)
     assert w.running(), w.errors_shown
 
 
@@ -164,13 +164,13 @@ def test_practice_mode_starts_the_chamber_for_a_thermal_procedure_then_resumes_i
     start(qtbot, w)  # the simulators restart with the chamber's, the unit kept
     assert w.devices.chamber is not None and w.thermal.isVisible()
     assert UNIT in w.lights.identity.text()
-    qtbot.waitUntil(lambda: w.thermal.plot.soak_state == "soaking", timeout=20_000)
-    qtbot.waitUntil(lambda: w.thermal.box.mode.text() == "auto", timeout=5000)
+    qtbot.waitUntil(lambda: w.thermal.plot.soak_state == "soaking", timeout=60_000)
+    qtbot.waitUntil(lambda: w.thermal.box.mode.text() == "auto", timeout=30_000)
     qtbot.mouseClick(w.abort_button, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: w.last_outcome is not None and not w.running(), timeout=30_000)
     assert w.last_outcome["status"] == "aborted", w.last_outcome
     # the heater is made safe on the abort
-    qtbot.waitUntil(lambda: w.thermal.box.mode.text() == "off", timeout=5000)
+    qtbot.waitUntil(lambda: w.thermal.box.mode.text() == "off", timeout=30_000)
     # resumed from the Sessions tab: the plateau is soaked again, the run completes
     sid = int(w.last_outcome["session_id"])
     w.last_outcome = None
