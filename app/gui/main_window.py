@@ -40,6 +40,7 @@ from PySide6.QtWidgets import (
 
 from app.gui.attitude_panel import AttitudePanel
 from app.gui.attitude_table import AttitudeTableModel
+from app.gui.gc_guard import GuiThreadCollector
 from app.gui.lab_panel import LabPanel
 from app.gui.live_plot import LivePlot
 from app.gui.messages import user_message, user_message_for
@@ -96,6 +97,8 @@ class MainWindow(QMainWindow):
         self._ask_before_closing = True  # False once a signal asked the process to end
         self._preparing = False  # a session is being recorded, its engine not yet started
         self.background = Background(self)
+        self.collector = GuiThreadCollector(self)
+        self.collector.start()
         self.bridge = RunBridge(self)
         self.setWindowTitle("magbench — calibration bench" + (" (simulated)" if sim else ""))
         self.resize(1400, 900)
@@ -772,3 +775,4 @@ class MainWindow(QMainWindow):
             devices, self.devices = self.devices, None
             devices.close()
         self.services.close()
+        self.collector.stop()
