@@ -9,6 +9,7 @@ import io
 import json
 import math
 import shutil
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -34,6 +35,19 @@ V1 = Path(__file__).parent / "data" / "cert_v1"  # issued by magbench before cer
 # the temperature model on certificates (it verified with the T_ref constants: FAIL); its
 # PDF is left out to keep the repository small
 V1_THERMAL = Path(__file__).parent / "data" / "cert_v1_thermal"
+
+
+def restore(fixture: Path, dest: Path) -> None:
+    """Copy a v1 fixture into `dest`, its session store and register rebuilt from the SQL
+    text they are kept as (`NAME.sql` -> `NAME.sqlite`: the repository tracks no database
+    file; the dump keeps every row exactly, floats included, and the schema version)."""
+    for f in fixture.iterdir():
+        if f.suffix == ".sql":
+            db = sqlite3.connect(dest / f"{f.stem}.sqlite")
+            db.executescript(f.read_text(encoding="utf-8"))
+            db.close()
+        else:
+            shutil.copy(f, dest / f.name)
 
 
 def cli(*args):
@@ -237,8 +251,7 @@ def test_a_thermal_certificate_verifies_and_an_edited_coefficient_is_named(therm
 
 
 def test_a_v1_certificate_issued_before_v2_still_loads_and_verifies(tmp_path):
-    for f in V1.iterdir():
-        shutil.copy(f, tmp_path / f.name)
+    restore(V1, tmp_path)
     cert = jsonfile.load(tmp_path / "TCL-000001.json")
     assert cert["schema_version"] == 1 and "temperature" not in cert
     r = cli("verify", tmp_path / "TCL-000001.json", "--db", tmp_path / "session.sqlite")
@@ -254,8 +267,7 @@ def test_a_v1_certificate_issued_before_v2_still_loads_and_verifies(tmp_path):
 
 
 def test_a_v1_certificate_of_a_thermal_session_is_rebuilt_as_it_was_issued(tmp_path):
-    for f in V1_THERMAL.iterdir():
-        shutil.copy(f, tmp_path / f.name)
+    restore(V1_THERMAL, tmp_path)
     cert = tmp_path / "TCL-000001.json"
     assert json.loads(cert.read_text())["verification"]["verdict"] == "FAIL"
     r = cli("verify", cert, "--db", tmp_path / "session.sqlite")
@@ -270,7 +282,7 @@ def test_an_unknown_schema_version_is_one_line(tmp_path):
     c["schema_version"] = 7
     p = tmp_path / "c.json"
     p.write_text(json.dumps(c))
-    shutil.copy(V1 / "session.sqlite", tmp_path / "session.sqlite")
+    restore(V1, tmp_path)
     r = cli("verify", p, "--db", tmp_path / "session.sqlite")
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
@@ -418,8 +430,7 @@ def test_the_coefficient_file_holds_the_polynomials_as_the_json(thermal):
 
 
 def test_a_v1_certificate_is_still_never_written_over(tmp_path):
-    for f in V1.iterdir():
-        shutil.copy(f, tmp_path / f.name)
+    restore(V1, tmp_path)
     cert = tmp_path / "TCL-000001.json"
     before = cert.read_bytes()
     r = cli("export", 1, "--csv", cert, "--db", tmp_path / "session.sqlite")
