@@ -27,6 +27,7 @@ from drivers.errors import (
 from drivers.framing import ParsedData, ParseResult, StreamParser, ascii_frame
 from drivers.identifiers import RULE, identifier_problem
 from drivers.profiles import ProbeProfile
+from drivers.silence import QuietTimer
 from drivers.types import ProbeIdentity, ProbeStats, Sample
 
 SEQ_MOD = 1 << 32
@@ -58,7 +59,7 @@ class Probe:
         self._thread: threading.Thread | None = None
         self._running = False
         self._streaming = False
-        self._last_rx = time.monotonic()
+        self._quiet = QuietTimer(time.monotonic())   # no byte while streaming: silent
         self._last_data_rx = 0.0   # when the reader last parsed a data frame
         self._line_up = False
         idx = {name: i for i, name in enumerate(profile.fields)}
@@ -81,7 +82,7 @@ class Probe:
             self._ser.reset_input_buffer()   # bytes a previous client left unread
         self._line_up = True
         self._running = True
-        self._last_rx = time.monotonic()
+        self._quiet.heard(time.monotonic())
         self._thread = threading.Thread(target=self._reader, name="probe-reader", daemon=True)
         self._thread.start()
         return self
@@ -178,7 +179,7 @@ class Probe:
     def start(self) -> None:
         """Start the data stream."""
         self.command("CMD,START", "ACK,START")
-        self._last_rx = time.monotonic()
+        self._quiet.heard(time.monotonic())
         self._streaming = True
 
     def stop(self) -> None:
@@ -247,15 +248,15 @@ class Probe:
                 continue
             now = time.monotonic()
             if chunk:
-                self._last_rx = now
+                self._quiet.heard(now)
                 self.stats.bytes_read += len(chunk)
                 self._handle(self._parser.feed(chunk), time.time())
                 if len(chunk) < 256:
                     time.sleep(0.002)   # let a few frames gather: fewer, bigger reads
-            elif self._streaming and now - self._last_rx > (limit := self.silence_limit_s()):
+            elif (self._streaming and (quiet := self._quiet.poll(now))
+                  > (limit := self.silence_limit_s())):
                 self._lost_line(ProbeSilent(
-                    f"probe: no data on {self.port} for {now - self._last_rx:.2f} s "
-                    f"(limit {limit:g} s)"))
+                    f"probe: no data on {self.port} for {quiet:.2f} s (limit {limit:g} s)"))
 
     def silence_limit_s(self) -> float:
         """How long a stream may go without a byte before the probe is silent: the profile's
@@ -310,7 +311,7 @@ class Probe:
             return
         self._ser = ser
         self._line_up = True
-        self._last_rx = time.monotonic()
+        self._quiet.heard(time.monotonic())
         self.stats.reconnects += 1
         if self._streaming:
             with contextlib.suppress(ProbeError):

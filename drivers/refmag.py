@@ -32,6 +32,7 @@ from drivers.errors import DriverError
 from drivers.framing import StreamParser, ascii_frame
 from drivers.identifiers import RULE, identifier_problem
 from drivers.profiles import RefmagProfile
+from drivers.silence import QuietTimer
 
 SEQ_MOD = 1 << 32
 # A reference clock outside 2000-01-01 .. 2100-01-01 UTC is not a clock that was set.
@@ -173,7 +174,7 @@ class Refmag:
         self._thread: threading.Thread | None = None
         self._running = False
         self._streaming = False
-        self._last_good = time.monotonic()   # last valid frame (or stream start)
+        self._quiet = QuietTimer(time.monotonic())   # since the last valid frame (or start)
         self._since_good = RefStats()        # what came instead of a valid frame
 
     # --- connection ----------------------------------------------------------------
@@ -278,7 +279,7 @@ class Refmag:
     def start(self) -> None:
         """Start the data stream."""
         self._since_good = RefStats()   # before: frames may come with the ACK
-        self._last_good = time.monotonic()
+        self._quiet.heard(time.monotonic())
         self.command("CMD,START", "ACK,START")
         self._streaming = True
 
@@ -355,10 +356,11 @@ class Refmag:
                 self.stats.bytes_read += len(chunk)
                 self._handle(chunk, time.time())
             now = time.monotonic()
-            if self._streaming and now - self._last_good > (limit := self.silence_limit_s()):
-                self._set_fault(self._no_frames_fault(now - self._last_good, limit))
+            if (self._streaming and (quiet := self._quiet.poll(now))
+                    > (limit := self.silence_limit_s())):
+                self._set_fault(self._no_frames_fault(quiet, limit))
                 self._since_good = RefStats()
-                self._last_good = now   # one fault per silent spell, not one per read
+                self._quiet.heard(now)   # one fault per silent spell, not one per read
 
     def _no_frames_fault(self, quiet_s: float, limit: float) -> RefmagError:
         """The fault for a stream without a valid frame: typed by what came instead."""
@@ -402,7 +404,7 @@ class Refmag:
             s = RefSample(host_time, seq, utc_ms, field_nt, temp)
             st.frames += 1
             self._since_good = since = RefStats()
-            self._last_good = time.monotonic()
+            self._quiet.heard(time.monotonic())
             self.samples.put(s)
             for cb in self.callbacks:
                 cb(s)
@@ -431,7 +433,7 @@ class Refmag:
             return
         self._ser = ser
         self.stats.reconnects += 1
-        self._last_good = time.monotonic()
+        self._quiet.heard(time.monotonic())
         if self._streaming:
             with contextlib.suppress(RefmagError):
                 self._send(f"CMD,RATE,{self.rate_hz}")
