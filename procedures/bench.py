@@ -32,6 +32,7 @@ from calibration.acceptance import DEFAULT_RULE, RULES, SPEC_KEYS
 from calibration.limits import DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
 from calibration.reference import STANDARD_GRAVITY
 from procedures.files import TomlDoc
+from procedures.reference_setup import ReferenceSetup
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,8 @@ class Bench:
     chamber: dict[str, Any] = dc_field(default_factory=dict)
     #: the serial of the bench's check standard ([check_standard] serial); None: not named.
     check_standard: str | None = None
+    #: the reference magnetometer ([reference]); None on a bench without one.
+    reference: ReferenceSetup | None = None
 
     def chamber_range(self) -> tuple[float, float] | None:
         """The chamber's rated range stated in the bench file (deg C), if stated."""
@@ -122,6 +125,10 @@ class Bench:
             del d["chamber"]
         if d["check_standard"] is None:  # likewise: older benches keep their digest
             del d["check_standard"]
+        if self.reference is None:
+            del d["reference"]
+        else:
+            d["reference"] = self.reference.to_dict()
         return d
 
     @classmethod
@@ -138,6 +145,8 @@ class Bench:
             certificate=dict(d.get("certificate") or {}),
             chamber=dict(d.get("chamber") or {}),
             check_standard=d.get("check_standard"),
+            reference=(ReferenceSetup.from_dict(d["reference"]) if d.get("reference")
+                       else None),
         )
 
     def tolerance_limits(self, probe_model: str) -> dict[str, float]:

@@ -335,6 +335,56 @@ class FitFailed(Event):
     type: str
 
 
+@dataclass(frozen=True)
+class ReferenceConnected(Event):
+    """The reference magnetometer answered at the start of a run segment: who it is, on
+    which port, its axes (local directions of its x, y, z) and whether it is optional."""
+
+    kind: ClassVar[str] = "reference"
+    model: str
+    serial: str
+    firmware: str
+    port: str
+    axes: list[str]
+    optional: bool
+
+
+@dataclass(frozen=True)
+class ReferenceReading(Event):
+    """The field the reference sees, for listeners (the live plot), at most a few per
+    second: host time (s), the variation since the segment's first frame in NED (nT), the
+    field's rate of change (nT/s) and whether it exceeds the bench's limit. Not stored
+    (the frames themselves are, in their own table)."""
+
+    kind: ClassVar[str] = "reference_reading"
+    host_time: float
+    variation_nt: list[float]
+    rate_nt_per_s: float
+    disturbed: bool
+
+
+@dataclass(frozen=True)
+class FieldDisturbed(Event):
+    """A spell when the field changed faster than the bench's limit: host times (s) of its
+    start and end (None: still disturbed when the segment stopped), the largest rate
+    (nT/s) and the limit."""
+
+    kind: ClassVar[str] = "disturbed"
+    start_host_time: float
+    end_host_time: float | None
+    max_rate_nt_per_s: float
+    limit_nt_per_s: float
+
+
+@dataclass(frozen=True)
+class ReferenceLost(Event):
+    """An optional reference stopped (why): the run goes on without it; the analysis then
+    floats the field where it has no reference frames."""
+
+    kind: ClassVar[str] = "reference_lost"
+    error: str
+
+
 #: the events a session's record keeps in the store's events table (the engine writes the
 #: run's own, procedures.api a failed fit); the rest are for listeners only
 @dataclass(frozen=True)
@@ -348,4 +398,5 @@ class Notice(Event):
 
 STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTimeout, RunAborted,
                                    Fault, RunStopped, FitFailed, SoakStarted, Soaked,
-                                   SoakTimeout)
+                                   SoakTimeout, ReferenceConnected, FieldDisturbed,
+                                   ReferenceLost)

@@ -154,3 +154,34 @@ class SessionFile:
     source: str
     sha256: str
     text: str
+
+
+@dataclass(frozen=True)
+class ReferenceRow:
+    """One raw reference-magnetometer frame as stored: host arrival time (s, time.time()),
+    the reference's frame seq and own clock (UTC ms), field nT in its own axes (as sent,
+    before any rotation), its sensor temperature (deg C)."""
+
+    host_time: float
+    seq: int
+    utc_ms: int
+    field_nt: tuple[float, float, float]
+    temp_c: float
+
+
+@dataclass(frozen=True)
+class ReferenceStatusRow:
+    """The reference line's health and clock at host time `at` (s): the clock offset (host
+    minus reference, s; None until enough frames) with the median latency above it, and the
+    reader's counters since the line was opened."""
+
+    at: float
+    offset_s: float | None
+    median_latency_s: float | None
+    frames: int
+    checksum_errors: int
+    garbage_bytes: int
+    malformed: int
+    out_of_range: int
+    lost_frames: int
+    reconnects: int
