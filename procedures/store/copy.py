@@ -5,11 +5,13 @@ A session is matched by its uid. Already in the destination with the same digest
 alone (a second copy adds nothing). Already there with other data: a conflict. Every
 session is checked before anything is written, so a conflict writes nothing at all;
 then the missing sessions are copied in id order, all in one transaction, and each copy's
-digest is compared with the source's before the commit: any refusal on the way (a uid
-already there, a digest that differs, the server gone) writes nothing. Attempts and
-readings take new ids in the database and keep the ids they were recorded with, which the
-raw digest holds (`PostgresStore.copy_sessions`), so a second bench's store, numbered from
-1 like the first's, copies into a database that holds the first's.
+digest (which holds the reference magnetometer's frames, when a session has some) is
+compared with the source's before the commit: any refusal on the way (a uid already
+there, a digest that differs, the server gone) writes nothing. Attempts and readings take
+new ids in the database and keep the ids they were recorded with, which the raw digest
+holds (`PostgresStore.copy_sessions`), so a second bench's store, numbered from 1 like the
+first's, copies into a database that holds the first's. The reference's status rows are
+copied with its frames (they are not raw data: the digest does not hold them).
 
 Certificates issued from an SQLite store live in the register file next to it; `magbench
 db copy` brings that into the lab register (procedures.certify.import_register).

@@ -11,12 +11,15 @@ backend returns the same rows), never from a backend's column order:
     plan-plateau|plan idx|plateau idx                       (a thermal session's only)
     attempt|id|plan idx|started|alpha|theta|phi|first|last|n (every attempt, in id order)
     reading|id|attempt id|'phase'|host time|seq|t_ms|mx|my|mz|ax|ay|az|temp  (id order)
+    reference|host time|seq|utc_ms|fx|fy|fz|temp   (a session with a reference's only;
+                                                    its frames in arrival order)
 
 Floats are written with repr() (the shortest text that round-trips the float64), integers
 in decimal, an incomplete attempt's missing fields as ``None``, the phase as repr() of the
-text (quoted). A session without plateaus has no plateau lines: its text is what it
-always was. Text fields are escaped (`escape`) so no field can hold a '|' or a line
-break: a key or serial cannot forge a field or a line.
+text (quoted). A session without plateaus has no plateau lines, one without reference
+frames no reference lines: its text is what it always was. (The reference's status rows,
+like events, are not raw data.) Text fields are escaped (`escape`) so no field can hold
+a '|' or a line break: a key or serial cannot forge a field or a line.
 """
 
 from __future__ import annotations
@@ -96,6 +99,10 @@ def canonical_lines(raw: RawData) -> Iterator[str]:
                         _num(int(x.seq)), _num(int(x.t_ms)),
                         *(_num(float(v)) for v in x.mag), *(_num(float(v)) for v in x.acc),
                         _num(float(x.temp_c))])
+    for f in raw.reference:
+        yield "|".join(["reference", _num(float(f.host_time)), _num(int(f.seq)),
+                        _num(int(f.utc_ms)), *(_num(float(v)) for v in f.field_nt),
+                        _num(float(f.temp_c))])
 
 
 def raw_digest(raw: RawData) -> str:

@@ -24,6 +24,8 @@ from procedures.store.rows import (
     PlateauRow,
     RawData,
     ReadingRow,
+    ReferenceRow,
+    ReferenceStatusRow,
     SessionFile,
     SessionInfo,
     SessionSummary,
@@ -72,6 +74,16 @@ class Store(Protocol):
                 verification_json: str | None, passed: bool | None,
                 summary: dict[str, Any]) -> int: ...
 
+    def add_reference_samples(self, session_id: int, rows: Sequence[ReferenceRow]) -> None:
+        """Store a batch of raw reference frames (its own axes and clock) in one
+        transaction, in the order given; a non-finite or out-of-range number refuses the
+        whole batch with StoreError (procedures.store.reference_checks)."""
+        ...
+
+    def add_reference_status(self, session_id: int, row: ReferenceStatusRow) -> None:
+        """Store one status row of the reference line (clock offset, counters)."""
+        ...
+
     # -- reading
     def resolve(self, ref: str | int) -> int: ...
 
@@ -98,6 +110,14 @@ class Store(Protocol):
     def count_readings(self, session_id: int) -> int: ...
 
     def readings_fingerprint(self, session_id: int) -> dict[int, str]: ...
+
+    def reference_samples(self, session_id: int) -> list[ReferenceRow]:
+        """A session's reference frames in arrival order (none without a reference)."""
+        ...
+
+    def reference_status(self, session_id: int) -> list[ReferenceStatusRow]:
+        """A session's reference status rows in the order they were stored."""
+        ...
 
     def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]: ...
 

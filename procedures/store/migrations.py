@@ -8,6 +8,15 @@ from __future__ import annotations
 
 import sqlite3
 
+from procedures.store.reference_checks import (
+    MAX_CLOCK_S,
+    MAX_FIELD_NT,
+    MAX_HOST_TIME_S,
+    MAX_TEMP_C,
+    MIN_TEMP_C,
+    STATUS_COUNTERS,
+)
+
 
 def _append_only(tables: tuple[str, ...]) -> str:
     """Triggers that refuse UPDATE and DELETE on each table."""
@@ -141,11 +150,46 @@ CREATE TABLE plan_plateau (
 );
 """ + _append_only(("plateaus", "plan_plateau"))
 
+# v5 (v4 is the lab database's own, pg_schema.PG_ONLY): a reference magnetometer's raw
+# frames as they arrived (its own axes and clock; `id` keeps the arrival order) and its
+# line's status rows. A non-finite number cannot pass a CHECK: SQLite stores NaN as NULL
+# (refused by NOT NULL) and abs(inf) is above every bound. The bounds are
+# reference_checks' (what the stores refuse before writing).
+def _bounded(col: str, lo: float, hi: float) -> str:
+    return f"{col} REAL NOT NULL CHECK ({col} BETWEEN {lo!r} AND {hi!r})"
+
+
+_COUNTERS = ",\n    ".join(f"{c} INTEGER NOT NULL CHECK ({c} >= 0)" for c in STATUS_COUNTERS)
+_V5 = f"""
+CREATE TABLE reference_samples (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    {_bounded("host_time", 0.0, MAX_HOST_TIME_S)},
+    seq INTEGER NOT NULL CHECK (seq >= 0),
+    utc_ms INTEGER NOT NULL CHECK (utc_ms >= 0),
+    {_bounded("fx", -MAX_FIELD_NT, MAX_FIELD_NT)},
+    {_bounded("fy", -MAX_FIELD_NT, MAX_FIELD_NT)},
+    {_bounded("fz", -MAX_FIELD_NT, MAX_FIELD_NT)},
+    {_bounded("temp_c", MIN_TEMP_C, MAX_TEMP_C)}
+);
+CREATE INDEX reference_samples_session ON reference_samples(session_id, id);
+CREATE TABLE reference_status (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    {_bounded("at", 0.0, MAX_HOST_TIME_S)},
+    offset_s REAL CHECK (offset_s BETWEEN {-MAX_CLOCK_S!r} AND {MAX_CLOCK_S!r}),
+    median_latency_s REAL CHECK (median_latency_s BETWEEN 0.0 AND {MAX_CLOCK_S!r}),
+    {_COUNTERS}
+);
+CREATE INDEX reference_status_session ON reference_status(session_id, id);
+""" + _append_only(("reference_samples", "reference_status"))
+
 # (version, description, SQL); a new schema version appends here and never edits a row.
 MIGRATIONS: list[tuple[int, str, str]] = [
     (1, "initial schema", _V1),
     (2, "files a session was run with (device profiles)", _V2),
     (3, "temperature plateaus of a session's plan", _V3),
+    (5, "reference magnetometer frames and line status", _V5),
 ]
 SCHEMA_VERSION = MIGRATIONS[-1][0]
 

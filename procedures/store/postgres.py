@@ -28,7 +28,7 @@ from psycopg import errors as pgerrors
 from psycopg.conninfo import conninfo_to_dict
 
 from procedures.errors import StoreError, UnknownSessionError
-from procedures.store import derived, digest, pg_roles
+from procedures.store import derived, digest, pg_roles, reference_checks
 from procedures.store.interface import Store
 from procedures.store.pg_schema import APPEND_ONLY_SQLSTATE, PG_MIGRATIONS
 from procedures.store.rows import (
@@ -39,6 +39,8 @@ from procedures.store.rows import (
     PlateauRow,
     RawData,
     ReadingRow,
+    ReferenceRow,
+    ReferenceStatusRow,
     SessionFile,
     SessionInfo,
     SessionSummary,
@@ -60,6 +62,19 @@ _INSERT_READINGS = (
     "%b::float8[]) WITH ORDINALITY AS u(phase, host_time, seq, t_ms, mx, my, mz, ax, ay, az, "
     "temp_c, ord) ORDER BY u.ord RETURNING id")
 
+# add_reference_samples' one statement: a batch of frames from binary arrays, in order
+# (the identity default numbers them in arrival order, which reading them back keeps).
+_INSERT_REFERENCE = (
+    "INSERT INTO reference_samples (session_id, host_time, seq, utc_ms, fx, fy, fz, temp_c) "
+    "SELECT %s, u.host_time, u.seq, u.utc_ms, u.fx, u.fy, u.fz, u.temp_c "
+    "FROM unnest(%b::float8[], %b::bigint[], %b::bigint[], %b::float8[], %b::float8[], "
+    "%b::float8[], %b::float8[]) WITH ORDINALITY AS u(host_time, seq, utc_ms, fx, fy, fz, "
+    "temp_c, ord) ORDER BY u.ord")
+_STATUS_COLUMNS = ("at", "offset_s", "median_latency_s", *reference_checks.STATUS_COUNTERS)
+_INSERT_STATUS = (
+    f"INSERT INTO reference_status (session_id, {', '.join(_STATUS_COLUMNS)}) "
+    f"VALUES (%s, {', '.join(['%s'] * len(_STATUS_COLUMNS))})")
+
 _CONNECT_TIMEOUT_S = 10
 _LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
 
@@ -69,6 +84,16 @@ _LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by t
 _READING_ID = "COALESCE(origin_id, id)"
 _READING_ID_R = "COALESCE(r.origin_id, r.id)"
 _ATTEMPT_ID_A = "COALESCE(a.origin_id, a.id)"
+
+
+def _reference_arrays(rows: Sequence[ReferenceRow]) -> list[list[Any]]:
+    """Frames as the column arrays `_INSERT_REFERENCE` unnests (host_time .. temp_c)."""
+    cols: list[list[Any]] = [[] for _ in range(7)]
+    for r in rows:
+        for col, v in zip(cols, (float(r.host_time), int(r.seq), int(r.utc_ms),
+                                 *map(float, r.field_nt), float(r.temp_c)), strict=True):
+            col.append(v)
+    return cols
 
 
 def _now_iso() -> str:
@@ -385,6 +410,25 @@ class PostgresStore:
         # rows' order (ORDER BY ordinality): sorted, they are the rows' ids in order.
         return sorted(int(x[0]) for x in self._write1(_INSERT_READINGS, (attempt_id, *cols)))
 
+    def add_reference_samples(self, session_id: int, rows: Sequence[ReferenceRow]) -> None:
+        """Store a batch of raw reference frames in one transaction and one round trip, in
+        the order given (refused whole, with StoreError, if a number is not finite or out
+        of range)."""
+        rows = list(rows)
+        reference_checks.check_samples(f"session store {self.url}", rows)
+        if not rows:
+            return
+        with self._lock, self._errors():  # one statement: its own transaction
+            self._db.execute(_INSERT_REFERENCE, (session_id, *_reference_arrays(rows)),
+                             prepare=True)
+
+    def add_reference_status(self, session_id: int, row: ReferenceStatusRow) -> None:
+        """Store one status row of the reference line (clock offset, counters)."""
+        reference_checks.check_status(f"session store {self.url}", row)
+        with self._lock, self._errors():  # one statement: its own transaction
+            self._db.execute(_INSERT_STATUS, (session_id, *reference_checks.status_columns(row)),
+                             prepare=True)
+
     def finish_attempt(self, attempt_id: int, actual: tuple[float, float, float],
                        settle: dict[str, Any], first_reading_id: int,
                        last_reading_id: int) -> None:
@@ -522,6 +566,14 @@ class PostgresStore:
                         json.dumps(data, sort_keys=True)))
         for f in source.fits(session_id):
             self._insert_fit(db, sid, f)
+        # the reference's frames (in arrival order, as the digest reads them) and status
+        if raw.reference:
+            db.execute(_INSERT_REFERENCE, (sid, *_reference_arrays(raw.reference)))
+        status = source.reference_status(session_id)
+        if status:
+            with db.cursor() as cur:
+                cur.executemany(_INSERT_STATUS, [
+                    (sid, *reference_checks.status_columns(x)) for x in status])
         return sid
 
     # -- reading ----------------------------------------------------------------------
@@ -648,6 +700,22 @@ class PostgresStore:
                 "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
         }
 
+    def reference_samples(self, session_id: int) -> list[ReferenceRow]:
+        """A session's reference frames in arrival order (none without a reference)."""
+        return [
+            ReferenceRow(float(r[0]), int(r[1]), int(r[2]),
+                         (float(r[3]), float(r[4]), float(r[5])), float(r[6]))
+            for r in self._query(
+                "SELECT host_time, seq, utc_ms, fx, fy, fz, temp_c FROM reference_samples "
+                "WHERE session_id=%s ORDER BY id", (session_id,))
+        ]
+
+    def reference_status(self, session_id: int) -> list[ReferenceStatusRow]:
+        """A session's reference status rows in the order they were stored."""
+        return [reference_checks.status_from_columns(r) for r in self._query(
+            f"SELECT {', '.join(_STATUS_COLUMNS)} FROM reference_status "
+            "WHERE session_id=%s ORDER BY id", (session_id,))]
+
     def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]:
         """A session's events in order: (host time, kind, attempt id, data)."""
         return [(r[0], r[1], None if r[2] is None else int(r[2]), self._json(r[3]))
@@ -705,7 +773,7 @@ class PostgresStore:
                 "WHERE a.session_id=%s ORDER BY r.id", (session_id,))
         ]
         return RawData(info, self.plan(session_id), attempts, readings,
-                       self.plateaus(session_id))
+                       self.plateaus(session_id), self.reference_samples(session_id))
 
     def raw_lines(self, session_id: int) -> Iterator[str]:
         """The canonical serialisation of a session's raw data (procedures.store.digest)."""

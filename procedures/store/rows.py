@@ -132,7 +132,8 @@ class StoredReading:
 
 @dataclass(frozen=True)
 class RawData:
-    """Everything the raw-data digest covers: identity, plan, every attempt and reading."""
+    """Everything the raw-data digest covers: identity, plan, every attempt and reading,
+    and the reference magnetometer's frames."""
 
     session: SessionInfo
     plan: list[PlanEntry]
@@ -140,6 +141,9 @@ class RawData:
     readings: list[StoredReading]
     #: a session's plateaus (empty: a room-temperature session, digested as it always was)
     plateaus: list[PlateauRow] = field(default_factory=list)
+    #: its reference-magnetometer frames in arrival order (empty: a session without a
+    #: reference, digested as it always was)
+    reference: list[ReferenceRow] = field(default_factory=list)
 
 
 @dataclass(frozen=True)

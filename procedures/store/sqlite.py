@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import platformdirs
 
 from procedures.errors import StoreError, UnknownSessionError
-from procedures.store import derived, digest
+from procedures.store import derived, digest, reference_checks
 from procedures.store.interface import Store
 from procedures.store.migrations import MIGRATIONS, split_sql
 from procedures.store.rows import (
@@ -40,6 +40,8 @@ from procedures.store.rows import (
     PlateauRow,
     RawData,
     ReadingRow,
+    ReferenceRow,
+    ReferenceStatusRow,
     SessionFile,
     SessionInfo,
     SessionSummary,
@@ -349,6 +351,30 @@ class SessionStore:
                 ids.append(int(cur.lastrowid or 0))
         return ids
 
+    def add_reference_samples(self, session_id: int, rows: Sequence[ReferenceRow]) -> None:
+        """Store a batch of raw reference frames in one transaction, in the order given
+        (refused whole, with StoreError, if a number is not finite or out of range)."""
+        rows = list(rows)
+        reference_checks.check_samples(f"session store {self.path}", rows)
+        if not rows:
+            return
+        with self._tx() as db:
+            db.executemany(
+                "INSERT INTO reference_samples (session_id, host_time, seq, utc_ms, fx, fy, fz, "
+                "temp_c) VALUES (?,?,?,?,?,?,?,?)",
+                [(session_id, float(r.host_time), int(r.seq), int(r.utc_ms),
+                  *map(float, r.field_nt), float(r.temp_c)) for r in rows])
+
+    def add_reference_status(self, session_id: int, row: ReferenceStatusRow) -> None:
+        """Store one status row of the reference line (clock offset, counters)."""
+        reference_checks.check_status(f"session store {self.path}", row)
+        with self._tx() as db:
+            db.execute(
+                "INSERT INTO reference_status (session_id, at, offset_s, median_latency_s, "
+                f"{', '.join(reference_checks.STATUS_COUNTERS)}) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+                (session_id, *reference_checks.status_columns(row)))
+
     def finish_attempt(
         self,
         attempt_id: int,
@@ -533,6 +559,25 @@ class SessionStore:
             out[int(row[0])] = hashlib.sha256(repr(tuple(row)).encode()).hexdigest()[:16]
         return out
 
+    def reference_samples(self, session_id: int) -> list[ReferenceRow]:
+        """A session's reference frames in arrival order (none without a reference)."""
+        return [
+            ReferenceRow(float(r[0]), int(r[1]), int(r[2]),
+                         (float(r[3]), float(r[4]), float(r[5])), float(r[6]))
+            for r in self._query(
+                "SELECT host_time, seq, utc_ms, fx, fy, fz, temp_c FROM reference_samples "
+                "WHERE session_id=? ORDER BY id", (session_id,))
+        ]
+
+    def reference_status(self, session_id: int) -> list[ReferenceStatusRow]:
+        """A session's reference status rows in the order they were stored."""
+        return [
+            reference_checks.status_from_columns(r) for r in self._query(
+                "SELECT at, offset_s, median_latency_s, "
+                f"{', '.join(reference_checks.STATUS_COUNTERS)} FROM reference_status "
+                "WHERE session_id=? ORDER BY id", (session_id,))
+        ]
+
     def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]:
         """A session's events in order: (host time, kind, attempt id, data)."""
         return [
@@ -611,7 +656,7 @@ class SessionStore:
             )
         ]
         return RawData(info, self.plan(session_id), attempts, readings,
-                       self.plateaus(session_id))
+                       self.plateaus(session_id), self.reference_samples(session_id))
 
     def raw_lines(self, session_id: int) -> Iterator[str]:
         """The canonical serialisation of a session's raw data (procedures.store.digest)."""
