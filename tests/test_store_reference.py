@@ -14,8 +14,9 @@ import psycopg
 import pytest
 
 from procedures.errors import StoreError
-from procedures.store import ReferenceRow, ReferenceStatusRow, Store
+from procedures.store import Store
 from procedures.store.postgres import PostgresStore
+from procedures.store.rows import ReferenceRow, ReferenceStatusRow
 from procedures.store.sqlite import SessionStore
 from tests.test_store_digest import record
 

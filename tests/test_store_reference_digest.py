@@ -7,6 +7,7 @@ rows and the digest (a second copy adds nothing), a bench role recording them to
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import sqlite3
 from pathlib import Path
@@ -16,12 +17,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from procedures.store import ReferenceRow, SessionStore, Store
+from procedures.store import SessionStore, Store
 from procedures.store import digest as raw_digest
 from procedures.store.copy import CopyConflict, copy_store
 from procedures.store.pg_roles import grant_roles
 from procedures.store.pg_schema import PG_MIGRATIONS
 from procedures.store.postgres import PostgresStore
+from procedures.store.rows import RawData, ReferenceRow
 from tests.test_certificate_thermal import V1, V1_THERMAL, restore
 from tests.test_db_copy import summary
 from tests.test_store_cli_faults import magbench
@@ -111,14 +113,11 @@ def test_each_frame_is_one_line_whose_numbers_read_back_exactly(frames):
     assert back == frames
 
 
-_RAW = []
-
-
-def _raw_without_frames():
-    if not _RAW:
-        with SessionStore(":memory:") as store:
-            _RAW.append(store.raw_data(record(store)))
-    return _RAW[0]
+@functools.cache
+def _raw_without_frames() -> RawData:
+    """The raw data of a session as the existing helpers record one (no reference)."""
+    with SessionStore(":memory:") as store:
+        return store.raw_data(record(store))
 
 
 def _copied(src: Store, dst: PostgresStore, sid: int) -> int:
