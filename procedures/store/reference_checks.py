@@ -28,6 +28,9 @@ MAX_TEMP_C = 1000.0
 #: |host clock - reference clock| (s) and the median latency above it (s): within a century
 MAX_CLOCK_S = 1e10
 
+#: the largest integer a column holds (SQLite INTEGER, PostgreSQL BIGINT: 64-bit signed)
+MAX_INT = 2**63 - 1
+
 #: ReferenceStatusRow's counters, in the table's column order (each >= 0)
 STATUS_COUNTERS = ("frames", "checksum_errors", "garbage_bytes", "malformed", "out_of_range",
                    "lost_frames", "reconnects")
@@ -45,11 +48,11 @@ def _within(v: Any, lo: float, hi: float) -> bool:
 
 
 def _count(v: Any) -> bool:
-    """`v` is an integer (Python's or numpy's, not a bool) >= 0."""
+    """`v` is an integer (Python's or numpy's, not a bool) in 0 .. MAX_INT."""
     if isinstance(v, bool):
         return False
     try:
-        return operator.index(v) >= 0
+        return 0 <= operator.index(v) <= MAX_INT
     except TypeError:
         return False
 
@@ -60,9 +63,9 @@ def check_samples(where: str, rows: Sequence[ReferenceRow]) -> None:
     for i, r in enumerate(rows):
         what = f"{where}: reference frame {i} of the batch (seq {r.seq!r})"
         if not _count(r.seq):
-            raise StoreError(f"{what}: seq {r.seq!r} is not an integer >= 0")
+            raise StoreError(f"{what}: seq {r.seq!r} is not an integer in 0 .. 2**63 - 1")
         if not _count(r.utc_ms):
-            raise StoreError(f"{what}: utc_ms {r.utc_ms!r} is not an integer >= 0")
+            raise StoreError(f"{what}: utc_ms {r.utc_ms!r} is not an integer in 0 .. 2**63 - 1")
         if len(r.field_nt) != 3:
             raise StoreError(f"{what}: field_nt has {len(r.field_nt)} components, not 3")
         checks = [("host_time", r.host_time, 0.0, MAX_HOST_TIME_S, "s"),
@@ -90,7 +93,7 @@ def check_status(where: str, row: ReferenceStatusRow) -> None:
     for name in STATUS_COUNTERS:
         v = getattr(row, name)
         if not _count(v):
-            raise StoreError(f"{what}: {name} = {v!r} is not an integer >= 0")
+            raise StoreError(f"{what}: {name} = {v!r} is not an integer in 0 .. 2**63 - 1")
 
 
 def status_columns(row: ReferenceStatusRow) -> tuple[Any, ...]:
