@@ -10,6 +10,7 @@ import dataclasses
 import functools
 import json
 import sqlite3
+import tempfile
 from pathlib import Path
 
 import psycopg
@@ -116,7 +117,8 @@ def test_each_frame_is_one_line_whose_numbers_read_back_exactly(frames):
 @functools.cache
 def _raw_without_frames() -> RawData:
     """The raw data of a session as the existing helpers record one (no reference)."""
-    with SessionStore(":memory:") as store:
+    # a file in a folder of its own: SessionStore(":memory:") would make a file of that name
+    with tempfile.TemporaryDirectory() as d, SessionStore(Path(d) / "s.sqlite") as store:
         return store.raw_data(record(store))
 
 
