@@ -14,6 +14,10 @@
                  azimuth_deg, zenith_deg, toolface_deg, total_field_nt, dip_deg
     [certificate] template (a restyled typst template; relative to the bench file)
     [check_standard] serial (the reference probe the lab recalibrates to watch the bench)
+    [reference]  profile (required: a drivers reference profile name, e.g. "refmag", or a
+                 refmag profile file, relative to the bench file), port, axes (what the
+                 reference's x, y, z point to, a right-handed set; default north, east,
+                 down), optional, rate_limit_nt_per_s, field_limit_nt
 
 A model field records the model, its version and the evaluation date with the session,
 so a certificate can state the reference's traceability.
@@ -28,11 +32,19 @@ from dataclasses import field as dc_field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from calibration.acceptance import DEFAULT_RULE, RULES, SPEC_KEYS
 from calibration.limits import DIP_DEG, GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
 from calibration.reference import STANDARD_GRAVITY
 from procedures.files import TomlDoc
-from procedures.reference_setup import ReferenceSetup
+from procedures.reference_setup import (
+    AXIS_DIRECTIONS,
+    DEFAULT_FIELD_LIMIT_NT,
+    DEFAULT_RATE_LIMIT_NT_PER_S,
+    NED_AXES,
+    ReferenceSetup,
+)
 
 
 @dataclass(frozen=True)
@@ -220,6 +232,14 @@ MAX_ACCEL_DEG_S2 = 100_000.0
 #: field QC 300 nT, DOMAIN.md).
 MAX_TOLERANCE_DEG = 10.0
 MAX_TOLERANCE_NT = 10_000.0
+#: What a bench's [reference] may state (procedures.reference_setup.ReferenceSetup).
+REFERENCE_KEYS = frozenset({"profile", "port", "axes", "optional", "rate_limit_nt_per_s",
+                            "field_limit_nt"})
+#: Bounds of the reference's limits: a field changing faster than 1000 nT/s is no
+#: geomagnetic variation to correct (a storm's is a few nT/s), and a disagreement of
+#: 100000 nT with the stated field is more than the Earth's whole field.
+MAX_RATE_LIMIT_NT_PER_S = 1000.0
+MAX_FIELD_LIMIT_NT = 100_000.0
 
 _TOL_KEYS = set(SPEC_KEYS.values())
 
@@ -228,7 +248,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     """Validate bench text; every error names the file and the key's line."""
     doc = TomlDoc.load(source, text)
     doc.known((), {"bench", "location", "field", "turntable", "probe", "tolerances",
-                   "certificate", "chamber", "check_standard"})
+                   "certificate", "chamber", "check_standard", "reference"})
     doc.known(("bench",), {"id", "lab"})
     bench_id = doc.identifier(("bench", "id"))
     lab = doc.string(("bench", "lab"))
@@ -327,6 +347,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
     doc.known(("check_standard",), {"serial"})
     check_standard = (doc.identifier(("check_standard", "serial"))
                       if doc.has(("check_standard",)) else None)
+    reference = _reference(doc, source)
 
     tolerances: dict[str, Tolerance] = {}
     for model in doc.table(("tolerances",), required=False):
@@ -344,7 +365,7 @@ def parse_bench(text: str, source: str | Path) -> Bench:
             for k in sorted(_TOL_KEYS)
         })
     return Bench(bench_id, lab, loc, lf, kin, dict(tt), dict(probe), tolerances, str(source),
-                 rule, accuracy, cert, chamber, check_standard)
+                 rule, accuracy, cert, chamber, check_standard, reference)
 
 
 def _rated(doc: TomlDoc, path: tuple[str, ...], whose: str) -> dict[str, float]:
@@ -384,6 +405,82 @@ def _chamber(doc: TomlDoc) -> dict[str, Any]:
     out["probe_lag_s"] = doc.number(("chamber", "probe_lag_s"), DEFAULT_PROBE_LAG_S, min=0,
                                     max=12 * 3600, what="a lag in seconds")
     return out
+
+
+def _reference(doc: TomlDoc, source: str | Path) -> ReferenceSetup | None:
+    """The [reference] table as a ReferenceSetup (None when the bench has none)."""
+    doc.table(("reference",), required=False)
+    doc.known(("reference",), REFERENCE_KEYS)
+    if not doc.has(("reference",)):
+        return None
+    where = ("reference", "profile")
+    doc.check(where, doc.has(where), "missing; expected a reference magnetometer profile "
+              "(a reference profile name such as \"refmag\", or a profile file)")
+    profile = _refmag_profile(doc, doc.string(where), source)
+    port = doc.string(("reference", "port")) if doc.has(("reference", "port")) else None
+    optional = False
+    if doc.has(("reference", "optional")):
+        optional = doc.node(("reference", "optional"))
+        doc.check(("reference", "optional"), isinstance(optional, bool),
+                  f"expected true or false, got {optional!r}")
+    return ReferenceSetup(
+        profile=profile, port=port, axes=_reference_axes(doc), optional=optional,
+        rate_limit_nt_per_s=doc.number(
+            ("reference", "rate_limit_nt_per_s"), DEFAULT_RATE_LIMIT_NT_PER_S, positive=True,
+            min=0, max=MAX_RATE_LIMIT_NT_PER_S, what="a rate of change in nT/s"),
+        field_limit_nt=doc.number(
+            ("reference", "field_limit_nt"), DEFAULT_FIELD_LIMIT_NT, positive=True, min=0,
+            max=MAX_FIELD_LIMIT_NT, what="a field difference in nT"),
+    )
+
+
+def _refmag_profile(doc: TomlDoc, value: str, source: str | Path) -> str:
+    """A [reference] profile as stored: a file (next to the bench file, or as given) as
+    its absolute path, else the name of a reference profile; either way one that loads as
+    a reference magnetometer profile (the order of procedures.api.profile_path)."""
+    from drivers.errors import ProfileError
+    from drivers.profiles import REFERENCE_PROFILES, load_refmag_profile, reference_profile
+
+    where = ("reference", "profile")
+    p = Path(value)
+    cands = [] if p.is_absolute() or str(source).startswith("<") else \
+        [Path(source).resolve().parent / p]
+    found = next((c for c in [*cands, p] if c.is_file()), None)
+    if found is not None:
+        stored, path = str(found.resolve()), found.resolve()
+    elif value in REFERENCE_PROFILES:
+        stored, path = value, reference_profile(value)
+    else:
+        raise doc.error(where, f"no profile file {value!r} and no reference profile of that "
+                        f"name (expected a file or one of {', '.join(REFERENCE_PROFILES)})")
+    try:
+        load_refmag_profile(path)
+    except ProfileError as exc:
+        raise doc.error(where, f"not a usable reference magnetometer profile: {exc}") from None
+    return stored
+
+
+def _reference_axes(doc: TomlDoc) -> tuple[str, str, str]:
+    """[reference] axes: three direction names (AXIS_DIRECTIONS) along three different
+    axes, a right-handed set (a left-handed one would mirror the variation)."""
+    where = ("reference", "axes")
+    if not doc.has(where):
+        return NED_AXES
+    axes = doc.node(where)
+    names = ", ".join(AXIS_DIRECTIONS)
+    doc.check(where, isinstance(axes, list) and len(axes) == 3
+              and all(isinstance(a, str) and a in AXIS_DIRECTIONS for a in axes),
+              f"expected 3 direction names for the reference's x, y, z (each one of {names}), "
+              f"got {axes!r}")
+    m = np.array([AXIS_DIRECTIONS[a] for a in axes], dtype=float)
+    doc.check(where, bool(np.all(np.abs(m).sum(axis=0) == 1.0)),
+              f"expected 3 directions along 3 different axes (one of north/south, one of "
+              f"east/west, one of down/up), got {axes!r}")
+    doc.check(where, float(np.linalg.det(m)) > 0.0,
+              f"{axes!r} is a left-handed set; a magnetometer's axes are right-handed "
+              "(e.g. [\"north\", \"east\", \"down\"] or [\"east\", \"north\", \"up\"]): "
+              "swap two axes or turn one round")
+    return (str(axes[0]), str(axes[1]), str(axes[2]))
 
 
 def load_bench(path: str | Path) -> Bench:
@@ -443,9 +540,21 @@ max_c = 175.0
 """
 
 
-def sim_bench(thermal: bool = False) -> Bench:
-    """The built-in simulated bench (with its chamber when `thermal`)."""
-    if thermal:
-        return parse_bench(SIM_BENCH_TOML + SIM_CHAMBER_TOML,
-                           "<built-in simulated bench with chamber>")
-    return parse_bench(SIM_BENCH_TOML, "<built-in simulated bench>")
+#: What the simulated bench adds with a reference magnetometer: the reference profile's
+#: fluxgate, mounted east-north-up (so the rotation to NED is exercised); its simulator
+#: is started by procedures.simbench and reached at its pty, whatever `port` says.
+SIM_REFERENCE_TOML = """
+[reference]
+profile = "refmag"
+axes = ["east", "north", "up"]
+"""
+
+
+def sim_bench(thermal: bool = False, reference: bool = False) -> Bench:
+    """The built-in simulated bench (with its chamber when `thermal`, with a reference
+    magnetometer when `reference`)."""
+    text = SIM_BENCH_TOML + (SIM_CHAMBER_TOML if thermal else "") + \
+        (SIM_REFERENCE_TOML if reference else "")
+    parts = [w for w, on in (("chamber", thermal), ("reference magnetometer", reference)) if on]
+    return parse_bench(text, "<built-in simulated bench"
+                       + (" with " + " and ".join(parts) if parts else "") + ">")

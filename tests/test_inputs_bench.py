@@ -1,8 +1,9 @@
 """Bench files: every value range- and type-checked at load, with file:line: key: message."""
 
+import numpy as np
 import pytest
 
-from procedures.bench import parse_bench
+from procedures.bench import Bench, load_bench, parse_bench, sim_bench
 from procedures.errors import ProceduresInputError
 
 
@@ -113,3 +114,93 @@ def test_tolerances_are_bounded(entry, key):
     # Before: 1e308 accepted: every unit would pass whatever its errors.
     text = bench_text() + "[tolerances.default]\n" + entry + "\n"
     assert refused(text).startswith(f"b.toml:{line_of(text, entry)}: {key}: ")
+
+
+# --- [reference]: the reference magnetometer (issue 12) ---------------------------------
+
+def with_reference(body='profile = "refmag"'):
+    return bench_text() + "[reference]\n" + body + "\n"
+
+
+def test_a_reference_table_becomes_the_benchs_reference_setup():
+    text = with_reference('profile = "refmag"\nport = "/dev/ttyUSB2"\n'
+                          'axes = ["east", "north", "up"]\noptional = true\n'
+                          "rate_limit_nt_per_s = 5\nfield_limit_nt = 1500")
+    ref = parse_bench(text, "b.toml").reference
+    assert ref is not None
+    assert (ref.profile, ref.port, ref.axes, ref.optional) == (
+        "refmag", "/dev/ttyUSB2", ("east", "north", "up"), True)
+    assert ref.rate_limit_nt_per_s == 5.0 and ref.field_limit_nt == 1500.0
+    # east-north-up: the reference's x is NED's east, its z is minus down
+    assert np.allclose(ref.to_ned() @ [1.0, 2.0, 3.0], [2.0, 1.0, -3.0])
+
+
+def test_a_bench_without_a_reference_has_none_and_the_defaults_are_north_east_down():
+    assert parse_bench(bench_text(), "b.toml").reference is None
+    ref = parse_bench(with_reference(), "b.toml").reference
+    assert ref is not None and ref.axes == ("north", "east", "down") and not ref.optional
+    assert ref.port is None
+
+
+def test_a_reference_survives_the_sessions_bench_dict():
+    b = parse_bench(with_reference('profile = "refmag"\naxes = ["south", "west", "down"]'),
+                    "b.toml")
+    assert Bench.from_dict(b.to_dict()) == b
+    assert "reference" not in parse_bench(bench_text(), "b.toml").to_dict()
+
+
+def test_a_profile_file_next_to_the_bench_file_is_found_there(tmp_path, monkeypatch):
+    from drivers.profiles import reference_profile
+
+    (tmp_path / "lab").mkdir()
+    (tmp_path / "lab" / "fluxgate.toml").write_text(
+        reference_profile("refmag").read_text(encoding="utf-8"))
+    bench = tmp_path / "lab" / "bench.toml"
+    bench.write_text(with_reference('profile = "fluxgate.toml"'))
+    monkeypatch.chdir(tmp_path)   # not where the bench file is
+    ref = load_bench(bench).reference
+    assert ref is not None and ref.profile == str(tmp_path / "lab" / "fluxgate.toml")
+
+
+@pytest.mark.parametrize(("body", "key", "says"), [
+    ('port = "/dev/ttyUSB2"', "reference.profile", "missing"),
+    ('profile = "nosuch"', "reference.profile", "no profile file 'nosuch'"),
+    ('profile = "probe-ascii"', "reference.profile", "not a usable reference magnetometer"),
+    ("profile = 5", "reference.profile", "expected a non-empty string"),
+    ('profile = "refmag"\nport = 2', "reference.port", "expected a non-empty string"),
+    ('profile = "refmag"\nbaud = 9600', "reference.baud", "unknown key"),
+    ('profile = "refmag"\noptional = "yes"', "reference.optional", "true or false"),
+    ('profile = "refmag"\nrate_limit_nt_per_s = 0', "reference.rate_limit_nt_per_s",
+     "positive"),
+    ('profile = "refmag"\nrate_limit_nt_per_s = 1001', "reference.rate_limit_nt_per_s",
+     "nT/s"),
+    ('profile = "refmag"\nrate_limit_nt_per_s = nan', "reference.rate_limit_nt_per_s",
+     "finite"),
+    ('profile = "refmag"\nfield_limit_nt = -1', "reference.field_limit_nt", "positive"),
+    ('profile = "refmag"\nfield_limit_nt = 100001', "reference.field_limit_nt", "nT"),
+    ('profile = "refmag"\naxes = ["north", "east"]', "reference.axes", "3 direction names"),
+    ('profile = "refmag"\naxes = ["north", "east", "dwon"]', "reference.axes",
+     "3 direction names"),
+    ('profile = "refmag"\naxes = "north,east,down"', "reference.axes", "3 direction names"),
+    ('profile = "refmag"\naxes = ["north", "south", "down"]', "reference.axes",
+     "3 different axes"),
+    ('profile = "refmag"\naxes = ["north", "north", "down"]', "reference.axes",
+     "3 different axes"),
+    ('profile = "refmag"\naxes = ["east", "north", "down"]', "reference.axes",
+     "left-handed"),
+    ('profile = "refmag"\naxes = ["north", "east", "up"]', "reference.axes", "left-handed"),
+])
+def test_a_reference_mistake_is_one_line_naming_the_key(body, key, says):
+    # Before: [reference] was an unknown table, refused whatever it said.
+    text = with_reference(body)
+    msg = refused(text)
+    needle = "[reference]" if "missing" in says else body.splitlines()[-1]
+    assert msg.startswith(f"b.toml:{line_of(text, needle)}: {key}: "), msg
+    assert says in msg
+
+
+def test_the_built_in_simulated_bench_with_a_reference_parses():
+    b = sim_bench(reference=True)
+    assert b.reference is not None and b.reference.profile == "refmag"
+    assert sim_bench().reference is None
+    assert sim_bench(thermal=True, reference=True).chamber
