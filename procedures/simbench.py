@@ -7,25 +7,36 @@ chamber the unit's truth is thermal (`unit_truth(serial, thermal=True)`): the sa
 room-temperature errors, plus typical temperature coefficients of every parameter
 (calibration.synthetic.random_thermal_truth), evaluated at the probe's simulated core
 temperature for every frame (`probe_source`).
+
+The field at the bench may vary (`SimOptions.variation`, a name of
+drivers.sim.field_variation.VARIATION_PRESETS): the world carries the variation, the
+probe's truth sees the site field plus it at each frame's world time, and on a bench with
+a `[reference]` a simulated reference magnetometer measures the same variation, in its own
+axes and on its own clock (`SimOptions.reference_clock_offset_s` off the host's).
 """
 
 from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from calibration.reference import FieldReference
 from calibration.synthetic import (
+    FloatArray,
     Noise,
     ProbeTruth,
     SyntheticProbe,
     random_thermal_truth,
     random_truth,
 )
-from procedures.bench import Bench
+from procedures.bench import Bench, sim_bench
+
+if TYPE_CHECKING:  # drivers.sim (pymodbus servers, ptys) is imported when a bench starts
+    from drivers.sim import FieldVariation, RefmagSimConfig
 
 SIM_MODEL = "MB-3"
 SIM_FIRMWARE = "1.2.0"
@@ -65,6 +76,12 @@ def probe_source(probe: SyntheticProbe) -> Any:
 MAX_SOAK_TIME_SCALE = 120.0
 #: `magbench run --sim` and the GUI's practice mode: hours of soak in minutes
 DEFAULT_SOAK_TIME_SCALE = 100.0
+#: The simulated reference's clock runs this far ahead of the host's (s): off enough that
+#: an alignment that forgot the offset would show, inside the +-5 s the issue asks to find.
+DEFAULT_REFERENCE_CLOCK_OFFSET_S = 1.7
+#: SimOptions.faults names that go to the reference magnetometer simulator: this prefix
+#: and one of drivers.sim.REFMAG_FAULTS (e.g. "reference.silence")
+REFERENCE_FAULT_PREFIX = "reference."
 
 
 @dataclass(frozen=True)
@@ -83,10 +100,26 @@ class SimOptions:
     #: run in real time), so hours of soak take minutes
     chamber: bool = False
     soak_time_scale: float = 1.0
+    #: the field's variation at the bench (a name of VARIATION_PRESETS)
+    variation: str = "none"
+    #: the built-in simulated bench has a reference magnetometer (`default_bench`); a
+    #: bench file's [reference] is simulated whatever this says
+    reference: bool = False
+    #: the simulated reference's clock minus the host's, s (|offset| <= 5)
+    reference_clock_offset_s: float = DEFAULT_REFERENCE_CLOCK_OFFSET_S
+
+    def __post_init__(self) -> None:
+        from drivers.sim.field_variation import variation_preset
+        from drivers.sim.refmag_sim import MAX_CLOCK_OFFSET_S
+
+        variation_preset(self.variation)   # ValueError naming the choices
+        if not abs(self.reference_clock_offset_s) <= MAX_CLOCK_OFFSET_S:
+            raise ValueError(f"reference_clock_offset_s {self.reference_clock_offset_s!r} "
+                             f"outside +-{MAX_CLOCK_OFFSET_S:g} s")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict for the session's sim record (a room-temperature session's record
-        holds what it always has)."""
+        """Plain dict for the session's sim record (a room-temperature session in a steady
+        field without a reference holds what it always has)."""
         d: dict[str, Any] = {
             "mag_noise_nt": self.mag_noise_nt, "acc_noise_ms2": self.acc_noise_ms2,
             "alpha0_deg": self.alpha0_deg, "speed_scale": self.speed_scale,
@@ -94,6 +127,12 @@ class SimOptions:
             "faults": [list(f) for f in self.faults]}
         if self.chamber:
             d.update(chamber=True, soak_time_scale=self.soak_time_scale)
+        if self.variation != "none":
+            d["variation"] = self.variation
+        if self.reference:
+            d["reference"] = True
+        if self.reference_clock_offset_s != DEFAULT_REFERENCE_CLOCK_OFFSET_S:
+            d["reference_clock_offset_s"] = self.reference_clock_offset_s
         return d
 
     @classmethod
@@ -102,38 +141,119 @@ class SimOptions:
         return cls(float(d["mag_noise_nt"]), float(d["acc_noise_ms2"]), float(d["alpha0_deg"]),
                    float(d["speed_scale"]), str(d["model"]), str(d["firmware"]),
                    tuple((str(a), float(b)) for a, b in d.get("faults", [])),
-                   bool(d.get("chamber", False)), float(d.get("soak_time_scale", 1.0)))
+                   bool(d.get("chamber", False)), float(d.get("soak_time_scale", 1.0)),
+                   str(d.get("variation", "none")), bool(d.get("reference", False)),
+                   float(d.get("reference_clock_offset_s", DEFAULT_REFERENCE_CLOCK_OFFSET_S)))
 
 
-def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator) -> Any:
+def default_bench(opt: SimOptions, thermal: bool = False) -> Bench:
+    """The built-in simulated bench these options run on when no bench file is given
+    (with a chamber when `thermal`, with a reference magnetometer when `opt.reference`)."""
+    return sim_bench(thermal=thermal, reference=opt.reference)
+
+
+def variation_function(variation: FieldVariation | None) -> Any:
+    """A calibration.synthetic Variation (times (n,) s -> (n, 3) nT NED) evaluating
+    `variation` (None: None, a steady field)."""
+    if variation is None:
+        return None
+
+    def at(times: FloatArray) -> FloatArray:
+        tt = np.asarray(times, dtype=float).reshape(-1)
+        return np.array([variation.variation_ned(float(t)) for t in tt]).reshape(-1, 3)
+
+    return at
+
+
+def _site(bench: Bench) -> FieldReference:
+    return FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
+
+
+def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator,
+            variation: FieldVariation | None = None) -> Any:
     """The readings of unit `serial` on `bench`: a drivers.sim Source (thermal with a
-    chamber)."""
+    chamber), in the site field plus `variation` (the world's) at each frame's time."""
     return probe_source(SyntheticProbe(
         unit_truth(serial, thermal=opt.chamber),
         noise=Noise(opt.mag_noise_nt, opt.acc_noise_ms2),
         rng=rng,
-        reference=FieldReference(bench.field.total_nt, bench.field.dip_deg,
-                                 bench.field.gravity_ms2),
+        reference=_site(bench),
         alpha0_deg=opt.alpha0_deg,
+        variation=variation_function(variation),
     ))
+
+
+def reference_config(bench: Bench, opt: SimOptions) -> RefmagSimConfig:
+    """The simulated reference magnetometer of `bench` (which has a [reference]): the
+    bench's site field, its axes as the bench file states them, the options' clock
+    offset."""
+    from drivers.sim import RefmagSimConfig
+
+    assert bench.reference is not None
+    to_own = bench.reference.to_ned().T   # rows: its axes in NED
+    return RefmagSimConfig(
+        main_ned_nt=_vec(_site(bench).field_vector()),
+        variation=None,   # the world's is used
+        clock_offset_s=opt.reference_clock_offset_s,
+        axes_ned=(_vec(to_own[0]), _vec(to_own[1]), _vec(to_own[2])),
+    )
+
+
+def _vec(v: FloatArray) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _split_faults(faults: tuple[tuple[str, float], ...]
+                  ) -> tuple[dict[str, float], dict[str, float]]:
+    """(probe and table faults, reference faults) of SimOptions.faults."""
+    from drivers.sim import REFMAG_FAULTS
+
+    own: dict[str, float] = {}
+    ref: dict[str, float] = {}
+    for name, rate in faults:
+        if name.startswith(REFERENCE_FAULT_PREFIX):
+            fault = name[len(REFERENCE_FAULT_PREFIX):]
+            if fault not in REFMAG_FAULTS:
+                raise ValueError(f"unknown reference fault {name!r}; expected "
+                                 + ", ".join(REFERENCE_FAULT_PREFIX + f for f in REFMAG_FAULTS))
+            ref[fault] = rate
+        else:
+            own[name] = rate
+    return own, ref
 
 
 def start(serial: str, bench: Bench, options: SimOptions | None = None,
           seed: int | None = None) -> Any:
     """Start the simulators for a unit; returns a drivers.sim.SimulatedBench."""
     from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
+    from drivers.sim.field_variation import variation_preset
 
     opt = options or SimOptions()
     rng = np.random.default_rng(seed)
-    source = _source(serial, bench, opt, rng)
+    variation = variation_preset(opt.variation)
+    source = _source(serial, bench, opt, rng, variation)
+    faults, ref_faults = _split_faults(opt.faults)
+    ref = bench.reference
     return start_simulated_bench(
         source,
         seed=int(rng.integers(1 << 31)),
         config=TurntableSimConfig(speed_scale=opt.speed_scale),
-        faults=dict(opt.faults) or None,
+        faults=faults or None,
         identity=ProbeIdentityData(model=opt.model, serial=serial, firmware=opt.firmware),
         chamber=opt.chamber,
+        variation=variation,
+        reference=reference_config(bench, opt) if ref is not None else None,
+        refmag_profile=_refmag_profile(ref.profile) if ref is not None else None,
+        refmag_faults=ref_faults or None,
     )
+
+
+def _refmag_profile(profile: str) -> Path:
+    """A [reference] profile as procedures.bench stores it: a reference profile's name or
+    a file's absolute path."""
+    from drivers.profiles import REFERENCE_PROFILES, reference_profile
+
+    return reference_profile(profile) if profile in REFERENCE_PROFILES else Path(profile)
 
 
 class SoakClock:
@@ -176,6 +296,7 @@ def set_unit(sim: Any, serial: str, bench: Bench, options: SimOptions | None = N
     from drivers.sim import ProbeIdentityData
 
     opt = options or SimOptions()
-    sim.probe.source = _source(serial, bench, opt, np.random.default_rng(seed))
+    sim.probe.source = _source(serial, bench, opt, np.random.default_rng(seed),
+                               sim.world.variation)
     sim.probe.identity = ProbeIdentityData(model=opt.model, serial=serial,
                                            firmware=opt.firmware)

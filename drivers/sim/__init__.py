@@ -1,11 +1,13 @@
 """Simulators that speak the reference wire protocols: the turntable and the thermal
 chamber as real pymodbus servers (TCP on loopback or RTU over a pty pair) and the probe on
-a pty, sharing one `World` so the probe sees the turntable's actual attitude and the
-chamber's effect on its temperature.
+a pty, and the reference magnetometer on a pty, sharing one `World` so the probe sees the
+turntable's actual attitude, the chamber's effect on its temperature and the same field
+variation as the reference at the same world time.
 
 `start_simulated_bench(source)` starts them in this process (threads) and returns where
 they listen; use it as a context manager, or call `stop()`. The chamber starts only when
-asked (`chamber=True` or a chamber profile).
+asked (`chamber=True` or a chamber profile), the reference only when given its config
+(`reference=RefmagSimConfig(...)`).
 """
 
 from __future__ import annotations
@@ -17,9 +19,11 @@ from pathlib import Path
 from drivers.profiles import (
     ChamberProfile,
     ProbeProfile,
+    RefmagProfile,
     TurntableProfile,
     load_chamber_profile,
     load_probe_profile,
+    load_refmag_profile,
     load_turntable_profile,
     reference_profile,
 )
@@ -81,6 +85,8 @@ class SimulatedBench:
     chamber: ChamberSimulator | None = None
     chamber_server: ModbusSimServer | None = None
     chamber_profile: ChamberProfile | None = None   # points at the chamber's server
+    refmag: RefmagSimulator | None = None
+    refmag_profile: RefmagProfile | None = None     # points at the reference's pty link
 
     @property
     def modbus_address(self) -> str:
@@ -93,6 +99,11 @@ class SimulatedBench:
         return self.chamber_server.address if self.chamber_server is not None else ""
 
     @property
+    def refmag_path(self) -> str:
+        """Path of the reference magnetometer's pty link; '' without a reference."""
+        return self.refmag.path if self.refmag is not None else ""
+
+    @property
     def probe_path(self) -> str:
         """Stable path of the probe's pty (a link that survives a simulated replug)."""
         return self.probe.path
@@ -101,6 +112,8 @@ class SimulatedBench:
         """Stop every simulator, their threads, loops and ptys."""
         self.probe.stop()
         self.server.stop()
+        if self.refmag is not None:
+            self.refmag.stop()
         if self.chamber_server is not None:
             self.chamber_server.stop()
 
@@ -122,13 +135,27 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
                           chamber: bool | ChamberProfile | str | Path = False,
                           chamber_config: ChamberSimConfig | None = None,
                           chamber_transport: str | None = None, chamber_port: int = 0,
-                          chamber_faults: tuple[str, ...] = ()) -> SimulatedBench:
+                          chamber_faults: tuple[str, ...] = (),
+                          variation: FieldVariation | None = None,
+                          reference: RefmagSimConfig | None = None,
+                          refmag_profile: RefmagProfile | str | Path | None = None,
+                          refmag_faults: dict[str, float] | None = None) -> SimulatedBench:
     """Start the turntable and probe simulators in this process (port 0: any free port),
-    and the thermal chamber too when `chamber` is True or a chamber profile.
+    the thermal chamber too when `chamber` is True or a chamber profile, and the
+    reference magnetometer when `reference` is given.
 
     `faults` maps probe or turntable fault names to a rate (probe) or anything (table)
-    to inject from the start; `chamber_faults` names chamber faults to inject.
+    to inject from the start; `chamber_faults` names chamber faults to inject,
+    `refmag_faults` the reference's (name to rate). `variation` is the world's field
+    variation: the reference measures it (its config's own variation is not used), and
+    the probe's `source` should read the same object (`bench.world.variation`).
     """
+    if refmag_faults and reference is None:
+        raise ValueError("refmag_faults given without a reference")
+    for name in refmag_faults or {}:
+        if name not in REFMAG_FAULTS:
+            raise ValueError(f"unknown reference fault {name!r}; expected one of "
+                             + ", ".join(REFMAG_FAULTS))
     if chamber_faults and chamber is False:
         raise ValueError("chamber_faults given without a chamber")
     for name in chamber_faults:
@@ -137,7 +164,7 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
                              + ", ".join(CHAMBER_FAULTS))
     tprof = _turntable(turntable_profile)
     pprof = _probe(probe_profile)
-    world = World(time_scale=time_scale)
+    world = World(time_scale=time_scale, variation=variation)
     table = TurntableSimulator(tprof, world, config)
     server = ModbusTurntableServer(table, transport=transport or tprof.transport,
                                    host=host, port=port, baud=tprof.baud or 115200).start()
@@ -165,6 +192,16 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
         assert bench.chamber is not None
         for name in chamber_faults:
             bench.chamber.inject(name)
+    if reference is not None:
+        try:
+            rprof = _refmag(refmag_profile)
+            bench.refmag = RefmagSimulator(reference, rprof, world, seed=seed).start()
+        except BaseException:
+            bench.stop()
+            raise
+        bench.refmag_profile = dataclasses.replace(rprof, port=bench.refmag.path)
+        for name, rate in (refmag_faults or {}).items():
+            bench.refmag.inject(name, rate)
     for name, rate in (faults or {}).items():
         if name in ("garbage", "bad_checksum", "drop", "silence", "unplug"):
             probe.inject(name, rate)
@@ -199,6 +236,12 @@ def _turntable(p: TurntableProfile | str | Path | None) -> TurntableProfile:
     if isinstance(p, TurntableProfile):
         return p
     return load_turntable_profile(p or reference_profile("turntable-tcp"))
+
+
+def _refmag(p: RefmagProfile | str | Path | None) -> RefmagProfile:
+    if isinstance(p, RefmagProfile):
+        return p
+    return load_refmag_profile(p or reference_profile("refmag"))
 
 
 def _probe(p: ProbeProfile | str | Path | None) -> ProbeProfile:

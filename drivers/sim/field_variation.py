@@ -14,6 +14,7 @@ hour, with changes of a few nT/s; local disturbances steps of tens of nT.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -126,6 +127,37 @@ class FieldVariation:
 
 
 QUIET = FieldVariation()
+
+#: A quiet day of about 40 nT (peak of north's daytime dip), with 1 nT of slow noise.
+QUIET_DAY = FieldVariation(sq_north_nt=-40.0, sq_east_nt=15.0, sq_down_nt=-10.0)
+#: The named variations a simulated bench offers (procedures.simbench.SimOptions.variation,
+#: `magbench sim --variation`), world time 0 being when the simulators start:
+#: - none:  a steady field;
+#: - quiet: QUIET_DAY;
+#: - steps: QUIET_DAY and two local disturbances of 30 nT (a vehicle parked 60 s in for
+#:   45 s, a lift 140 s in for 45 s), both inside a room-temperature run of ~3 minutes;
+#: - storm: QUIET_DAY and a storm from t = 0, a 200 nT decrease of north over an hour
+#:   (95 % reached: 1 - exp(-3)), with a 10 nT pulsation of period 120 s (about 0.5 nT/s).
+VARIATION_PRESETS: dict[str, FieldVariation | None] = {
+    "none": None,
+    "quiet": QUIET_DAY,
+    "steps": dataclasses.replace(QUIET_DAY, steps=(
+        Step(start_s=60.0, duration_s=45.0, delta_ned=(30.0, 0.0, 0.0)),
+        Step(start_s=140.0, duration_s=45.0, delta_ned=(0.0, -30.0, 0.0)))),
+    "storm": dataclasses.replace(QUIET_DAY, storms=(
+        Storm(start_s=0.0, amplitude_nt=200.0, duration_s=HOUR_S, rise_s=HOUR_S / 3.0,
+              direction_ned=(-1.0, 0.0, 0.0), pulsation_nt=10.0),)),
+}
+
+
+def variation_preset(name: str) -> FieldVariation | None:
+    """A named variation of VARIATION_PRESETS (None: a steady field); ValueError naming
+    the choices for any other name."""
+    try:
+        return VARIATION_PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown field variation {name!r}; expected one of "
+                         + ", ".join(VARIATION_PRESETS)) from None
 
 
 @functools.lru_cache(maxsize=32)

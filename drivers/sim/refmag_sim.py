@@ -1,8 +1,11 @@
 """A simulated reference magnetometer on a pseudo-terminal: answers $CMD,ID / RATE / START /
 STOP and streams `$REF,<seq>,<utc_ms>,<bx>,<by>,<bz>,<temp_c>*HH` frames on the World clock.
 
-Its field is a steady main field plus `FieldVariation` (drivers/sim/field_variation.py)
-plus Gaussian sensor noise; its clock is the host's UTC plus a steady `clock_offset_s`
+Its field is a steady main field plus the variation (drivers/sim/field_variation.py) plus
+Gaussian sensor noise, reported in its own axes (`axes_ned`: where its x, y, z point, as
+NED unit vectors). On a shared `World` the variation is the world's, so the simulated
+probe on that world sees the same field at the same world time; on a world of its own it
+is the config's. Its clock is the host's UTC plus a steady `clock_offset_s`
 (a reference disciplined by GPS while the host's clock is off, or the other way round).
 The line is paced at the profile's baud rate (8N1: 10 bits a byte), as the probe's.
 """
@@ -22,6 +25,8 @@ import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from drivers.framing import StreamParser, ascii_frame
 from drivers.profiles import RefmagProfile, load_refmag_profile, reference_profile
 from drivers.refmag import RATE_RANGE
@@ -31,27 +36,37 @@ from drivers.sim.world import World
 
 REFMAG_FAULTS = ("silence", "garbage", "bad_checksum")
 MAX_CLOCK_OFFSET_S = 5.0
+Vec3 = tuple[float, float, float]
+NED_AXES_NED: tuple[Vec3, Vec3, Vec3] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
 @dataclass(frozen=True)
 class RefmagSimConfig:
     """What the simulated reference measures and how: main field nT (north, east, down),
-    its variation, sensor noise (nT rms per axis), temperature, clock offset from the host
-    (s, reference minus host, |offset| <= 5), identity."""
+    its variation (used when the simulator has a world of its own; on a shared world the
+    world's), sensor noise (nT rms per axis), temperature, clock offset from the host
+    (s, reference minus host, |offset| <= 5), identity, and its axes: `axes_ned[i]` is
+    the unit vector, in NED, its axis i points along (a right-handed set)."""
 
     main_ned_nt: tuple[float, float, float] = (20000.0, 0.0, 45000.0)
-    variation: FieldVariation = field(default_factory=FieldVariation)
+    variation: FieldVariation | None = field(default_factory=FieldVariation)
     sensor_noise_nt: float = 0.05
     temp_c: float = 21.0
     clock_offset_s: float = 0.0
     model: str = "FG-REF"
     serial: str = "SIMREF01"
     firmware: str = "2.0.1"
+    axes_ned: tuple[Vec3, Vec3, Vec3] = NED_AXES_NED
 
     def __post_init__(self) -> None:
         if not abs(self.clock_offset_s) <= MAX_CLOCK_OFFSET_S:
             raise ValueError(f"clock_offset_s {self.clock_offset_s!r} outside "
                              f"+-{MAX_CLOCK_OFFSET_S:g} s")
+        m = np.asarray(self.axes_ned, dtype=float)
+        if m.shape != (3, 3) or not np.allclose(m @ m.T, np.eye(3), atol=1e-9) \
+                or np.linalg.det(m) <= 0:
+            raise ValueError(f"axes_ned {self.axes_ned!r}: expected 3 orthonormal vectors, "
+                             "a right-handed set")
 
 
 class RefmagSimulator:
@@ -62,7 +77,8 @@ class RefmagSimulator:
                  seed: int = 0, link_dir: str | None = None) -> None:
         self.profile = profile or load_refmag_profile(reference_profile("refmag"))
         self.config = config or RefmagSimConfig()
-        self.world = world or World()
+        self.world = world if world is not None else World(variation=self.config.variation)
+        self._to_own = np.asarray(self.config.axes_ned, dtype=float)   # NED -> its axes
         # Host UTC (s) at world time 0: the reference's clock is this + t + offset.
         self.utc_at_world_zero = time.time() - self.world.now()
         self.rng = random.Random(seed)
@@ -93,10 +109,16 @@ class RefmagSimulator:
 
     # --- what it measures ------------------------------------------------------------
     def true_field_ned(self, t: float) -> tuple[float, float, float]:
-        """The noise-free field at world time t, nT (main field + variation)."""
-        v = self.config.variation.variation_ned(t)
+        """The noise-free field at world time t, nT (main field + variation), NED."""
+        v = self.world.field_variation_ned(t)
         m = self.config.main_ned_nt
         return (m[0] + float(v[0]), m[1] + float(v[1]), m[2] + float(v[2]))
+
+    def true_field(self, t: float) -> tuple[float, float, float]:
+        """The noise-free field at world time t in the reference's own axes, nT (what its
+        frames carry, before noise)."""
+        b = self._to_own @ np.asarray(self.true_field_ned(t))
+        return (float(b[0]), float(b[1]), float(b[2]))
 
     def utc_ms(self, t: float) -> int:
         """The reference's own clock at world time t, UTC ms."""
@@ -244,7 +266,7 @@ class RefmagSimulator:
             self._seq = (self._seq + 1) & 0xFFFFFFFF
             if "silence" in faults:
                 continue
-            b = [x + self.rng.gauss(0.0, noise) for x in self.true_field_ned(t)]
+            b = [x + self.rng.gauss(0.0, noise) for x in self.true_field(t)]
             frame = ascii_frame(f"REF,{seq},{self.utc_ms(t)},{b[0]:.2f},{b[1]:.2f},"
                                 f"{b[2]:.2f},{self.config.temp_c:.2f}")
             if "bad_checksum" in faults and self.rng.random() < faults["bad_checksum"]:

@@ -1,12 +1,18 @@
-"""The one simulated world the simulators share: a clock, the turntable's actual attitude
-and (when a chamber simulator is attached) the probe's temperature, so the probe sees
-exactly where the turntable is and how warm the chamber has made it."""
+"""The one simulated world the simulators share: a clock, the turntable's actual attitude,
+(when a chamber simulator is attached) the probe's temperature and (when given) the
+geomagnetic field's variation at the bench, so the probe sees exactly where the turntable
+is, how warm the chamber has made it and the same field the reference magnetometer
+measures at the same world time."""
 
 from __future__ import annotations
 
 import threading
 import time
 from typing import Protocol
+
+import numpy as np
+
+from drivers.sim.field_variation import FieldVariation
 
 
 class AttitudeProvider(Protocol):
@@ -25,7 +31,8 @@ class World:
     """Shared clock (seconds, optionally faster than real time) and actual attitude."""
 
     def __init__(self, time_scale: float = 1.0,
-                 attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 attitude_deg: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 variation: FieldVariation | None = None) -> None:
         if not time_scale > 0:
             raise ValueError("time_scale must be > 0")
         self._clock = (time.monotonic(), time_scale)  # (real origin, scale): one tuple, so
@@ -33,6 +40,9 @@ class World:
         self._static = attitude_deg
         self._provider: AttitudeProvider | None = None
         self._thermal: ThermalProvider | None = None
+        #: the field's variation about the site field (None: a steady field); a pure
+        #: function of world time, so every simulator reading it agrees
+        self.variation = variation
         self.lock = threading.RLock()
 
     @property
@@ -89,3 +99,10 @@ class World:
         if self._thermal is None:
             return None
         return self._thermal.probe_temp_at(self.now() if t is None else t)
+
+    def field_variation_ned(self, t: float | None = None) -> np.ndarray:
+        """The geomagnetic variation at the bench, nT north-east-down, at world time `t`
+        (default now); zeros in a steady field."""
+        if self.variation is None:
+            return np.zeros(3)
+        return self.variation.variation_ned(self.now() if t is None else t)
