@@ -3,7 +3,10 @@
 Ctrl+C. The probe's readings come from `calibration.synthetic` with the truth given by
 `--unit-truth` (docs/calibration.md, "Simulated truth file"); it answers ID with the
 serial number given by `--serial`. With the chamber the probe reports the temperature its
-core reaches in the simulated chamber (and the truth is evaluated there).
+core reaches in the simulated chamber (and the truth is evaluated there). `--variation`
+makes the field at the bench vary (a named preset); `--reference` starts a simulated
+reference magnetometer (a pty) that measures the same variation, north-east-down, its
+clock `--reference-clock-offset` seconds off the host's.
 
 Every option and every number of the truth file is checked here, where it enters: a
 mistake is one line naming the option or the file's field, exit code 2.
@@ -34,8 +37,19 @@ from drivers.profiles import (
     load_turntable_profile,
     reference_profile,
 )
-from drivers.sim import ProbeIdentityData, TurntableSimConfig, start_simulated_bench
-from procedures.simbench import probe_source
+from drivers.sim import (
+    ProbeIdentityData,
+    RefmagSimConfig,
+    TurntableSimConfig,
+    start_simulated_bench,
+)
+from drivers.sim.field_variation import VARIATION_PRESETS, FieldVariation
+from drivers.sim.refmag_sim import MAX_CLOCK_OFFSET_S
+from procedures.simbench import (
+    DEFAULT_REFERENCE_CLOCK_OFFSET_S,
+    probe_source,
+    variation_function,
+)
 
 #: the serial number the simulated probe reports without --serial
 DEFAULT_SERIAL = ProbeIdentityData().serial
@@ -77,6 +91,16 @@ def register(subparsers: Any) -> None:
     p.add_argument("--chamber-port", type=int, default=None,
                    help="the chamber's Modbus TCP port (default: the profile's, 5021; "
                         "0: any free port)")
+    p.add_argument("--variation", metavar="NAME", default="none",
+                   help="how the field at the bench varies: "
+                        + ", ".join(VARIATION_PRESETS) + " (default none)")
+    p.add_argument("--reference", action="store_true",
+                   help="start a simulated reference magnetometer too (a pty; axes north, "
+                        "east, down) measuring the same field variation")
+    p.add_argument("--reference-clock-offset", metavar="S", type=float, default=None,
+                   help="the reference's clock minus the host's, seconds (default "
+                        f"{DEFAULT_REFERENCE_CLOCK_OFFSET_S:g}, at most "
+                        f"{MAX_CLOCK_OFFSET_S:g} either way)")
     p.set_defaults(func=run)
 
 
@@ -124,6 +148,42 @@ def chamber_line(prof: ChamberProfile, address: str, profile_file: Path | None) 
         kind, where = "Modbus RTU", f'serial_port = "{prof.serial_port}"'
     return (f"chamber: {kind} {address} device id {prof.device_id}; "
             f'[chamber] profile = "{name}", {where}')
+
+
+def check_variation(value: str) -> FieldVariation | None:
+    """--variation: a name of VARIATION_PRESETS (None: a steady field)."""
+    if value not in VARIATION_PRESETS:
+        raise UserError(f"--variation: expected one of {', '.join(VARIATION_PRESETS)}, "
+                        f"got {value!r}")
+    return VARIATION_PRESETS[value]
+
+
+def reference_config(args: argparse.Namespace, synthetic: SyntheticProbe
+                     ) -> RefmagSimConfig | None:
+    """The simulated reference (None without --reference): the probe's site field, NED
+    axes, the --reference-clock-offset checked here."""
+    if not args.reference:
+        if args.reference_clock_offset is not None:
+            raise UserError("--reference-clock-offset: given without --reference")
+        return None
+    offset = (DEFAULT_REFERENCE_CLOCK_OFFSET_S if args.reference_clock_offset is None
+              else args.reference_clock_offset)
+    if not (math.isfinite(offset) and abs(offset) <= MAX_CLOCK_OFFSET_S):
+        raise UserError(f"--reference-clock-offset: expected seconds from "
+                        f"{-MAX_CLOCK_OFFSET_S:g} to {MAX_CLOCK_OFFSET_S:g}, got {offset:g}")
+    b = synthetic.reference.field_vector()
+    return RefmagSimConfig(main_ned_nt=(float(b[0]), float(b[1]), float(b[2])),
+                           variation=None, clock_offset_s=offset)
+
+
+def reference_line(bench: Any) -> str:
+    """The reference's pty as printed, then as a bench file's [reference] takes it, e.g.
+    `reference: /tmp/.../refmag (115200 baud, 10 Hz), serial SIMREF01; [reference]
+    profile = "refmag", port = "/tmp/.../refmag"`."""
+    prof, ref = bench.refmag_profile, bench.refmag
+    return (f"reference: {bench.refmag_path} ({prof.baud} baud, {prof.rate_hz} Hz), serial "
+            f'{ref.config.serial}; [reference] profile = "refmag", port = '
+            f'"{bench.refmag_path}"')
 
 
 def load_truth(path: Path, seed: int) -> SyntheticProbe:
@@ -204,6 +264,9 @@ def run(args: argparse.Namespace) -> int:
     pprof = load_probe_profile(args.probe_profile or reference_profile("probe-ascii"))
     synthetic = load_truth(args.unit_truth, args.seed) if args.unit_truth else \
         SyntheticProbe(ProbeTruth.ideal(), rng=np.random.default_rng(args.seed))
+    variation = check_variation(args.variation)
+    synthetic.variation = variation_function(variation)   # the world's, below
+    refcfg = reference_config(args, synthetic)
     port = check_port(tprof.port if args.port is None else args.port, "--port")
     cprof = chamber_profile(args)
     cport = 0
@@ -221,7 +284,7 @@ def run(args: argparse.Namespace) -> int:
             identity=ProbeIdentityData(serial=serial),
             chamber=cprof if cprof is not None else False,
             chamber_transport=cprof.transport if cprof is not None else None,
-            chamber_port=cport)
+            chamber_port=cport, variation=variation, reference=refcfg)
     except RuntimeError as exc:
         ports = f"{port}" + (f" and chamber port {cport}" if cprof is not None else "")
         raise UserError(f"cannot start the simulated turntable on {args.host}:{ports} "
@@ -237,8 +300,10 @@ def run(args: argparse.Namespace) -> int:
         if bench.chamber_profile is not None:
             print(chamber_line(bench.chamber_profile, bench.chamber_address,
                                args.chamber_profile))
-        print("Ctrl+C to stop", flush=True)
-        try:
+        if bench.refmag is not None:
+            print(reference_line(bench))
+        try:   # a Ctrl+C right after the prompt (a script that read it) is a stop too
+            print("Ctrl+C to stop", flush=True)
             while not done.wait(0.2):
                 pass
         except KeyboardInterrupt:
