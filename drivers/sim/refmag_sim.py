@@ -7,31 +7,23 @@ NED unit vectors). On a shared `World` the variation is the world's, so the simu
 probe on that world sees the same field at the same world time; on a world of its own it
 is the config's. Its clock is the host's UTC plus a steady `clock_offset_s`
 (a reference disciplined by GPS while the host's clock is off, or the other way round).
-The line is paced at the profile's baud rate (8N1: 10 bits a byte), as the probe's.
+The line (drivers/sim/line_server.py, shared with the probe's) is paced at the profile's
+baud rate (8N1: 10 bits a byte).
 """
 
 from __future__ import annotations
 
-import contextlib
-import errno
-import os
 import random
-import select
-import shutil
-import tempfile
-import threading
 import time
-import weakref
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from drivers.framing import StreamParser, ascii_frame
+from drivers.framing import ascii_frame
 from drivers.profiles import RefmagProfile, load_refmag_profile, reference_profile
 from drivers.refmag import RATE_RANGE
 from drivers.sim.field_variation import FieldVariation
-from drivers.sim.pty_pair import open_pty
+from drivers.sim.line_server import PtyLineServer
 from drivers.sim.world import World
 
 REFMAG_FAULTS = ("silence", "garbage", "bad_checksum")
@@ -69,43 +61,26 @@ class RefmagSimConfig:
                              "a right-handed set")
 
 
-class RefmagSimulator:
+class RefmagSimulator(PtyLineServer):
     """The reference's end of a pty, reachable at a stable link path."""
+
+    rate_range = RATE_RANGE
 
     def __init__(self, config: RefmagSimConfig | None = None,
                  profile: RefmagProfile | None = None, world: World | None = None,
                  seed: int = 0, link_dir: str | None = None) -> None:
-        self.profile = profile or load_refmag_profile(reference_profile("refmag"))
-        self.config = config or RefmagSimConfig()
-        self.world = world if world is not None else World(variation=self.config.variation)
+        profile = profile or load_refmag_profile(reference_profile("refmag"))
+        config = config or RefmagSimConfig()
+        super().__init__(world if world is not None else World(variation=config.variation),
+                         profile.baud, profile.max_line, profile.rate_hz, name="refmag",
+                         link_dir=link_dir)
+        self.profile = profile
+        self.config = config
         self._to_own = np.asarray(self.config.axes_ned, dtype=float)   # NED -> its axes
         # Host UTC (s) at world time 0: the reference's clock is this + t + offset.
         self.utc_at_world_zero = time.time() - self.world.now()
         self.rng = random.Random(seed)
-        self.rate_hz = self.profile.rate_hz
-        self.faults: dict[str, float] = {}
-        self.frames_sent = 0
         self.frames_corrupted = 0
-        self.commands: list[str] = []
-        self._own_dir = link_dir is None
-        self._dir = Path(link_dir or tempfile.mkdtemp(prefix="magbench-refmag-"))
-        self.path = str(self._dir / "refmag")
-        if self._own_dir:
-            self._cleanup = weakref.finalize(self, shutil.rmtree, str(self._dir), True)
-        self._lock = threading.Lock()
-        self._master = -1
-        self._slave = -1
-        self._wake_r, self._wake_w = os.pipe()
-        self._running = False
-        self._streaming = False
-        self._seq = 0
-        self._stream_t0 = 0.0
-        self._due = 0
-        self._out = bytearray()
-        self._parser = StreamParser(max_line=self.profile.max_line)
-        self._thread: threading.Thread | None = None
-        self._bucket_t = time.monotonic()
-        self._bucket = 0.0
 
     # --- what it measures ------------------------------------------------------------
     def true_field_ned(self, t: float) -> tuple[float, float, float]:
@@ -127,36 +102,8 @@ class RefmagSimulator:
     # --- life cycle ----------------------------------------------------------------
     def start(self) -> RefmagSimulator:
         """Create the pty and start answering."""
-        master, slave, slave_path = open_pty()
-        os.set_blocking(master, False)
-        tmp = self.path + ".new"
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        os.symlink(slave_path, tmp)
-        os.replace(tmp, self.path)
-        self._master, self._slave = master, slave
-        self._running = True
-        self._thread = threading.Thread(target=self._run, name="refmag-sim", daemon=True)
-        self._thread.start()
+        self._start_thread()
         return self
-
-    def stop(self) -> None:
-        """Stop the thread, close the pty and remove the link."""
-        self._running = False
-        os.write(self._wake_w, b"x")
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-            self._thread = None
-        with self._lock:
-            for fd in (self._master, self._slave, self._wake_r, self._wake_w):
-                if fd >= 0:
-                    with contextlib.suppress(OSError):
-                        os.close(fd)
-            self._master = self._slave = -1
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(self.path)
-        if self._own_dir:
-            self._cleanup()
 
     def __enter__(self) -> RefmagSimulator:
         return self.start()
@@ -176,81 +123,10 @@ class RefmagSimulator:
         """End a fault."""
         self.faults.pop(fault, None)
 
-    # --- the loop ------------------------------------------------------------------
-    def _run(self) -> None:
-        while self._running:
-            master = self._master
-            wait = 0.05
-            if self._streaming:
-                next_t = self._stream_t0 + self._due / self.rate_hz
-                wait = max(0.0, min(wait, self.world.real_delay(next_t - self.world.now())))
-            if self._out:
-                wait = min(wait, 0.002)
-            try:
-                ready, _, _ = select.select([self._wake_r, master], [], [], wait)
-            except (OSError, ValueError):
-                continue
-            if self._wake_r in ready:
-                with contextlib.suppress(OSError):
-                    os.read(self._wake_r, 64)
-            with self._lock:
-                if master != self._master or master < 0:
-                    continue
-                if master in ready:
-                    self._read_commands(master)
-                if self._streaming:
-                    self._emit_due()
-                self._flush()
-
-    def _read_commands(self, master: int) -> None:
-        try:
-            data = os.read(master, 4096)
-        except OSError:
-            return
-        res = self._parser.feed(data)
-        for _ in range(res.checksum_errors):
-            self._reply("NAK,CHECKSUM")
-        if res.garbage_bytes:
-            self._reply("NAK,SYNTAX")
-        for msg in res.messages:
-            self._command(msg)
-
-    def _reply(self, body: str) -> None:
-        if "silence" not in self.faults:
-            self._out += ascii_frame(body)
-
-    def _command(self, msg: str) -> None:
-        self.commands.append(msg)
-        parts = msg.split(",")
-        if parts[0] != "CMD" or len(parts) < 2:
-            self._reply("NAK,UNKNOWN")
-            return
-        cmd = parts[1]
-        lo, hi = RATE_RANGE
-        if cmd == "ID" and len(parts) == 2:
-            c = self.config
-            self._reply(f"ID,{c.model},{c.serial},{c.firmware}")
-        elif cmd == "RATE" and len(parts) == 3 and parts[2].isascii() \
-                and parts[2].isdigit() and lo <= int(parts[2]) <= hi:
-            self.rate_hz = int(parts[2])
-            if self._streaming:
-                self._restart_clock()
-            self._reply(f"ACK,RATE,{self.rate_hz}")
-        elif cmd == "RATE":
-            self._reply("NAK,RATE")
-        elif cmd == "START" and len(parts) == 2:
-            self._reply("ACK,START")
-            self._streaming = True
-            self._restart_clock()
-        elif cmd == "STOP" and len(parts) == 2:
-            self._streaming = False
-            self._reply("ACK,STOP")
-        else:
-            self._reply("NAK,UNKNOWN")
-
-    def _restart_clock(self) -> None:
-        self._stream_t0 = self.world.now()
-        self._due = 0
+    # --- what it says --------------------------------------------------------------
+    def _identity(self) -> str:
+        c = self.config
+        return f"ID,{c.model},{c.serial},{c.firmware}"
 
     def _emit_due(self) -> None:
         n_due = int((self.world.now() - self._stream_t0) * self.rate_hz) + 1 - self._due
@@ -275,28 +151,4 @@ class RefmagSimulator:
             if "garbage" in faults and self.rng.random() < faults["garbage"]:
                 # noise instead of the frame, as on a line at the wrong baud rate
                 frame = bytes(self.rng.getrandbits(8) for _ in range(self.rng.randint(10, 80)))
-            if len(self._out) > 16384:      # UART buffer full: this frame is lost
-                continue
-            self._out += frame
-            self.frames_sent += 1
-
-    def _flush(self) -> None:
-        if not self._out or self._master < 0:
-            return
-        now = time.monotonic()
-        self._bucket = min(self._bucket + (now - self._bucket_t) * self.profile.baud / 10.0,
-                           4096.0)
-        self._bucket_t = now
-        n = min(len(self._out), int(self._bucket))
-        if n <= 0:
-            return
-        try:
-            written = os.write(self._master, self._out[:n])
-        except BlockingIOError:
-            return
-        except OSError as exc:
-            if exc.errno in (errno.EIO, errno.EBADF):
-                return
-            raise
-        del self._out[:written]
-        self._bucket -= written
+            self._queue(frame)      # False: the UART buffer was full, this frame is lost
