@@ -23,6 +23,11 @@ at the reading's host time. An attitude is complete only when its `attempt_done`
 written, so a kill at any moment loses at most the attitude in progress; on resume the
 engine starts a new attempt at the first plan entry without one.
 
+A reference magnetometer (optional, issue 12) streams from the first move (or soak) to
+the end of the segment; its own recorder (procedures.reference_recorder) stores every
+frame. Its faults stop the table and leave the session resumable like the probe's, unless
+the bench says it is optional: then a `ReferenceLost` is recorded and the run goes on.
+
 Listeners (the CLI's progress bar, the GUI's Qt signals) get typed events
 (procedures.events) from the worker threads; they must be thread-safe and quick
 (`EventQueue` hands events to another thread). The events the session's record keeps
@@ -60,6 +65,7 @@ from procedures.events import (
     Progress,
     Reading,
     Recorded,
+    ReferenceLost,
     Resumed,
     RunAborted,
     RunStarted,
@@ -74,6 +80,8 @@ from procedures.events import (
 )
 from procedures.ordering import move_time
 from procedures.procedure import Acquisition, SettleRule
+from procedures.reference_recorder import ReferenceRecorder, RefmagLike
+from procedures.reference_setup import ReferenceSetup
 from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store
 
 log = logging.getLogger(__name__)
@@ -326,6 +334,9 @@ class Engine:
         move_timeout_s: float | None = 120.0,
         silence_s: float = 3.0,
         chamber: ChamberLike | None = None,
+        reference: RefmagLike | None = None,
+        reference_setup: ReferenceSetup | None = None,
+        field_total_nt: float | None = None,
     ) -> None:
         self.store = store
         self.session_id = session_id
@@ -351,6 +362,13 @@ class Engine:
         self._chamber_polled = 0.0
         self._open_entry: int | None = None  # the plan entry whose attempt is open
         self._soak_data: dict[str, Any] | None = None
+        # the reference magnetometer: its setup, the bench's stated total field it is
+        # checked against, and its recorder while it streams in this segment
+        self.reference = reference
+        self.reference_setup = reference_setup or (
+            ReferenceSetup(profile="") if reference is not None else None)
+        self.field_total_nt = field_total_nt
+        self._ref_recorder: ReferenceRecorder | None = None
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -407,6 +425,7 @@ class Engine:
         check = getattr(self.probe, "check", None)
         if check is not None:
             check()  # a lost or silent line: stop, keep the data, resume later
+        self._check_reference()
         if self._chamber_used and self.chamber is not None:
             now = time.monotonic()
             if now - self._chamber_polled >= CHAMBER_POLL_S:
@@ -487,16 +506,14 @@ class Engine:
                     elif isinstance(step, Soak):
                         self._open(step.entry, "soak")
                         if not started:
-                            self._recorder.start()
-                            self.probe.start()
+                            self._start_streams()
                             started = True
                         self._soak_data = self._soak(step.plateau)
                     elif isinstance(step, Move):
                         self._open(step.entry, "move")
                         assert self._attempt is not None
                         if not started:
-                            self._recorder.start()
-                            self.probe.start()
+                            self._start_streams()
                             started = True
                         target = (step.entry.alpha_deg, step.entry.theta_deg, step.entry.phi_deg)
                         self._publish(AttitudeStarted(
@@ -553,12 +570,59 @@ class Engine:
                 self.probe.stop()
             if self._recorder is not None and self._recorder.is_alive():
                 self._recorder.close()
+            self._stop_reference()
         self._attempt = None
         with contextlib.suppress(Exception):
             self._record(RunStopped(status=status, done=n_done, total=total,
                                     error=error or None))
         self.outcome = RunOutcome(status, self.session_id, n_done, total, error)
         return self.outcome
+
+    def _start_streams(self) -> None:
+        """Start recording: the probe's recorder and stream, then the reference's."""
+        assert self._recorder is not None
+        self._recorder.start()
+        self.probe.start()
+        if self.reference is None or self.reference_setup is None:
+            return
+        rec = ReferenceRecorder(self.store, self.session_id, self.reference,
+                                self.reference_setup, self._publish, self._record,
+                                self.field_total_nt)
+        self._ref_recorder = rec
+        rec.start()
+        try:
+            self.reference.start()
+        except Exception as exc:
+            self._reference_failed(exc)
+
+    def _check_reference(self) -> None:
+        """Raise the reference's fault, or, for an optional reference, record it lost."""
+        if self._ref_recorder is None:
+            return
+        try:
+            self._ref_recorder.check()
+        except Exception as exc:
+            self._reference_failed(exc)
+
+    def _reference_failed(self, exc: Exception) -> None:
+        """A fault like the probe's, unless the bench says the reference is optional:
+        then its frames so far are kept, a `ReferenceLost` is recorded and the run goes
+        on without it."""
+        assert self.reference_setup is not None
+        if not self.reference_setup.optional:
+            raise exc
+        self._stop_reference()
+        self.reference = None
+        self._record(ReferenceLost(error=str(exc)))
+
+    def _stop_reference(self) -> None:
+        """Stop the reference's stream and store every frame it sent."""
+        rec, self._ref_recorder = self._ref_recorder, None
+        if rec is None:
+            return
+        with contextlib.suppress(Exception):  # a silent reference cannot acknowledge
+            rec.reference.stop()
+        rec.close()
 
     def _open(self, entry: PlanEntry, phase: str) -> None:
         """Open the attempt at `entry` (unless its soak opened it) in `phase`."""
