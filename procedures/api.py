@@ -33,7 +33,13 @@ from procedures.errors import (
     SerialMismatchError,
     StoreError,
 )
-from procedures.events import FitDone, FitFailed, Notice, SessionStarted
+from procedures.events import (
+    FitDone,
+    FitFailed,
+    Notice,
+    ReferenceConnected,
+    SessionStarted,
+)
 from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import PlanItem, Procedure, load_procedure, parse_procedure
@@ -94,6 +100,7 @@ class _Devices:
     files: list[SessionFile] = dataclasses.field(default_factory=list)  # profiles used
     notices: list[str] = dataclasses.field(default_factory=list)  # e.g. a profile changed
     chamber: Any = None  # a connected drivers.chamber driver when the run needs one
+    reference: Any = None  # an open drivers.refmag.Refmag when the bench has [reference]
 
     def description(self) -> str:
         """Where the drivers are connected, in one line (for a status bar or a log)."""
@@ -107,7 +114,8 @@ class _Devices:
 
     def close(self) -> None:
         for f in (getattr(self.probe, "close", None), getattr(self.turntable, "close", None),
-                  getattr(self.chamber, "close", None), getattr(self.sim, "stop", None)):
+                  getattr(self.chamber, "close", None), getattr(self.reference, "close", None),
+                  getattr(self.sim, "stop", None)):
             if f is not None:
                 with contextlib.suppress(Exception):
                     f()
@@ -149,6 +157,19 @@ def profile_file(bench: Bench, kind: str) -> SessionFile:
     return SessionFile(f"{kind}-profile", str(path.resolve()), _sha256(text), text)
 
 
+def reference_profile_file(bench: Bench) -> SessionFile:
+    """The bench's reference magnetometer profile ([reference] profile) as found now, as
+    `run` stores it with the session (kind "refmag-profile")."""
+    assert bench.reference is not None
+    path = profile_path(bench.reference.profile, bench, "reference")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProceduresInputError(f"{path}: cannot read the reference profile ({exc})"
+                                   ) from None
+    return SessionFile("refmag-profile", str(path.resolve()), _sha256(text), text)
+
+
 def stored_profile(files: Sequence[SessionFile], kind: str) -> tuple[SessionFile | None, str]:
     """The `kind` profile a session was run with, and a line saying how the file on disk
     at its recorded path differs (changed or gone; "" if the same); (None, "") if not stored."""
@@ -177,14 +198,36 @@ def device_files(bench: Bench, stored: Sequence[SessionFile] | None = None,
     per stored file saying how the copy on disk compares."""
     files: list[SessionFile] = []
     notices: list[str] = []
-    for kind in ("turntable", "probe", "chamber") if thermal else ("turntable", "probe"):
+    kinds = ["turntable", "probe", "chamber"] if thermal else ["turntable", "probe"]
+    if bench.reference is not None:
+        kinds.append("refmag")
+    for kind in kinds:
         f, notice = stored_profile(stored or (), kind)
         if f is None:
-            f = profile_file(bench, kind)
+            f = reference_profile_file(bench) if kind == "refmag" else profile_file(bench, kind)
         elif notice:
             notices.append(notice)
         files.append(f)
     return files, notices
+
+
+def reference_profile(bench: Bench, files: Sequence[SessionFile] | None = None) -> Any:
+    """The bench's reference magnetometer profile, from the `refmag-profile` among `files`
+    (the copy stored with a session) when there is one, else as found now; its port is the
+    bench's [reference] port when it gives one."""
+    from drivers.errors import ProfileError
+    from drivers.profiles import load_refmag_profile
+
+    assert bench.reference is not None
+    f = next((x for x in files or () if x.kind == "refmag-profile"), None)
+    if f is None:
+        f = reference_profile_file(bench)
+    try:
+        prof = load_refmag_profile(f.source, f.text)
+    except ProfileError as exc:
+        raise ProceduresInputError(str(exc)) from None
+    port = bench.reference.port
+    return dataclasses.replace(prof, port=port) if port else prof
 
 
 def device_profiles(bench: Bench, files: Sequence[SessionFile] | None = None
@@ -260,10 +303,35 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
                          else chamber_profile(bench, files))
                 dev.chamber = open_chamber(cprof)
                 dev.chamber.connect()
+        if bench.reference is not None:
+            _open_reference(dev, bench, simb, files)
     except BaseException:
         dev.close()
         raise
     return dev
+
+
+def _open_reference(dev: _Devices, bench: Bench, simb: Any,
+                    files: Sequence[SessionFile]) -> None:
+    """Open the bench's reference magnetometer line (the simulator's, when simulated); an
+    optional one that cannot be opened is left out with a notice, the run goes on."""
+    from drivers.errors import DriverError
+    from drivers.refmag import Refmag
+
+    assert bench.reference is not None
+    sim_prof = getattr(simb, "refmag_profile", None) if simb is not None else None
+    if simb is not None and sim_prof is None:
+        return  # a simulated bench without a reference simulator
+    prof = sim_prof if sim_prof is not None else reference_profile(bench, files)
+    ref = Refmag(prof)
+    try:
+        ref.open()
+    except DriverError as exc:
+        if not bench.reference.optional:
+            raise
+        dev.notices.append(f"the optional reference magnetometer is left out: {exc}")
+        return
+    dev.reference = ref
 
 
 #: a bench's connected devices, as `connect_bench` returns them
@@ -346,6 +414,9 @@ def prepare_session(
     unit_label: str = "--unit",
     files: Sequence[SessionFile] = (),
     chamber: Any = None,
+    reference: Any = None,
+    notices: Sequence[str] = (),
+    listeners: Sequence[Listener] = (),
 ) -> int:
     """Check the serial, ready the bench, order the plan and record a new session; its id.
 
@@ -354,19 +425,23 @@ def prepare_session(
     probe reports `unit`; the plan is ordered from the table's attitude after homing; a
     simulated session records its options and the unit's true parameters (`truth`).
     `unit_label` names where `unit` came from in the mismatch error; `on_message` hears
-    "homing the turntable…" and the like (from the calling thread).
+    "homing the turntable…" and the like (from the calling thread). With a `reference`
+    (the bench's open reference magnetometer) its pre-flight runs too, and its identity
+    (or, if optional, why it is left out) is recorded with the new session, as are
+    `notices`.
     """
     check_identifier(unit, unit_label)
     preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
         bench, preflight.plan_of(procedure), turntable.profile, getattr(store, "path", None),
         procedure.plateaus, getattr(chamber, "profile", None)))
+    ref_ident, ref_notes = reference_preflight(reference, bench)
     ident = check_serial(probe, unit, f"not {unit_label}")
     start = ready_bench(turntable, probe, procedure, on_message)
     items = _ordered_plan(procedure, start, bench)
     sim_rec = None
     if sim is not None:
         sim_rec = {**sim.to_dict(), "truth": unit_truth(unit, sim.chamber).to_dict()}
-    return store.create_session(
+    sid = store.create_session(
         operator=operator or os.environ.get("USER", "unknown"),
         unit_serial=unit, probe_model=ident.model, probe_serial=ident.serial,
         probe_firmware=ident.firmware, bench_id=bench.id, bench=bench.to_dict(),
@@ -379,6 +454,41 @@ def prepare_session(
         plan_plateaus=([procedure.plateaus.index(i.plateau) for i in items if i.plateau]
                        if procedure.plateaus else ()),
     )
+    for message in [*notices, *ref_notes]:
+        _note(store, sid, Notice(message=message), listeners)
+    if ref_ident is not None:
+        _note(store, sid, reference_connected(reference, bench, ref_ident), listeners)
+    return sid
+
+
+def reference_preflight(reference: Any, bench: Bench) -> tuple[Any, list[str]]:
+    """The reference magnetometer's pre-flight (preflight.reference_checks): refused
+    (PreflightFailed, nothing moved or recorded) when it fails, unless the reference is
+    optional: then each failed check is a notice and the engine, finding the reference
+    still failing, records it lost and goes on. Its identity (None: it did not answer, or
+    no reference) and the notices."""
+    if reference is None or bench.reference is None:
+        return None, []
+    checks, ident = preflight.reference_checks(reference, bench.reference, bench)
+    if not bench.reference.optional:
+        preflight.require(checks)
+    return ident, [f"the optional reference magnetometer failed its pre-flight: "
+                   f"{c.name}: {c.detail}" for c in checks if not c.ok]
+
+
+def reference_connected(reference: Any, bench: Bench, ident: Any) -> ReferenceConnected:
+    """The stored event naming the reference a run segment records with."""
+    assert bench.reference is not None
+    return ReferenceConnected(model=ident.model, serial=ident.serial,
+                              firmware=ident.firmware, port=str(reference.port),
+                              axes=list(bench.reference.axes),
+                              optional=bench.reference.optional)
+
+
+def _note(store: Store, sid: int, event: Any, listeners: Sequence[Listener]) -> None:
+    """Store an event in the session's record, then tell the listeners."""
+    store.add_event(sid, event.kind, event.to_dict())
+    _tell(listeners, event)
 
 
 def _ordered_plan(procedure: Procedure, start: tuple[float, float, float],
@@ -410,16 +520,20 @@ def engine_for(
     procedure: Procedure | None = None,
     bench: Bench | None = None,
     chamber: Any = None,
+    reference: Any = None,
 ) -> Engine:
     """The engine for a recorded session: its settle and acquisition rules and the bench's
     kinematics from `procedure` and `bench`, or else from the text stored with it (and
-    the chamber a session with plateaus needs)."""
+    the chamber a session with plateaus needs, and the bench's reference magnetometer,
+    checked against the bench's stated total field)."""
     info = store.session(session_id)
     proc = procedure or parse_procedure(info.procedure_text,
                                         f"<session {session_id} procedure>")
     b = bench or Bench.from_dict(info.bench)
     return Engine(store, session_id, turntable, probe, proc.settle, proc.acquisition,
-                  b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber)
+                  b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber,
+                  reference=reference if b.reference is not None else None,
+                  reference_setup=b.reference, field_total_nt=b.field.total_nt)
 
 
 def session_started(store: Store, session_id: int,
@@ -434,7 +548,8 @@ def session_started(store: Store, session_id: int,
 def prepare_resume(store: Store, session_id: int, turntable: Any, probe: Any,
                    on_message: Callable[[str], None] | None = None, *,
                    notices: Sequence[str] = (),
-                   listeners: Sequence[Listener] = (), chamber: Any = None) -> int:
+                   listeners: Sequence[Listener] = (), chamber: Any = None,
+                   reference: Any = None) -> int:
     """Check the serial and ready the bench to continue a session; its next plan index.
 
     The one resume set-up shared by `resume_session` and the GUI: `notices` (which stored
@@ -445,9 +560,7 @@ def prepare_resume(store: Store, session_id: int, turntable: Any, probe: Any,
     if todo is None:
         raise ProceduresInputError(f"session {session_id} is already fully recorded")
     for message in notices:
-        notice = Notice(message=message)
-        store.add_event(session_id, notice.kind, notice.to_dict())
-        _tell(listeners, notice)
+        _note(store, session_id, Notice(message=message), listeners)
     info = store.session(session_id)
     done = store.done(session_id)
     rest = [e for e in store.plan(session_id) if e.idx not in done]
@@ -463,7 +576,13 @@ def prepare_resume(store: Store, session_id: int, turntable: Any, probe: Any,
         [by_key[plateaus[i].key] for i in sorted({e.plateau for e in rest
                                                   if e.plateau is not None})],
         getattr(chamber, "profile", None)))
+    bench = Bench.from_dict(info.bench)
+    ref_ident, ref_notes = reference_preflight(reference, bench)
     check_serial(probe, info.unit_serial, f"but session {session_id} is unit")
+    for message in ref_notes:
+        _note(store, session_id, Notice(message=message), listeners)
+    if ref_ident is not None:
+        _note(store, session_id, reference_connected(reference, bench, ref_ident), listeners)
     ready_bench(turntable, probe, proc, on_message)
     return todo
 
@@ -541,12 +660,13 @@ def run_calibration(
     try:
         sid = prepare_session(store, dev.turntable, dev.probe, b, proc, unit,
                               operator=operator, sim=sim_opt, files=dev.files,
-                              chamber=dev.chamber)
+                              chamber=dev.chamber, reference=dev.reference,
+                              notices=dev.notices, listeners=listeners)
         _tell(listeners, session_started(store, sid))
         with session_lock(store, sid):
             engine = engine_for(store, sid, dev.turntable, dev.probe,
                                 [*clock, *listeners], procedure=proc, bench=b,
-                                chamber=dev.chamber)
+                                chamber=dev.chamber, reference=dev.reference)
             out = _drive(engine, on_engine)
     finally:
         dev.close()
@@ -635,11 +755,11 @@ def resume_session(
         try:
             todo = prepare_resume(store, sid, dev.turntable, dev.probe,
                                   notices=dev.notices, listeners=listeners,
-                                  chamber=dev.chamber)
+                                  chamber=dev.chamber, reference=dev.reference)
             _tell(listeners, session_started(store, sid, resumed_at=todo))
             engine = engine_for(store, sid, dev.turntable, dev.probe,
                                 [*clock, *listeners], procedure=proc, bench=b,
-                                chamber=dev.chamber)
+                                chamber=dev.chamber, reference=dev.reference)
             out = _drive(engine, on_engine)
         finally:
             dev.close()

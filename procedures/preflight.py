@@ -9,6 +9,7 @@ to do about it, in one line a technician can act on.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sqlite3
@@ -331,3 +332,55 @@ def _rate_check(probe: Any, hz: int) -> Check:
         return Check(name, False, detail + "; the line may be too slow for this rate "
                      "(raise the baud rate or lower the procedure's rate_hz)")
     return Check(name, True, detail)
+
+
+#: frames the reference sends before the run for its field to be checked
+REFERENCE_FRAMES = 5
+
+
+def reference_checks(reference: Any, setup: Any, bench: Bench) -> tuple[list[Check], Any]:
+    """The reference magnetometer (an open drivers.refmag.Refmag) answers with its identity,
+    streams at its profile's rate, and the total field of its first frames agrees with the
+    bench's stated total within [reference] field_limit_nt; the checks and its identity
+    (None if it did not answer). The stream is stopped again: nothing is recorded."""
+    from drivers.errors import DriverError
+    from procedures.reference_recorder import field_disagreement, total_field_nt
+
+    port = getattr(reference, "port", "its port")
+    try:
+        ident = reference.identify()
+    except DriverError as exc:
+        return [Check("reference magnetometer answers", False,
+                      f"{exc}; check its power, its cable and [reference] port in "
+                      f"{bench.source}")], None
+    who = f"{ident.model} serial {ident.serial!r} firmware {ident.firmware} on {port}"
+    checks = [Check("reference magnetometer answers", True, who)]
+    name = "reference field agrees with the bench's"
+    try:
+        reference.set_rate(int(reference.rate_hz))
+        reference.start()
+        try:
+            got = reference.collect(n=REFERENCE_FRAMES)
+        finally:
+            reference.stop()
+            _discard(reference.samples)  # frames after the last one taken: not the run's
+    except DriverError as exc:
+        return [*checks, Check(name, False, f"{exc}; check the reference's cable and "
+                               f"profile ({setup.profile})")], ident
+    total = total_field_nt(got)
+    msg = field_disagreement(total, bench.field.total_nt, setup.field_limit_nt, len(got),
+                             f"[field] in {bench.source}")
+    if msg is not None:
+        return [*checks, Check(name, False, msg)], ident
+    return [*checks, Check(name, True, f"total {total:.0f} nT, the bench's "
+                           f"{bench.field.total_nt:.0f} nT (limit {setup.field_limit_nt:g} nT)")
+            ], ident
+
+
+def _discard(samples: Any) -> None:
+    """Empty a driver's sample queue."""
+    import queue
+
+    with contextlib.suppress(queue.Empty):
+        while True:
+            samples.get_nowait()
