@@ -52,6 +52,7 @@ class Devices:
     chamber: Any = None  # a connected drivers.chamber driver when the bench has [chamber]
     #: listeners every run on these devices needs (a simulated chamber's soak clock)
     run_listeners: list[Any] = field(default_factory=list)
+    reference: Any = None  # an open drivers.refmag.Refmag when the bench has [reference]
     _status: Any = None
     _chamber_view: ChamberView = field(default_factory=ChamberView)
     _stop: threading.Event = field(default_factory=threading.Event)
@@ -60,7 +61,7 @@ class Devices:
     def take_over(self, other: Devices) -> None:
         """Become `other` (newly opened, not polling) and poll it; this one was closed."""
         for name in ("turntable", "probe", "identity", "description", "sim", "sim_options",
-                     "files", "chamber", "run_listeners"):
+                     "files", "chamber", "run_listeners", "reference"):
             setattr(self, name, getattr(other, name))
         self._status, self._chamber_view = None, ChamberView()
         self._stop, self._poller = threading.Event(), None
@@ -130,6 +131,8 @@ class Devices:
         steps = [self.probe.close, self.turntable.close]
         if self.chamber is not None:
             steps.append(self.chamber.close)
+        if self.reference is not None:
+            steps.append(self.reference.close)
         for step in steps:
             with contextlib.suppress(Exception):
                 step()
@@ -158,6 +161,7 @@ class RunJob:
             [*devices.run_listeners, bridge.listener],
             move_timeout_s=services.move_timeout_s,
             chamber=devices.chamber,
+            reference=devices.reference,
         )
         self.pause_requested = False
         self._thread = threading.Thread(target=self._run, name="magbench-run", daemon=True)
@@ -359,6 +363,7 @@ class GuiServices:
         return Devices(
             bench.turntable, bench.probe, identity, bench.description(), bench.sim, options,
             bench.files, bench.chamber, run_listeners(bench, options),
+            reference=bench.reference,
         )
 
     def ready_devices(self, devices: Devices, thermal: bool) -> None:
@@ -403,6 +408,7 @@ class GuiServices:
             unit_label="the unit entered",
             files=devices.files,
             chamber=devices.chamber,
+            reference=devices.reference,
         )
         return self._start(RunJob(self, devices, sid, bridge))
 
@@ -437,6 +443,7 @@ class GuiServices:
             devices.probe,
             bridge.message.emit,
             chamber=devices.chamber,
+            reference=devices.reference,
         )
         return self._start(RunJob(self, devices, session_id, bridge))
 
