@@ -25,7 +25,7 @@ from typing import Any
 from drivers.identifiers import check_identifier
 from procedures import preflight
 from procedures.analysis import FitReport, analyse, software_version
-from procedures.bench import Bench, load_bench, sim_bench
+from procedures.bench import Bench, load_bench
 from procedures.engine import Engine, Listener, RunOutcome
 from procedures.errors import (
     ProceduresInputError,
@@ -43,7 +43,7 @@ from procedures.events import (
 from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import PlanItem, Procedure, load_procedure, parse_procedure
-from procedures.simbench import SimOptions, unit_truth
+from procedures.simbench import SimOptions, default_bench, unit_truth
 from procedures.store import PlateauRow, SessionFile, Store
 from procedures.store import select as store_select
 
@@ -644,8 +644,9 @@ def run_calibration(
         b = bench
     elif bench is not None:
         b = load_bench(bench)
-    elif sim:
-        b = sim_bench(thermal=bool(proc.plateaus))
+    elif sim:  # the built-in simulated bench (with a reference when the options say so)
+        b = default_bench(sim if isinstance(sim, SimOptions) else SimOptions(),
+                          thermal=bool(proc.plateaus))
     else:
         raise ProceduresInputError("no bench: give --bench BENCH.toml (or --sim)")
     sim_opt = (sim if isinstance(sim, SimOptions) else SimOptions()) if sim else None
