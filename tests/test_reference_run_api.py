@@ -104,3 +104,18 @@ def test_an_optional_reference_that_does_not_answer_is_left_out(tmp_path):
     notices = [d["message"] for _, k, _, d in events if k == "notice"]
     assert any("optional reference magnetometer" in m for m in notices)
     assert kinds.count("reference_lost") == 1
+
+
+def test_a_simulated_run_records_the_simulated_reference(tmp_path):
+    from procedures.simbench import DEFAULT_REFERENCE_CLOCK_OFFSET_S
+
+    db = tmp_path / "lab.sqlite"
+    opt = simbench.SimOptions(speed_scale=20.0, reference=True)
+    out = run_calibration(fast_procedure(), UNIT, sim=opt, db=db, seed=3)
+    assert out.status == "completed", out
+    store = SessionStore(db)
+    assert [k for _, k, _, _ in store.events(out.session_id)].count("reference") == 1
+    assert store.reference_samples(out.session_id)
+    status = store.reference_status(out.session_id)[-1]
+    # the simulated reference's clock runs ahead of the host's: host - reference < 0
+    assert status.offset_s == pytest.approx(-DEFAULT_REFERENCE_CLOCK_OFFSET_S, abs=0.010)
