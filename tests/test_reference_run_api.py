@@ -25,6 +25,7 @@ from procedures.bench import Bench, sim_bench
 from procedures.preflight import PreflightFailed
 from procedures.reference_setup import ReferenceSetup
 from procedures.store import SessionStore
+from procedures.store.select import open_store
 from tests.store_helpers import fast_procedure
 
 UNIT = "SN-REF1"
@@ -59,12 +60,11 @@ def ref_bench(extra_down_nt: float = 0.0, optional: bool = False) -> Iterator[Re
         sim.stop()
 
 
-def test_a_run_records_the_reference_its_profile_and_its_frames(tmp_path):
-    db = tmp_path / "lab.sqlite"
+def test_a_run_records_the_reference_its_profile_and_its_frames(store_url):
     with ref_bench() as rb:
-        out = run_calibration(fast_procedure(), UNIT, bench=rb.bench, db=db)
+        out = run_calibration(fast_procedure(), UNIT, bench=rb.bench, db=store_url)
     assert out.status == "completed", out
-    store = SessionStore(db)
+    store = open_store(store_url, create=False)
     files = {f.kind: f for f in store.session_files(out.session_id)}
     assert files["refmag-profile"].text == Path(reference_profile("refmag")).read_text()
     events = store.events(out.session_id)
