@@ -204,3 +204,23 @@ def test_a_field_that_moves_away_from_the_bench_mid_run_is_a_fault(tmp_path):
         assert f"{bench_total:.0f} nT" in msg and "2000 nT" in msg and "[field]" in msg
         assert not r.sim.turntable.moving
         assert r.store.next_plan_index(r.session_id) is not None
+
+
+def test_a_store_that_refuses_the_frames_stops_the_run(tmp_path):
+    import sqlite3
+
+    with rig(tmp_path) as r, reference_sim(r) as sim, connected(sim) as ref:
+        def refuse() -> None:  # the store starts refusing reference frames (a real SQLite error)
+            con = sqlite3.connect(r.store.path)
+            con.execute("CREATE TRIGGER refuse BEFORE INSERT ON reference_samples "
+                        "BEGIN SELECT RAISE(ABORT, 'no room for frames'); END")
+            con.commit()
+            con.close()
+
+        _, listener = fault_after(r, 3, refuse)
+        out = engine(r, ref, [listener]).run()
+        assert out.status == "failed" and 3 <= out.done < 14, out
+        assert "no room for frames" in (out.error or "")
+        assert not r.sim.turntable.moving
+        assert r.store.next_plan_index(r.session_id) is not None
+        assert r.store.reference_samples(r.session_id)  # those stored before are kept
