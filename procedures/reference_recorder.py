@@ -121,7 +121,6 @@ class ReferenceRecorder(threading.Thread):
         self._halt = threading.Event()
         self._stamps: list[float] = []             # reference clock, s
         self._arrivals: list[float] = []           # host clock, s
-        self._min_offset = float("inf")           # running lower envelope of arrival - stamp
         self._origin: NDArray[np.float64] | None = None
         self._window: deque[tuple[float, NDArray[np.float64]]] = deque()
         self._published = 0.0
@@ -184,7 +183,6 @@ class ReferenceRecorder(threading.Thread):
             stamp = r.utc_ms / 1000.0
             self._stamps.append(stamp)
             self._arrivals.append(r.host_time)
-            self._min_offset = min(self._min_offset, r.host_time - stamp)
         self._watch(rows)
 
     def _watch(self, rows: Sequence[ReferenceRow]) -> None:
@@ -205,7 +203,9 @@ class ReferenceRecorder(threading.Thread):
             self._window.popleft()
         rate = window_rate(np.array([t for t, _ in self._window]),
                            np.array([v for _, v in self._window]))
-        host_t = t_last + self._min_offset  # the last frame on the host's clock
+        # the last frame's arrival: on the host's clock within a frame's latency (~1 ms),
+        # also when a simulated world runs the reference's clock faster than the host's
+        host_t = rows[-1].host_time
         limit = self.setup.rate_limit_nt_per_s
         disturbed = rate is not None and rate > limit
         if disturbed:
