@@ -1,9 +1,13 @@
-"""Live plots of the probe's readings: magnetometer and accelerometer components, |T| and |g|.
+"""Live plots of the probe's readings: magnetometer and accelerometer components, |T| and |g|;
+on a bench with a reference magnetometer, the field variation it sees (N, E, D, |Δ|, nT) on
+a third pane, and the spells of disturbed field shaded on every pane.
 
 Readings are pushed from any thread into a lock-protected inbox; a GUI timer moves them
 into a ring buffer (10 minutes at 1000 readings/s) and redraws at most `fps` times a
 second. Each redraw decimates the visible window to min/max pairs per pixel column, so a
-frame costs the same whether the window holds a second or ten minutes.
+frame costs the same whether the window holds a second or ten minutes. The reference
+comes a few times a second (no decimation needed); its disturbed spells are drawn by a
+small pool of shaded regions, moved only when the spells or the time axis change.
 """
 
 from __future__ import annotations
@@ -19,11 +23,21 @@ from numpy.typing import ArrayLike
 from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
+from app.gui.reference_trace import VARIATION_CHANNELS, DisturbedSpans, VariationRing
 from app.gui.ring_buffer import CHANNELS, ReadingRing, peak_decimate
 
 HISTORY_S = 600.0
 MAX_RATE_HZ = 1000.0
+#: the most reference readings a second the variation ring is sized for (the engine
+#: publishes a few)
+MAX_REFERENCE_HZ = 20.0
+#: the most disturbed spells shaded at once in the visible window (the newest)
+MAX_SHADED = 64
+#: the reference pane's smallest half-range: a quiet field's few nT do not fill the pane
+MIN_VARIATION_TOP_NT = 5.0
 _COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#444444")
+_SHADE = (229, 165, 10, 70)  # disturbed field: translucent amber over the curves' grid
+_SHADE_SWATCH = "#f5d98f"  # the same amber on white, for the legend
 
 
 class LivePlot(QWidget):
@@ -48,6 +62,13 @@ class LivePlot(QWidget):
         self._x_range = (0.0, 0.0)
         self._y_top = [0.0, 0.0]
         self.decimate = True
+        self.variation = VariationRing(int(history_s * MAX_REFERENCE_HZ))
+        self.disturbed = DisturbedSpans()
+        self._ref_inbox: list[Any] = []
+        self._ref_top = 0.0
+        self._shaded: tuple[object, ...] = ()  # what the shades were last drawn for
+        # optional: called each frame for the ReferenceReading events since the last call
+        self.reference_feed: Callable[[], Sequence[Any]] | None = None
         # optional: called each frame for [(host_time, mag3, acc3), ...] (e.g. RunBridge)
         self.feed: Callable[[], list[tuple[float, Any, Any]]] | None = (
             None  # False hands every visible reading to pyqtgraph (benchmarks)
@@ -89,6 +110,45 @@ class LivePlot(QWidget):
             layout.addWidget(legend)
             layout.addWidget(plot, 1)
 
+        # the reference's pane, shown on a bench with a reference magnetometer
+        self.ref_plot = pg.PlotWidget(name="reference")
+        self.ref_plot.setXLink(self.mag_plot)
+        self.ref_plot.setBackground("w")
+        self.ref_plot.showGrid(x=True, y=True, alpha=0.3)
+        self.ref_plot.setLabel("left", "field variation", units="nT")
+        self.ref_plot.setLabel("bottom", "time", units="s")
+        item = self.ref_plot.getPlotItem()
+        item.setClipToView(False)
+        item.setDownsampling(auto=False)
+        item.hideButtons()
+        item.enableAutoRange(x=False, y=False)
+        self.ref_curves: list[pg.PlotDataItem] = []
+        for name, colour in zip(VARIATION_CHANNELS, _COLOURS, strict=True):
+            curve = self.ref_plot.plot(name=name, pen=pg.mkPen(colour, width=1))
+            curve.setSkipFiniteCheck(True)
+            self.ref_curves.append(curve)
+        self.ref_legend = QLabel(
+            "reference: "
+            + "  ".join(
+                f'<span style="color:{c}">&#9644; {n}</span>'
+                for n, c in zip(VARIATION_CHANNELS, _COLOURS, strict=True)
+            )
+            + f'&nbsp;&nbsp;&nbsp;<span style="background-color:{_SHADE_SWATCH}">'
+            "&nbsp;&nbsp;&nbsp;&nbsp;</span> disturbed field (shaded on every plot)"
+        )
+        self.ref_legend.setTextFormat(Qt.TextFormat.RichText)
+        layout.addWidget(self.ref_legend)
+        layout.addWidget(self.ref_plot, 1)
+        self._reference_shown = False
+        self.ref_legend.hide()
+        self.ref_plot.hide()
+        # the shaded regions of each pane, a pool reused frame to frame
+        self.shades: dict[str, list[pg.LinearRegionItem]] = {
+            "magnetometer": [],
+            "accelerometer": [],
+            "reference": [],
+        }
+
         self._timer = QTimer(self)
         self._timer.setInterval(int(1000 / fps))
         self._timer.timeout.connect(self._tick)
@@ -127,11 +187,51 @@ class LivePlot(QWidget):
             [s.acc for s in samples],  # type: ignore[attr-defined]
         )
 
+    @property
+    def reference_shown(self) -> bool:
+        """Whether the reference's pane is part of the plot (a bench with a reference)."""
+        return self._reference_shown
+
+    def show_reference(self, shown: bool) -> None:
+        """Show or hide the reference's pane and the disturbed shading (its readings are
+        kept either way)."""
+        self._reference_shown = bool(shown)
+        self.ref_legend.setVisible(self._reference_shown)
+        self.ref_plot.setVisible(self._reference_shown)
+        if not self._reference_shown:
+            self._hide_shades()
+        self._dirty = True
+
+    def _hide_shades(self) -> None:
+        for pool in self.shades.values():
+            for region in pool:
+                region.hide()
+        self._shaded = ()
+
+    def push_reference(self, readings: Sequence[Any]) -> None:
+        """Queue `procedures.events.ReferenceReading`s (host_time, variation_nt NED nT,
+        disturbed) from any thread."""
+        if readings:
+            with self._lock:
+                self._ref_inbox.extend(readings)
+
+    def add_disturbed(self, event: Any) -> None:
+        """A spell of disturbed field as the engine reported it
+        (`procedures.events.FieldDisturbed`: start_host_time, end_host_time or None)."""
+        end = event.end_host_time
+        self.disturbed.report(float(event.start_host_time), None if end is None else float(end))
+        self._dirty = True
+
     def clear(self) -> None:
         """Drop every reading (a new run starts a new time axis)."""
         with self._lock:
             self._inbox.clear()
+            self._ref_inbox.clear()
         self.ring.clear()
+        self.variation.clear()
+        self.disturbed.clear()
+        self._ref_top = 0.0
+        self._hide_shades()
         self._t0 = None
         self._x_range = (0.0, 0.0)
         self._y_top = [0.0, 0.0]
@@ -157,9 +257,26 @@ class LivePlot(QWidget):
                 self._t0 = float(t[0])
             self.ring.extend(t, mag, acc)
             n += t.shape[0]
+        n += self._drain_reference()
         if n:
             self._dirty = True
         return n
+
+    def _drain_reference(self) -> int:
+        with self._lock:
+            refs, self._ref_inbox = self._ref_inbox, []
+        if self.reference_feed is not None:
+            refs.extend(self.reference_feed())
+        if not refs:
+            return 0
+        t = np.fromiter((r.host_time for r in refs), dtype=np.float64, count=len(refs))
+        ned = np.array([r.variation_nt for r in refs], dtype=np.float64).reshape(-1, 3)
+        if self._t0 is None:
+            self._t0 = float(t[0])
+        self.variation.extend(t, ned)
+        for r in refs:
+            self.disturbed.live(float(r.host_time), bool(r.disturbed))
+        return len(refs)
 
     def _tick(self) -> None:
         self.drain()
@@ -174,9 +291,13 @@ class LivePlot(QWidget):
         """Decimate the visible window to the plot's pixel width and hand it to the curves."""
         self._dirty = False
         t, v = self.ring.window(self._window_s)
+        ref_last = self.variation.latest_time() if self._reference_shown else None
         if t.shape[0] == 0:
             for curve in self.curves:
                 curve.setData([], [])
+            if ref_last is not None and self._t0 is not None:
+                self._scroll_to(ref_last - self._t0)
+                self._redraw_reference()
             return
         t_rel = t - (self._t0 if self._t0 is not None else t[0])
         td: np.ndarray
@@ -187,8 +308,68 @@ class LivePlot(QWidget):
             td, vd = t_rel, v
         for i, curve in enumerate(self.curves):
             curve.setData(td, vd[i])
-        self._scroll_to(float(t_rel[-1]))
+        last = float(t_rel[-1])
+        if ref_last is not None and self._t0 is not None:
+            last = max(last, ref_last - self._t0)
+        self._scroll_to(last)
         self._scale_to(float(vd[3].max()), float(vd[7].max()))
+        if self._reference_shown:
+            self._redraw_reference()
+
+    def _redraw_reference(self) -> None:
+        """The variation in the visible window, and the disturbed spells over every pane."""
+        t0 = self._t0 if self._t0 is not None else 0.0
+        lo, hi = self._x_range
+        t, v = self.variation.window(lo + t0)
+        x = t - t0
+        for i, curve in enumerate(self.ref_curves):
+            curve.setData(x, v[i])
+        if t.shape[0]:
+            # every component lies within +-|Δ|: a symmetric range on |Δ| holds them all
+            top = max(float(v[3].max()), MIN_VARIATION_TOP_NT)
+            if not (self._ref_top and top * 1.02 <= self._ref_top <= top * 1.4):
+                self._ref_top = top * 1.15
+                self.ref_plot.setYRange(-self._ref_top, self._ref_top, padding=0)
+        key = (self.disturbed.version, lo, hi, t0)
+        if key == self._shaded:
+            return
+        self._shaded = key
+        spans = [
+            (a - t0, b - t0) for a, b in self.disturbed.spans() if b - t0 >= lo and a - t0 <= hi
+        ][-MAX_SHADED:]
+        for name, plot in (
+            ("magnetometer", self.mag_plot),
+            ("accelerometer", self.acc_plot),
+            ("reference", self.ref_plot),
+        ):
+            pool = self.shades[name]
+            while len(pool) < len(spans):
+                region = pg.LinearRegionItem(
+                    orientation="vertical",
+                    brush=pg.mkBrush(*_SHADE),
+                    pen=pg.mkPen(None),
+                    movable=False,
+                )
+                region.setZValue(-10)  # under the curves
+                plot.addItem(region, ignoreBounds=True)
+                pool.append(region)
+            for region, span in zip(pool, spans, strict=False):
+                region.setRegion(span)
+                region.show()
+            for region in pool[len(spans) :]:
+                region.hide()
+
+    def shaded_spans(self) -> dict[str, list[tuple[float, float]]]:
+        """The spans shaded on each pane (s on the plot's time axis), by pane name."""
+        out: dict[str, list[tuple[float, float]]] = {}
+        for name, pool in self.shades.items():
+            spans = []
+            for region in pool:
+                if region.isVisible():
+                    a, b = region.getRegion()
+                    spans.append((float(a), float(b)))
+            out[name] = spans
+        return out
 
     def _scale_to(self, t_max: float, g_max: float) -> None:
         """Symmetric y ranges of about 1.15 |T| and 1.15 |g|, changed only in steps.

@@ -45,14 +45,22 @@ from app.gui.lab_panel import LabPanel
 from app.gui.live_plot import LivePlot
 from app.gui.messages import user_message, user_message_for
 from app.gui.results_panel import ResultsPanel, ResultSummary
-from app.gui.run_bridge import RunBridge
+from app.gui.run_bridge import RunBridge, names_reference
 from app.gui.services import Devices, GuiServices, RunJob
 from app.gui.sessions_browser import SessionsBrowser
 from app.gui.status_lights import StatusLights
 from app.gui.thermal_panel import ThermalPanel
 from app.gui.worker import Background
 from procedures import simbench
-from procedures.events import Fault, Moved, Recorded, Settled, SettleDwell
+from procedures.events import (
+    Fault,
+    Moved,
+    Recorded,
+    ReferenceConnected,
+    ReferenceLost,
+    Settled,
+    SettleDwell,
+)
 
 #: the procedure the list opens on: a calibration with a fit, not the quickest entry
 #: (which is "verification", no fit at all)
@@ -200,6 +208,7 @@ class MainWindow(QMainWindow):
         lower = QSplitter(Qt.Orientation.Horizontal)
         self.plot = LivePlot()
         self.plot.feed = self.bridge.take_readings
+        self.plot.reference_feed = self.bridge.take_reference_readings
         # the chamber's status and temperatures under the live plot, shown with a chamber
         self.thermal = ThermalPanel()
         self.thermal.plot.feed = self.bridge.take_temperatures
@@ -269,6 +278,8 @@ class MainWindow(QMainWindow):
         b.finished.connect(self._on_finished)
         b.chamber.connect(self.thermal.show_polled)
         b.soak.connect(self.thermal.plot.show_soak)
+        b.reference.connect(self._on_reference)
+        b.disturbed.connect(self.plot.add_disturbed)
         self._poll = QTimer(self)
         self._poll.setInterval(250)
         self._poll.timeout.connect(self._poll_devices)
@@ -353,6 +364,7 @@ class MainWindow(QMainWindow):
         self.devices = devices
         self.lights.show_identity(devices.identity)
         self._show_chamber(devices)
+        self._show_reference()
         self.statusBar().showMessage(f"connected: {devices.description}", 10000)
         self._update_buttons()
 
@@ -362,6 +374,25 @@ class MainWindow(QMainWindow):
         self.thermal.setVisible(devices.chamber is not None)
         if devices.chamber is None:
             self.thermal.box.show_disconnected()
+
+    def _show_reference(self) -> None:
+        """The reference's pane and light on a bench with a reference magnetometer only."""
+        shown = self.services.has_reference()
+        self.plot.show_reference(shown)
+        self.lights.reference_box.setVisible(shown)
+
+    def _on_reference(self, event: object) -> None:
+        match event:
+            case ReferenceConnected():
+                # the run has one, whatever the bench file said when the window opened
+                self.plot.show_reference(True)
+                self.lights.show_reference_connected(event)
+            case ReferenceLost():
+                self.lights.show_reference_lost(event.error, stops_run=False)
+                self.statusBar().showMessage(
+                    f"reference magnetometer lost, the run goes on without it: {event.error}",
+                    30000,
+                )
 
     def _device_error(self, exc: BaseException) -> None:
         self.show_error(exc)
@@ -412,6 +443,8 @@ class MainWindow(QMainWindow):
             self._on_turntable(status)
         rate = self.bridge.rate_hz if self.running() else 0.0
         self.lights.show_probe(devices.probe_stats(), rate)
+        if self.running():
+            self.lights.show_reference_field(self.bridge.latest_reference)
         chamber = devices.chamber_view()
         if chamber is not None:
             self.thermal.box.show_view(chamber)
@@ -434,6 +467,8 @@ class MainWindow(QMainWindow):
             return
         self.clear_error()
         self.plot.clear()
+        self.bridge.clear_reference()
+        self.lights.show_reference_idle()
         self.thermal.plot.clear()
         self.results.clear()
         devices = self.devices
@@ -475,6 +510,7 @@ class MainWindow(QMainWindow):
         if self.devices is not None:
             self.lights.show_identity(self.devices.identity)
             self._show_chamber(self.devices)
+        self._show_reference()
         self.job = job
         self._set_run_state("running")
         if self._closing:  # the window was closed while the session was being prepared
@@ -498,6 +534,8 @@ class MainWindow(QMainWindow):
             return
         self.clear_error()
         self.plot.clear()
+        self.bridge.clear_reference()
+        self.lights.show_reference_idle()
         self.thermal.plot.clear()
         self.results.clear()
         devices = self.devices
@@ -591,6 +629,8 @@ class MainWindow(QMainWindow):
             self.table_view.scrollTo(self.table_model.index(row, 0))
 
     def _on_fault(self, fault: Fault) -> None:
+        if names_reference(fault):
+            self.lights.show_reference_lost(fault.error, stops_run=True)
         self.show_error(user_message_for(fault.type, fault.error))
 
     def _on_finished(self, outcome: object) -> None:

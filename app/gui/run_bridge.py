@@ -6,7 +6,9 @@ thread's event queue (a queued connection): slots never run on the worker, the w
 never waits for the GUI. Live readings skip the signal queue altogether: they go into
 a lock-protected list that the live plot takes at its frame rate, so 1000 readings/s cost
 the event loop nothing per reading. The probe's temperature is kept the same way, one
-value per THERMAL_STEP_S (it moves over minutes), for the thermal plot.
+value per THERMAL_STEP_S (it moves over minutes), for the thermal plot. The reference
+magnetometer's readings (a few a second) are kept the same way for the live plot, the
+newest one for the status light; its connection, loss and disturbed spells are signals.
 """
 
 from __future__ import annotations
@@ -24,11 +26,15 @@ from procedures.events import (
     ChamberPolled,
     Event,
     Fault,
+    FieldDisturbed,
     Moved,
     Paused,
     Progress,
     Reading,
     Recorded,
+    ReferenceConnected,
+    ReferenceLost,
+    ReferenceReading,
     Resumed,
     Settled,
     SettleDwell,
@@ -40,6 +46,13 @@ from procedures.events import (
 
 #: the thermal plot keeps one probe temperature per this many wall seconds
 THERMAL_STEP_S = 0.5
+
+
+def names_reference(fault: Fault) -> bool:
+    """Whether a run's fault is the reference magnetometer's: its driver's errors
+    (`drivers.refmag.RefmagError` and subclasses, messages starting 'refmag:') or the
+    run's own reference checks (types named Reference...)."""
+    return fault.type.startswith(("Refmag", "Reference")) or fault.error.startswith("refmag:")
 
 
 class RunBridge(QObject):
@@ -58,6 +71,8 @@ class RunBridge(QObject):
     message = Signal(str)
     chamber = Signal(object)  # procedures.events.ChamberPolled (the engine's chamber poll)
     soak = Signal(object)  # procedures.events.SoakStarted, Soaking, Soaked or SoakTimeout
+    reference = Signal(object)  # procedures.events.ReferenceConnected or ReferenceLost
+    disturbed = Signal(object)  # procedures.events.FieldDisturbed
     finished = Signal(object)  # dict: state, session_id, error, ...
 
     def __init__(self, parent: QObject | None = None) -> None:
@@ -70,6 +85,9 @@ class RunBridge(QObject):
         self.rate_hz = 0.0
         self._temps: list[tuple[float, float]] = []
         self._temp_t = -math.inf
+        self._references: list[ReferenceReading] = []
+        #: the newest reference reading (the status light shows its rate), None before one
+        self.latest_reference: ReferenceReading | None = None
 
     def take_readings(self) -> list[tuple[float, Any, Any]]:
         """(host_time, mag, acc) of every reading since the last call (GUI thread)."""
@@ -82,6 +100,18 @@ class RunBridge(QObject):
         with self._lock:
             out, self._temps = self._temps, []
         return out
+
+    def take_reference_readings(self) -> list[ReferenceReading]:
+        """Every `ReferenceReading` since the last call, in order (GUI thread)."""
+        with self._lock:
+            out, self._references = self._references, []
+        return out
+
+    def clear_reference(self) -> None:
+        """Forget the reference's readings (a new run)."""
+        with self._lock:
+            self._references = []
+            self.latest_reference = None
 
     # --- called from the engine's threads ----------------------------------------------
     def _reading(self, e: Reading) -> None:
@@ -131,5 +161,13 @@ class RunBridge(QObject):
                 self.chamber.emit(event)
             case SoakStarted() | Soaking() | SoakOutcome():
                 self.soak.emit(event)
+            case ReferenceReading():
+                with self._lock:
+                    self._references.append(event)
+                    self.latest_reference = event
+            case ReferenceConnected() | ReferenceLost():
+                self.reference.emit(event)
+            case FieldDisturbed():
+                self.disturbed.emit(event)
             case SettleTimeout():
                 self.message.emit("an attitude did not settle within the settle timeout")

@@ -278,6 +278,10 @@ class GuiServices:
 
         return sim_bench(thermal=True) if thermal else self.bench()
 
+    def has_reference(self) -> bool:
+        """Whether the bench has a reference magnetometer ([reference])."""
+        return getattr(self.bench(), "reference", None) is not None
+
     def needs_chamber(self, thermal: bool) -> bool:
         """Whether to connect the chamber: always when the bench file has [chamber];
         on the built-in simulated bench, for a `thermal` procedure (as the CLI does)."""

@@ -1,4 +1,5 @@
-"""Status lights: the turntable's state bits, the probe's link quality, the probe's identity."""
+"""Status lights: the turntable's state bits, the probe's link quality, the probe's identity,
+and on a bench with one, the reference magnetometer's link and the field it sees."""
 
 from __future__ import annotations
 
@@ -91,6 +92,22 @@ class StatusLights(QWidget):
         pl.addRow("checksum errors", self.checksum)
         pl.addRow("reconnects", self.reconnects)
         outer.addWidget(probe)
+
+        # the reference magnetometer, on a bench that has one
+        self.reference_box = QGroupBox("Reference magnetometer")
+        rl = QFormLayout(self.reference_box)
+        rl.setLabelAlignment(Qt.AlignmentFlag.AlignLeft)
+        self.reference_link = Light("not connected")
+        rl.addRow(self.reference_link)
+        self.reference_identity = QLabel("—")
+        self.reference_field = QLabel("—")
+        self.reference_text = QLabel("")
+        self.reference_text.setWordWrap(True)
+        rl.addRow("identity", self.reference_identity)
+        rl.addRow("field", self.reference_field)
+        rl.addRow(self.reference_text)
+        self.reference_box.hide()
+        outer.addWidget(self.reference_box)
         outer.addStretch(1)
 
     def show_disconnected(self) -> None:
@@ -109,6 +126,54 @@ class StatusLights(QWidget):
         self.fault_text.setText("")
         for label in (self.identity, self.rate, self.lost, self.checksum, self.reconnects):
             label.setText("—")
+        self.show_reference_idle()
+
+    def show_reference_idle(self) -> None:
+        """The reference light before a run has connected it."""
+        self.reference_link.set_state("unknown")
+        self.reference_link.label.setText("not connected")
+        self.reference_identity.setText("—")
+        self.reference_field.setText("—")
+        self.reference_text.setText("")
+        self._style(self.reference_field, "")
+
+    def show_reference_connected(self, event: Any) -> None:
+        """A `procedures.events.ReferenceConnected`: who answered, on which port."""
+        self.reference_box.show()
+        self.reference_link.set_state("on")
+        optional = " (optional)" if getattr(event, "optional", False) else ""
+        self.reference_link.label.setText(f"connected on {getattr(event, 'port', '?')}{optional}")
+        self.reference_identity.setText(
+            f"{getattr(event, 'model', '?')}  SN {getattr(event, 'serial', '?')}"
+            f"  fw {getattr(event, 'firmware', '?')}"
+        )
+        self.reference_text.setText("")
+
+    def show_reference_lost(self, error: str, stops_run: bool) -> None:
+        """The reference went away: red when that stopped the run (a required reference),
+        amber when the run goes on without it (an optional one)."""
+        self.reference_box.show()
+        self.reference_link.set_state("bad" if stops_run else "busy")
+        self.reference_link.label.setText(
+            "lost: the run stopped" if stops_run else "lost: the run goes on without it"
+        )
+        self.reference_text.setText(error)
+
+    def show_reference_field(self, reading: Any) -> None:
+        """The newest `procedures.events.ReferenceReading`: the field's rate of change."""
+        if reading is None:
+            return
+        rate = float(getattr(reading, "rate_nt_per_s", float("nan")))
+        disturbed = bool(getattr(reading, "disturbed", False))
+        self.reference_field.setText(
+            f"{rate:.1f} nT/s" + ("  DISTURBED" if disturbed else "  quiet")
+        )
+        self._style(self.reference_field, "color:#b36b00; font-weight:bold" if disturbed else "")
+
+    @staticmethod
+    def _style(label: QLabel, style: str) -> None:
+        if label.styleSheet() != style:  # a style sheet change re-polishes the widget
+            label.setStyleSheet(style)
 
     def show_turntable(self, status: Any) -> None:
         """Show a `drivers.types.TurntableStatus` (homed, moving, in_position, fault, estop)."""
