@@ -6,8 +6,8 @@ Readings are pushed from any thread into a lock-protected inbox; a GUI timer mov
 into a ring buffer (10 minutes at 1000 readings/s) and redraws at most `fps` times a
 second. Each redraw decimates the visible window to min/max pairs per pixel column, so a
 frame costs the same whether the window holds a second or ten minutes. The reference
-comes a few times a second (no decimation needed); its disturbed spells are drawn by a
-small pool of shaded regions, moved only when the spells or the time axis change.
+comes a few times a second (no decimation needed); its disturbed spells are shaded by one
+item per pane, given new spans only when the spells or the time axis change.
 """
 
 from __future__ import annotations
@@ -25,14 +25,13 @@ from PySide6.QtWidgets import QLabel, QVBoxLayout, QWidget
 
 from app.gui.reference_trace import VARIATION_CHANNELS, DisturbedSpans, VariationRing
 from app.gui.ring_buffer import CHANNELS, ReadingRing, peak_decimate
+from app.gui.span_shade import SpanShade
 
 HISTORY_S = 600.0
 MAX_RATE_HZ = 1000.0
 #: the most reference readings a second the variation ring is sized for (the engine
 #: publishes a few)
 MAX_REFERENCE_HZ = 20.0
-#: the most disturbed spells shaded at once in the visible window (the newest)
-MAX_SHADED = 64
 #: the reference pane's smallest half-range: a quiet field's few nT do not fill the pane
 MIN_VARIATION_TOP_NT = 5.0
 _COLOURS = ("#d62728", "#2ca02c", "#1f77b4", "#444444")
@@ -142,12 +141,15 @@ class LivePlot(QWidget):
         self._reference_shown = False
         self.ref_legend.hide()
         self.ref_plot.hide()
-        # the shaded regions of each pane, a pool reused frame to frame
-        self.shades: dict[str, list[pg.LinearRegionItem]] = {
-            "magnetometer": [],
-            "accelerometer": [],
-            "reference": [],
-        }
+        # the disturbed spells, shaded on each pane
+        self.shades: dict[str, SpanShade] = {}
+        for name, plot in (
+            ("magnetometer", self.mag_plot),
+            ("accelerometer", self.acc_plot),
+            ("reference", self.ref_plot),
+        ):
+            self.shades[name] = SpanShade(_SHADE)
+            plot.addItem(self.shades[name], ignoreBounds=True)
 
         self._timer = QTimer(self)
         self._timer.setInterval(int(1000 / fps))
@@ -203,9 +205,8 @@ class LivePlot(QWidget):
         self._dirty = True
 
     def _hide_shades(self) -> None:
-        for pool in self.shades.values():
-            for region in pool:
-                region.hide()
+        for shade in self.shades.values():
+            shade.set_spans([])
         self._shaded = ()
 
     def push_reference(self, readings: Sequence[Any]) -> None:
@@ -336,40 +337,13 @@ class LivePlot(QWidget):
         self._shaded = key
         spans = [
             (a - t0, b - t0) for a, b in self.disturbed.spans() if b - t0 >= lo and a - t0 <= hi
-        ][-MAX_SHADED:]
-        for name, plot in (
-            ("magnetometer", self.mag_plot),
-            ("accelerometer", self.acc_plot),
-            ("reference", self.ref_plot),
-        ):
-            pool = self.shades[name]
-            while len(pool) < len(spans):
-                region = pg.LinearRegionItem(
-                    orientation="vertical",
-                    brush=pg.mkBrush(*_SHADE),
-                    pen=pg.mkPen(None),
-                    movable=False,
-                )
-                region.setZValue(-10)  # under the curves
-                plot.addItem(region, ignoreBounds=True)
-                pool.append(region)
-            for region, span in zip(pool, spans, strict=False):
-                region.setRegion(span)
-                region.show()
-            for region in pool[len(spans) :]:
-                region.hide()
+        ]
+        for shade in self.shades.values():
+            shade.set_spans(spans)
 
     def shaded_spans(self) -> dict[str, list[tuple[float, float]]]:
         """The spans shaded on each pane (s on the plot's time axis), by pane name."""
-        out: dict[str, list[tuple[float, float]]] = {}
-        for name, pool in self.shades.items():
-            spans = []
-            for region in pool:
-                if region.isVisible():
-                    a, b = region.getRegion()
-                    spans.append((float(a), float(b)))
-            out[name] = spans
-        return out
+        return {name: list(shade.spans) for name, shade in self.shades.items()}
 
     def _scale_to(self, t_max: float, g_max: float) -> None:
         """Symmetric y ranges of about 1.15 |T| and 1.15 |g|, changed only in steps.

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from PySide6.QtCore import Qt
+from PySide6.QtCore import QPointF, Qt
 
 from app.gui.live_plot import LivePlot
 from app.gui.main_window import MainWindow
@@ -100,6 +100,16 @@ def _close(spans: list[tuple[float, float]], expect: list[tuple[float, float]]) 
     )
 
 
+def _blue_at(plot: Any, x: float, y: float) -> int:
+    """The blue of the pixel the plot paints at data point (x, y): white is 255, the amber
+    shading much less."""
+    image = plot.grab().toImage()
+    scene = plot.getPlotItem().getViewBox().mapViewToScene(QPointF(x, y))
+    pt = plot.mapFromScene(scene)
+    ratio = image.devicePixelRatio()
+    return int(image.pixelColor(int(pt.x() * ratio), int(pt.y() * ratio)).blue())
+
+
 def test_the_trace_has_every_reference_point_on_the_probe_time_axis(qtbot: Any, plot: Any) -> None:
     p, bridge = plot
     publish(bridge, probe_readings(20.0) + reference_readings(20.0, lambda t: False))
@@ -133,6 +143,11 @@ def test_disturbed_spells_are_shaded_on_every_pane_where_they_happened(
     for pane in ("magnetometer", "accelerometer", "reference"):
         # from the first disturbed reading to the first quiet one after it
         assert _close(shaded[pane], [(8.0, 12.0)]), (pane, shaded[pane])
+    # and painted there, on white where no curve runs
+    assert _blue_at(p.mag_plot, 9.7, -31000.0) < 230
+    assert _blue_at(p.mag_plot, 5.7, -31000.0) > 245
+    assert _blue_at(p.acc_plot, 11.7, -6.3) < 230
+    assert _blue_at(p.acc_plot, 13.3, -6.3) > 245
     # the engine's record of a later spell: shaded too, beside the live one
     publish(bridge, [FieldDisturbed(start_host_time=T0 + 15.0, end_host_time=T0 + 16.5,
                                     max_rate_nt_per_s=7.5, limit_nt_per_s=2.0)])
