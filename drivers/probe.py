@@ -27,7 +27,7 @@ from drivers.errors import (
 from drivers.framing import ParsedData, ParseResult, StreamParser, ascii_frame
 from drivers.identifiers import RULE, identifier_problem
 from drivers.profiles import ProbeProfile
-from drivers.silence import QuietTimer
+from drivers.serial_reader import LineClosed, LineHooks, SerialLineReader
 from drivers.types import ProbeIdentity, ProbeStats, Sample
 
 SEQ_MOD = 1 << 32
@@ -49,58 +49,38 @@ class Probe:
         self.fault_callbacks: list[Callable[[ProbeError], None]] = []
         self.stats = ProbeStats()
         self.rate_hz = profile.rate_hz
-        self._ser: serial.SerialBase | None = None
         self._parser = StreamParser(binary=profile.framing == "binary",
                                     max_line=profile.max_line)
         self._replies: queue.Queue[str] = queue.Queue()
         self._fault: ProbeError | None = None
         self._fault_lock = threading.Lock()
-        self._write_lock = threading.Lock()
-        self._thread: threading.Thread | None = None
-        self._running = False
-        self._streaming = False
-        self._quiet = QuietTimer(time.monotonic())   # no byte while streaming: silent
+        # no byte at all while streaming: silent (any byte ends a quiet spell)
+        self._line = SerialLineReader(
+            self.port, profile, "probe",
+            LineHooks(chunk=self._chunk, silent=self._silent, lost=self._lost,
+                      reopened=self._reopened, restart=self._restart,
+                      silence_limit_s=self.silence_limit_s),
+            heard_on_bytes=True, gather_s=0.002)   # let a few frames gather: fewer reads
         self._last_data_rx = 0.0   # when the reader last parsed a data frame
-        self._line_up = False
         idx = {name: i for i, name in enumerate(profile.fields)}
         self._order = [idx[k] for k in ("mx", "my", "mz", "ax", "ay", "az", "temp_c")]
 
     # --- connection ----------------------------------------------------------------
-    def _open_port(self) -> serial.SerialBase:
-        p = self.profile
-        return serial.serial_for_url(self.port, baudrate=p.baud, bytesize=p.bytesize,
-                                     parity=p.parity, stopbits=p.stopbits, timeout=0.02,
-                                     write_timeout=p.timeout_s, exclusive=True)
+    @property
+    def _thread(self) -> threading.Thread | None:
+        return self._line.thread   # bench/bench_probe_throughput.py reads its CPU time
 
     def open(self) -> Probe:
         """Open the line and start the reader thread."""
         try:
-            self._ser = self._open_port()
+            self._line.open()
         except (serial.SerialException, OSError, ValueError) as exc:
             raise ProbeDisconnected(f"probe: cannot open {self.port} ({exc})") from None
-        with contextlib.suppress(serial.SerialException, OSError):
-            self._ser.reset_input_buffer()   # bytes a previous client left unread
-        self._line_up = True
-        self._running = True
-        self._quiet.heard(time.monotonic())
-        self._thread = threading.Thread(target=self._reader, name="probe-reader", daemon=True)
-        self._thread.start()
         return self
 
     def close(self) -> None:
         """Stop the reader thread and close the line (samples stay in `samples`)."""
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2)
-            self._thread = None
-        self._close_port()
-
-    def _close_port(self) -> None:
-        ser, self._ser = self._ser, None
-        self._line_up = False
-        if ser is not None:
-            with contextlib.suppress(Exception):
-                ser.close()
+        self._line.close()
 
     def __enter__(self) -> Probe:
         return self.open()
@@ -110,12 +90,10 @@ class Probe:
 
     # --- commands ------------------------------------------------------------------
     def _send(self, body: str) -> None:
-        ser = self._ser
-        if ser is None:
-            raise ProbeDisconnected(f"probe: line {self.port} is not open")
         try:
-            with self._write_lock:
-                ser.write(ascii_frame(body))
+            self._line.write(ascii_frame(body))
+        except LineClosed:
+            raise ProbeDisconnected(f"probe: line {self.port} is not open") from None
         except (serial.SerialException, OSError) as exc:
             raise ProbeDisconnected(f"probe: cannot write to {self.port} ({exc})") from None
 
@@ -140,7 +118,7 @@ class Probe:
                 reply = self._replies.get(timeout=min(left, 0.05))
             except queue.Empty:
                 self.check()
-                if not self._streaming and self._last_data_rx > sent:
+                if not self._line.streaming and self._last_data_rx > sent:
                     # Frames of a stream nobody here started: our reply is queued behind
                     # them. Stop that stream, and wait while its frames keep draining.
                     if not stale_stop_sent:
@@ -179,12 +157,12 @@ class Probe:
     def start(self) -> None:
         """Start the data stream."""
         self.command("CMD,START", "ACK,START")
-        self._quiet.heard(time.monotonic())
-        self._streaming = True
+        self._line.quiet.heard(time.monotonic())
+        self._line.streaming = True
 
     def stop(self) -> None:
         """Stop the data stream."""
-        self._streaming = False
+        self._line.streaming = False
         self.command("CMD,STOP", "ACK,STOP")
 
     # --- faults --------------------------------------------------------------------
@@ -233,30 +211,24 @@ class Probe:
             except queue.Empty:
                 pass
 
-    # --- the reader thread -----------------------------------------------------------
-    def _reader(self) -> None:
-        while self._running:
-            ser = self._ser
-            if ser is None:
-                self._reconnect()
-                continue
-            try:
-                waiting = ser.in_waiting
-                chunk = ser.read(waiting if waiting > 0 else 1)
-            except (serial.SerialException, OSError, TypeError) as exc:
-                self._lost_line(ProbeDisconnected(f"probe: line {self.port} lost ({exc})"))
-                continue
-            now = time.monotonic()
-            if chunk:
-                self._quiet.heard(now)
-                self.stats.bytes_read += len(chunk)
-                self._handle(self._parser.feed(chunk), time.time())
-                if len(chunk) < 256:
-                    time.sleep(0.002)   # let a few frames gather: fewer, bigger reads
-            elif (self._streaming and (quiet := self._quiet.poll(now))
-                  > (limit := self.silence_limit_s())):
-                self._lost_line(ProbeSilent(
-                    f"probe: no data on {self.port} for {quiet:.2f} s (limit {limit:g} s)"))
+    # --- the reader thread (its hooks) ----------------------------------------------
+    def _chunk(self, chunk: bytes, host_time: float) -> None:
+        self.stats.bytes_read += len(chunk)
+        self._handle(self._parser.feed(chunk), host_time)
+
+    def _silent(self, quiet: float, limit: float) -> None:
+        self._lost_line(ProbeSilent(
+            f"probe: no data on {self.port} for {quiet:.2f} s (limit {limit:g} s)"))
+
+    def _lost(self, why: str) -> None:
+        self._set_fault(ProbeDisconnected(f"probe: line {self.port} lost ({why})"))
+        self._parser.reset()
+
+    def _reopened(self) -> None:
+        self.stats.reconnects += 1
+
+    def _restart(self) -> list[str]:
+        return [f"CMD,RATE,{self.rate_hz}", "CMD,START"]
 
     def silence_limit_s(self) -> float:
         """How long a stream may go without a byte before the probe is silent: the profile's
@@ -296,24 +268,7 @@ class Probe:
         st.last_seq = d.seq
 
     def _lost_line(self, fault: ProbeError) -> None:
+        """A silent line: the fault, and the line closed for the reader to reopen."""
         self._set_fault(fault)
-        self._close_port()
+        self._line.close_port()
         self._parser.reset()
-
-    def _reconnect(self) -> None:
-        """Reopen the line every reconnect interval; restart the stream if it was on."""
-        time.sleep(self.profile.reconnect_interval_s)
-        if not self._running:
-            return
-        try:
-            ser = self._open_port()
-        except (serial.SerialException, OSError, ValueError):
-            return
-        self._ser = ser
-        self._line_up = True
-        self._quiet.heard(time.monotonic())
-        self.stats.reconnects += 1
-        if self._streaming:
-            with contextlib.suppress(ProbeError):
-                self._send(f"CMD,RATE,{self.rate_hz}")
-                self._send("CMD,START")

@@ -32,7 +32,7 @@ from drivers.errors import DriverError
 from drivers.framing import StreamParser, ascii_frame
 from drivers.identifiers import RULE, identifier_problem
 from drivers.profiles import RefmagProfile
-from drivers.silence import QuietTimer
+from drivers.serial_reader import LineClosed, LineHooks, SerialLineReader
 
 SEQ_MOD = 1 << 32
 # A reference clock outside 2000-01-01 .. 2100-01-01 UTC is not a clock that was set.
@@ -165,51 +165,31 @@ class Refmag:
         self.fault_callbacks: list[Callable[[RefmagError], None]] = []
         self.stats = RefStats()
         self.rate_hz = profile.rate_hz
-        self._ser: serial.SerialBase | None = None
         self._parser = StreamParser(max_line=profile.max_line)
         self._replies: queue.Queue[str] = queue.Queue()
         self._fault: RefmagError | None = None
         self._fault_lock = threading.Lock()
-        self._write_lock = threading.Lock()
-        self._thread: threading.Thread | None = None
-        self._running = False
-        self._streaming = False
-        self._quiet = QuietTimer(time.monotonic())   # since the last valid frame (or start)
+        # quiet: since the last valid frame (or start), whatever bytes came instead
+        self._line = SerialLineReader(
+            self.port, profile, "refmag",
+            LineHooks(chunk=self._handle, silent=self._silent, lost=self._lost,
+                      reopened=self._reopened, restart=self._restart,
+                      silence_limit_s=self.silence_limit_s),
+            heard_on_bytes=False)
         self._since_good = RefStats()        # what came instead of a valid frame
 
     # --- connection ----------------------------------------------------------------
-    def _open_port(self) -> serial.SerialBase:
-        p = self.profile
-        return serial.serial_for_url(self.port, baudrate=p.baud, bytesize=p.bytesize,
-                                     parity=p.parity, stopbits=p.stopbits, timeout=0.02,
-                                     write_timeout=p.timeout_s, exclusive=True)
-
     def open(self) -> Refmag:
         """Open the line and start the reader thread."""
         try:
-            self._ser = self._open_port()
+            self._line.open()
         except (serial.SerialException, OSError, ValueError) as exc:
             raise RefmagDisconnected(f"refmag: cannot open {self.port} ({exc})") from None
-        with contextlib.suppress(serial.SerialException, OSError):
-            self._ser.reset_input_buffer()
-        self._running = True
-        self._thread = threading.Thread(target=self._reader, name="refmag-reader", daemon=True)
-        self._thread.start()
         return self
 
     def close(self) -> None:
         """Stop the reader thread and close the line (samples stay in `samples`)."""
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2)
-            self._thread = None
-        self._close_port()
-
-    def _close_port(self) -> None:
-        ser, self._ser = self._ser, None
-        if ser is not None:
-            with contextlib.suppress(Exception):
-                ser.close()
+        self._line.close()
 
     def __enter__(self) -> Refmag:
         return self.open()
@@ -219,12 +199,10 @@ class Refmag:
 
     # --- commands ------------------------------------------------------------------
     def _send(self, body: str) -> None:
-        ser = self._ser
-        if ser is None:
-            raise RefmagDisconnected(f"refmag: line {self.port} is not open")
         try:
-            with self._write_lock:
-                ser.write(ascii_frame(body))
+            self._line.write(ascii_frame(body))
+        except LineClosed:
+            raise RefmagDisconnected(f"refmag: line {self.port} is not open") from None
         except (serial.SerialException, OSError) as exc:
             raise RefmagDisconnected(f"refmag: cannot write to {self.port} ({exc})") from None
 
@@ -279,13 +257,13 @@ class Refmag:
     def start(self) -> None:
         """Start the data stream."""
         self._since_good = RefStats()   # before: frames may come with the ACK
-        self._quiet.heard(time.monotonic())
+        self._line.quiet.heard(time.monotonic())
         self.command("CMD,START", "ACK,START")
-        self._streaming = True
+        self._line.streaming = True
 
     def stop(self) -> None:
         """Stop the data stream."""
-        self._streaming = False
+        self._line.streaming = False
         self.command("CMD,STOP", "ACK,STOP")
 
     # --- faults --------------------------------------------------------------------
@@ -339,28 +317,21 @@ class Refmag:
         frame periods at a rate too low for it."""
         return max(self.profile.silence_timeout_s, 2.0 / max(self.rate_hz, 1))
 
-    # --- the reader thread -----------------------------------------------------------
-    def _reader(self) -> None:
-        while self._running:
-            ser = self._ser
-            if ser is None:
-                self._reconnect()
-                continue
-            try:
-                waiting = ser.in_waiting
-                chunk = ser.read(waiting if waiting > 0 else 1)
-            except (serial.SerialException, OSError, TypeError) as exc:
-                self._lost_line(RefmagDisconnected(f"refmag: line {self.port} lost ({exc})"))
-                continue
-            if chunk:
-                self.stats.bytes_read += len(chunk)
-                self._handle(chunk, time.time())
-            now = time.monotonic()
-            if (self._streaming and (quiet := self._quiet.poll(now))
-                    > (limit := self.silence_limit_s())):
-                self._set_fault(self._no_frames_fault(quiet, limit))
-                self._since_good = RefStats()
-                self._quiet.heard(now)   # one fault per silent spell, not one per read
+    # --- the reader thread (its hooks) ----------------------------------------------
+    def _silent(self, quiet: float, limit: float) -> None:
+        self._set_fault(self._no_frames_fault(quiet, limit))
+        self._since_good = RefStats()
+        self._line.quiet.heard(time.monotonic())   # one fault per silent spell, not per read
+
+    def _lost(self, why: str) -> None:
+        self._set_fault(RefmagDisconnected(f"refmag: line {self.port} lost ({why})"))
+        self._parser.reset()
+
+    def _reopened(self) -> None:
+        self.stats.reconnects += 1
+
+    def _restart(self) -> list[str]:
+        return [f"CMD,RATE,{self.rate_hz}", "CMD,START"]
 
     def _no_frames_fault(self, quiet_s: float, limit: float) -> RefmagError:
         """The fault for a stream without a valid frame: typed by what came instead."""
@@ -380,6 +351,7 @@ class Refmag:
         return RefmagSilent(f"refmag: {what}: nothing received")
 
     def _handle(self, chunk: bytes, host_time: float) -> None:
+        self.stats.bytes_read += len(chunk)
         res = self._parser.feed(chunk)
         st, since = self.stats, self._since_good
         for counts in (st, since):
@@ -404,7 +376,7 @@ class Refmag:
             s = RefSample(host_time, seq, utc_ms, field_nt, temp)
             st.frames += 1
             self._since_good = since = RefStats()
-            self._quiet.heard(time.monotonic())
+            self._line.quiet.heard(time.monotonic())
             self.samples.put(s)
             for cb in self.callbacks:
                 cb(s)
@@ -416,25 +388,3 @@ class Refmag:
             if gap < SEQ_MOD // 2:           # a jump backwards is a restart, not loss
                 st.lost_frames += gap
         st.last_seq = seq
-
-    def _lost_line(self, fault: RefmagError) -> None:
-        self._set_fault(fault)
-        self._close_port()
-        self._parser.reset()
-
-    def _reconnect(self) -> None:
-        """Reopen the line every reconnect interval; restart the stream if it was on."""
-        time.sleep(self.profile.reconnect_interval_s)
-        if not self._running:
-            return
-        try:
-            ser = self._open_port()
-        except (serial.SerialException, OSError, ValueError):
-            return
-        self._ser = ser
-        self.stats.reconnects += 1
-        self._quiet.heard(time.monotonic())
-        if self._streaming:
-            with contextlib.suppress(RefmagError):
-                self._send(f"CMD,RATE,{self.rate_hz}")
-                self._send("CMD,START")
