@@ -69,6 +69,39 @@ _ADVICE: dict[str, tuple[str, str]] = {
         "check that the probe profile matches this probe's firmware",
     ),
     "ProbeError": ("The probe failed", "check the probe and its cable, then Resume"),
+    # reference magnetometer (drivers.refmag)
+    "RefmagSilent": (
+        "The reference magnetometer stopped sending readings",
+        "check the reference's power and cable, then Resume",
+    ),
+    "RefmagGarbage": (
+        "The reference magnetometer's line carries bytes that are no frames",
+        "check the baud rate in the reference profile and the cable's shielding, then Resume",
+    ),
+    "RefmagChecksum": (
+        "The reference magnetometer's frames all fail their checksum",
+        "check the reference's cable and the line settings in its profile, then Resume",
+    ),
+    "RefmagOutOfRange": (
+        "The reference magnetometer's readings are out of range",
+        "check the reference's sensor and that its clock is set, then Resume",
+    ),
+    "RefmagDisconnected": (
+        "The reference magnetometer's serial line was disconnected",
+        "plug the reference's cable back in, then Resume",
+    ),
+    "RefmagNoReply": (
+        "The reference magnetometer does not reply to commands",
+        "check its power, cable and the port in the bench file's [reference], then Connect",
+    ),
+    "RefmagNak": (
+        "The reference magnetometer rejected a command",
+        "check that the reference profile matches this reference's firmware",
+    ),
+    "RefmagError": (
+        "The reference magnetometer failed",
+        "check the reference and its cable, then Resume",
+    ),
     "ProfileError": ("A device profile is wrong", "correct the file named above, then Connect"),
     "DriverError": ("A device failed", "check the devices, then Connect again"),
     # store and procedures
@@ -129,7 +162,11 @@ def explain_name(type_name: str) -> tuple[str, str]:
     """
     if type_name in _ADVICE:
         return _ADVICE[type_name]
-    for suffix, family in (("Turntable", "TurntableError"), ("Probe", "ProbeError")):
+    for suffix, family in (
+        ("Turntable", "TurntableError"),
+        ("Probe", "ProbeError"),
+        ("Refmag", "RefmagError"),
+    ):
         if type_name.startswith(suffix):
             return _ADVICE[family]
     return _FALLBACK

@@ -243,6 +243,21 @@ def test_the_panel_follows_the_bench_and_the_light_the_reference(
                              type="RefmagDisconnected")])
     qtbot.waitUntil(lambda: w.lights.reference_link.state == "bad", timeout=5000)
     assert "stopped" in w.lights.reference_link.label.text()
+    # the banner names the reference and what to do, not "something unexpected"
+    assert w.errors_shown[-1].startswith("The reference magnetometer's serial line"), w.errors_shown
+    assert "Resume" in w.errors_shown[-1]
+
+
+def test_every_reference_fault_is_explained_in_plain_words() -> None:
+    import drivers.refmag as refmag
+    from app.gui.messages import explain_name
+
+    names = [n for n, c in vars(refmag).items()
+             if isinstance(c, type) and issubclass(c, refmag.RefmagError)]
+    assert len(names) >= 8
+    for name in names + ["RefmagSomethingNew"]:
+        title, action = explain_name(name)
+        assert "reference magnetometer" in title.lower(), (name, title)
 
 
 def test_the_field_line_shows_the_rate_and_says_disturbed(qtbot: Any) -> None:
