@@ -32,6 +32,7 @@ FRAMES = 60
 BATCH = 50  # readings per frame at 20 frames/s
 REF_HZ = 5  # reference readings per second in the history
 SPANS = 40  # disturbed spells in the history
+REPEATS = 3
 
 
 def synthetic(n: int, t0: float, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
@@ -91,17 +92,27 @@ def run(window_s: float, decimate: bool, app: QApplication, with_ref: bool = Fal
 
 def main() -> int:
     app = QApplication.instance() or QApplication([])
-    print(f"live plot, {HISTORY_S} s of history at {RATE} readings/s, 1280x720, {FRAMES} frames")
+    print(f"live plot, {HISTORY_S} s of history at {RATE} readings/s, 1280x720, {FRAMES} frames,"
+          f" best of {REPEATS} passes; load average {os.getloadavg()[0]:.1f}")
     print(f"{'case':<34} {'median ms':>10} {'p95 ms':>8} {'max ms':>8}")
-    rows = []
-    for label, window, dec, ref in (
+    cases = (
         ("10 min window, min/max decimation", 600.0, True, False),
         ("60 s window, min/max decimation", 60.0, True, False),
         ("10 min window, no decimation", 600.0, False, False),
         ("10 min window + reference pane", 600.0, True, True),
-    ):
-        ts = sorted(x * 1e3 for x in run(window, dec, app, ref))
-        med, p95, worst = statistics.median(ts), ts[int(0.95 * (len(ts) - 1))], ts[-1]
+    )
+    # the cases in turn, REPEATS times; each case's least disturbed pass (lowest median)
+    # is printed, so a busy machine's load does not fall on one case only
+    best: dict[str, tuple[float, float, float]] = {}
+    for _ in range(REPEATS):
+        for label, window, dec, ref in cases:
+            ts = sorted(x * 1e3 for x in run(window, dec, app, ref))
+            got = (statistics.median(ts), ts[int(0.95 * (len(ts) - 1))], ts[-1])
+            if label not in best or got[0] < best[label][0]:
+                best[label] = got
+    rows = []
+    for label, *_ in cases:
+        med, p95, worst = best[label]
         rows.append((label, med, worst))
         print(f"{label:<34} {med:>10.2f} {p95:>8.2f} {worst:>8.2f}")
     ratio = rows[2][1] / rows[0][1]
