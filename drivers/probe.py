@@ -1,6 +1,7 @@
 """The probe driver: a serial line (device path or any pyserial URL) carrying the frames
 a `ProbeProfile` describes. A reader thread parses chunks into `Sample`s, counts
-checksum errors and lost frames, and reopens a line that went silent or away.
+checksum errors and lost frames, and reopens a line that went silent or away (the line
+itself, its thread and its reopening: `drivers.serial_reader`, shared with the reference).
 
 Faults found by the reader thread are raised in the caller's thread by `check()` and
 `collect()`; samples already received stay in `samples` (or in the exception's

@@ -4,9 +4,10 @@ frames (XOR checksum, CR LF), as a `RefmagProfile` describes.
 
 A reader thread parses chunks into `RefSample`s (field in nT in the reference's own axes,
 north/east/down; its own UTC clock), counts checksum errors, garbage, out-of-range frames
-and lost frames, and reopens a line that went away. Every number of a frame is checked
-where it enters: a frame whose seq, clock, field or temperature is outside its range is
-counted and dropped, never handed on.
+and lost frames, and reopens a line that went away (the line, its thread and its
+reopening: `drivers.serial_reader`, shared with the probe). Every number of a frame is
+checked where it enters: a frame whose seq, clock, field or temperature is outside its
+range is counted and dropped, never handed on.
 
 While streaming, no valid frame for the profile's silence timeout is a fault, typed by
 what came instead: nothing (`RefmagSilent`), frames with bad checksums (`RefmagChecksum`),
