@@ -36,6 +36,7 @@ from calibration.kinematics import dcm, field_vector
 from calibration.reference import FieldReference
 from calibration.result import COVERAGE_K
 from calibration.thermal import Degrees
+from calibration.triad_problem import _S as DCZ  # d/da Cz(a) = Cz(a) @ DCZ
 from calibration.triad_problem import TriadProblem
 from calibration.verify import VERTICAL_DEG
 
@@ -111,8 +112,6 @@ class _Triad:
         self.within = 0.0  # readings' SS about their attitude means: no model changes it
         self.n_readings = 0
         self.x_lin: FloatArray | None = None  # None until the first solution
-        self.J = np.zeros((0, self.p))
-        self.r = np.zeros(0)
         self.H = np.zeros((self.p, self.p))
         self.g = np.zeros(self.p)
         self.rr = 0.0
@@ -142,23 +141,48 @@ class _Triad:
         self.within += float(np.sum((raw - mean) ** 2))
         self.n_readings += int(raw.shape[0])
         if self.x_lin is not None:
-            one = self.problem(last=True)
-            J, r = one.jac_means(self.x_lin), one.res_means(self.x_lin)
-            self._accumulate(J, r)
+            J, r = self._rows(angles, mean, raw.shape[0], self.x_lin)
+            self.H += J.T @ J
+            self.g += J.T @ r
+            self.rr += float(r @ r)
 
-    def _accumulate(self, J: FloatArray, r: FloatArray) -> None:
-        self.J = np.vstack([self.J, J])
-        self.r = np.concatenate([self.r, r])
-        self.H += J.T @ J
-        self.g += J.T @ r
-        self.rr += float(r @ r)
+    def _rows(self, angles: tuple[float, float, float], mean: FloatArray, n: int,
+              x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """One attitude's compressed residual rows sqrt(n) (mean - K v3 - o) and their
+        Jacobian at `x`: TriadProblem's res_means and jac_means for a single attitude,
+        written out (building a problem per attitude costs more than the update)."""
+        dip, a0 = self.ref.dip, self.alpha0
+        for k, name in enumerate(self.bench):
+            if name == "dip":
+                dip = float(x[12 + k])
+            else:
+                a0 = float(x[12 + k])
+        C = dcm(angles[0] + a0, angles[1], angles[2])
+        if self.name == "accelerometer":
+            t0 = self.ref.gravity_vector()
+        else:
+            t0 = field_vector(self.ref.total_nt, dip)
+        v = C @ t0
+        K = x[:9].reshape(3, 3)
+        w = math.sqrt(n)
+        J = np.zeros((3, self.p))
+        for i in range(3):
+            J[i, 3 * i: 3 * i + 3] = -w * v
+        J[:, 9:12] = -w * np.eye(3)
+        for k, name in enumerate(self.bench):
+            if name == "dip":
+                dv = C @ (self.ref.total_nt * np.array([-math.sin(dip), 0.0, math.cos(dip)]))
+            else:
+                dv = C @ (DCZ @ t0)
+            J[:, 12 + k] = -w * (K @ dv)
+        return J, w * (mean - K @ v - x[9:12])
 
     def rebuild(self, x: FloatArray) -> None:
         """The information of every attitude at `x` (one vectorised pass)."""
         tri = self.problem()
         self.x_lin = np.asarray(x, dtype=float).copy()
-        self.J, self.r = tri.jac_means(self.x_lin), tri.res_means(self.x_lin)
-        self.H, self.g, self.rr = self.J.T @ self.J, self.J.T @ self.r, float(self.r @ self.r)
+        J, r = tri.jac_means(self.x_lin), tri.res_means(self.x_lin)
+        self.H, self.g, self.rr = J.T @ J, J.T @ r, float(r @ r)
 
     def rank_problem(self) -> list[str]:
         """Names of the parameters the attitudes so far cannot tell apart, judged as
