@@ -50,6 +50,7 @@ RELINEARISE_NOISE = 0.01
 #: Gauss-Newton passes at most when rebuilding (the model is nearly linear: 2-3 suffice)
 MAX_PASSES = 8
 ALPHA0_SCAN_DEG = 15.0  # the start's scan of alpha0, as calibration.fit scans it
+SHOWN_NAMES = 4  # parameters a "not yet identifiable" reason names (then "and N more")
 
 
 @dataclass(frozen=True)
@@ -339,8 +340,10 @@ class IncrementalFit:
         missing = [] if self.mag.x is not None else self.mag.rank_problem() + (
             [] if self.acc is None else self.acc.rank_problem())
         if missing:
+            shown = ", ".join(missing[:SHOWN_NAMES]) + (
+                f" and {len(missing) - SHOWN_NAMES} more" if len(missing) > SHOWN_NAMES else "")
             return Prediction(m, False, "not yet identifiable: the attitudes so far cannot "
-                              f"tell apart {', '.join(missing)}")
+                              f"tell apart {shown}")
         rebuilt = self.mag.update()
         if self.acc is not None:
             rebuilt = self.acc.update() or rebuilt

@@ -419,7 +419,8 @@ def engine_for(
                                         f"<session {session_id} procedure>")
     b = bench or Bench.from_dict(info.bench)
     return Engine(store, session_id, turntable, probe, proc.settle, proc.acquisition,
-                  b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber)
+                  b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber,
+                  stop=proc.stop)
 
 
 def session_started(store: Store, session_id: int,

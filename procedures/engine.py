@@ -40,12 +40,13 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
+from procedures.adaptive import AdaptiveStop
 from procedures.bench import Kinematics
 from procedures.errors import ProceduresError, RunFailed
 from procedures.estimate import per_attitude_s
@@ -73,7 +74,7 @@ from procedures.events import (
     SoakTimeout,
 )
 from procedures.ordering import move_time
-from procedures.procedure import Acquisition, SettleRule
+from procedures.procedure import Acquisition, SettleRule, StopRule
 from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store
 
 log = logging.getLogger(__name__)
@@ -187,7 +188,7 @@ Step = Checkpoint | Soak | Move | Settle | Acquire | Record
 
 
 def steps(
-    plan: Sequence[PlanEntry], settle: SettleRule, acquisition: Acquisition,
+    plan: Iterable[PlanEntry], settle: SettleRule, acquisition: Acquisition,
     plateaus: dict[int, PlateauRow] | None = None,
 ) -> Iterator[Step]:
     """The steps of a run over `plan` (the entries still to do, in order); a soak before
@@ -326,6 +327,7 @@ class Engine:
         move_timeout_s: float | None = 120.0,
         silence_s: float = 3.0,
         chamber: ChamberLike | None = None,
+        stop: StopRule | None = None,
     ) -> None:
         self.store = store
         self.session_id = session_id
@@ -351,6 +353,11 @@ class Engine:
         self._chamber_polled = 0.0
         self._open_entry: int | None = None  # the plan entry whose attempt is open
         self._soak_data: dict[str, Any] | None = None
+        # the procedure's [stop] rule: refits after each attitude in its own thread
+        self.adaptive = None if stop is None else AdaptiveStop(store, session_id, stop,
+                                                                self._publish)
+        if self.adaptive is not None:
+            self.listeners.append(self.adaptive.hear)
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -481,7 +488,8 @@ class Engine:
             if todo:
                 self._recorder = _Recorder(self.store, self.probe, self._publish)
                 started = False
-                for step in steps(todo, self.settle_rule, self.acquisition, plateaus):
+                chosen = todo if self.adaptive is None else self.adaptive.plan(todo, self._record)
+                for step in steps(chosen, self.settle_rule, self.acquisition, plateaus):
                     if isinstance(step, Checkpoint):
                         self._checkpoint(step.entry)
                     elif isinstance(step, Soak):
@@ -533,6 +541,8 @@ class Engine:
                             actual=list(actual), settle=settle_data))
                         self._publish(Progress(done=n_done, total=total,
                                                eta_s=self._eta(total - n_done)))
+                        if self.adaptive is not None:
+                            self.adaptive.recorded(step.entry, self._attempt, first, last)
             self._safe_chamber(None)  # the run is over: the heater need not stay on
         except Aborted:
             status = "aborted"
@@ -553,6 +563,8 @@ class Engine:
                 self.probe.stop()
             if self._recorder is not None and self._recorder.is_alive():
                 self._recorder.close()
+            if self.adaptive is not None:
+                self.adaptive.close()
         self._attempt = None
         with contextlib.suppress(Exception):
             self._record(RunStopped(status=status, done=n_done, total=total,

@@ -400,3 +400,51 @@ STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTi
                                    Fault, RunStopped, FitFailed, SoakStarted, Soaked,
                                    SoakTimeout, ReferenceConnected, FieldDisturbed,
                                    ReferenceLost)
+
+
+@dataclass(frozen=True)
+class UncertaintyPredicted(Event):
+    """After a recorded fit attitude, the incremental refit's predicted expanded uncertainty
+    (k=2, deg) of azimuth, zenith and toolface at the held-out attitudes (None: not yet
+    identifiable, `reason` says why; or no accelerometer), and the seconds since the run
+    segment started (procedures.adaptive)."""
+
+    kind: ClassVar[str] = "uncertainty"
+    after_attitudes: int
+    u_az_deg: float | None
+    u_zen_deg: float | None
+    u_tf_deg: float | None
+    elapsed_s: float
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class TargetReached(Event):
+    """The stop rule's targets are met and the held-out attitudes pass: acquisition stops
+    and the plan entries in `skipped` (indices) are not run; the session is complete."""
+
+    kind: ClassVar[str] = "target_reached"
+    after_attitudes: int
+    u_az_deg: float | None
+    u_zen_deg: float | None
+    u_tf_deg: float | None
+    targets: dict[str, float]
+    skipped: list[int]
+    reason: str
+
+
+@dataclass(frozen=True)
+class TargetNotReached(Event):
+    """The whole plan ran without the stop rule being met (why, in `reason`)."""
+
+    kind: ClassVar[str] = "target_not_reached"
+    after_attitudes: int
+    u_az_deg: float | None
+    u_zen_deg: float | None
+    u_tf_deg: float | None
+    targets: dict[str, float]
+    reason: str
+
+
+# the stop rule's events are kept in the session's record too (procedures.adaptive)
+STORED = (*STORED, UncertaintyPredicted, TargetReached, TargetNotReached)

@@ -14,6 +14,9 @@ A procedure is TOML (format 1):
                   name | [attitude or grid keys], [plateau.soak] overrides [soak]
     [model]       degrees = "auto" | "2,1,1" | "offset=2,sensitivity=1,misalignment=1",
                   t_ref_c (the temperature model's reference temperature, deg C)
+    [stop]        target_u_az_deg, target_u_zen_deg, target_u_tf_deg (any of them): stop
+                  acquiring once the predicted U (k=2) at the held-out attitudes meets each
+                  target and the held-out attitudes pass (procedures.adaptive)
 
 `reversal` lists the partners added to each attitude: "azimuth" (alpha + 180) and
 "zenith" (180 - theta, phi + 180); both together give the four-attitude reversal set
@@ -78,6 +81,9 @@ MAX_SOAK_BAND_C = 20.0
 MAX_SOAK_SLOPE_C_PER_MIN = 10.0
 #: Two plateaus closer than this are the same plateau, deg C.
 SAME_PLATEAU_C = 0.5
+#: Loosest target uncertainty [stop] accepts, deg: beyond it any fit meets it (a typing
+#: mistake, e.g. a target in arc minutes); the tightest is any positive number.
+MAX_TARGET_U_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -156,6 +162,16 @@ class ModelSpec:
 
 
 @dataclass(frozen=True)
+class StopRule:
+    """[stop]: target expanded uncertainties (k=2, deg) of azimuth, zenith angle and
+    toolface at the held-out attitudes; None: no target for that quantity."""
+
+    target_u_az_deg: float | None = None
+    target_u_zen_deg: float | None = None
+    target_u_tf_deg: float | None = None
+
+
+@dataclass(frozen=True)
 class PlanItem:
     """One entry of a procedure's plan: an attitude, at a plateau (None: room temperature).
     `key` is unique in the plan; `role` is verify at a held-out plateau."""
@@ -180,6 +196,7 @@ class Procedure:
     source: str
     plateaus: tuple[Plateau, ...] = ()
     model: ModelSpec = ModelSpec()
+    stop: StopRule | None = None
 
     def plan_items(self) -> list[PlanItem]:
         """The plan in procedure order: each attitude once, or each plateau's attitudes
@@ -302,7 +319,30 @@ def _check_duplicates(doc: TomlDoc, attitudes: list[tuple[Attitude, KeyPath]]) -
 
 _DEG = "an angle in degrees"
 _TOP = {"procedure", "settle", "acquisition", "ordering", "attitudes", "grids", "subsets",
-        "soak", "plateau", "model"}
+        "soak", "plateau", "model", "stop"}
+_STOP_KEYS = ("target_u_az_deg", "target_u_zen_deg", "target_u_tf_deg")
+
+
+def _stop(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]
+          ) -> StopRule | None:
+    """[stop], refused where the stop rule cannot work: no target, no held-out attitudes
+    to predict U at and to check, or temperature plateaus (the incremental fit is the
+    room-temperature model)."""
+    if not doc.has(("stop",)):
+        return None
+    doc.table(("stop",))
+    doc.known(("stop",), set(_STOP_KEYS))
+    values = [doc.number(("stop", k), None, min=0, max=MAX_TARGET_U_DEG, positive=True,
+                         what="a target expanded uncertainty in degrees")
+              if doc.has(("stop", k)) else None for k in _STOP_KEYS]
+    doc.check(("stop",), any(v is not None for v in values),
+              f"expected a target: any of {', '.join(_STOP_KEYS)}")
+    doc.check(("stop",), any(a.role == "verify" for a in attitudes),
+              'a stop rule needs held-out attitudes (role = "verify") to predict U at '
+              "and to check before it stops")
+    doc.check(("stop",), not plateaus, "a stop rule works at room temperature only; "
+              "remove [stop] or the [[plateau]] tables")
+    return StopRule(*values)
 _SOAK_KEYS = {"band_c", "max_slope_c_per_min", "window_s", "timeout_s"}
 
 
@@ -541,7 +581,7 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
     plateaus = _plateaus(doc, groups, [a.key for a, _ in attitudes])
     atts = tuple(a for a, _ in attitudes)
     return Procedure(name, title, atts, settle, acq, ordering, text, str(source), plateaus,
-                     _model(doc, atts, plateaus))
+                     _model(doc, atts, plateaus), _stop(doc, atts, plateaus))
 
 
 def builtin_names() -> list[str]:

@@ -7,12 +7,24 @@ from procedures.store.interface import Store
 from procedures.store.rows import SessionSummary
 
 
+def skipped(store: Store, session_id: int) -> set[int]:
+    """Plan entries a stop rule skipped once its target was reached (procedures.adaptive):
+    never to be run, so not missing."""
+    from procedures.events import TargetReached
+
+    return {int(i) for _, kind, _, data in store.events(session_id)
+            if kind == TargetReached.kind for i in data.get("skipped", ())}
+
+
 def next_plan_index(store: Store, session_id: int) -> int | None:
-    """The first plan entry not fully recorded, or None when all are."""
+    """The first plan entry not fully recorded (nor skipped by a stop rule), or None."""
     done = store.done(session_id)
+    skip: set[int] | None = None
     for entry in store.plan(session_id):
         if entry.idx not in done:
-            return entry.idx
+            skip = skipped(store, session_id) if skip is None else skip
+            if entry.idx not in skip:
+                return entry.idx
     return None
 
 
