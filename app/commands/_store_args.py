@@ -61,6 +61,11 @@ class Progress:
             with self.lock:
                 self._line(e.message)
             return
+        if isinstance(e, events.TargetReached | events.TargetNotReached):  # the run's outcome
+            with self.lock:
+                self._line(f"stop rule: {'target reached: ' * isinstance(e, events.TargetReached)}"
+                           f"{e.reason}")
+            return
         if self.quiet:
             return
         with self.lock:
