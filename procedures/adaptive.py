@@ -240,7 +240,7 @@ class AdaptiveStop:
             event = UncertaintyPredicted(after_attitudes=pred.after_attitudes,
                                          u_az_deg=u["az"], u_zen_deg=u["zen"],
                                          u_tf_deg=u["tf"], elapsed_s=time.time() - self._t0,
-                                         reason=pred.reason)
+                                         reason=pred.reason, targets=self.targets)
             self.store.add_event(self.session_id, event.kind, event.to_dict())
             self.publish(event)
             with self._lock:

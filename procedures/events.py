@@ -406,8 +406,9 @@ STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTi
 class UncertaintyPredicted(Event):
     """After a recorded fit attitude, the incremental refit's predicted expanded uncertainty
     (k=2, deg) of azimuth, zenith and toolface at the held-out attitudes (None: not yet
-    identifiable, `reason` says why; or no accelerometer), and the seconds since the run
-    segment started (procedures.adaptive)."""
+    identifiable, `reason` says why; or no accelerometer), the seconds since the run
+    segment started and the rule's targets by quantity ("az", "zen", "tf"; deg)
+    (procedures.adaptive)."""
 
     kind: ClassVar[str] = "uncertainty"
     after_attitudes: int
@@ -416,6 +417,7 @@ class UncertaintyPredicted(Event):
     u_tf_deg: float | None
     elapsed_s: float
     reason: str = ""
+    targets: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

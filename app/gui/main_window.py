@@ -50,9 +50,10 @@ from app.gui.services import Devices, GuiServices, RunJob
 from app.gui.sessions_browser import SessionsBrowser
 from app.gui.status_lights import StatusLights
 from app.gui.thermal_panel import ThermalPanel
+from app.gui.uncertainty_plot import UncertaintyPlot
 from app.gui.worker import Background
 from procedures import simbench
-from procedures.events import Fault, Moved, Recorded, Settled, SettleDwell
+from procedures.events import Event, Fault, Moved, Recorded, Settled, SettleDwell
 
 #: the procedure the list opens on: a calibration with a fit, not the quickest entry
 #: (which is "verification", no fit at all)
@@ -207,6 +208,10 @@ class MainWindow(QMainWindow):
         plots = QSplitter(Qt.Orientation.Vertical)
         plots.addWidget(self.plot)
         plots.addWidget(self.thermal)
+        # the stop rule's predicted U, shown from its first event (a procedure with [stop])
+        self.uncertainty = UncertaintyPlot()
+        self.uncertainty.hide()
+        plots.addWidget(self.uncertainty)
         lower.addWidget(plots)
         self.table_model = AttitudeTableModel(self)
         self.table_view = QTableView()
@@ -269,6 +274,7 @@ class MainWindow(QMainWindow):
         b.finished.connect(self._on_finished)
         b.chamber.connect(self.thermal.show_polled)
         b.soak.connect(self.thermal.plot.show_soak)
+        b.uncertainty.connect(self._on_uncertainty)
         self._poll = QTimer(self)
         self._poll.setInterval(250)
         self._poll.timeout.connect(self._poll_devices)
@@ -435,6 +441,8 @@ class MainWindow(QMainWindow):
         self.clear_error()
         self.plot.clear()
         self.thermal.plot.clear()
+        self.uncertainty.clear()
+        self.uncertainty.hide()
         self.results.clear()
         devices = self.devices
         procedure = str(self.procedure.currentData())
@@ -499,6 +507,8 @@ class MainWindow(QMainWindow):
         self.clear_error()
         self.plot.clear()
         self.thermal.plot.clear()
+        self.uncertainty.clear()
+        self.uncertainty.hide()
         self.results.clear()
         devices = self.devices
         self.tabs.setCurrentIndex(0)
@@ -589,6 +599,11 @@ class MainWindow(QMainWindow):
         row = self.table_model.row_of(idx)
         if row is not None and state == "moving":  # once per attitude
             self.table_view.scrollTo(self.table_model.index(row, 0))
+
+    def _on_uncertainty(self, event: Event) -> None:
+        """The stop rule's events: its plot shows from the first one."""
+        self.uncertainty.show()
+        self.uncertainty.show_event(event)
 
     def _on_fault(self, fault: Fault) -> None:
         self.show_error(user_message_for(fault.type, fault.error))

@@ -36,6 +36,9 @@ from procedures.events import (
     Soaking,
     SoakOutcome,
     SoakStarted,
+    TargetNotReached,
+    TargetReached,
+    UncertaintyPredicted,
 )
 
 #: the thermal plot keeps one probe temperature per this many wall seconds
@@ -59,6 +62,7 @@ class RunBridge(QObject):
     chamber = Signal(object)  # procedures.events.ChamberPolled (the engine's chamber poll)
     soak = Signal(object)  # procedures.events.SoakStarted, Soaking, Soaked or SoakTimeout
     finished = Signal(object)  # dict: state, session_id, error, ...
+    uncertainty = Signal(object)  # UncertaintyPredicted, TargetReached or TargetNotReached
 
     def __init__(self, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -131,5 +135,7 @@ class RunBridge(QObject):
                 self.chamber.emit(event)
             case SoakStarted() | Soaking() | SoakOutcome():
                 self.soak.emit(event)
+            case UncertaintyPredicted() | TargetReached() | TargetNotReached():
+                self.uncertainty.emit(event)
             case SettleTimeout():
                 self.message.emit("an attitude did not settle within the settle timeout")
