@@ -190,10 +190,16 @@ class AdaptiveStop:
     def _run(self) -> None:
         try:
             self._prepare()
-            for entry, _, rows in self.store.acquisition(self.session_id):  # resumed: so far
+            # resumed: the attitudes recorded before this segment, told once as one answer
+            seeded = None
+            for entry, _, rows in self.store.acquisition(self.session_id):
                 if entry.idx in self._seed:
-                        self._take(entry, np.array([r.mag for r in rows]),
-                               np.array([r.acc for r in rows]))
+                    seeded = self._take(entry, np.array([r.mag for r in rows]),
+                                        np.array([r.acc for r in rows]), announce=False) \
+                        or seeded
+            if seeded is not None:
+                self._announce(seeded)
+                self._check_heldout()
             while (item := self._queue.get()) is not None:
                 entry, attempt, first, last = item
                 mag, acc = self._collect(attempt, first, last)
@@ -230,22 +236,32 @@ class AdaptiveStop:
             raise RuntimeError(f"attempt {attempt}: no acquisition readings heard")
         return np.array([m for m, _ in rows]), np.array([a for _, a in rows])
 
-    def _take(self, entry: PlanEntry, mag: np.ndarray, acc: np.ndarray) -> None:
+    def _take(self, entry: PlanEntry, mag: np.ndarray, acc: np.ndarray,
+              announce: bool = True) -> Any:
+        """One recorded attitude: a held-out one kept for the check, a fit one added to the
+        refit (its prediction recorded and told when `announce`); the prediction or None."""
+        pred = None
         if entry.role == "verify":
             self._verify_rows.append((entry, mag, acc))
         else:
             self._fit_rows.append((entry, mag, acc))
             pred = self._inc.add(entry.alpha_deg, entry.theta_deg, entry.phi_deg, mag, acc)
             u = {"az": pred.u_az_deg, "zen": pred.u_zen_deg, "tf": pred.u_tf_deg}
-            event = UncertaintyPredicted(after_attitudes=pred.after_attitudes,
-                                         u_az_deg=u["az"], u_zen_deg=u["zen"],
-                                         u_tf_deg=u["tf"], elapsed_s=time.time() - self._t0,
-                                         reason=pred.reason, targets=self.targets)
-            self.store.add_event(self.session_id, event.kind, event.to_dict())
-            self.publish(event)
             with self._lock:
                 self._latest = _Latest(pred.after_attitudes, u, pred.reason)
-        self._check_heldout()
+            if announce:
+                self._announce(pred)
+        if announce:
+            self._check_heldout()
+        return pred
+
+    def _announce(self, pred: Any) -> None:
+        event = UncertaintyPredicted(after_attitudes=pred.after_attitudes,
+                                     u_az_deg=pred.u_az_deg, u_zen_deg=pred.u_zen_deg,
+                                     u_tf_deg=pred.u_tf_deg, elapsed_s=time.time() - self._t0,
+                                     reason=pred.reason, targets=self.targets)
+        self.store.add_event(self.session_id, event.kind, event.to_dict())
+        self.publish(event)
 
     def _check_heldout(self) -> None:
         """With the targets met and every held-out attitude measured: the run's own fit,

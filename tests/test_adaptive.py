@@ -145,3 +145,69 @@ def test_the_rule_is_met_only_when_every_target_is():
     assert meets(targets, {"az": 0.04, "zen": 9.0, "tf": 0.02})
     assert not meets(targets, {"az": 0.04, "zen": 0.0, "tf": 0.03})
     assert not meets(targets, {"az": None, "zen": 0.0, "tf": 0.01})
+
+
+def test_a_resumed_run_starts_its_refit_from_the_attitudes_already_recorded(tmp_path):
+    # the engine and the real simulators, as tests/test_engine.py drives them: abort after
+    # a few attitudes, then resume; the rule counts the first segment's attitudes too
+    import threading
+
+    from drivers.probe import Probe
+    from drivers.turntable import Turntable
+    from procedures import events as ev
+    from procedures import simbench
+    from procedures.bench import sim_bench
+    from procedures.engine import Engine
+    from procedures.store import SessionStore
+
+    proc = parse_procedure(procedure("standard-36", "adaptive-36", "target_u_az_deg = 0.05",
+                                     10), "adaptive-36.toml")
+    bench = sim_bench()
+    sim = simbench.start("SN-A1", bench, simbench.SimOptions(speed_scale=20.0), seed=2)
+    tt = Turntable(sim.turntable_profile).connect()
+    probe = Probe(sim.probe_profile).open()
+    try:
+        ident = probe.identify()
+        probe.set_rate(100)
+        tt.home()
+        store = SessionStore(tmp_path / "s.sqlite")
+        sid = store.create_session(
+            operator="test", unit_serial="SN-A1", probe_model=ident.model,
+            probe_serial=ident.serial, probe_firmware=ident.firmware, bench_id=bench.id,
+            bench=bench.to_dict(), procedure_name=proc.name, procedure_text=proc.text,
+            plan=[(a.key, a.role, *a.angles) for a in proc.attitudes], simulated=True)
+
+        def engine(listeners):
+            return Engine(store, sid, tt, probe, proc.settle, proc.acquisition,
+                          bench.kinematics, listeners, stop=proc.stop)
+
+        first = engine([])
+        fired = threading.Event()
+
+        def abort_at_seven(e):
+            if isinstance(e, ev.UncertaintyPredicted) and e.after_attitudes == 7:
+                fired.set()
+                first.abort()
+
+        first.add_listener(abort_at_seven)
+        assert first.run().status == "aborted"
+        before = len(store.done(sid))
+        fit_before = sum(1 for e in store.plan(sid) if e.idx in store.done(sid)
+                         and e.role == "fit")
+        heard: list = []
+        out = engine([heard.append]).run()
+        assert out.status == "completed" and out.done < out.total
+        predicted = [e for e in heard if isinstance(e, ev.UncertaintyPredicted)]
+        # the second segment's first answer is the first segment's attitudes, told once
+        assert fit_before >= 7 and predicted[0].after_attitudes == fit_before
+        assert [e.after_attitudes for e in predicted] == list(
+            range(fit_before, fit_before + len(predicted)))
+        stored = [d["after_attitudes"] for _, kind, _, d in store.events(sid)
+                  if kind == "uncertainty"]
+        assert stored == sorted(stored)  # never replayed from 1
+        assert [e for e in heard if isinstance(e, ev.TargetReached)]
+        assert store.next_plan_index(sid) is None and before < len(store.done(sid))
+    finally:
+        probe.close()
+        tt.close()
+        sim.stop()
