@@ -161,6 +161,13 @@ class AdaptiveStop:
         self.close()
         with self._lock:
             latest, verified = self._latest, self._verified
+        if self.error is not None:
+            record(TargetNotReached(
+                after_attitudes=0 if latest is None else latest.after, u_az_deg=None,
+                u_zen_deg=None, u_tf_deg=None, targets=self.targets,
+                reason=f"the stop rule's refit failed ({type(self.error).__name__}: "
+                       f"{self.error}); the whole plan was run"))
+            return
         if latest is None:
             record(TargetNotReached(after_attitudes=0, u_az_deg=None, u_zen_deg=None,
                                     u_tf_deg=None, targets=self.targets,
