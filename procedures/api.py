@@ -533,7 +533,8 @@ def engine_for(
     return Engine(store, session_id, turntable, probe, proc.settle, proc.acquisition,
                   b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber,
                   reference=reference if b.reference is not None else None,
-                  reference_setup=b.reference, field_total_nt=b.field.total_nt)
+                  reference_setup=b.reference, field_total_nt=b.field.total_nt,
+                  stop=proc.stop)
 
 
 def session_started(store: Store, session_id: int,

@@ -45,12 +45,13 @@ import queue
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 
+from procedures.adaptive import AdaptiveStop
 from procedures.bench import Kinematics
 from procedures.errors import ProceduresError, RunFailed
 from procedures.estimate import per_attitude_s
@@ -79,7 +80,7 @@ from procedures.events import (
     SoakTimeout,
 )
 from procedures.ordering import move_time
-from procedures.procedure import Acquisition, SettleRule
+from procedures.procedure import Acquisition, SettleRule, StopRule
 from procedures.reference_recorder import ReferenceRecorder, RefmagLike
 from procedures.reference_setup import ReferenceSetup
 from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store
@@ -195,7 +196,7 @@ Step = Checkpoint | Soak | Move | Settle | Acquire | Record
 
 
 def steps(
-    plan: Sequence[PlanEntry], settle: SettleRule, acquisition: Acquisition,
+    plan: Iterable[PlanEntry], settle: SettleRule, acquisition: Acquisition,
     plateaus: dict[int, PlateauRow] | None = None,
 ) -> Iterator[Step]:
     """The steps of a run over `plan` (the entries still to do, in order); a soak before
@@ -337,6 +338,7 @@ class Engine:
         reference: RefmagLike | None = None,
         reference_setup: ReferenceSetup | None = None,
         field_total_nt: float | None = None,
+        stop: StopRule | None = None,
     ) -> None:
         self.store = store
         self.session_id = session_id
@@ -369,6 +371,11 @@ class Engine:
             ReferenceSetup(profile="") if reference is not None else None)
         self.field_total_nt = field_total_nt
         self._ref_recorder: ReferenceRecorder | None = None
+        # the procedure's [stop] rule: refits after each attitude in its own thread
+        self.adaptive = None if stop is None else AdaptiveStop(store, session_id, stop,
+                                                                self._publish)
+        if self.adaptive is not None:
+            self.listeners.append(self.adaptive.hear)
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -500,7 +507,8 @@ class Engine:
             if todo:
                 self._recorder = _Recorder(self.store, self.probe, self._publish)
                 started = False
-                for step in steps(todo, self.settle_rule, self.acquisition, plateaus):
+                chosen = todo if self.adaptive is None else self.adaptive.plan(todo, self._record)
+                for step in steps(chosen, self.settle_rule, self.acquisition, plateaus):
                     if isinstance(step, Checkpoint):
                         self._checkpoint(step.entry)
                     elif isinstance(step, Soak):
@@ -550,6 +558,8 @@ class Engine:
                             actual=list(actual), settle=settle_data))
                         self._publish(Progress(done=n_done, total=total,
                                                eta_s=self._eta(total - n_done)))
+                        if self.adaptive is not None:
+                            self.adaptive.recorded(step.entry, self._attempt, first, last)
             self._safe_chamber(None)  # the run is over: the heater need not stay on
         except Aborted:
             status = "aborted"
@@ -571,6 +581,8 @@ class Engine:
             if self._recorder is not None and self._recorder.is_alive():
                 self._recorder.close()
             self._stop_reference()
+            if self.adaptive is not None:
+                self.adaptive.close()
         self._attempt = None
         with contextlib.suppress(Exception):
             self._record(RunStopped(status=status, done=n_done, total=total,

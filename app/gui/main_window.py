@@ -50,9 +50,11 @@ from app.gui.services import Devices, GuiServices, RunJob
 from app.gui.sessions_browser import SessionsBrowser
 from app.gui.status_lights import StatusLights
 from app.gui.thermal_panel import ThermalPanel
+from app.gui.uncertainty_plot import UncertaintyPlot
 from app.gui.worker import Background
 from procedures import simbench
 from procedures.events import (
+    Event,
     Fault,
     Moved,
     Recorded,
@@ -216,6 +218,10 @@ class MainWindow(QMainWindow):
         plots = QSplitter(Qt.Orientation.Vertical)
         plots.addWidget(self.plot)
         plots.addWidget(self.thermal)
+        # the stop rule's predicted U, shown from its first event (a procedure with [stop])
+        self.uncertainty = UncertaintyPlot()
+        self.uncertainty.hide()
+        plots.addWidget(self.uncertainty)
         lower.addWidget(plots)
         self.table_model = AttitudeTableModel(self)
         self.table_view = QTableView()
@@ -280,6 +286,7 @@ class MainWindow(QMainWindow):
         b.soak.connect(self.thermal.plot.show_soak)
         b.reference.connect(self._on_reference)
         b.disturbed.connect(self.plot.add_disturbed)
+        b.uncertainty.connect(self._on_uncertainty)
         self._poll = QTimer(self)
         self._poll.setInterval(250)
         self._poll.timeout.connect(self._poll_devices)
@@ -470,6 +477,8 @@ class MainWindow(QMainWindow):
         self.bridge.clear_reference()
         self.lights.show_reference_idle()
         self.thermal.plot.clear()
+        self.uncertainty.clear()
+        self.uncertainty.hide()
         self.results.clear()
         devices = self.devices
         procedure = str(self.procedure.currentData())
@@ -537,6 +546,8 @@ class MainWindow(QMainWindow):
         self.bridge.clear_reference()
         self.lights.show_reference_idle()
         self.thermal.plot.clear()
+        self.uncertainty.clear()
+        self.uncertainty.hide()
         self.results.clear()
         devices = self.devices
         self.tabs.setCurrentIndex(0)
@@ -627,6 +638,11 @@ class MainWindow(QMainWindow):
         row = self.table_model.row_of(idx)
         if row is not None and state == "moving":  # once per attitude
             self.table_view.scrollTo(self.table_model.index(row, 0))
+
+    def _on_uncertainty(self, event: Event) -> None:
+        """The stop rule's events: its plot shows from the first one."""
+        self.uncertainty.show()
+        self.uncertainty.show_event(event)
 
     def _on_fault(self, fault: Fault) -> None:
         if names_reference(fault):

@@ -42,6 +42,9 @@ from procedures.events import (
     Soaking,
     SoakOutcome,
     SoakStarted,
+    TargetNotReached,
+    TargetReached,
+    UncertaintyPredicted,
 )
 
 #: the thermal plot keeps one probe temperature per this many wall seconds
@@ -74,6 +77,7 @@ class RunBridge(QObject):
     reference = Signal(object)  # procedures.events.ReferenceConnected or ReferenceLost
     disturbed = Signal(object)  # procedures.events.FieldDisturbed
     finished = Signal(object)  # dict: state, session_id, error, ...
+    uncertainty = Signal(object)  # UncertaintyPredicted, TargetReached or TargetNotReached
 
     def __init__(self, parent: QObject | None = None) -> None:
         super().__init__(parent)
@@ -169,5 +173,7 @@ class RunBridge(QObject):
                 self.reference.emit(event)
             case FieldDisturbed():
                 self.disturbed.emit(event)
+            case UncertaintyPredicted() | TargetReached() | TargetNotReached():
+                self.uncertainty.emit(event)
             case SettleTimeout():
                 self.message.emit("an attitude did not settle within the settle timeout")
