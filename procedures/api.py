@@ -287,7 +287,8 @@ def _connect(bench: Bench, unit: str, sim: SimOptions | None, seed: int | None,
         from procedures import simbench
 
         simb = simbench.start(unit, bench, sim, seed)
-        tprof, pprof, port = simb.turntable_profile, simb.probe_profile, None
+        tprof, pprof, port = (simb.turntable_profile,
+                              simbench.sim_line_profile(simb.probe_profile), None)
     else:
         files, notices = device_files(bench, stored, thermal)
         tprof, pprof, port = device_profiles(bench, files)
@@ -322,7 +323,12 @@ def _open_reference(dev: _Devices, bench: Bench, simb: Any,
     sim_prof = getattr(simb, "refmag_profile", None) if simb is not None else None
     if simb is not None and sim_prof is None:
         return  # a simulated bench without a reference simulator
-    prof = sim_prof if sim_prof is not None else reference_profile(bench, files)
+    if sim_prof is not None:
+        from procedures import simbench
+
+        prof = simbench.sim_line_profile(sim_prof)
+    else:
+        prof = reference_profile(bench, files)
     ref = Refmag(prof)
     try:
         ref.open()

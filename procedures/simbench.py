@@ -39,6 +39,11 @@ if TYPE_CHECKING:  # drivers.sim (pymodbus servers, ptys) is imported when a ben
     from drivers.sim import FieldVariation, RefmagSimConfig
 
 SIM_MODEL = "MB-3"
+#: the least silence (s) that makes a simulated device's line silent. The simulators run in
+#: this process, so a paused interpreter (a loaded machine, a long repaint or collection on
+#: another thread) pauses the sender with the reader; a real device keeps sending into the
+#: OS buffer. The GUI's practice run failed with "no data for 0.53 s (limit 0.5 s)" so.
+SIM_SILENCE_TIMEOUT_S = 2.0
 SIM_FIRMWARE = "1.2.0"
 
 
@@ -300,3 +305,12 @@ def set_unit(sim: Any, serial: str, bench: Bench, options: SimOptions | None = N
                                sim.world.variation)
     sim.probe.identity = ProbeIdentityData(model=opt.model, serial=serial,
                                            firmware=opt.firmware)
+
+
+def sim_line_profile(profile: Any) -> Any:
+    """A simulated device's profile (probe or reference) with its silence limit raised to
+    SIM_SILENCE_TIMEOUT_S: the simulator shares this interpreter (see the constant)."""
+    import dataclasses
+
+    return dataclasses.replace(
+        profile, silence_timeout_s=max(profile.silence_timeout_s, SIM_SILENCE_TIMEOUT_S))
