@@ -347,7 +347,7 @@ class Predictor:
         out = {}
         for q in QUANTITIES:
             gm, ga = self._grad[q]
-            var = np.einsum("np,pq,nq->n", gm, cm, gm) + np.einsum("np,pq,nq->n", ga, ca, ga)
+            var = np.sum((gm @ cm) * gm, axis=1) + np.sum((ga @ ca) * ga, axis=1)
             out[q] = COVERAGE_K * np.degrees(np.sqrt(np.clip(var, 0.0, None)))
         return PredictedU(out["azimuth"], out["zenith"], out["toolface"])
 
@@ -551,7 +551,8 @@ def select(
                     continue
                 swap = rest + [i]
                 t_swap = cost(swap)
-                if t_swap < t_now - 1e-6 and ok(info_of(swap)):
+                # A gain under 0.1 % is noise in the tour estimate, not worth a round.
+                if t_swap < t_now * (1.0 - 1e-3) and ok(info_of(swap)):
                     chosen, t_now, improved = swap, t_swap, True
                     break
             if improved:
