@@ -24,6 +24,7 @@ COMMANDS: list[str] = [
     "reanalyze",
     "export",
     "procedures",
+    "design",
     "certificate",
     "verify",
     "check",

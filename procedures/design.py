@@ -202,7 +202,8 @@ def _fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
-def _mmss(s: float) -> str:
+def mmss(s: float) -> str:
+    """m:ss, or h:mm:ss from an hour on."""
     s = int(round(s))
     if s >= 3600:
         return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
@@ -330,7 +331,7 @@ def design_procedure(
         "# Predicted U (k=2, deg; max / rms over the envelope): "
         + ", ".join(f"{q} {design.u.of(q, 'max'):.4f} / {design.u.of(q, 'rms'):.4f}"
                     for q in QUANTITIES),
-        f"# Estimated duration on bench {bench.id}: {_mmss(total)} (moves {_mmss(moves)}); "
+        f"# Estimated duration on bench {bench.id}: {mmss(total)} (moves {mmss(moves)}); "
         f"condition number {design.condition:.3g}.",
         f"# Settle, acquisition rate, held-out attitudes from the built-in "
         f"{TEMPLATES[model]}.",
