@@ -14,6 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -267,10 +268,11 @@ def design_procedure(
     acc_noise_ms2: float = 0.002,
     degrees: str = DEFAULT_THERMAL_DEGREES,
     name: str | None = None,
+    readings_options: Sequence[int] = DEFAULT_READINGS,
 ) -> DesignedProcedure:
     """Choose a design for `targets` (U k=2 deg per quantity) on `bench` and build its
     procedure (`model` "room" or "thermal"; the template's settle, rate, held-out
-    attitudes and plateaus)."""
+    attitudes and plateaus; without `readings` the fastest of `readings_options`)."""
     if model not in MODELS:
         raise ProceduresInputError(f"--model: expected room or thermal, got {model!r}")
     if readings is not None and not 1 <= readings <= MAX_READINGS:
@@ -305,7 +307,7 @@ def design_procedure(
     sets = reversal_sets(np.array(keep))
     cost = time_cost(template, bench, np.vstack(sets))
     if readings is None:
-        design = select_readings(predictor, np.array(keep), DEFAULT_READINGS, cost, targets,
+        design = select_readings(predictor, np.array(keep), readings_options, cost, targets,
                                  statistic)
     else:
         design = select(predictor, np.array(keep), readings, cost, targets, statistic)
