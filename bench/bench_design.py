@@ -4,7 +4,7 @@ held-out azimuth / noise floor of both on the hidden-style probes of issue 2.
 For each magnetometer noise level: standard-36 gets the fewest readings per attitude whose
 predicted U(azimuth) (max over `heldout_36`) meets the target; the designed set is
 `procedures.design.design_procedure` (candidates: the default grid; readings chosen from
-5..200). Both durations are `procedures.estimate.estimate_s` of the procedure file on a
+20..200). Both durations are `procedures.estimate.estimate_s` of the procedure file on a
 20 deg/s, 40 deg/s^2 turntable with standard-36's settle rule, rate and 8 held-out
 attitudes. Then, per probe (random_truth: 0.5 deg misalignments, 2 % sensitivities, 300 nT
 offsets; alpha0 uniform +-20 deg; the reference dip 0.3 deg off, dip and alpha0 free),
@@ -41,7 +41,9 @@ from procedures.estimate import estimate_s  # noqa: E402
 from procedures.procedure import Acquisition, load_procedure  # noqa: E402
 
 NOISE_NT = (10.0, 20.0, 50.0, 100.0)
-READINGS = (5, 10, 20, 50, 100, 200)
+# Below 20 readings a noisy probe needs 100+ attitudes: minutes to choose on a loaded
+# machine, and more bench time at 20 deg/s than more readings at fewer attitudes.
+READINGS = (20, 50, 100, 200)
 HELD_READINGS = 20
 
 

@@ -54,7 +54,8 @@ MAX_CONDITION = 30.0
 #: Weak prior information (relative to one candidate's mean diagonal) that keeps the
 #: covariance finite while the greedy choice is still below an identifiable set.
 _PRIOR = 1e-9
-_SAME_DEG = 1e-6  # two angles closer than this are one attitude
+#: Most drops or swaps the exchange pass makes after the greedy choice.
+EXCHANGE_MOVES = 8
 #: How a time cost is asked: seconds of bench time for a set of attitudes (m, 3) deg at
 #: `readings` readings per attitude (the caller's kinematics, settle and acquisition).
 TimeCost = Callable[[FloatArray, int], float]
@@ -537,10 +538,13 @@ def select(
         info = best[2]
         t_now = cost(chosen)
         steps.append((len(chosen), predictor.u(info).of(first, statistic), t_now))
-    # Exchange: drop, then swap, while the targets hold and the time falls.
+    # Exchange: drop, then swap, while the targets hold and the time falls (a bounded
+    # number of moves: each costs a pass over the candidates).
     improved = True
-    while improved:
+    moves = 0
+    while improved and moves < EXCHANGE_MOVES:
         improved = False
+        moves += 1
         for j in range(len(chosen)):
             rest = chosen[:j] + chosen[j + 1:]
             if rest and ok(info_of(rest)):
