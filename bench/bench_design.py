@@ -3,8 +3,8 @@ held-out azimuth / noise floor of both on the hidden-style probes of issue 2.
 
 For each magnetometer noise level: standard-36 gets the fewest readings per attitude whose
 predicted U(azimuth) (max over `heldout_36`) meets the target; the designed set is
-`procedures.design.design_procedure` (candidates: the default grid; readings chosen from
-20..200). Both durations are `procedures.estimate.estimate_s` of the procedure file on a
+`procedures.design.design_procedure` (the default candidates and readings options, 20 to
+200). Both durations are `procedures.estimate.estimate_s` of the procedure file on a
 20 deg/s, 40 deg/s^2 turntable with standard-36's settle rule, rate and 8 held-out
 attitudes. Then, per probe (random_truth: 0.5 deg misalignments, 2 % sensitivities, 300 nT
 offsets; alpha0 uniform +-20 deg; the reference dip 0.3 deg off, dip and alpha0 free),
@@ -36,14 +36,11 @@ from calibration.fit import fit  # noqa: E402
 from calibration.reference import FieldReference  # noqa: E402
 from calibration.synthetic import Noise, SyntheticProbe, random_truth  # noqa: E402
 from procedures.bench import Kinematics, sim_bench  # noqa: E402
-from procedures.design import design_procedure, mmss  # noqa: E402
+from procedures.design import DEFAULT_READINGS, design_procedure, mmss  # noqa: E402
 from procedures.estimate import estimate_s  # noqa: E402
 from procedures.procedure import Acquisition, load_procedure  # noqa: E402
 
 NOISE_NT = (10.0, 20.0, 50.0, 100.0)
-# Below 20 readings a noisy probe needs 100+ attitudes: minutes to choose on a loaded
-# machine, and more bench time at 20 deg/s than more readings at fewer attitudes.
-READINGS = (20, 50, 100, 200)
 HELD_READINGS = 20
 
 
@@ -99,7 +96,7 @@ def main(probes: int = 20, target: float = 0.05) -> None:
                                                                None))
         t36, _ = estimate_s(p36, kin)
         d = design_procedure("room", {"azimuth": target}, bench, mag_noise_nt=noise,
-                             acc_noise_ms2=ACC_NOISE, readings_options=READINGS)
+                             acc_noise_ms2=ACC_NOISE, readings_options=DEFAULT_READINGS)
         des = d.design
         a36 = [accuracy(rng, noise, standard_36(), n36) for _ in range(probes)]
         ades = [accuracy(rng, noise, des.attitudes_deg, des.readings) for _ in range(probes)]

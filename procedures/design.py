@@ -57,7 +57,9 @@ TEMPLATES = {"room": "standard-36", "thermal": "thermal-4"}
 #: so are theta and 180 - theta, so half the turns of each suffice.
 DEFAULT_CANDIDATES = "alpha=0:180:45 theta=15:91:15 phi=0:360:30"
 #: Readings per attitude tried when none is given; the fastest design to the target wins.
-DEFAULT_READINGS = (10, 20, 50, 100)
+#: Fewer than 20 save a fraction of a second per attitude, but a noisy probe then needs
+#: 100+ attitudes (more bench time, and minutes to choose).
+DEFAULT_READINGS = (20, 50, 100, 200)
 #: The temperature model a thermal design is predicted (and fitted) with: what the BIC
 #: chooses for typical probes (docs/calibration.md).
 DEFAULT_THERMAL_DEGREES = "2,1,1"

@@ -28,7 +28,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", required=True, metavar="P.toml", help="procedure file to write")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
     p.add_argument("--readings", type=int, metavar="N", help="readings per attitude (default: "
-                   "the fastest of 10, 20, 50, 100)")
+                   "the fastest of 20, 50, 100, 200)")
     p.add_argument("--candidates", metavar="SPEC", help="base attitudes of the candidate "
                    "reversal sets, e.g. 'alpha=0:180:45 theta=15:91:15 phi=0:360:30' "
                    "(start:stop:step, stop excluded, or comma lists; deg)")
