@@ -1,0 +1,228 @@
+"""The reference magnetometer's record put beside the probe's readings (issue 12).
+
+From a session's stored reference frames (`ReferenceRow`, the reference's own axes and
+clock), the line's status rows (the clock offset the recorder found) and the bench's
+`ReferenceSetup`:
+
+- each frame is put on the host clock with the clock offset (`ClockOffset.to_host`): the
+  last status row's offset (the one over the most frames), else one estimated here from
+  the frames' own arrival times (`drivers.clock_offset`);
+- its field is rotated to north-east-down (`ReferenceSetup.to_ned`);
+- the *variation* is that field minus its ORIGIN, the component-wise median over the frames
+  the readings span: a constant belongs to the site field (the bench file states it), and
+  a median is not moved by a disturbance at the run's first frame, which a first-frame
+  origin would carry into every reading;
+- at each probe reading's host time the variation is LINEARLY INTERPOLATED between the two
+  frames around it. A reading between two frames further apart than `GAP_PERIODS` frame
+  periods (a lost line, a reconnect), or outside the frames' span, is not covered: NaN,
+  and the analysis floats the field for it;
+- the run's field conditions: the range (max - min) of each NED component and of the
+  reference's total field over the frames the readings span, the largest rate of change
+  between frames, and the readings taken while the field changed faster than the bench's
+  limit (`calibration.disturbance.flag_disturbed`), grouped into spans.
+
+Pure numpy over typed rows: no store, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from drivers.clock_offset import ClockOffset, estimate_clock_offset
+from procedures.errors import ProceduresInputError
+from procedures.reference_setup import ReferenceSetup
+from procedures.store.rows import ReferenceRow, ReferenceStatusRow
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: a reading between frames further apart than this many frame periods is not covered
+GAP_PERIODS = 5.0
+#: where the clock offset came from
+CLOCK_FROM_STATUS = "status"
+CLOCK_FROM_FRAMES = "frames"
+#: what the variation is measured from (stated with the result and on the certificate)
+ORIGIN_TEXT = "median over the reference frames the readings span"
+
+
+@dataclass(frozen=True)
+class DisturbedSpan:
+    """Consecutive readings (in time order) taken while the field changed faster than the
+    limit: host times (s) of the first and last, how many, the largest rate (nT/s)."""
+
+    start_host_time: float
+    end_host_time: float
+    n_readings: int
+    max_rate_nt_per_s: float
+
+
+@dataclass(frozen=True)
+class FieldConditions:
+    """The field during the run as the reference saw it (nT, nT/s, host times s)."""
+
+    n_frames: int
+    start_host_time: float
+    end_host_time: float
+    range_ned_nt: tuple[float, float, float]  # max - min of north, east, down
+    total_range_nt: float  # max - min of the reference's total field
+    max_rate_nt_per_s: float  # largest |d field/dt| between consecutive frames
+    rate_limit_nt_per_s: float
+    frame_period_s: float  # median spacing of the frames
+    n_uncovered: int  # readings without a variation (gap or outside the record)
+    disturbed: tuple[DisturbedSpan, ...]
+
+    @property
+    def n_disturbed(self) -> int:
+        return sum(s.n_readings for s in self.disturbed)
+
+
+@dataclass(frozen=True)
+class ReferenceAlignment:
+    """Per probe reading (in the order given): the NED variation (nT, NaN where not
+    covered), whether covered, the field's rate there (nT/s, NaN where not covered) and
+    whether disturbed; with the clock offset used and the run's field conditions."""
+
+    variation_nt: FloatArray  # (n, 3)
+    covered: BoolArray  # (n,)
+    rate_nt_per_s: FloatArray  # (n,)
+    disturbed: BoolArray  # (n,)
+    clock: ClockOffset
+    clock_source: str  # CLOCK_FROM_STATUS or CLOCK_FROM_FRAMES
+    origin_ned_nt: tuple[float, float, float]
+    conditions: FieldConditions
+
+
+def clock_of(frames: Sequence[ReferenceRow], status: Sequence[ReferenceStatusRow]
+             ) -> tuple[ClockOffset, str]:
+    """The clock offset to put frames on the host clock: the last status row that has one,
+    else the lower envelope of the frames' arrival minus stamp."""
+    for s in reversed(status):
+        if s.offset_s is not None and math.isfinite(s.offset_s):
+            lat = s.median_latency_s if s.median_latency_s is not None else math.nan
+            return ClockOffset(float(s.offset_s), float(lat), int(s.frames)), CLOCK_FROM_STATUS
+    if not frames:
+        raise ProceduresInputError("reference: no frames to estimate the clock offset from")
+    try:
+        c = estimate_clock_offset([f.utc_ms / 1000.0 for f in frames],
+                                  [f.host_time for f in frames])
+    except ValueError as exc:
+        raise ProceduresInputError(f"reference: {exc}") from None
+    return c, CLOCK_FROM_FRAMES
+
+
+def frames_on_host(frames: Sequence[ReferenceRow], clock: ClockOffset, setup: ReferenceSetup
+                   ) -> tuple[FloatArray, FloatArray]:
+    """(host times (k,), NED field (k, 3) nT) of the frames in time order; a frame whose
+    stamp repeats an earlier one (a resent frame) is dropped, non-finite ones too."""
+    t = np.array([clock.to_host(f.utc_ms / 1000.0) for f in frames], dtype=float)
+    f = np.array([f.field_nt for f in frames], dtype=float).reshape(-1, 3)
+    ok = np.isfinite(t) & np.all(np.isfinite(f), axis=1)
+    t, f = t[ok], f[ok]
+    order = np.argsort(t, kind="stable")
+    t, f = t[order], f[order]
+    keep = np.ones(t.size, dtype=bool)
+    keep[1:] = np.diff(t) > 0
+    ned = f[keep] @ setup.to_ned().T
+    return t[keep], np.asarray(ned, dtype=np.float64)
+
+
+def covered_mask(t_ref: FloatArray, t: FloatArray, max_gap_s: float) -> BoolArray:
+    """Whether each time lies within the frames' span, between frames at most `max_gap_s`
+    apart (a time exactly on a frame is covered)."""
+    if t_ref.size == 0:
+        return np.zeros(t.size, dtype=bool)
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    j = np.clip(np.searchsorted(t_ref, t, side="right") - 1, 0, max(t_ref.size - 2, 0))
+    if t_ref.size == 1:
+        return np.asarray(inside & (t == t_ref[0]))
+    gap = t_ref[j + 1] - t_ref[j]
+    on_frame = (t == t_ref[j]) | (t == t_ref[j + 1])
+    return np.asarray(inside & ((gap <= max_gap_s) | on_frame))
+
+
+def disturbed_spans(t: FloatArray, disturbed: BoolArray, rate: FloatArray
+                    ) -> tuple[DisturbedSpan, ...]:
+    """Runs of disturbed readings in time order (an undisturbed reading ends a run)."""
+    order = np.argsort(t, kind="stable")
+    spans: list[DisturbedSpan] = []
+    run: list[int] = []
+    for k in [*order.tolist(), -1]:
+        if k >= 0 and disturbed[k]:
+            run.append(k)
+            continue
+        if run:
+            spans.append(DisturbedSpan(float(t[run[0]]), float(t[run[-1]]), len(run),
+                                       float(np.max(rate[run]))))
+            run = []
+    return tuple(spans)
+
+
+def align(
+    reading_host_time: ArrayLike,
+    frames: Sequence[ReferenceRow],
+    status: Sequence[ReferenceStatusRow],
+    setup: ReferenceSetup,
+    gap_periods: float = GAP_PERIODS,
+) -> ReferenceAlignment:
+    """The reference's variation at each reading's host time and the run's field
+    conditions (module doc)."""
+    from calibration.disturbance import field_rates, flag_disturbed
+
+    tr = np.asarray(reading_host_time, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(tr)):
+        raise ProceduresInputError("reference: a reading's host time is not finite")
+    if not (math.isfinite(gap_periods) and gap_periods >= 1.0):
+        raise ProceduresInputError(
+            f"reference: gap_periods {gap_periods}: expected a number of frame periods >= 1")
+    clock, source = clock_of(frames, status)
+    t_ref, ned = frames_on_host(frames, clock, setup)
+    if t_ref.size < 2:
+        raise ProceduresInputError(
+            f"reference: {t_ref.size} usable frame(s); the variation needs two or more")
+    period = float(np.median(np.diff(t_ref)))
+    covered = covered_mask(t_ref, tr, gap_periods * period)
+    # The frames the readings span (all of them when no reading is covered).
+    if np.any(covered):
+        lo, hi = float(tr[covered].min()), float(tr[covered].max())
+        a = max(int(np.searchsorted(t_ref, lo, side="right")) - 1, 0)
+        b = min(int(np.searchsorted(t_ref, hi, side="left")), t_ref.size - 1)
+        span = slice(a, b + 1)
+    else:
+        span = slice(0, t_ref.size)
+    origin = np.median(ned[span], axis=0)
+    variation = np.full((tr.size, 3), np.nan)
+    for c in range(3):
+        variation[covered, c] = np.interp(tr[covered], t_ref, ned[:, c] - origin[c])
+    limit = setup.rate_limit_nt_per_s
+    rate = np.full(tr.size, np.nan)
+    disturbed = np.zeros(tr.size, dtype=bool)
+    if np.any(covered):
+        d = flag_disturbed(tr[covered], t_ref, ned, limit)
+        rate[covered] = d.rate_nt_s
+        disturbed[covered] = d.flagged
+    ts, fs = t_ref[span], ned[span]
+    rates = field_rates(ts, fs) if ts.size >= 2 else np.zeros(1)
+    total = np.linalg.norm(fs, axis=1)
+    rng = np.ptp(fs, axis=0)
+    conditions = FieldConditions(
+        n_frames=int(ts.size),
+        start_host_time=float(ts[0]),
+        end_host_time=float(ts[-1]),
+        range_ned_nt=(float(rng[0]), float(rng[1]), float(rng[2])),
+        total_range_nt=float(np.ptp(total)),
+        max_rate_nt_per_s=float(np.max(rates)),
+        rate_limit_nt_per_s=float(limit),
+        frame_period_s=period,
+        n_uncovered=int(np.count_nonzero(~covered)),
+        disturbed=disturbed_spans(tr, disturbed, rate),
+    )
+    return ReferenceAlignment(
+        variation_nt=variation, covered=covered, rate_nt_per_s=rate, disturbed=disturbed,
+        clock=clock, clock_source=source,
+        origin_ned_nt=(float(origin[0]), float(origin[1]), float(origin[2])),
+        conditions=conditions)
