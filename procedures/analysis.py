@@ -12,22 +12,31 @@ T_ref its procedure's [model] states, else chosen automatically) over the readin
 fit plateaus, verified with each held-out reading corrected at its own temperature, one
 row per (attitude, plateau), and decided plateau by plateau too
 (`FitSummary.plateaus`): the session passes only if every plateau's held-out readings do.
+
+The field the fit expects is a choice (procedures.field_choice, `field=`): by default the
+site field plus the variation a reference magnetometer saw when the session has its frames
+(procedures.reference_align over the session's fit and held-out readings together, so one
+origin and one clock serve both), else the constant site field as every older session.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from procedures import field_choice
 from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
-from procedures.fit_summary import Check, FitSummary, PlateauVerdict
+from procedures.fit_summary import Check, FieldUsed, FitSummary, PlateauVerdict
 from procedures.procedure import ModelSpec, parse_procedure
+from procedures.reference_align import ReferenceAlignment, align
+from procedures.reference_setup import ReferenceSetup
 from procedures.store import Store
+from procedures.store.rows import ReferenceRow, ReferenceStatusRow
 from procedures.version import software_version
 
 DEFAULT_FREE = ("dip", "alpha0")
@@ -69,6 +78,52 @@ def readings_and_plateaus(store: Store, session_id: int, role: str) -> tuple[Any
                        dtype=np.int64)
     return Readings.from_degrees(ang[:, 0], ang[:, 1], ang[:, 2], mag, acc, temp,
                                  attitude_id=ids), plateau
+
+
+def reading_times(store: Store, session_id: int, role: str) -> np.ndarray:
+    """Host times (s) of the readings `readings_for` returns, in the same order."""
+    return np.array([r.host_time for p, _, rs in store.acquisition(session_id)
+                     if p.role == role for r in rs], dtype=float)
+
+
+def reference_record(store: Store, session_id: int
+                     ) -> tuple[list[ReferenceRow], list[ReferenceStatusRow]]:
+    """A session's stored reference frames and line status rows (empty: none)."""
+    # TODO(refstore merge): call the Store methods directly once they are on this branch
+    samples = getattr(store, "reference_samples", None)
+    status = getattr(store, "reference_status", None)
+    if samples is None or status is None:
+        return [], []
+    return list(samples(session_id)), list(status(session_id))
+
+
+@dataclass(frozen=True)
+class SessionAlignment:
+    """The reference's alignment over a session's fit readings then its held-out ones
+    (`readings_for` order): `fit` and `verify` are each role's share."""
+
+    whole: ReferenceAlignment
+    n_fit: int
+
+    def part(self, role: str) -> ReferenceAlignment:
+        """The alignment of one role's readings (conditions: the whole run's)."""
+        sl = slice(0, self.n_fit) if role == "fit" else slice(self.n_fit, None)
+        w = self.whole
+        return replace(w, variation_nt=w.variation_nt[sl], covered=w.covered[sl],
+                       rate_nt_per_s=w.rate_nt_per_s[sl], disturbed=w.disturbed[sl])
+
+
+def session_alignment(store: Store, session_id: int, bench: Bench
+                      ) -> SessionAlignment | None:
+    """The reference's record aligned with the session's readings; None without frames."""
+    frames, status = reference_record(store, session_id)
+    if not frames:
+        return None
+    setup = bench.reference or ReferenceSetup(profile="(not stated)")
+    t_fit = reading_times(store, session_id, "fit")
+    t_ver = reading_times(store, session_id, "verify")
+    return SessionAlignment(align(np.concatenate([t_fit, t_ver]), frames, status, setup),
+                            t_fit.size)
 
 
 def reference_of(bench: Bench) -> Any:
@@ -134,9 +189,12 @@ def analyse(
     free: tuple[str, ...] | None = None,
     robust: str | None = None,
     reason: str = "run",
+    field: str | None = None,
+    field_block_s: float | None = None,
 ) -> FitReport:
     """Fit the stored raw data, verify on the held-out attitudes, store a new revision."""
-    return store_fit(store, prepare_fit(store, session_id, free, robust, reason))
+    return store_fit(store, prepare_fit(store, session_id, free, robust, reason, field,
+                                        field_block_s))
 
 
 def store_fit(store: Store, p: PendingFit) -> FitReport:
@@ -159,10 +217,13 @@ def prepare_fit(
     free: tuple[str, ...] | None = None,
     robust: str | None = None,
     reason: str = "run",
+    field: str | None = None,
+    field_block_s: float | None = None,
 ) -> PendingFit:
-    """Fit the stored raw data and verify on the held-out attitudes; nothing is stored."""
+    """Fit the stored raw data and verify on the held-out attitudes; nothing is stored.
+    `field` (procedures.field_choice.FIELD_CHOICES, None: its default for the session)
+    says which field the fit expects; `field_block_s` the block length of float-block."""
     from calibration import acceptance
-    from calibration.fit import fit
     from calibration.result import CalibrationResult
     from calibration.verify import verify
 
@@ -184,12 +245,30 @@ def prepare_fit(
                                "reference": ref.to_dict()}
     if model is not None:
         options.update({"degrees": model.degrees, "t_ref_c": model.t_ref_c})
+    field_used: FieldUsed | None = None
     if fit_r is not None:
+        aligned = session_alignment(store, session_id, bench)
+        choice, block_s = field_choice.check_choice(
+            field, field_block_s, session_id, aligned is not None, bool(plateau_rows))
+        if choice != field_choice.FIXED:  # old sessions' options unchanged
+            options["field"] = choice
+        if block_s is not None:
+            options["field_block_s"] = block_s
+        fp = field_choice.plan(choice, block_s, reading_times(store, session_id, "fit"),
+                               fit_p, None if aligned is None else aligned.part("fit"))
         spec = model or ModelSpec()
-        result = fit(fit_r, ref, free=options["free"], robust=robust,
-                     source=f"session {session_id}",
-                     degrees=None if model is None else spec.degrees, t_ref_c=spec.t_ref_c)
+        result = field_choice.fit_planned(
+            fp, fit_r, ref, free=options["free"], robust=robust,
+            source=f"session {session_id}",
+            degrees=None if model is None else spec.degrees, t_ref_c=spec.t_ref_c)
         result_json = result.to_json()
+        fm = result.field_model
+        field_used = FieldUsed(
+            choice=choice, source="site" if fm is None else fm.source,
+            floated=() if fm is None else fm.floated,
+            n_blocks=0 if fm is None else len(fm.blocks), block_s=block_s,
+            n_uncovered=fp.n_uncovered, n_disturbed=fp.n_disturbed,
+            clock_offset_s=None if aligned is None else aligned.whole.clock.offset_s)
     else:
         # the stored text itself, not a re-serialisation of it
         result_json, origin = _stored_calibration(store, info.unit_serial, session_id)
@@ -228,7 +307,7 @@ def prepare_fit(
             plateau_rows, verification, ver_r, fit_r, fit_p, bench, info.probe_model, tol)],
         **({"temperature_model": temperature_summary(result)} if plateau_rows else {}),
     })
-    summary = FitSummary.from_dict(stored)
+    summary = replace(FitSummary.from_dict(stored), field_used=field_used)
     ver_json = json.dumps(_clean(verification.to_dict()))
     return PendingFit(session_id, options, result_json, ver_json, passed, summary)
 

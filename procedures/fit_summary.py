@@ -78,11 +78,64 @@ class PlateauVerdict:
                    {str(q): Check.from_dict(c) for q, c in (d.get("checks") or {}).items()})
 
 
+@dataclass(frozen=True)
+class FieldUsed:
+    """Which field the fit expected (procedures.field_choice): the choice, what the
+    per-reading variation came from ("site" or "reference"), the quantities floated per
+    block and how many blocks, the block length (float-block), the fit readings the
+    reference did not cover (floated) and flagged as disturbed, and the clock offset of
+    the reference (host minus reference, s) when it had one."""
+
+    choice: str
+    source: str
+    floated: tuple[str, ...] = ()
+    n_blocks: int = 0
+    block_s: float | None = None
+    n_uncovered: int = 0
+    n_disturbed: int = 0
+    clock_offset_s: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored form."""
+        return {"choice": self.choice, "source": self.source, "floated": list(self.floated),
+                "n_blocks": self.n_blocks, "block_s": self.block_s,
+                "n_uncovered": self.n_uncovered, "n_disturbed": self.n_disturbed,
+                "clock_offset_s": self.clock_offset_s}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> FieldUsed:
+        """Inverse of to_dict."""
+        b, c = d.get("block_s"), d.get("clock_offset_s")
+        return cls(str(d["choice"]), str(d.get("source", "site")),
+                   tuple(str(q) for q in d.get("floated") or ()), int(d.get("n_blocks", 0)),
+                   None if b is None else float(b), int(d.get("n_uncovered", 0)),
+                   int(d.get("n_disturbed", 0)), None if c is None else float(c))
+
+    def line(self) -> str:
+        """One line: which field, and what was floated or flagged."""
+        head = {"reference": "site field + the reference magnetometer's variation",
+                "float-plateau": "floated per temperature plateau",
+                "float-block": f"floated per block of {_num(self.block_s, 0)} s",
+                "fixed": "the site field as stated (constant)"}.get(self.choice, self.choice)
+        out = f"field: {self.choice} ({head})"
+        if self.floated and self.n_blocks > 1:
+            out += f"; {' and '.join(q.replace('_', ' ') for q in self.floated)} floated " \
+                   f"in {self.n_blocks} blocks"
+        if self.n_uncovered:
+            out += (f"; {self.n_uncovered} reading(s) without reference frames, their field "
+                    "floated")
+        if self.clock_offset_s is not None:
+            out += f"; reference clock offset {self.clock_offset_s:+.3f} s"
+        if self.n_disturbed:
+            out += f"; {self.n_disturbed} fit reading(s) in a disturbed field"
+        return out
+
+
 #: the stored keys FitSummary reads; any other key of a stored summary is kept in `extra`
 _KEYS = ("passed", "verdict", "rule", "decision_rule", "decision_rule_text",
          "axis_accuracy_deg", "findings", "worst_finding", "reasons", "tolerance_model",
          "checks", "verified_on", "n_fit_attitudes", "n_verify_attitudes", "verification",
-         "alpha0_deg", "dip_deg", "raw_sha256", "plateaus")
+         "alpha0_deg", "dip_deg", "raw_sha256", "plateaus", "field")
 
 
 @dataclass(frozen=True)
@@ -110,6 +163,8 @@ class FitSummary:
     # per plateau of a thermal session, in procedure order; () for a room-temperature one
     plateaus: tuple[PlateauVerdict, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # keys written by other versions
+    #: which field the fit expected; None: a summary stored before the choice existed
+    field_used: FieldUsed | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The stored form (the keys of every stored session)."""
@@ -134,6 +189,7 @@ class FitSummary:
             "dip_deg": self.dip_deg,
             "raw_sha256": self.raw_sha256,
             **({"plateaus": [p.to_dict() for p in self.plateaus]} if self.plateaus else {}),
+            **({"field": self.field_used.to_dict()} if self.field_used is not None else {}),
         }
 
     @classmethod
@@ -161,6 +217,7 @@ class FitSummary:
             raw_sha256=d.get("raw_sha256"),
             plateaus=tuple(PlateauVerdict.from_dict(p) for p in d.get("plateaus") or ()),
             extra={k: v for k, v in d.items() if k not in _KEYS},
+            field_used=FieldUsed.from_dict(d["field"]) if d.get("field") else None,
         )
 
     # -- how a person reads it (the CLI prints these lines, the GUI shows them) ------------
@@ -193,6 +250,8 @@ class FitSummary:
             out.append(f"azimuth RMS after correction {_num(after.get('rms'), 4)} deg; "
                        f"alpha0 {_num(self.alpha0_deg, 3)} deg, "
                        f"dip {_num(self.dip_deg, 3)} deg")
+        if self.field_used is not None and self.field_used.choice != "fixed":
+            out.append(self.field_used.line())
         return out + [p.line() for p in self.plateaus]
 
 

@@ -41,12 +41,14 @@ def _open(db: str | Path) -> None:
     _worker_store = open_store(db, create=False)
 
 
-def _prepare(sid: int, free: tuple[str, ...] | None, robust: str | None
+def _prepare(sid: int, free: tuple[str, ...] | None, robust: str | None,
+             field: str | None = None, field_block_s: float | None = None
              ) -> PendingFit | None:
     assert _worker_store is not None  # set by the pool's initializer
     if verifies_another_calibration(_worker_store, sid):
         return None  # analysed by the storing process at its turn
-    return prepare_fit(_worker_store, sid, free, robust, reason="reanalyze")
+    return prepare_fit(_worker_store, sid, free, robust, reason="reanalyze", field=field,
+                       field_block_s=field_block_s)
 
 
 def _previous(store: Store, sid: int) -> FitReport | None:
@@ -59,15 +61,21 @@ def _previous(store: Store, sid: int) -> FitReport | None:
 
 
 def reanalyze_many(store: Store, db: str | Path, session_ids: Sequence[int], jobs: int,
-                   free: tuple[str, ...] | None = None, robust: str | None = None
+                   free: tuple[str, ...] | None = None, robust: str | None = None,
+                   field: str | None = None, field_block_s: float | None = None
                    ) -> Iterator[tuple[FitReport, FitReport | None]]:
     """Refit each session (new revision, previous or None), in the order given, stored
     through `store` (the store `db` names); with `jobs` > 1 the fits are computed in that
-    many processes. An error stops the pass at its session, the earlier ones stored."""
+    many processes. An error stops the pass at its session, the earlier ones stored.
+    `field`, `field_block_s`: procedures.analysis.prepare_fit's field choice."""
+    def serial(sid: int) -> FitReport:
+        return analyse(store, sid, free=free, robust=robust, reason="reanalyze", field=field,
+                       field_block_s=field_block_s)
+
     if jobs <= 1 or len(session_ids) <= 1:
         for sid in session_ids:
             prev = _previous(store, sid)
-            yield analyse(store, sid, free=free, robust=robust, reason="reanalyze"), prev
+            yield serial(sid), prev
         return
     # spawn, not fork: a forked child would share (and at its exit close) this process's
     # database connection.
@@ -75,13 +83,13 @@ def reanalyze_many(store: Store, db: str | Path, session_ids: Sequence[int], job
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_open,
                              initargs=(db,)) as pool:
         chunk = max(1, min(32, len(session_ids) // (4 * jobs)))
-        pending = pool.map(_prepare, session_ids, [free] * len(session_ids),
-                           [robust] * len(session_ids), chunksize=chunk)
+        n = len(session_ids)
+        pending = pool.map(_prepare, session_ids, [free] * n, [robust] * n, [field] * n,
+                           [field_block_s] * n, chunksize=chunk)
         try:
             for sid, p in zip(session_ids, pending, strict=True):
                 prev = _previous(store, sid)
-                new = (analyse(store, sid, free=free, robust=robust, reason="reanalyze")
-                       if p is None else store_fit(store, p))
+                new = serial(sid) if p is None else store_fit(store, p)
                 yield new, prev
         except BaseException:
             pool.shutdown(wait=True, cancel_futures=True)

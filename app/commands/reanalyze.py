@@ -8,6 +8,7 @@ from typing import Any
 from app.commands._store_args import add_db, print_fit
 from calibration.fit import FREE_CHOICES, ROBUST_CHOICES
 from procedures.analysis import DEFAULT_FREE, DEFAULT_ROBUST
+from procedures.field_choice import BLOCK_S_MAX, BLOCK_S_MIN, DEFAULT_BLOCK_S, FIELD_CHOICES
 from procedures.fit_summary import FitSummary, verdict_word
 
 
@@ -28,6 +29,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--robust", nargs="?", const=DEFAULT_ROBUST, default=None,
                    choices=ROBUST_CHOICES,
                    help=f"robust loss ({DEFAULT_ROBUST} when given without a value)")
+    p.add_argument("--field", default=None, choices=FIELD_CHOICES,
+                   help="which field the fit expects: the site field plus the reference "
+                   "magnetometer's variation (reference), total field and dip floated per "
+                   "temperature plateau (float-plateau) or per block of run time "
+                   "(float-block), or the bench's field as stated (fixed); default: "
+                   "reference when the session has reference frames, else fixed")
+    p.add_argument("--field-block-s", type=float, default=None, metavar="S",
+                   help=f"block length of --field float-block, {BLOCK_S_MIN:g} to "
+                   f"{BLOCK_S_MAX:g} s (default {DEFAULT_BLOCK_S:g})")
     p.add_argument("--jobs", type=_jobs, default=None, metavar="N",
                    help="processes computing the fits of --all (default: one per core); the "
                    "revisions are stored in session order whatever N")
@@ -87,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     jobs = default_jobs() if args.jobs is None else args.jobs
     worst = 0
     for new, prev in reanalyze_many(store, db, targets, jobs, free=_free(args.free),
-                                    robust=args.robust):
+                                    robust=args.robust, field=args.field,
+                                    field_block_s=args.field_block_s):
         sid = new.session_id
         print_fit(sid, new.revision, new.summary)
         if prev is not None:
