@@ -19,10 +19,17 @@ from typing import Any
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
-from procedures.analysis import readings_for, reference_of, software_version
+from procedures.analysis import (
+    SessionAlignment,
+    readings_for,
+    reference_of,
+    session_alignment,
+    software_version,
+)
 from procedures.bench import Bench
-from procedures.fit_summary import FitSummary, PlateauVerdict
+from procedures.fit_summary import FieldUsed, FitSummary, PlateauVerdict
 from procedures.outputs import check_output, same_file, store_files, write_atomic
+from procedures.reference_align import ORIGIN_TEXT
 from procedures.store import FitRevision, PlanEntry, SessionInfo, Store
 from procedures.store.select import is_url, open_store
 from reports import (
@@ -67,6 +74,11 @@ class SessionRecord:
     raw_digest: str
     raw_format: str
     attitude_digests: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: the reference magnetometer's record aligned with the readings (None: no frames),
+    #: what it said it was (its stored `reference` event) and its profile as stored
+    alignment: SessionAlignment | None = None
+    reference_event: dict[str, Any] | None = None
+    reference_profile: str = ""
 
 
 def _iso(t: float) -> str:
@@ -171,6 +183,8 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     end_candidates = [e[0] for e in events] + [
         r.host_time for _p, _d, rows in store.acquisition(sid) for r in rows[-1:]
     ]
+    alignment = session_alignment(store, sid, bench)
+    ref_events = [e[3] for e in events if e[1] == "reference"]
     return SessionRecord(
         info=info,
         bench=bench,
@@ -188,7 +202,23 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
         raw_digest=raw,
         raw_format=lines[0] if lines else "",
         attitude_digests=attitude_digests(lines),
+        alignment=alignment,
+        reference_event=ref_events[0] if ref_events else None,
+        reference_profile=_reference_profile(store, sid, bench) if alignment else "",
     )
+
+
+#: the session-file kind the run stores the reference magnetometer's profile under
+REFERENCE_PROFILE_KIND = "refmag-profile"
+
+
+def _reference_profile(store: Store, sid: int, bench: Bench) -> str:
+    """The reference's profile as the certificate names it: the stored file (its source
+    and SHA-256), else the name the bench file gives."""
+    for f in store.session_files(sid):
+        if f.kind == REFERENCE_PROFILE_KIND:
+            return f"{f.source} (SHA-256 {f.sha256})"
+    return bench.reference.profile if bench.reference is not None else "(not stated)"
 
 
 # ------------------------------------------------------------------ building the inputs
@@ -305,13 +335,14 @@ def certificate_inputs(
     issued: str,
     replaces: Iterable[str] = (),
     source: str = "certificate metadata",
-    schema_version: int = content.SCHEMA_VERSION,
+    schema_version: int | None = None,
 ) -> content.CertificateInputs:
     """Everything the certificate is built from; `schema_version` 1 as the code before
     certificate-v2 built it (a model over temperature applied as its T_ref constants), so
-    `check` compares a v1 file with what it was issued as."""
+    `check` compares a v1 file with what it was issued as; below 3 without the
+    field_variation section; None: what a new certificate holds."""
     res = rec.result
-    at_temperature = schema_version >= 2
+    at_temperature = schema_version is None or schema_version >= 2
     # v1 applied a model over temperature as its T_ref constants: the result without it
     verification = rec.verification if at_temperature else verify(
         rec.verify_readings or rec.fit_readings, replace(res, temperature=None),
@@ -338,6 +369,80 @@ def certificate_inputs(
         source=source,
         verified_on=rec.verified_on,
         temperature=assemble.thermal_input(res, plateau_decisions(rec.fit)),
+        field_variation=(field_variation_input(rec) if schema_version is None
+                         or schema_version >= content.FIELD_VARIATION_VERSION else None),
+    )
+
+
+#: the field choice in a certificate's words (procedures.field_choice.FIELD_CHOICES)
+FIELD_CHOICE_TEXTS = {
+    "reference": "site field plus the variation the reference magnetometer saw at each "
+                 "reading (time-aligned, linearly interpolated)",
+    "float-plateau": "total field and dip floated per temperature plateau",
+    "float-block": "total field and dip floated per block of run time",
+    "fixed": "the site field as stated, constant over the run",
+}
+
+
+def field_variation_input(rec: SessionRecord) -> content.FieldVariationInput | None:
+    """The certificate's field_variation section of a session with reference frames
+    (None without): who the reference is, which field the fit used, the field during
+    the run, the disturbed readings and the held-out verification without them."""
+    from calibration.disturbance import Disturbance, verify_undisturbed
+    from calibration.errors import CalibrationInputError
+
+    al = rec.alignment
+    if al is None:
+        return None
+    ev = rec.reference_event or {}
+    summary = FitSummary.from_dict(rec.fit.summary)
+    used = summary.field_used or FieldUsed("fixed", "site")
+    fm = rec.result.field_model
+    c = al.whole.conditions
+    ver_role = "verify" if rec.verify_readings is not None else "fit"
+    ver_r = rec.verify_readings or rec.fit_readings
+    part = al.part(ver_role)
+    n_dist = int(part.disturbed.sum())
+    checks: list[content.AttitudeCheck] | None = None
+    if n_dist == 0:
+        note = "no verification reading was taken in a disturbed field"
+    else:
+        try:
+            d = Disturbance(part.rate_nt_per_s, part.disturbed, c.rate_limit_nt_per_s)
+            v = verify_undisturbed(ver_r, rec.result, d, reference_of(rec.bench))
+            checks = assemble.attitude_checks(v, ver_r.subset(~part.disturbed))
+            note = (f"recomputed without the {n_dist} verification reading(s) taken in a "
+                    "disturbed field")
+        except CalibrationInputError as exc:
+            note = f"not recomputed: {exc}"
+    text = FIELD_CHOICE_TEXTS.get(used.choice, used.choice)
+    if used.n_uncovered:
+        text += (f"; {used.n_uncovered} fit reading(s) outside the reference's record had "
+                 "their field floated")
+    return content.FieldVariationInput(
+        model=str(ev.get("model") or "(not identified)"),
+        serial=str(ev.get("serial") or ""),
+        firmware=str(ev.get("firmware") or ""),
+        profile=rec.reference_profile,
+        axes=list(ev.get("axes") or (rec.bench.reference.axes if rec.bench.reference
+                                     else ("north", "east", "down"))),
+        choice=used.choice, choice_text=text,
+        floated=list(fm.floated) if fm is not None else [],
+        n_blocks=len(fm.blocks) if fm is not None else 0,
+        origin=ORIGIN_TEXT,
+        clock_offset_s=al.whole.clock.offset_s,
+        clock_source=al.whole.clock_source,
+        frame_period_s=c.frame_period_s,
+        n_frames=c.n_frames, start=_iso(c.start_host_time), end=_iso(c.end_host_time),
+        n_uncovered=c.n_uncovered,
+        range_ned_nt=list(c.range_ned_nt), total_range_nt=c.total_range_nt,
+        max_rate_nt_per_s=c.max_rate_nt_per_s, rate_limit_nt_per_s=c.rate_limit_nt_per_s,
+        disturbed=[content.DisturbedSpanInput(_iso(s.start_host_time), _iso(s.end_host_time),
+                                              s.n_readings, s.max_rate_nt_per_s)
+                   for s in c.disturbed],
+        n_disturbed_verify=n_dist,
+        undisturbed_checks=checks,
+        undisturbed_note=note,
     )
 
 

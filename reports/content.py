@@ -1,5 +1,6 @@
-"""The certificate's content as plain, versioned data (``certificate-v2``; v1 rebuilt for
-the certificates issued before the temperature model).
+"""The certificate's content as plain, versioned data (``certificate-v2``; ``-v3`` when the
+run had a reference magnetometer: the ``field_variation`` section; v1 rebuilt for the
+certificates issued before the temperature model).
 
 Built once from plain inputs (fit result, verification, session metadata); every number
 is rounded here through :mod:`reports.numbers`, so the JSON, the PDF and the firmware
@@ -20,9 +21,13 @@ from reports.errors import ReportInputError
 #: the schema id of each certificate version this code writes or rebuilds (verify rebuilds
 #: a certificate in the version it states, so an old file still compares field by field).
 SCHEMA_IDS = {1: "https://magbench.example/schema/certificate-v1.json",
-              2: "https://magbench.example/schema/certificate-v2.json"}
+              2: "https://magbench.example/schema/certificate-v2.json",
+              3: "https://magbench.example/schema/certificate-v3.json"}
 SCHEMA_VERSION = 2  # 2: the "temperature" section (null at room temperature)
 SCHEMA_ID = SCHEMA_IDS[SCHEMA_VERSION]
+#: 3: v2 and the "field_variation" section, written only for a run with a reference
+#: magnetometer (a run without one is certified in v2, as before)
+FIELD_VARIATION_VERSION = 3
 #: the verdict word of a plateau whose stored fit made no decision
 NOT_VERIFIED = "NOT VERIFIED"
 #: how a thermal certificate's verdict combines the plateaus (the certificate states it)
@@ -191,6 +196,56 @@ class ThermalInput:
 
 
 @dataclass(frozen=True)
+class DisturbedSpanInput:
+    """Readings taken one after the other while the field changed faster than the limit:
+    ISO times of the first and last, how many, the largest rate (nT/s)."""
+
+    start: str
+    end: str
+    n_readings: int
+    max_rate_nt_per_s: float
+
+
+@dataclass(frozen=True)
+class FieldVariationInput:
+    """The reference magnetometer of a run and the field it saw (certificate-v3).
+
+    Who the reference is (from the run's stored identification and its profile), which
+    field the fit expected (``choice`` of procedures.field_choice and its words), the
+    clock offset found (host minus reference, s), the record's span, the range of each
+    NED component and of the total field (nT) and the largest rate (nT/s) over the run,
+    the disturbed spans, and the verification recomputed without the disturbed held-out
+    readings (``undisturbed_checks``; None when none was disturbed or none is left, then
+    ``undisturbed_note`` says which)."""
+
+    model: str
+    serial: str
+    firmware: str
+    profile: str
+    axes: Sequence[str]
+    choice: str
+    choice_text: str
+    floated: Sequence[str]
+    n_blocks: int
+    origin: str
+    clock_offset_s: float
+    clock_source: str
+    frame_period_s: float
+    n_frames: int
+    start: str
+    end: str
+    n_uncovered: int
+    range_ned_nt: Sequence[float]
+    total_range_nt: float
+    max_rate_nt_per_s: float
+    rate_limit_nt_per_s: float
+    disturbed: Sequence[DisturbedSpanInput]
+    n_disturbed_verify: int
+    undisturbed_checks: Sequence[AttitudeCheck] | None
+    undisturbed_note: str
+
+
+@dataclass(frozen=True)
 class CertificateInputs:
     """Everything a certificate is made of, as plain data the app gathers from the store."""
 
@@ -210,6 +265,13 @@ class CertificateInputs:
     source: str = "session metadata"
     verified_on: str = "held-out verification attitudes"
     temperature: ThermalInput | None = None
+    #: the reference magnetometer and the field it saw; None: a run without one
+    field_variation: FieldVariationInput | None = None
+
+
+def version_for(inp: CertificateInputs) -> int:
+    """The schema version a new certificate of these inputs is written in."""
+    return FIELD_VARIATION_VERSION if inp.field_variation is not None else SCHEMA_VERSION
 
 
 # (dotted field, expected type, what it should hold) for every metadata field a
@@ -407,12 +469,15 @@ def _num(x: Any, digits: int = 6) -> float | None:
     return None if x is None else numbers.significant(float(x), digits)
 
 
-def build(inp: CertificateInputs, schema_version: int = SCHEMA_VERSION) -> dict[str, Any]:
+def build(inp: CertificateInputs, schema_version: int | None = None) -> dict[str, Any]:
     """The certificate content dict (JSON types only), without its content digest.
 
-    ``schema_version`` 1 rebuilds a certificate as the code before the temperature model
-    made it (no temperature section, the verdict of the attitudes alone), so that `verify`
-    compares an old file with what it was issued as."""
+    ``schema_version`` None: the version the inputs need (`version_for`). 1 rebuilds a
+    certificate as the code before the temperature model made it (no temperature section,
+    the verdict of the attitudes alone), so that `verify` compares an old file with what
+    it was issued as; below 3 there is no field_variation section."""
+    if schema_version is None:
+        schema_version = version_for(inp)
     if schema_version not in SCHEMA_IDS:
         raise ReportInputError(f"{inp.source}: unknown certificate schema version "
                                f"{schema_version!r} (this magbench reads "
@@ -489,7 +554,58 @@ def build(inp: CertificateInputs, schema_version: int = SCHEMA_VERSION) -> dict[
         at = [k for k, _ in items].index("fit")
         temperature = None if inp.temperature is None else _temperature(inp.temperature)
         out = dict([*items[:at], ("temperature", temperature), *items[at:]])
+    if schema_version >= FIELD_VARIATION_VERSION and inp.field_variation is not None:
+        # after the verification it qualifies
+        items = list(out.items())
+        at = [k for k, _ in items].index("revisions")
+        section = _field_variation(inp.field_variation, inp)
+        out = dict([*items[:at], ("field_variation", section), *items[at:]])
     return out
+
+
+def _nt(x: float) -> float:
+    """A field (variation) in nT as the certificate shows it (0.1 nT)."""
+    return numbers.error(x, "nT")
+
+
+def _field_variation(fv: FieldVariationInput, inp: CertificateInputs) -> dict[str, Any]:
+    from dataclasses import replace
+
+    undisturbed: dict[str, Any] | None = None
+    if fv.undisturbed_checks is not None:
+        v = _verification(replace(inp, checks=fv.undisturbed_checks, temperature=None),
+                          with_plateaus=False)
+        undisturbed = {"n_attitudes": len(v["attitudes"]), "summary": v["summary"],
+                       "verdict": v["verdict"], "reasons": v["reasons"]}
+    return {
+        "reference_magnetometer": {
+            "model": fv.model, "serial": fv.serial, "firmware": fv.firmware,
+            "profile": fv.profile, "axes": [str(a) for a in fv.axes],
+        },
+        "field_model": {
+            "choice": fv.choice, "text": fv.choice_text,
+            "floated": [str(q) for q in fv.floated], "n_blocks": int(fv.n_blocks),
+            "origin": fv.origin,
+        },
+        "clock": {"offset_s": numbers.exact(round(float(fv.clock_offset_s), 3)),
+                  "source": fv.clock_source,
+                  "frame_period_s": numbers.significant(float(fv.frame_period_s), 3)},
+        "record": {"n_frames": int(fv.n_frames), "start": fv.start, "end": fv.end,
+                   "n_readings_uncovered": int(fv.n_uncovered)},
+        "range_nt": {"north": _nt(fv.range_ned_nt[0]), "east": _nt(fv.range_ned_nt[1]),
+                     "down": _nt(fv.range_ned_nt[2]), "total": _nt(fv.total_range_nt)},
+        "max_rate_nt_per_s": numbers.significant(float(fv.max_rate_nt_per_s), 3),
+        "rate_limit_nt_per_s": numbers.significant(float(fv.rate_limit_nt_per_s), 6),
+        "disturbed": {
+            "n_readings": sum(int(d.n_readings) for d in fv.disturbed),
+            "n_verification_readings": int(fv.n_disturbed_verify),
+            "spans": [{"start": d.start, "end": d.end, "n_readings": int(d.n_readings),
+                       "max_rate_nt_per_s": numbers.significant(float(d.max_rate_nt_per_s), 3)}
+                      for d in fv.disturbed],
+        },
+        "undisturbed_verification": undisturbed,
+        "undisturbed_note": fv.undisturbed_note,
+    }
 
 
 def _temp(x: float) -> float:

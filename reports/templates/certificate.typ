@@ -1,5 +1,6 @@
-// magbench calibration certificate, template for certificate-v2 (and v1: a certificate
-// without a "temperature" section, or with it null, has no temperature pages).
+// magbench calibration certificate, template for certificate-v3 and v2 (and v1: a
+// certificate without a "temperature" section, or with it null, has no temperature pages;
+// one without a "field_variation" section (v1, v2) no reference magnetometer lines).
 //
 // A lab restyles its certificate by copying this file and pointing its bench file at the
 // copy ([certificate] template = "..."). The data arrive as `sys.inputs.cert`: the
@@ -11,6 +12,7 @@
 #let V = C.verification
 #let R = C.results
 #let TM = C.at("temperature", default: none)
+#let FV = C.at("field_variation", default: none)
 #let dash = "—"
 #let s(x) = if x == none { dash } else { x }
 #let f(x) = if x == none { none } else { float(x) }
@@ -251,6 +253,11 @@
   ([Probe temperature], [#s(C.conditions.temperature_c.min) °C to #s(C.conditions.temperature_c.max) °C (probe's own sensor, during the run)]),
   ([Local field], [T = #C.conditions.local_field.total_nt nT, dip = #C.conditions.local_field.dip_deg° \ #C.conditions.local_field.method]),
   ([Local gravity], [#C.conditions.gravity_m_s2 m/s²]),
+  ..if FV != none {(
+    ([Field variation], [range during the run (reference magnetometer, #FV.record.n_frames frames, #FV.record.start to #FV.record.end): north #FV.range_nt.north nT, east #FV.range_nt.east nT, down #FV.range_nt.down nT, total field #FV.range_nt.total nT; largest rate #FV.max_rate_nt_per_s nT/s (limit #FV.rate_limit_nt_per_s nT/s)]),
+    ([Clock offset], [reference clock to host clock: #FV.clock.offset_s s (estimated from #if FV.clock.source == "status" [the recorder's line status] else [the stored frames' arrival times]; frame period #FV.clock.frame_period_s s)]),
+    ([Disturbed readings], [#FV.disturbed.n_readings reading(s) taken while the field changed faster than #FV.rate_limit_nt_per_s nT/s#if FV.disturbed.n_readings != "0" [ (section Field disturbances)]]),
+  )} else { () },
 )
 
 = References and traceability
@@ -262,6 +269,13 @@
     ([Turntable], [#tt.model#if "serial" in tt [, s/n #tt.serial]; axis accuracy ±#tt.axis_accuracy_deg°#if "calibration" in tt [ \ #tt.calibration]]),
     ([Field reference], [#fr.description#if "calibration" in fr [ \ #fr.calibration]]),
     ([Geomagnetic model], [#gm.name version #gm.version#if gm.total_nt != none [: T = #gm.total_nt nT, dip = #s(gm.dip_deg)°]#if gm.latitude_deg != none [ at #gm.latitude_deg° N, #gm.longitude_deg° E]#if "date" in gm [, #gm.date] (used as a check of the local field, not as the north reference)]),
+    ..if FV != none {
+      let rm = FV.reference_magnetometer
+      (
+        ([Reference magnetometer], [#rm.model#if rm.serial != "" [, s/n #rm.serial]#if rm.firmware != "" [, firmware #rm.firmware]; axes x, y, z toward #rm.axes.join(", ") \ profile #rm.profile]),
+        ([Field model], [#FV.field_model.choice: #FV.field_model.text#if FV.field_model.floated.len() > 0 [; #FV.field_model.floated.join(" and ") floated in #FV.field_model.n_blocks blocks]; variation measured from the #FV.field_model.origin]),
+      )
+    } else { () },
   )
 }
 
@@ -481,6 +495,36 @@
               xs: alone.map(p => float(p.mean_c)), ys: alone.map(p => float(p.alone.at(k).at(i).value))),
           ))
       }))
+  }
+}
+
+// ---------------------------------------------------------------- field disturbances
+#if FV != none and FV.disturbed.n_readings != "0" {
+  [= Field disturbances (readings taken while the field changed faster than #FV.rate_limit_nt_per_s nT/s)]
+  table(columns: (auto, 1fr, 1fr, auto, auto), align: (right, left, left, right, right),
+    hdr[no.][from][to][readings][largest rate / nT/s],
+    ..FV.disturbed.spans.enumerate().map(((i, d)) => (
+      str(i + 1), d.start, d.end, d.n_readings, d.max_rate_nt_per_s,
+    )).flatten(),
+  )
+  let U = FV.undisturbed_verification
+  [Verification without the disturbed readings: #FV.undisturbed_note.]
+  if U != none {
+    let S = V.summary
+    let S2 = U.summary
+    let rows = (
+      ("azimuth", [azimuth error / °]), ("zenith", [zenith-angle error / °]),
+      ("toolface", [toolface error / °]), ("total_field", [total-field error / nT]),
+      ("dip", [dip error / °]),
+    )
+    table(columns: (auto, 1fr, 1fr, 1fr, 1fr), align: (left, right, right, right, right),
+      hdr[after correction][all: RMS][all: max][undisturbed: RMS][undisturbed: max],
+      ..rows.map(((k, label)) => (
+        label, s(S.after.at(k).rms), s(S.after.at(k).max),
+        s(S2.after.at(k).rms), s(S2.after.at(k).max),
+      )).flatten(),
+    )
+    [Undisturbed verification over #U.n_attitudes attitudes: *#U.verdict* (a check beside the certified verdict, which stands).]
   }
 }
 
