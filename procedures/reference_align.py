@@ -8,10 +8,16 @@ clock), the line's status rows (the clock offset the recorder found) and the ben
   last status row's offset (the one over the most frames), else one estimated here from
   the frames' own arrival times (`drivers.clock_offset`);
 - its field is rotated to north-east-down (`ReferenceSetup.to_ned`);
-- the *variation* is that field minus its ORIGIN, the component-wise median over the frames
-  the readings span: a constant belongs to the site field (the bench file states it), and
-  a median is not moved by a disturbance at the run's first frame, which a first-frame
-  origin would carry into every reading;
+- the *variation* is that field minus its ORIGIN, its value at the first covered reading
+  from a straight line through the frames of the first `ORIGIN_WINDOW_S` seconds (from
+  the frame before that reading): the bench file's site field is taken to hold at the
+  start of the run.
+  The origin is not a free convention: a constant left in the variation is a change of
+  the expected field the fit cannot absorb (an east part turns the field's declination and
+  so every azimuth; a median over the whole run put 0.28 deg of azimuth bias into a
+  200 nT storm run where the start gave 0.005 deg). A line over a few seconds keeps one
+  noisy frame out of it, and a ramp does not shift it (the live plot's variation, since
+  the segment's first frame, is the same convention);
 - at each probe reading's host time the variation is LINEARLY INTERPOLATED between the two
   frames around it. A reading between two frames further apart than `GAP_PERIODS` frame
   periods (a lost line, a reconnect), or outside the frames' span, is not covered: NaN,
@@ -46,8 +52,12 @@ GAP_PERIODS = 5.0
 #: where the clock offset came from
 CLOCK_FROM_STATUS = "status"
 CLOCK_FROM_FRAMES = "frames"
-#: what the variation is measured from (stated with the result and on the certificate)
-ORIGIN_TEXT = "median over the reference frames the readings span"
+#: the variation's origin: the median of the frames in this many seconds from the start
+ORIGIN_WINDOW_S = 5.0
+#: what the variation is measured from (stated on the certificate)
+ORIGIN_TEXT = (f"field at the first reading (a line through the reference frames of the "
+               f"first {ORIGIN_WINDOW_S:g} s; the bench's stated field is taken to hold at "
+               "the run's start)")
 
 
 @dataclass(frozen=True)
@@ -162,6 +172,19 @@ def disturbed_spans(t: FloatArray, disturbed: BoolArray, rate: FloatArray
     return tuple(spans)
 
 
+def origin_at(t_ref: FloatArray, ned: FloatArray, t0: float) -> FloatArray:
+    """The field at `t0` (s) from the least-squares line through the frames of the first
+    `ORIGIN_WINDOW_S` seconds from the first frame: a slope (a storm's ramp) does not move
+    it the way a window's mean would, and the frames' noise averages out."""
+    sel = t_ref <= t_ref[0] + ORIGIN_WINDOW_S
+    if np.count_nonzero(sel) < 3:
+        return np.asarray(ned[0], dtype=np.float64)
+    dt = t_ref[sel] - t0
+    A = np.stack([np.ones(dt.size), dt], axis=1)
+    coef, *_ = np.linalg.lstsq(A, ned[sel], rcond=None)
+    return np.asarray(coef[0], dtype=np.float64)
+
+
 def align(
     reading_host_time: ArrayLike,
     frames: Sequence[ReferenceRow],
@@ -194,7 +217,8 @@ def align(
         span = slice(a, b + 1)
     else:
         span = slice(0, t_ref.size)
-    origin = np.median(ned[span], axis=0)
+    origin = origin_at(t_ref[span], ned[span],
+                       float(tr[covered].min()) if np.any(covered) else float(t_ref[0]))
     variation = np.full((tr.size, 3), np.nan)
     for c in range(3):
         variation[covered, c] = np.interp(tr[covered], t_ref, ned[:, c] - origin[c])

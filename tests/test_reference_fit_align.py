@@ -129,3 +129,19 @@ def test_interpolation_stays_between_the_frames_around_it(offset, rate, axes, se
         hi = np.maximum(ned[j], ned[j + 1]) + 0.05
         assert np.all((lo <= v[k]) & (v[k] <= hi))
     assert math.isfinite(al.conditions.total_range_nt)
+
+
+def test_the_variation_is_zero_at_the_first_reading_even_on_a_ramp():
+    # the bench's field holds at the run's start: a constant left in the variation would
+    # turn every azimuth (a median over the run gave 0.28 deg in a 200 nT storm)
+    setup = ReferenceSetup("refmag")
+    host = HOST0 + np.arange(-2.0, 200.0, 0.5)
+    stamps = host - 1.5  # the reference's clock is 1.5 s behind the host's
+    rng = np.random.default_rng(4)
+    ned = SITE_NED + np.clip(host - HOST0, 0.0, None)[:, None] * np.array([0.5, -0.4, 0.1])
+    ned = ned + rng.normal(0.0, 0.1, ned.shape)
+    frames = frames_of(stamps, ned, 1.5, setup, np.zeros(stamps.size))
+    t = HOST0 + np.arange(0.0, 190.0, 1.0)
+    al = align(t, frames, [], setup)
+    assert np.abs(al.variation_nt[0]).max() < 0.5
+    assert al.variation_nt[-1] == pytest.approx([0.5 * 189, -0.4 * 189, 0.1 * 189], abs=0.5)
