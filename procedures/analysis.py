@@ -89,12 +89,7 @@ def reading_times(store: Store, session_id: int, role: str) -> np.ndarray:
 def reference_record(store: Store, session_id: int
                      ) -> tuple[list[ReferenceRow], list[ReferenceStatusRow]]:
     """A session's stored reference frames and line status rows (empty: none)."""
-    # TODO(refstore merge): call the Store methods directly once they are on this branch
-    samples = getattr(store, "reference_samples", None)
-    status = getattr(store, "reference_status", None)
-    if samples is None or status is None:
-        return [], []
-    return list(samples(session_id)), list(status(session_id))
+    return store.reference_samples(session_id), store.reference_status(session_id)
 
 
 @dataclass(frozen=True)
