@@ -303,3 +303,20 @@ def _blocks(
             )
         )
     return tuple(out)
+
+
+def in_site_field(readings: Readings, result: CalibrationResult) -> Readings:
+    """The readings as the probe would have given them in the site field: the raw
+    magnetometer minus ``K C w`` (``w`` their `field_variation_nt`, ``K`` the fitted
+    magnetometer at each reading's temperature, ``C`` the case attitude with the fitted
+    alpha0), the correction the fit itself applies. Verifying a calibration on held-out
+    readings taken in a varying field needs it: their errors against the constant site
+    field would otherwise hold the variation (a 200 nT storm turns azimuths by tenths of a
+    degree). Unchanged without a variation."""
+    w = readings.field_variation_nt
+    if w is None:
+        return readings
+    base = replace(readings, field_variation_nt=None)
+    v3 = np.einsum("nij,nj->ni", _case_dcm(result, base), np.asarray(w, dtype=float))
+    corr = np.einsum("nij,nj->ni", _mag_k(result, base), v3)
+    return replace(base, mag=base.mag - corr)

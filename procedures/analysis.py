@@ -121,6 +121,23 @@ def session_alignment(store: Store, session_id: int, bench: Bench
                             t_fit.size)
 
 
+def in_site_field(readings: Any, role: str, aligned: SessionAlignment | None,
+                  result: Any) -> Any:
+    """A role's readings as the probe would have given them in the site field when its
+    calibration was fitted with the reference's variation (calibration.field_variation.
+    in_site_field; readings the reference did not cover are left as taken), so the
+    held-out errors and the fit residuals against the site field hold no variation;
+    unchanged otherwise."""
+    from calibration.field_variation import in_site_field as remove_variation
+
+    fm = getattr(result, "field_model", None)
+    if aligned is None or fm is None or fm.source != "reference":
+        return readings
+    part = aligned.part(role)
+    w = np.where(part.covered[:, None], part.variation_nt, 0.0)
+    return remove_variation(replace(readings, field_variation_nt=w), result)
+
+
 def reference_of(bench: Bench) -> Any:
     """The calibration FieldReference of a bench."""
     from calibration.reference import FieldReference
@@ -241,6 +258,7 @@ def prepare_fit(
     if model is not None:
         options.update({"degrees": model.degrees, "t_ref_c": model.t_ref_c})
     field_used: FieldUsed | None = None
+    aligned = None
     if fit_r is not None:
         aligned = session_alignment(store, session_id, bench)
         choice, block_s = field_choice.check_choice(
@@ -273,6 +291,7 @@ def prepare_fit(
     in_sample = ver_r is None
     if ver_r is None:
         ver_r, ver_p = fit_r, fit_p
+    ver_r = in_site_field(ver_r, "fit" if in_sample else "verify", aligned, result)
     verification = verify(ver_r, result, ref, plateau=ver_p if plateau_rows else None)
     dec = decide(verification, ver_r, bench, info.probe_model)
     passed = dec.passed

@@ -21,6 +21,7 @@ from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
 from procedures.analysis import (
     SessionAlignment,
+    in_site_field,
     readings_for,
     reference_of,
     session_alignment,
@@ -175,6 +176,12 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     verified_on = "held-out verification attitudes" if verify_readings is not None else (
         "the fit attitudes (the procedure has no held-out attitudes)")
     bench = Bench.from_dict(info.bench)
+    alignment = session_alignment(store, sid, bench)
+    # a calibration fitted with the reference's variation is verified, and its residuals
+    # stated, on the readings as they would have been in the site field (as the fit step)
+    fit_readings = in_site_field(fit_readings, "fit", alignment, result)
+    if verify_readings is not None:
+        verify_readings = in_site_field(verify_readings, "verify", alignment, result)
     verification = verification_of(verify_readings or fit_readings, result, bench)
     events = store.events(sid)
     starts = [e[0] for e in events if e[1] == "start"]
@@ -183,7 +190,6 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     end_candidates = [e[0] for e in events] + [
         r.host_time for _p, _d, rows in store.acquisition(sid) for r in rows[-1:]
     ]
-    alignment = session_alignment(store, sid, bench)
     ref_events = [e[3] for e in events if e[1] == "reference"]
     return SessionRecord(
         info=info,

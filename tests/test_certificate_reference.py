@@ -74,6 +74,16 @@ def test_a_run_with_a_reference_is_certified_in_v3_with_its_traceability(storm):
     assert abs(fv["clock"]["offset_s"] - 3.2) <= 0.010
 
 
+def test_held_out_readings_are_verified_in_the_site_field_the_fit_expected(storm, quiet):
+    # the held-out attitudes come late in a 200 nT storm: compared with the constant site
+    # field as taken, their azimuth errors held the storm's turn of the field (0.44 deg RMS,
+    # FAIL), not the calibration's
+    storm_az = storm[3]["verification"]["summary"]["after"]["azimuth"]
+    quiet_az = quiet[3]["verification"]["summary"]["after"]["azimuth"]
+    assert storm_az["rms"] < 3 * quiet_az["rms"] + 0.02, (storm_az, quiet_az)
+    assert storm[3]["verification"]["verdict"] == quiet[3]["verification"]["verdict"] == "PASS"
+
+
 def test_the_conditions_state_the_variation_the_reference_saw(storm):
     d, rec, _, cert = storm
     fv = cert["field_variation"]

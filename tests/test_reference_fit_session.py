@@ -71,6 +71,9 @@ def test_the_reference_removes_a_storm_that_the_fixed_field_absorbs(storm):
     stored = FitSummary.from_dict(ref.summary.to_dict())
     assert stored.field_used == fu
     assert any(line.startswith("field: reference") for line in ref.summary.lines())
+    # held out late in the storm, verified in the site field the fit expected
+    az = ref.summary.verification["after"]["azimuth"]["rms"]
+    assert az < 0.05 and ref.passed, az
 
 
 def test_the_run_fit_revision_used_the_reference(storm):
