@@ -341,14 +341,13 @@ def certificate_inputs(
     issued: str,
     replaces: Iterable[str] = (),
     source: str = "certificate metadata",
-    schema_version: int | None = None,
+    schema_version: int = content.SCHEMA_VERSION,
 ) -> content.CertificateInputs:
     """Everything the certificate is built from; `schema_version` 1 as the code before
     certificate-v2 built it (a model over temperature applied as its T_ref constants), so
-    `check` compares a v1 file with what it was issued as; below 3 without the
-    field_variation section; None: what a new certificate holds."""
+    `check` compares a v1 file with what it was issued as (without field_variation)."""
     res = rec.result
-    at_temperature = schema_version is None or schema_version >= 2
+    at_temperature = schema_version >= 2
     # v1 applied a model over temperature as its T_ref constants: the result without it
     verification = rec.verification if at_temperature else verify(
         rec.verify_readings or rec.fit_readings, replace(res, temperature=None),
@@ -375,8 +374,8 @@ def certificate_inputs(
         source=source,
         verified_on=rec.verified_on,
         temperature=assemble.thermal_input(res, plateau_decisions(rec.fit)),
-        field_variation=(field_variation_input(rec) if schema_version is None
-                         or schema_version >= content.FIELD_VARIATION_VERSION else None),
+        field_variation=(field_variation_input(rec)
+                         if schema_version >= content.FIELD_VARIATION_VERSION else None),
     )
 
 

@@ -1,5 +1,5 @@
-"""The certificate's content as plain, versioned data (``certificate-v2``; ``-v3`` when the
-run had a reference magnetometer: the ``field_variation`` section; v1 rebuilt for the
+"""The certificate's content as plain, versioned data (``certificate-v2``, with the optional
+``field_variation`` section for a run with a reference magnetometer; v1 rebuilt for the
 certificates issued before the temperature model).
 
 Built once from plain inputs (fit result, verification, session metadata); every number
@@ -21,13 +21,13 @@ from reports.errors import ReportInputError
 #: the schema id of each certificate version this code writes or rebuilds (verify rebuilds
 #: a certificate in the version it states, so an old file still compares field by field).
 SCHEMA_IDS = {1: "https://magbench.example/schema/certificate-v1.json",
-              2: "https://magbench.example/schema/certificate-v2.json",
-              3: "https://magbench.example/schema/certificate-v3.json"}
+              2: "https://magbench.example/schema/certificate-v2.json"}
 SCHEMA_VERSION = 2  # 2: the "temperature" section (null at room temperature)
 SCHEMA_ID = SCHEMA_IDS[SCHEMA_VERSION]
-#: 3: v2 and the "field_variation" section, written only for a run with a reference
-#: magnetometer (a run without one is certified in v2, as before)
-FIELD_VARIATION_VERSION = 3
+#: the first version with the optional "field_variation" section (a new field old readers
+#: may ignore keeps the version: docs/certificate-json.md "Versioning"); it is written only
+#: for a run with a reference magnetometer, so a run without one is certified as before
+FIELD_VARIATION_VERSION = 2
 #: the verdict word of a plateau whose stored fit made no decision
 NOT_VERIFIED = "NOT VERIFIED"
 #: how a thermal certificate's verdict combines the plateaus (the certificate states it)
@@ -208,7 +208,7 @@ class DisturbedSpanInput:
 
 @dataclass(frozen=True)
 class FieldVariationInput:
-    """The reference magnetometer of a run and the field it saw (certificate-v3).
+    """The reference magnetometer of a run and the field it saw (``field_variation``).
 
     Who the reference is (from the run's stored identification and its profile), which
     field the fit expected (``choice`` of procedures.field_choice and its words), the
@@ -267,11 +267,6 @@ class CertificateInputs:
     temperature: ThermalInput | None = None
     #: the reference magnetometer and the field it saw; None: a run without one
     field_variation: FieldVariationInput | None = None
-
-
-def version_for(inp: CertificateInputs) -> int:
-    """The schema version a new certificate of these inputs is written in."""
-    return FIELD_VARIATION_VERSION if inp.field_variation is not None else SCHEMA_VERSION
 
 
 # (dotted field, expected type, what it should hold) for every metadata field a
@@ -469,15 +464,12 @@ def _num(x: Any, digits: int = 6) -> float | None:
     return None if x is None else numbers.significant(float(x), digits)
 
 
-def build(inp: CertificateInputs, schema_version: int | None = None) -> dict[str, Any]:
+def build(inp: CertificateInputs, schema_version: int = SCHEMA_VERSION) -> dict[str, Any]:
     """The certificate content dict (JSON types only), without its content digest.
 
-    ``schema_version`` None: the version the inputs need (`version_for`). 1 rebuilds a
-    certificate as the code before the temperature model made it (no temperature section,
-    the verdict of the attitudes alone), so that `verify` compares an old file with what
-    it was issued as; below 3 there is no field_variation section."""
-    if schema_version is None:
-        schema_version = version_for(inp)
+    ``schema_version`` 1 rebuilds a certificate as the code before the temperature model
+    made it (no temperature section, the verdict of the attitudes alone, no
+    field_variation), so that `verify` compares an old file with what it was issued as."""
     if schema_version not in SCHEMA_IDS:
         raise ReportInputError(f"{inp.source}: unknown certificate schema version "
                                f"{schema_version!r} (this magbench reads "

@@ -1,6 +1,5 @@
 """Certificate JSON text and files, validated against the schema of the version they state
-(certificate-v3.json for a run with a reference magnetometer, v2 for one without,
-certificate-v1.json for those issued before the temperature model; files are
+(certificate-v2.json for new ones, certificate-v1.json for those issued before; files are
 written by procedures.certify through procedures.outputs, atomically)."""
 
 from __future__ import annotations
@@ -16,10 +15,8 @@ import jsonschema
 from reports.errors import SchemaError
 
 #: schema version -> the schema file shipped in reports/schema/
-SCHEMA_FILES = {1: "schema/certificate-v1.json", 2: "schema/certificate-v2.json",
-                3: "schema/certificate-v3.json"}
-#: the newest version (reports.content writes it for a run with a reference magnetometer,
-#: v2 for one without)
+SCHEMA_FILES = {1: "schema/certificate-v1.json", 2: "schema/certificate-v2.json"}
+#: the version new certificates are written in (reports.content builds it)
 CURRENT = max(SCHEMA_FILES)
 
 

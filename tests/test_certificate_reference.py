@@ -1,7 +1,8 @@
-"""Certificates of a run with a reference magnetometer (certificate-v3): traceability names
+"""Certificates of a run with a reference magnetometer (certificate-v2's optional
+field_variation section, a field old readers may ignore): traceability names
 the reference and the field model, conditions the field variation and the clock offset,
 the disturbed readings listed, the held-out verification without them beside; a run
-without a reference is certified in v2 exactly as before."""
+without a reference is certified exactly as before."""
 
 from __future__ import annotations
 
@@ -60,10 +61,10 @@ def _reading_times(db: Path, sid: int) -> np.ndarray:
         store.close()
 
 
-def test_a_run_with_a_reference_is_certified_in_v3_with_its_traceability(storm):
+def test_a_run_with_a_reference_is_certified_with_its_traceability(storm):
     _, _, _, cert = storm
     jsonfile.validate(cert)
-    assert cert["schema_version"] == 3 and cert["$schema"].endswith("certificate-v3.json")
+    assert cert["schema_version"] == 2 and cert["$schema"].endswith("certificate-v2.json")
     fv = cert["field_variation"]
     rm = fv["reference_magnetometer"]
     assert (rm["model"], rm["serial"], rm["firmware"]) == (
@@ -126,7 +127,7 @@ def test_the_pdf_shows_the_reference_the_variation_and_the_disturbances(storm):
         assert words in text, words
 
 
-def test_a_v3_certificate_verifies_and_an_edited_range_is_named(storm, tmp_path):
+def test_the_certificate_verifies_and_an_edited_range_is_named(storm, tmp_path):
     d, _, files, _ = storm
     r = cli("verify", files.json, "--db", d / "s.sqlite")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -144,8 +145,6 @@ def test_a_v3_certificate_verifies_and_an_edited_range_is_named(storm, tmp_path)
 def test_a_run_without_a_reference_is_certified_as_before(quiet):
     d, _, files, cert = quiet
     assert cert["schema_version"] == 2 and "field_variation" not in cert
-    v2 = jsonfile.schema(2)
-    assert set(cert) <= set(v2["properties"])  # nothing a v2 certificate did not have
     jsonfile.validate(cert)
     text = pdf_text(files.pdf)
     assert "Reference magnetometer" not in text and "Field disturbances" not in text

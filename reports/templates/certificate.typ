@@ -1,6 +1,6 @@
-// magbench calibration certificate, template for certificate-v3 and v2 (and v1: a
-// certificate without a "temperature" section, or with it null, has no temperature pages;
-// one without a "field_variation" section (v1, v2) no reference magnetometer lines).
+// magbench calibration certificate, template for certificate-v2 (and v1: a certificate
+// without a "temperature" section, or with it null, has no temperature pages; one
+// without the optional "field_variation" section no reference magnetometer lines).
 //
 // A lab restyles its certificate by copying this file and pointing its bench file at the
 // copy ([certificate] template = "..."). The data arrive as `sys.inputs.cert`: the
