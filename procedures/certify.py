@@ -473,6 +473,8 @@ def _revision(f: FitRevision) -> dict[str, Any]:
         parts.append(f"robust: {o['robust']}")
     if o.get("mode"):
         parts.append(str(o["mode"]))
+    if o.get("field"):  # fits before the field choice have no such option: notes unchanged
+        parts.append(f"field: {o['field']}")
     note = str(f.summary.get("note") or "; ".join(parts))
     out: dict[str, Any] = {"revision": f.revision, "created": f.created_at, "note": note}
     try:
