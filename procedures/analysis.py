@@ -108,17 +108,27 @@ class SessionAlignment:
                        rate_nt_per_s=w.rate_nt_per_s[sl], disturbed=w.disturbed[sl])
 
 
-def session_alignment(store: Store, session_id: int, bench: Bench
-                      ) -> SessionAlignment | None:
-    """The reference's record aligned with the session's readings; None without frames."""
-    frames, status = reference_record(store, session_id)
+def session_alignment(
+    store: Store, session_id: int, bench: Bench,
+    record: tuple[list[ReferenceRow], list[ReferenceStatusRow]] | None = None,
+    required: bool = True,
+) -> SessionAlignment | None:
+    """The reference's record (`record`, else read from the store) aligned with the
+    session's readings; None without frames, and when the frames cannot be aligned (too
+    few) unless `required` (then the one-line ProceduresInputError says why)."""
+    frames, status = reference_record(store, session_id) if record is None else record
     if not frames:
         return None
     setup = bench.reference or ReferenceSetup(profile="(not stated)")
     t_fit = reading_times(store, session_id, "fit")
     t_ver = reading_times(store, session_id, "verify")
-    return SessionAlignment(align(np.concatenate([t_fit, t_ver]), frames, status, setup),
-                            t_fit.size)
+    try:
+        return SessionAlignment(align(np.concatenate([t_fit, t_ver]), frames, status, setup),
+                                t_fit.size)
+    except ProceduresInputError as exc:
+        if required:
+            raise ProceduresInputError(f"session {session_id}: {exc}") from None
+        return None
 
 
 def in_site_field(readings: Any, role: str, aligned: SessionAlignment | None,
@@ -260,9 +270,13 @@ def prepare_fit(
     field_used: FieldUsed | None = None
     aligned = None
     if fit_r is not None:
-        aligned = session_alignment(store, session_id, bench)
+        record = reference_record(store, session_id)
         choice, block_s = field_choice.check_choice(
-            field, field_block_s, session_id, aligned is not None, bool(plateau_rows))
+            field, field_block_s, session_id, bool(record[0]), bool(plateau_rows))
+        # another choice does not need the reference: a record too short to align is
+        # then only not reported on
+        aligned = session_alignment(store, session_id, bench, record,
+                                    required=choice == field_choice.REFERENCE)
         if choice != field_choice.FIXED:  # old sessions' options unchanged
             options["field"] = choice
         if block_s is not None:

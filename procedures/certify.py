@@ -176,7 +176,9 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     verified_on = "held-out verification attitudes" if verify_readings is not None else (
         "the fit attitudes (the procedure has no held-out attitudes)")
     bench = Bench.from_dict(info.bench)
-    alignment = session_alignment(store, sid, bench)
+    # required only when the fit used it (a record too short to align: no section)
+    alignment = session_alignment(store, sid, bench, required=result.field_model is not None
+                                  and result.field_model.source == "reference")
     # a calibration fitted with the reference's variation is verified, and its residuals
     # stated, on the readings as they would have been in the site field (as the fit step)
     fit_readings = in_site_field(fit_readings, "fit", alignment, result)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reference_sessions import record, systematic_azimuth_error
+from reference_sessions import HOST0, record, systematic_azimuth_error
 
 from calibration.fit import fit
 from calibration.result import CalibrationResult
@@ -20,6 +20,7 @@ from procedures.bench import Bench
 from procedures.errors import ProceduresInputError
 from procedures.fit_summary import FitSummary
 from procedures.procedure import ModelSpec
+from procedures.store.rows import ReferenceRow
 from procedures.store.select import open_store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,3 +177,19 @@ def test_reanalyze_field_on_the_command_line(storm, quiet):
         assert words in lines[-1] and "Traceback" not in r.stderr
         if args[1] != "wobbly":  # argparse's own refusal comes after its usage
             assert len(lines) == 1, lines
+
+
+def test_a_record_too_short_to_align_is_one_line_and_fixed_still_fits(tmp_path):
+    db = tmp_path / "one.sqlite"
+    rec = record(db, per_attitude=2, variation=None, frames=False)
+    store = open_store(db, create=False)
+    try:
+        store.add_reference_samples(rec.session_id, [
+            ReferenceRow(HOST0 + 1.0, 0, int((HOST0 + 1.0) * 1000), (0.0, 19_000.0, -45_000.0),
+                         21.0)])
+    finally:
+        store.close()
+    with pytest.raises(ProceduresInputError, match=r"session \d+: reference: 1 usable frame"):
+        _fit(db, rec.session_id)  # reference, the default with frames
+    p = _fit(db, rec.session_id, field="fixed")
+    assert p.summary.field_used is not None and p.summary.field_used.clock_offset_s is None
