@@ -28,6 +28,7 @@ from procedures.analysis import (
     software_version,
 )
 from procedures.bench import Bench
+from procedures.field_choice import CHOICE_TEXTS
 from procedures.fit_summary import FieldUsed, FitSummary, PlateauVerdict
 from procedures.outputs import check_output, same_file, store_files, write_atomic
 from procedures.reference_align import ORIGIN_TEXT
@@ -84,6 +85,10 @@ class SessionRecord:
 
 def _iso(t: float) -> str:
     return datetime.fromtimestamp(t, UTC).isoformat(timespec="seconds")
+
+
+def _iso_ms(t: float) -> str:
+    return datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds")
 
 
 def attitude_digests(lines: Iterable[str]) -> dict[str, dict[str, Any]]:
@@ -381,16 +386,6 @@ def certificate_inputs(
     )
 
 
-#: the field choice in a certificate's words (procedures.field_choice.FIELD_CHOICES)
-FIELD_CHOICE_TEXTS = {
-    "reference": "site field plus the variation the reference magnetometer saw at each "
-                 "reading (time-aligned, linearly interpolated)",
-    "float-plateau": "total field and dip floated per temperature plateau",
-    "float-block": "total field and dip floated per block of run time",
-    "fixed": "the site field as stated, constant over the run",
-}
-
-
 def field_variation_input(rec: SessionRecord) -> content.FieldVariationInput | None:
     """The certificate's field_variation section of a session with reference frames
     (None without): who the reference is, which field the fit used, the field during
@@ -422,7 +417,7 @@ def field_variation_input(rec: SessionRecord) -> content.FieldVariationInput | N
                     "disturbed field")
         except CalibrationInputError as exc:
             note = f"not recomputed: {exc}"
-    text = FIELD_CHOICE_TEXTS.get(used.choice, used.choice)
+    text = CHOICE_TEXTS.get(used.choice, used.choice)
     if used.n_uncovered:
         text += (f"; {used.n_uncovered} fit reading(s) outside the reference's record had "
                  "their field floated")
@@ -444,8 +439,10 @@ def field_variation_input(rec: SessionRecord) -> content.FieldVariationInput | N
         n_uncovered=c.n_uncovered,
         range_ned_nt=list(c.range_ned_nt), total_range_nt=c.total_range_nt,
         max_rate_nt_per_s=c.max_rate_nt_per_s, rate_limit_nt_per_s=c.rate_limit_nt_per_s,
-        disturbed=[content.DisturbedSpanInput(_iso(s.start_host_time), _iso(s.end_host_time),
-                                              s.n_readings, s.max_rate_nt_per_s)
+        # to the ms: a step's span lasts a fraction of a second
+        disturbed=[content.DisturbedSpanInput(_iso_ms(s.start_host_time),
+                                              _iso_ms(s.end_host_time), s.n_readings,
+                                              s.max_rate_nt_per_s)
                    for s in c.disturbed],
         n_disturbed_verify=n_dist,
         undisturbed_checks=checks,

@@ -26,6 +26,14 @@ from procedures.errors import ProceduresInputError
 
 FIELD_CHOICES = ("reference", "float-plateau", "float-block", "fixed")
 REFERENCE, FLOAT_PLATEAU, FLOAT_BLOCK, FIXED = FIELD_CHOICES
+#: each choice in words (the summary's line and the certificate say it so)
+CHOICE_TEXTS = {
+    REFERENCE: "site field plus the variation the reference magnetometer saw at each "
+               "reading (time-aligned, linearly interpolated)",
+    FLOAT_PLATEAU: "total field and dip floated per temperature plateau",
+    FLOAT_BLOCK: "total field and dip floated per block of run time",
+    FIXED: "the site field as stated, constant over the run",
+}
 #: the block length of "float-block" when none is given, and the lengths accepted (s)
 DEFAULT_BLOCK_S = 600.0
 BLOCK_S_MIN, BLOCK_S_MAX = 10.0, 86_400.0

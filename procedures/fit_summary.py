@@ -113,11 +113,12 @@ class FieldUsed:
 
     def line(self) -> str:
         """One line: which field, and what was floated or flagged."""
-        head = {"reference": "site field + the reference magnetometer's variation",
-                "float-plateau": "floated per temperature plateau",
-                "float-block": f"floated per block of {_num(self.block_s, 0)} s",
-                "fixed": "the site field as stated (constant)"}.get(self.choice, self.choice)
-        out = f"field: {self.choice} ({head})"
+        from procedures.field_choice import CHOICE_TEXTS, FLOAT_BLOCK
+
+        head = CHOICE_TEXTS.get(self.choice, self.choice)
+        if self.choice == FLOAT_BLOCK:
+            head += f" ({_num(self.block_s, 0)} s)"
+        out = f"field: {self.choice}: {head}"
         if self.floated and self.n_blocks > 1:
             out += f"; {' and '.join(q.replace('_', ' ') for q in self.floated)} floated " \
                    f"in {self.n_blocks} blocks"

@@ -164,7 +164,8 @@ def test_reanalyze_field_on_the_command_line(storm, quiet):
     r = _cli("reanalyze", str(rec.session_id), "--field", "float-block", "--field-block-s",
              "200", db=db)
     assert r.returncode in (0, 1), r.stderr
-    assert "field: float-block (floated per block of 200 s)" in r.stdout
+    assert "field: float-block: total field and dip floated per block of run time (200 s)" \
+        in r.stdout
     qdb, qrec = quiet
     for args, words in (
         (("--field", "reference"), "has no reference magnetometer frames"),
