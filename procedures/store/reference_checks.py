@@ -104,6 +104,16 @@ def status_columns(row: ReferenceStatusRow) -> tuple[Any, ...]:
             *(int(getattr(row, c)) for c in STATUS_COUNTERS))
 
 
+#: the stored columns of a frame, in ReferenceRow's order (both backends read these)
+FRAME_COLUMNS = "host_time, seq, utc_ms, fx, fy, fz, temp_c"
+
+
+def frame_from_columns(r: Sequence[Any]) -> ReferenceRow:
+    """A ReferenceRow from its stored columns (the order of FRAME_COLUMNS)."""
+    return ReferenceRow(float(r[0]), int(r[1]), int(r[2]),
+                        (float(r[3]), float(r[4]), float(r[5])), float(r[6]))
+
+
 def status_from_columns(r: Sequence[Any]) -> ReferenceStatusRow:
     """A ReferenceStatusRow from its stored columns (the order of `status_columns`)."""
     return ReferenceStatusRow(

@@ -561,13 +561,9 @@ class SessionStore:
 
     def reference_samples(self, session_id: int) -> list[ReferenceRow]:
         """A session's reference frames in arrival order (none without a reference)."""
-        return [
-            ReferenceRow(float(r[0]), int(r[1]), int(r[2]),
-                         (float(r[3]), float(r[4]), float(r[5])), float(r[6]))
-            for r in self._query(
-                "SELECT host_time, seq, utc_ms, fx, fy, fz, temp_c FROM reference_samples "
-                "WHERE session_id=? ORDER BY id", (session_id,))
-        ]
+        return [reference_checks.frame_from_columns(r) for r in self._query(
+            f"SELECT {reference_checks.FRAME_COLUMNS} FROM reference_samples "
+            "WHERE session_id=? ORDER BY id", (session_id,))]
 
     def reference_status(self, session_id: int) -> list[ReferenceStatusRow]:
         """A session's reference status rows in the order they were stored."""
