@@ -8,6 +8,7 @@ from typing import Any
 
 from app.commands._store_args import Progress, add_db, print_outcome
 from app.errors import UserError
+from drivers.sim.field_variation import VARIATION_PRESETS
 from procedures.events import Event
 from procedures.simbench import DEFAULT_SOAK_TIME_SCALE, MAX_SOAK_TIME_SCALE
 
@@ -31,6 +32,13 @@ def register(subparsers: Any) -> None:
                    metavar="X", help="with --sim and a procedure with temperature plateaus: "
                    "the simulated world runs X times faster during soaks (default "
                    f"{DEFAULT_SOAK_TIME_SCALE:g}, at most {MAX_SOAK_TIME_SCALE:g})")
+    p.add_argument("--variation", metavar="NAME", default="none",
+                   help="with --sim: how the simulated field at the bench varies: "
+                   + ", ".join(VARIATION_PRESETS) + " (default none)")
+    p.add_argument("--reference", action="store_true",
+                   help="with --sim and the built-in bench: a simulated reference "
+                   "magnetometer records the field's variation beside the probe (a bench "
+                   "file states its own in [reference])")
     p.add_argument("--events", metavar="FILE.jsonl",
                    help="append every event (progress, readings, faults) as JSON lines")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -90,12 +98,24 @@ def run(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> Any:
     """--sim as run_calibration takes it (with the soak time scale, for thermal runs)."""
     if not args.sim:
+        for flag, given in (("--reference", args.reference),
+                            ("--variation", args.variation != "none")):
+            if given:
+                raise UserError(f"{flag}: only with --sim (a real bench's field is what it "
+                                "is; its reference magnetometer is the bench file's "
+                                "[reference])")
         return False
     from procedures.simbench import SimOptions
 
     if not (args.soak_time_scale > 0 and args.soak_time_scale <= MAX_SOAK_TIME_SCALE):
         raise UserError(f"--soak-time-scale: expected a number above 0 and at most "
                         f"{MAX_SOAK_TIME_SCALE:g}, got {args.soak_time_scale:g}")
-
-    return SimOptions(soak_time_scale=args.soak_time_scale)
+    if args.variation not in VARIATION_PRESETS:
+        raise UserError(f"--variation: expected one of {', '.join(VARIATION_PRESETS)}, "
+                        f"got {args.variation!r}")
+    if args.reference and args.bench:
+        raise UserError("--reference: the built-in simulated bench's reference; with "
+                        "--bench the bench file's [reference] is simulated")
+    return SimOptions(soak_time_scale=args.soak_time_scale, variation=args.variation,
+                      reference=args.reference)
 
