@@ -377,6 +377,33 @@ def reference_checks(reference: Any, setup: Any, bench: Bench) -> tuple[list[Che
             ], ident
 
 
+def reference_device_checks(profile: Any, setup: Any, bench: Bench) -> Iterator[Check]:
+    """`magbench check` of a bench's [reference]: open the reference magnetometer's line
+    (`profile`, a drivers RefmagProfile), then `reference_checks`, then close it. An
+    optional reference that fails is still a FAIL line, saying a run would go on without it."""
+    from drivers.errors import DriverError
+    from drivers.refmag import Refmag
+
+    def told(c: Check) -> Check:
+        if c.ok or not setup.optional:
+            return c
+        return Check(c.name, False, f"{c.detail} (the reference is optional: a run goes on "
+                     "without it)")
+
+    ref = Refmag(profile)
+    try:
+        ref.open()
+    except DriverError as exc:
+        yield told(Check("reference magnetometer line", False,
+                         f"{exc}; check the cable and [reference] port in {bench.source}"))
+        return
+    try:
+        checks, _ident = reference_checks(ref, setup, bench)
+    finally:
+        ref.close()
+    yield from map(told, checks)
+
+
 def _discard(samples: Any) -> None:
     """Empty a driver's sample queue."""
     import queue

@@ -20,7 +20,8 @@ def register(subparsers: Any) -> None:
         "check", help="pre-flight: check a bench (and a procedure) without moving anything",
         description="Check the bench file, the reference field, the procedure's plan "
         "against the turntable's limits, the session store, and talk to the turntable "
-        "(answers, homed, heartbeat) and the probe (identity, rate) without moving "
+        "(answers, homed, heartbeat), the probe (identity, rate) and a [reference] "
+        "magnetometer (answers, identity, its field agrees with the bench's) without moving "
         "anything. One line per check; exit code 0 all ok, 2 otherwise.")
     p.add_argument("--bench", required=True, metavar="BENCH.toml", help="bench file")
     p.add_argument("--procedure", metavar="NAME|FILE",
@@ -35,7 +36,7 @@ def checks(args: argparse.Namespace) -> Iterator[Any]:
     """Every check, in order, as it is made (devices last: they take a second or two)."""
     from drivers.errors import DriverError
     from procedures import preflight as pf
-    from procedures.api import device_profiles
+    from procedures.api import device_profiles, reference_profile
     from procedures.bench import load_bench
     from procedures.errors import ProceduresError
     from procedures.procedure import load_procedure
@@ -70,6 +71,13 @@ def checks(args: argparse.Namespace) -> Iterator[Any]:
     yield pf.store_check(resolve_db(args.db))
     yield from pf.turntable_checks(tprof)
     yield from pf.probe_checks(pprof, port, rate, args.unit)
+    if bench.reference is not None:
+        try:
+            rprof = reference_profile(bench)
+        except (ProceduresError, DriverError) as exc:
+            yield Check("reference magnetometer profile", False, str(exc))
+            return
+        yield from pf.reference_device_checks(rprof, bench.reference, bench)
 
 
 def run(args: argparse.Namespace) -> int:
