@@ -19,10 +19,19 @@ from typing import Any
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
-from procedures.analysis import readings_for, reference_of, software_version
+from procedures.analysis import (
+    SessionAlignment,
+    in_site_field,
+    readings_for,
+    reference_of,
+    session_alignment,
+    software_version,
+)
 from procedures.bench import Bench
-from procedures.fit_summary import FitSummary, PlateauVerdict
+from procedures.field_choice import CHOICE_TEXTS
+from procedures.fit_summary import FieldUsed, FitSummary, PlateauVerdict
 from procedures.outputs import check_output, same_file, store_files, write_atomic
+from procedures.reference_align import ORIGIN_TEXT
 from procedures.store import FitRevision, PlanEntry, SessionInfo, Store
 from procedures.store.select import is_url, open_store
 from reports import (
@@ -67,10 +76,19 @@ class SessionRecord:
     raw_digest: str
     raw_format: str
     attitude_digests: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: the reference magnetometer's record aligned with the readings (None: no frames),
+    #: what it said it was (its stored `reference` event) and its profile as stored
+    alignment: SessionAlignment | None = None
+    reference_event: dict[str, Any] | None = None
+    reference_profile: str = ""
 
 
 def _iso(t: float) -> str:
     return datetime.fromtimestamp(t, UTC).isoformat(timespec="seconds")
+
+
+def _iso_ms(t: float) -> str:
+    return datetime.fromtimestamp(t, UTC).isoformat(timespec="milliseconds")
 
 
 def attitude_digests(lines: Iterable[str]) -> dict[str, dict[str, Any]]:
@@ -163,6 +181,14 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     verified_on = "held-out verification attitudes" if verify_readings is not None else (
         "the fit attitudes (the procedure has no held-out attitudes)")
     bench = Bench.from_dict(info.bench)
+    # required only when the fit used it (a record too short to align: no section)
+    alignment = session_alignment(store, sid, bench, required=result.field_model is not None
+                                  and result.field_model.source == "reference")
+    # a calibration fitted with the reference's variation is verified, and its residuals
+    # stated, on the readings as they would have been in the site field (as the fit step)
+    fit_readings = in_site_field(fit_readings, "fit", alignment, result)
+    if verify_readings is not None:
+        verify_readings = in_site_field(verify_readings, "verify", alignment, result)
     verification = verification_of(verify_readings or fit_readings, result, bench)
     events = store.events(sid)
     starts = [e[0] for e in events if e[1] == "start"]
@@ -171,6 +197,7 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     end_candidates = [e[0] for e in events] + [
         r.host_time for _p, _d, rows in store.acquisition(sid) for r in rows[-1:]
     ]
+    ref_events = [e[3] for e in events if e[1] == "reference"]
     return SessionRecord(
         info=info,
         bench=bench,
@@ -188,7 +215,23 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
         raw_digest=raw,
         raw_format=lines[0] if lines else "",
         attitude_digests=attitude_digests(lines),
+        alignment=alignment,
+        reference_event=ref_events[0] if ref_events else None,
+        reference_profile=_reference_profile(store, sid, bench) if alignment else "",
     )
+
+
+#: the session-file kind the run stores the reference magnetometer's profile under
+REFERENCE_PROFILE_KIND = "refmag-profile"
+
+
+def _reference_profile(store: Store, sid: int, bench: Bench) -> str:
+    """The reference's profile as the certificate names it: the stored file (its source
+    and SHA-256), else the name the bench file gives."""
+    for f in store.session_files(sid):
+        if f.kind == REFERENCE_PROFILE_KIND:
+            return f"{f.source} (SHA-256 {f.sha256})"
+    return bench.reference.profile if bench.reference is not None else "(not stated)"
 
 
 # ------------------------------------------------------------------ building the inputs
@@ -309,7 +352,7 @@ def certificate_inputs(
 ) -> content.CertificateInputs:
     """Everything the certificate is built from; `schema_version` 1 as the code before
     certificate-v2 built it (a model over temperature applied as its T_ref constants), so
-    `check` compares a v1 file with what it was issued as."""
+    `check` compares a v1 file with what it was issued as (without field_variation)."""
     res = rec.result
     at_temperature = schema_version >= 2
     # v1 applied a model over temperature as its T_ref constants: the result without it
@@ -338,6 +381,72 @@ def certificate_inputs(
         source=source,
         verified_on=rec.verified_on,
         temperature=assemble.thermal_input(res, plateau_decisions(rec.fit)),
+        field_variation=(field_variation_input(rec)
+                         if schema_version >= content.FIELD_VARIATION_VERSION else None),
+    )
+
+
+def field_variation_input(rec: SessionRecord) -> content.FieldVariationInput | None:
+    """The certificate's field_variation section of a session with reference frames
+    (None without): who the reference is, which field the fit used, the field during
+    the run, the disturbed readings and the held-out verification without them."""
+    from calibration.disturbance import Disturbance, verify_undisturbed
+    from calibration.errors import CalibrationInputError
+
+    al = rec.alignment
+    if al is None:
+        return None
+    ev = rec.reference_event or {}
+    summary = FitSummary.from_dict(rec.fit.summary)
+    used = summary.field_used or FieldUsed("fixed", "site")
+    fm = rec.result.field_model
+    c = al.whole.conditions
+    ver_role = "verify" if rec.verify_readings is not None else "fit"
+    ver_r = rec.verify_readings or rec.fit_readings
+    part = al.part(ver_role)
+    n_dist = int(part.disturbed.sum())
+    checks: list[content.AttitudeCheck] | None = None
+    if n_dist == 0:
+        note = "no verification reading was taken in a disturbed field"
+    else:
+        try:
+            d = Disturbance(part.rate_nt_per_s, part.disturbed, c.rate_limit_nt_per_s)
+            v = verify_undisturbed(ver_r, rec.result, d, reference_of(rec.bench))
+            checks = assemble.attitude_checks(v, ver_r.subset(~part.disturbed))
+            note = (f"recomputed without the {n_dist} verification reading(s) taken in a "
+                    "disturbed field")
+        except CalibrationInputError as exc:
+            note = f"not recomputed: {exc}"
+    text = CHOICE_TEXTS.get(used.choice, used.choice)
+    if used.n_uncovered:
+        text += (f"; {used.n_uncovered} fit reading(s) outside the reference's record had "
+                 "their field floated")
+    return content.FieldVariationInput(
+        model=str(ev.get("model") or "(not identified)"),
+        serial=str(ev.get("serial") or ""),
+        firmware=str(ev.get("firmware") or ""),
+        profile=rec.reference_profile,
+        axes=list(ev.get("axes") or (rec.bench.reference.axes if rec.bench.reference
+                                     else ("north", "east", "down"))),
+        choice=used.choice, choice_text=text,
+        floated=list(fm.floated) if fm is not None else [],
+        n_blocks=len(fm.blocks) if fm is not None else 0,
+        origin=ORIGIN_TEXT,
+        clock_offset_s=al.whole.clock.offset_s,
+        clock_source=al.whole.clock_source,
+        frame_period_s=c.frame_period_s,
+        n_frames=c.n_frames, start=_iso(c.start_host_time), end=_iso(c.end_host_time),
+        n_uncovered=c.n_uncovered,
+        range_ned_nt=list(c.range_ned_nt), total_range_nt=c.total_range_nt,
+        max_rate_nt_per_s=c.max_rate_nt_per_s, rate_limit_nt_per_s=c.rate_limit_nt_per_s,
+        # to the ms: a step's span lasts a fraction of a second
+        disturbed=[content.DisturbedSpanInput(_iso_ms(s.start_host_time),
+                                              _iso_ms(s.end_host_time), s.n_readings,
+                                              s.max_rate_nt_per_s)
+                   for s in c.disturbed],
+        n_disturbed_verify=n_dist,
+        undisturbed_checks=checks,
+        undisturbed_note=note,
     )
 
 
@@ -363,6 +472,8 @@ def _revision(f: FitRevision) -> dict[str, Any]:
         parts.append(f"robust: {o['robust']}")
     if o.get("mode"):
         parts.append(str(o["mode"]))
+    if o.get("field"):  # fits before the field choice have no such option: notes unchanged
+        parts.append(f"field: {o['field']}")
     note = str(f.summary.get("note") or "; ".join(parts))
     out: dict[str, Any] = {"revision": f.revision, "created": f.created_at, "note": note}
     try:
