@@ -270,8 +270,14 @@ class GuiServices:
         if self._bench is None:
             from procedures.bench import load_bench, sim_bench
 
-            self._bench = load_bench(self.bench_path) if self.bench_path else sim_bench()
+            self._bench = (load_bench(self.bench_path) if self.bench_path
+                           else sim_bench(reference=self._sim_reference()))
         return self._bench
+
+    def _sim_reference(self) -> bool:
+        """The practice option: the built-in simulated bench has a reference magnetometer
+        (SimOptions.reference, as `magbench run --sim --reference`)."""
+        return bool(getattr(self.sim_options, "reference", False))
 
     def bench_for(self, thermal: bool) -> Any:
         """The bench a run records: the bench file's, or as `magbench run --sim` builds
@@ -280,7 +286,7 @@ class GuiServices:
             return self.bench()
         from procedures.bench import sim_bench
 
-        return sim_bench(thermal=True) if thermal else self.bench()
+        return sim_bench(thermal=True, reference=self._sim_reference()) if thermal else self.bench()
 
     def has_reference(self) -> bool:
         """Whether the bench has a reference magnetometer ([reference])."""
@@ -413,6 +419,7 @@ class GuiServices:
             files=devices.files,
             chamber=devices.chamber,
             reference=devices.reference,
+            listeners=[bridge.listener],  # the reference's identity lights its lamp
         )
         return self._start(RunJob(self, devices, sid, bridge))
 
@@ -448,6 +455,7 @@ class GuiServices:
             bridge.message.emit,
             chamber=devices.chamber,
             reference=devices.reference,
+            listeners=[bridge.listener],
         )
         return self._start(RunJob(self, devices, session_id, bridge))
 
