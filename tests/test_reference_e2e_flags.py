@@ -1,5 +1,5 @@
-"""`magbench run`'s --reference and --variation: a mistake is one line, exit 2, before a
-simulator starts or a session is recorded."""
+"""`magbench run`'s and `magbench gui`'s --reference and --variation: a mistake is one line,
+exit 2, before a simulator starts, a window opens or a session is recorded."""
 
 from __future__ import annotations
 
@@ -37,3 +37,17 @@ def test_a_mistake_in_the_reference_flags_is_one_line(tmp_path, flags, words):
     for w in words:
         assert w in lines[0], (w, lines[0])
     assert not db.exists() or SessionStore(db).session_ids() == []
+
+
+@pytest.mark.parametrize(("flags", "words"), [
+    (["--reference"], ["--reference", "only with --sim"]),
+    (["--sim", "--variation", "gale"], ["--variation", "gale", "steps"]),
+    (["--sim", "--reference", "--bench", "b.toml"], ["--reference", "[reference]"]),
+])
+def test_a_mistake_in_the_gui_practice_flags_is_one_line(tmp_path, flags, words):
+    done = run_cli("gui", "--db", str(tmp_path / "s.sqlite"), *flags)
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])

@@ -1,12 +1,17 @@
-"""`magbench gui [--sim] [--bench BENCH.toml] [--db PATH|URL]`: the technician's window."""
+"""`magbench gui [--sim [--reference] [--variation NAME]] [--bench BENCH.toml] [--db PATH|URL]`:
+the technician's window."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from app.commands._store_args import DB_HELP
 from procedures.store.select import db_arg, resolve_db
+
+if TYPE_CHECKING:
+    from procedures.simbench import SimOptions
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,7 +29,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--db", type=db_arg, default=None, metavar="PATH|URL", help=DB_HELP)
     p.add_argument("--lab", type=Path, default=None, metavar="FILE",
                    help="lab file for certificates (default: lab.toml next to the store)")
+    p.add_argument("--reference", action="store_true",
+                   help="with --sim on the built-in bench: a simulated reference magnetometer "
+                   "too (as magbench run --sim --reference)")
+    p.add_argument("--variation", metavar="NAME", default="none",
+                   help="with --sim: how the simulated field varies (as magbench run --sim)")
     p.set_defaults(func=run)
+
+
+def _sim_options(args: argparse.Namespace) -> SimOptions | None:
+    """The practice options `--reference` / `--variation` ask for (None: the defaults);
+    a misused flag is one line, exit 2, before any window opens."""
+    from app.errors import UserError
+    from drivers.sim.field_variation import VARIATION_PRESETS
+
+    if not args.reference and args.variation == "none":
+        return None
+    flag = "--reference" if args.reference else "--variation"
+    if not args.sim:
+        raise UserError(f"{flag}: only with --sim (practice mode)")
+    if args.variation not in VARIATION_PRESETS:
+        raise UserError(f"--variation: expected one of {', '.join(VARIATION_PRESETS)}, "
+                        f"got {args.variation!r}")
+    if args.reference and args.bench:
+        raise UserError("--reference: the built-in simulated bench's reference; with "
+                        "--bench the bench file's [reference] is simulated")
+    from procedures.simbench import DEFAULT_SOAK_TIME_SCALE, SimOptions
+
+    return SimOptions(soak_time_scale=DEFAULT_SOAK_TIME_SCALE, variation=args.variation,
+                      reference=args.reference)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from app.gui.services import GuiServices
 
     services = GuiServices(db_path=resolve_db(args.db), bench_path=args.bench,
-                           lab_path=args.lab)
+                           lab_path=args.lab, sim_options=_sim_options(args))
     services.bench()  # a bad bench file is a one-line error before any window opens
     from PySide6.QtWidgets import QApplication
 
