@@ -55,9 +55,15 @@ def readings_for(store: Store, session_id: int, role: str) -> Any:
 def readings_and_plateaus(store: Store, session_id: int, role: str) -> tuple[Any, Any]:
     """`readings_for` and, per reading, the index of the session's plateau it was taken
     at (-1: room temperature); (None, None) if none."""
+    return _readings_of(store.acquisition(session_id), role)
+
+
+def _readings_of(acquisition: Any, role: str) -> tuple[Any, Any]:
+    """`readings_and_plateaus` from a session's `Store.acquisition` rows (read once for
+    both roles: a refit of a lab's sessions spends its time reading the store)."""
     from calibration.readings import Readings
 
-    rows = [(p, rs) for p, _, rs in store.acquisition(session_id) if p.role == role]
+    rows = [(p, rs) for p, _, rs in acquisition if p.role == role]
     if not rows:
         return None, None
     ang = np.array([(p.alpha_deg, p.theta_deg, p.phi_deg) for p, rs in rows for _ in rs])
@@ -172,8 +178,9 @@ def prepare_fit(
     tol = bench.tolerance_for(info.probe_model)
     plateau_rows = store.plateaus(session_id)
     model = model_of(info.procedure_text, session_id) if plateau_rows else None
-    fit_r, fit_p = readings_and_plateaus(store, session_id, "fit")
-    ver_r, ver_p = readings_and_plateaus(store, session_id, "verify")
+    acquisition = store.acquisition(session_id)
+    fit_r, fit_p = _readings_of(acquisition, "fit")
+    ver_r, ver_p = _readings_of(acquisition, "verify")
     if store.next_plan_index(session_id) is not None:
         raise ProceduresInputError(
             f"session {session_id} is not fully recorded yet: resume it first "

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import tomllib
 from pathlib import Path
 
 
+@functools.cache  # fixed for the process; a lab's refit asks it once per session
 def software_version() -> str:
     """magbench's version as installed (recorded with every session, fit and certificate)."""
     from importlib.metadata import PackageNotFoundError, version

@@ -89,13 +89,19 @@ def canonical_lines(raw: RawData) -> Iterator[str]:
                         _num(float(a.started_at)), *map(_num, actual),
                         _num(a.first_reading_id), _num(a.last_reading_id),
                         _num(a.n_readings)])
+    # The same text as `_num` on each field, with the few phases escaped once: a refit
+    # of a lab's sessions spends much of its time here.
+    phases: dict[str, str] = {}
     for r in raw.readings:
         x = r.reading
-        yield "|".join(["reading", _num(int(r.id)), _num(int(r.attempt_id)),
-                        escape(repr(str(r.phase))), _num(float(x.host_time)),
-                        _num(int(x.seq)), _num(int(x.t_ms)),
-                        *(_num(float(v)) for v in x.mag), *(_num(float(v)) for v in x.acc),
-                        _num(float(x.temp_c))])
+        phase = str(r.phase)
+        quoted = phases.get(phase)
+        if quoted is None:
+            quoted = phases[phase] = escape(repr(phase))
+        yield "|".join(["reading", repr(int(r.id)), repr(int(r.attempt_id)), quoted,
+                        repr(float(x.host_time)), repr(int(x.seq)), repr(int(x.t_ms)),
+                        *map(repr, map(float, x.mag)), *map(repr, map(float, x.acc)),
+                        repr(float(x.temp_c))])
 
 
 def raw_digest(raw: RawData) -> str:
