@@ -160,3 +160,47 @@ def test_roles_of_an_sqlite_file_or_as_a_role_that_cannot_grant_are_one_line(
     with psycopg.connect(pg_url) as conn:
         assert conn.execute("SELECT count(*) FROM pg_roles WHERE rolname = %s",
                             (other,)).fetchone() == (0,)
+
+
+def _older_schema(url: str) -> int:
+    """Make `url` a lab database one migration behind this magbench (as an older magbench
+    left it, with a bench role granted then); returns its schema version."""
+    from procedures.store import pg_roles
+    from procedures.store.pg_schema import PG_MIGRATIONS
+
+    with psycopg.connect(url, autocommit=True) as conn, conn.transaction():
+        conn.execute("CREATE TABLE schema_migrations (version INTEGER PRIMARY KEY, "
+                     "description TEXT NOT NULL, applied_at TEXT NOT NULL)")
+        for version, description, statements in PG_MIGRATIONS[:-1]:
+            for stmt in statements:
+                conn.execute(stmt)
+            conn.execute("INSERT INTO schema_migrations VALUES (%s, %s, 'then')",
+                         (version, description))
+        pg_roles.grant_roles(conn, "test", _names(url)[0], None)
+        conn.execute(f"CREATE ROLE \"{_names(url)[0]}_1\" LOGIN PASSWORD 'b1' "
+                     f"IN ROLE \"{_names(url)[0]}\"")
+    return PG_MIGRATIONS[-2][0]
+
+
+def _schema_version(url: str) -> int:
+    with psycopg.connect(url) as conn:
+        row = conn.execute("SELECT max(version) FROM schema_migrations").fetchone()
+    assert row is not None
+    return int(row[0])
+
+
+def test_a_bench_role_on_an_older_schema_is_told_the_owner_must_migrate(pg_url):
+    older = _older_schema(pg_url)
+    bench = with_password(pg_url, "b1", user=f"{_names(pg_url)[0]}_1")
+    for args in (["sessions"], ["reanalyze", "--all"]):
+        line = one_error_line(magbench(*args, "--db", bench))
+        assert f"schema version {older}" in line, line
+        assert "owner" in line and "magbench db roles" in line, line
+        assert "may not write here" not in line and ":b1@" not in line, line
+    assert _schema_version(pg_url) == older  # the refused role changed nothing
+    # what the line says to do: the owner runs `db roles` (any command as the owner migrates)
+    r = magbench("db", "roles", pg_url, "--bench-role", _names(pg_url)[0])
+    assert r.returncode == 0, r.stderr
+    assert _schema_version(pg_url) > older
+    listed = magbench("sessions", "--db", bench)
+    assert listed.returncode == 0, listed.stderr

@@ -202,7 +202,7 @@ class PostgresStore:
                                  f"this magbench knows up to {latest}: upgrade magbench")
             if current == latest:
                 return
-            with self._db.transaction():
+            with self._refused_migration(current, latest), self._db.transaction():
                 # Two benches opening a new database at once: one migrates, the other waits.
                 self._db.execute("SELECT pg_advisory_xact_lock(%s, %s)",
                                  (_LOCK_CLASS, _MIGRATION_LOCK))
@@ -217,6 +217,20 @@ class PostgresStore:
                         self._db.execute(stmt)
                     self._db.execute("INSERT INTO schema_migrations VALUES (%s, %s, %s)",
                                      (version, description, _now_iso()))
+
+    @contextlib.contextmanager
+    def _refused_migration(self, current: int, latest: int) -> Iterator[None]:
+        """A bench or viewer role meeting a schema an older magbench left: it may not
+        migrate, and the line says who must (the transaction rolls back: nothing changed)."""
+        try:
+            yield
+        except pgerrors.InsufficientPrivilege as exc:
+            found = f"schema version {current}" if current else "no magbench tables yet"
+            raise StoreError(
+                f"session store {self.url} has {found} and this magbench needs {latest}, "
+                f"which this role may not migrate ({_first_line(exc)}): the database's owner "
+                "must (run `magbench db roles` or any magbench command as the owner; nothing "
+                "was changed)") from None
 
     def schema_version(self) -> int:
         """The schema version of the database."""
