@@ -364,13 +364,11 @@ class PostgresStore:
     def add_event(self, session_id: int, kind: str, data: dict[str, Any] | None = None,
                   attempt_id: int | None = None) -> int:
         """Append an event (start, stop, pause, resume, fault, ...) to a session."""
-        with self._tx() as db:
-            row = db.execute(
-                "INSERT INTO events (session_id, host_time, kind, attempt_id, data_json) "
-                "VALUES (%s,%s,%s,%s,%s) RETURNING id",
-                (session_id, time.time(), kind, attempt_id,
-                 json.dumps(data or {}, sort_keys=True))).fetchone()
-            return int(row[0])  # type: ignore[index]
+        row = self._write1(  # one statement, its own transaction: one round trip
+            "INSERT INTO events (session_id, host_time, kind, attempt_id, data_json) "
+            "VALUES (%s,%s,%s,%s,%s) RETURNING id",
+            (session_id, time.time(), kind, attempt_id, json.dumps(data or {}, sort_keys=True)))
+        return int(row[0][0])
 
     def start_attempt(self, session_id: int, plan_idx: int) -> int:
         """Open a new attempt at a planned attitude; returns its id."""
