@@ -8,7 +8,14 @@ Afterwards every session is read back through a new connection: readings lost (p
 but not stored), and the raw-data digest recomputed from what the bench sent (its own
 readings with the stored identity, plan and attempts) against the store's.
 
-Printed per backend: readings produced/stored/lost, digests correct, commit latency
+Two recorders (`--variants`, run in alternating pairs on the same server, each run in a new
+database, so a comparison sees the same load): `engine` is the engine's own recorder
+(procedures.engine._Recorder, with its wait for a first sample, or `engine:SECONDS` for
+another wait) draining a queue that a probe thread fills at the rate, stamping each reading
+with the time it became due; `sleep` is a loop that stores what is due, then sleeps
+10 ms (what this benchmark did before: it adds up to 10 ms to every arrival-to-commit).
+
+Printed per backend and run: readings produced/stored/lost, digests correct, commit latency
 p50/p99/max of one add_readings, readings committed later than 50 ms after they arrived
 (the store's contract), and the faults (where SQLite stops serving: locked, late). The
 PostgreSQL cluster is a throwaway local one with PostgreSQL's durable defaults (fsync on,
@@ -17,6 +24,7 @@ asserted.
 
 Usage: python bench/bench_lab_concurrency.py [--seconds 60] [--benches 4] [--rate 1000]
                                              [--backends postgres,sqlite]
+                                             [--variants engine] [--pairs 1]
 """
 
 from __future__ import annotations
@@ -24,22 +32,30 @@ from __future__ import annotations
 import argparse
 import math
 import multiprocessing
+import os
+import queue
 import shutil
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import psycopg
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from procedures.store import ReadingRow, digest  # noqa: E402
+from procedures.engine import _Recorder  # noqa: E402
+from procedures.store import ReadingRow, Store, digest  # noqa: E402
 from procedures.store.rows import RawData, StoredReading  # noqa: E402
 from procedures.store.select import open_store  # noqa: E402
 from tests import pg_cluster  # noqa: E402
 
-DRAIN_S = 0.010  # the recorder's drain period
+DRAIN_S = 0.010  # the `sleep` recorder's drain period
 ATTITUDE_S = 5.0  # one attempt per attitude this long
 LATE_S = 0.050  # readings committed within 50 ms of arrival (issue 11)
 
@@ -113,16 +129,147 @@ def record(db: str, bench: int, seconds: float, rate: float) -> BenchResult:
     return out
 
 
+@dataclass(frozen=True)
+class _Sample:
+    """What the probe driver puts on its queue (drivers.probe.Sample's fields)."""
+
+    host_time: float
+    seq: int
+    t_ms: int
+    mag: tuple[float, float, float]
+    acc: tuple[float, float, float]
+    temp_c: float
+
+
+class _Timed:
+    """A store whose add_readings records its commit time and the batch's arrival-to-
+    commit (its first reading's host time to the commit's return)."""
+
+    def __init__(self, store: Store, out: BenchResult) -> None:
+        self._store, self._out = store, out
+
+    def add_readings(self, attempt_id: int, rows: Sequence[tuple[str, ReadingRow]]
+                     ) -> list[int]:
+        c = time.perf_counter()
+        ids = self._store.add_readings(attempt_id, rows)
+        self._out.commits.append(time.perf_counter() - c)
+        self._out.delays.append(time.time() - rows[0][1].host_time)
+        return ids
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._store, name)
+
+
+class _Probe:
+    """A probe streaming `rate` readings/s onto `samples` from a thread of its own, each
+    stamped with the time it became due (so a late thread shows as delay, as a late
+    serial reader would)."""
+
+    def __init__(self, rate: float, seconds: float) -> None:
+        self.samples: queue.Queue[_Sample] = queue.Queue()
+        self.produced = 0
+        self._rate, self._seconds = rate, seconds
+        self._stop = threading.Event()
+        self.t0 = time.time()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        rate, n_max = self._rate, int(self._seconds * self._rate)
+        while not self._stop.is_set() and self.produced < n_max:
+            due = min(int((time.time() - self.t0) * rate), n_max)
+            for k in range(self.produced, due):
+                self.samples.put(_Sample(self.t0 + k / rate, k, int(k * 1000 / rate),
+                                         (21000.0 + k % 97, -3.0, 44000.0), (0.1, -9.8, 0.5),
+                                         23.0))
+            self.produced = max(self.produced, due)
+            time.sleep(0.001)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float | None
+                  ) -> BenchResult:
+    """One bench's session recorded by the engine's recorder thread (the `engine` variant):
+    attempts opened every ATTITUDE_S as the engine does, finished once all is stored."""
+    store = open_store(db)
+    n_att = int(math.ceil(seconds / ATTITUDE_S))
+    sid = store.create_session(
+        operator="bench", unit_serial=f"SN-{bench}", probe_model="MB-3",
+        probe_serial=f"SN-{bench}", probe_firmware="1", bench_id=f"B{bench}", bench={},
+        procedure_name="concurrency", procedure_text="concurrency",
+        plan=[(f"a{i}", "fit", float(i * 30 % 360), 90.0, 0.0) for i in range(n_att)])
+    out = BenchResult(bench, sid, 0, 0)
+    probe = _Probe(rate, seconds)
+    rec = _Recorder(_Timed(store, out), probe, lambda _event: None)  # type: ignore[arg-type]
+    if wait is not None:
+        rec.WAIT_S = wait
+    atts = [store.start_attempt(sid, 0)]
+    rec.phase(atts[0], "acquire", at=probe.t0)
+    rec.start()
+    probe.start()
+    try:
+        for idx in range(1, n_att):
+            time.sleep(max(0.0, probe.t0 + idx * ATTITUDE_S - time.time()))
+            if rec.error is not None:
+                break
+            att = store.start_attempt(sid, idx)
+            rec.phase(att, "acquire", at=probe.t0 + idx * ATTITUDE_S)
+            atts.append(att)
+        time.sleep(max(0.0, probe.t0 + seconds - time.time()))
+    finally:
+        probe.stop()
+        rec.close()  # halts after a last drain of the queue
+    out.produced = probe.produced
+    sent: list[StoredReading] = []
+    while not rec.stored.empty():
+        rid, att, phase, row = rec.stored.get_nowait()
+        sent.append(StoredReading(rid, att, phase, row))
+    sent.sort(key=lambda r: r.id)
+    if rec.error is not None:
+        out.fault = f"{type(rec.error).__name__}: {str(rec.error).splitlines()[0]}"
+    try:
+        for idx, att in enumerate(atts):
+            ids = [r.id for r in sent if r.attempt_id == att]
+            if ids:
+                store.finish_attempt(att, (float(idx * 30 % 360), 90.0, 0.0), {}, ids[0],
+                                     ids[-1])
+        raw = store.raw_data(sid)
+        out.stored = len(sent)
+        out.digest = digest.raw_digest(RawData(raw.session, raw.plan, raw.attempts, sent,
+                                               raw.plateaus))
+    except Exception as exc:
+        out.fault = out.fault or f"{type(exc).__name__}: {exc}"
+    store.close()
+    return out
+
+
+def _record(db: str, bench: int, seconds: float, rate: float, variant: str) -> BenchResult:
+    if variant == "sleep":
+        return record(db, bench, seconds, rate)
+    kind, _, wait = variant.partition(":")
+    if kind != "engine":
+        raise SystemExit(f"--variants: {variant!r} is not sleep, engine or engine:SECONDS")
+    return record_engine(db, bench, seconds, rate, float(wait) if wait else None)
+
+
 def _q(values: list[float], p: float) -> float:
     s = sorted(values)
     return s[min(len(s) - 1, int(p * len(s)))] * 1e3 if s else float("nan")
 
 
-def run(name: str, db: str, benches: int, seconds: float, rate: float) -> None:
+def run(name: str, db: str, benches: int, seconds: float, rate: float,
+        variant: str = "engine") -> None:
     open_store(db).close()  # the schema made once, before the benches start
     ctx = multiprocessing.get_context("spawn")
+    load = os.getloadavg()[0]
     with ctx.Pool(benches) as pool:
-        results = pool.starmap(record, [(db, b, seconds, rate) for b in range(benches)])
+        results = pool.starmap(_record, [(db, b, seconds, rate, variant)
+                                         for b in range(benches)])
     store = open_store(db, create=False)  # a new connection reads everything back
     try:
         produced = sum(r.produced for r in results)
@@ -134,7 +281,8 @@ def run(name: str, db: str, benches: int, seconds: float, rate: float) -> None:
     commits = [c for r in results for c in r.commits]
     delays = [d for r in results for d in r.delays]
     late = sum(d > LATE_S for d in delays)
-    print(f"{name}: {benches} benches x {rate:g} readings/s x {seconds:g} s")
+    print(f"{name}, {variant} recorder: {benches} benches x {rate:g} readings/s x "
+          f"{seconds:g} s (load {load:.1f} -> {os.getloadavg()[0]:.1f})")
     print(f"  readings produced {produced}, stored {stored} (sent and acknowledged {sent}), "
           f"lost {produced - stored}")
     print(f"  digests recomputed from what each bench sent: {good}/{benches} correct")
@@ -154,14 +302,23 @@ def main() -> int:
     ap.add_argument("--benches", type=int, default=4)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--backends", default="postgres,sqlite")
+    ap.add_argument("--variants", default="engine",
+                    help="recorders to compare, comma-separated: engine, engine:SECONDS "
+                    "(its wait for a first sample), sleep")
+    ap.add_argument("--pairs", type=int, default=1,
+                    help="rounds of the variants, every other one in reverse order")
     a = ap.parse_args()
+    variants = a.variants.split(",")
+    order = [v for i in range(a.pairs) for v in (variants if i % 2 == 0 else variants[::-1])]
     for backend in a.backends.split(","):
         if backend == "sqlite":
-            d = Path(tempfile.mkdtemp(prefix="magbench-bench-"))
-            try:
-                run("SQLite (one file)", str(d / "lab.sqlite"), a.benches, a.seconds, a.rate)
-            finally:
-                shutil.rmtree(d, ignore_errors=True)
+            for variant in order:
+                d = Path(tempfile.mkdtemp(prefix="magbench-bench-"))
+                try:
+                    run("SQLite (one file)", str(d / "lab.sqlite"), a.benches, a.seconds,
+                        a.rate, variant)
+                finally:
+                    shutil.rmtree(d, ignore_errors=True)
         elif backend == "postgres":
             pg = Path(tempfile.mkdtemp(prefix="magbench-bench-pg-"))  # reachable by postgres
             try:
@@ -170,7 +327,11 @@ def main() -> int:
                 print(f"PostgreSQL skipped: {exc}")
                 continue
             try:
-                run("PostgreSQL", url, a.benches, a.seconds, a.rate)
+                for i, variant in enumerate(order):
+                    with psycopg.connect(url, autocommit=True) as conn:  # a new database
+                        conn.execute(f"CREATE DATABASE run_{i}")
+                    run("PostgreSQL", pg_cluster.url(pg, f"run_{i}"), a.benches, a.seconds,
+                        a.rate, variant)
             finally:
                 pg_cluster.stop(pg)
                 shutil.rmtree(pg, ignore_errors=True)

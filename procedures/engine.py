@@ -230,6 +230,11 @@ def _angles(att: Any) -> tuple[float, float, float]:
 class _Recorder(threading.Thread):
     """Drains the probe queue and commits readings, tagged by the phase at their host time."""
 
+    #: How long a drain waits for a first sample. The queue wakes the wait at the sample's
+    #: put (a condition), so this only bounds how soon a halt is seen, never a reading's
+    #: arrival-to-commit (bench/bench_lab_concurrency.py --variants measures both).
+    WAIT_S = 0.05
+
     def __init__(self, store: Store, probe: ProbeLike, publish: Listener) -> None:
         super().__init__(name="magbench-recorder", daemon=True)
         self.store = store
@@ -272,7 +277,7 @@ class _Recorder(threading.Thread):
     def _drain(self, block: bool) -> None:
         batch: list[Any] = []
         try:
-            batch.append(self.probe.samples.get(timeout=0.05) if block
+            batch.append(self.probe.samples.get(timeout=self.WAIT_S) if block
                          else self.probe.samples.get_nowait())
             while True:
                 batch.append(self.probe.samples.get_nowait())
