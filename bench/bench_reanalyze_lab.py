@@ -89,7 +89,8 @@ def reanalyze(db: str, jobs: int, n: int, budget: float | None) -> tuple[int, fl
         c0, t0 = _cpu(), time.perf_counter()
         p = subprocess.Popen([sys.executable, "-m", "app.cli", "reanalyze", "--all", "--jobs",
                               str(jobs), "--db", db], cwd=ROOT, env=env, stdout=out,
-                             stderr=subprocess.PIPE, text=True)
+                             stderr=subprocess.PIPE, text=True,
+                             preexec_fn=_hear_sigint)
         try:
             _, err = p.communicate(timeout=budget)
             dt = time.perf_counter() - t0
@@ -105,6 +106,13 @@ def reanalyze(db: str, jobs: int, n: int, budget: float | None) -> tuple[int, fl
     if p.returncode != 130 and done != n:
         raise SystemExit(f"reanalyze --jobs {jobs} refitted {done} of {n} sessions")
     return done, done / dt, cpu / (time.perf_counter() - t0)
+
+
+def _hear_sigint() -> None:
+    """In the CLI's process before it starts: SIGINT back to its default (a shell without
+    job control starts a background command with SIGINT ignored, and Python then installs
+    no KeyboardInterrupt), so the budget's interrupt is heard."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _load() -> str:
