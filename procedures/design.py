@@ -7,6 +7,13 @@ for a thermal model its plateaus and soaks; `procedures.estimate`), the candidat
 grid, and the procedure text. The figures in the file's header are the predicted U (k=2)
 and `procedures.estimate.estimate_s` of the written procedure, the same estimate that
 `magbench procedures` prints.
+
+With `stop` (`magbench design --stop`) the file also carries a `[stop]` section with the
+targets, so the run stops acquiring once they are met (procedures.adaptive). Both then
+mean the same U: the calibration's own part (the parameters' covariance propagated to the
+corrected azimuth, zenith and toolface), worst over the file's held-out attitudes, which is
+what the stop rule predicts after each attitude. The design predicts it from the assumed
+noise before anything moves; the stop rule from the fitted residual sigma as readings come.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from procedures.estimate import estimate_s, per_attitude_s, soaks_s
 from procedures.ordering import move_matrix
 from procedures.procedure import (
     MAX_READINGS,
+    MAX_TARGET_U_DEG,
     Acquisition,
     Procedure,
     SoakRule,
@@ -63,6 +71,9 @@ DEFAULT_READINGS = (20, 50, 100, 200)
 #: The temperature model a thermal design is predicted (and fitted) with: what the BIC
 #: chooses for typical probes (docs/calibration.md).
 DEFAULT_THERMAL_DEGREES = "2,1,1"
+#: [stop] key of each design target (procedures.procedure's names).
+STOP_KEYS = {"azimuth": "target_u_az_deg", "zenith": "target_u_zen_deg",
+             "toolface": "target_u_tf_deg"}
 _AXIS_RE = re.compile(r"^(alpha|theta|phi)=(.+)$")
 
 
@@ -220,8 +231,9 @@ def _soak_fields(rule: SoakRule) -> str:
 
 
 def procedure_body(name: str, title: str, template: Procedure, design: Design,
-                   degrees: str | None) -> str:
-    """The procedure TOML (without its header comments) for a design."""
+                   degrees: str | None, stop: dict[str, float] | None = None) -> str:
+    """The procedure TOML (without its header comments) for a design; `stop`: the [stop]
+    targets (U k=2 deg by quantity) the run stops acquiring at."""
     s, acq = template.settle, template.acquisition
     out = [
         "[procedure]", f'name = "{name}"', f'title = "{title}"', "format = 1", "",
@@ -230,6 +242,12 @@ def procedure_body(name: str, title: str, template: Procedure, design: Design,
         f"timeout_s = {_fmt(s.timeout_s)}", "",
         "[acquisition]", f"rate_hz = {_fmt(acq.rate_hz)}", f"readings = {design.readings}", "",
         "[ordering]", 'mode = "optimised"', "",
+    ]
+    if stop:
+        out += ["# Stop acquiring once the U the design was made for is met at the held-out",
+                "# attitudes (the fitted covariance, worst held-out attitude, k=2) and they pass.",
+                "[stop]", *(f"{STOP_KEYS[q]} = {_fmt(v)}" for q, v in stop.items()), ""]
+    out += [
         "# Each designed attitude with its azimuth and zenith reversal partners.",
     ]
     keys = []
@@ -271,12 +289,17 @@ def design_procedure(
     degrees: str = DEFAULT_THERMAL_DEGREES,
     name: str | None = None,
     readings_options: Sequence[int] = DEFAULT_READINGS,
+    stop: bool = False,
 ) -> DesignedProcedure:
     """Choose a design for `targets` (U k=2 deg per quantity) on `bench` and build its
     procedure (`model` "room" or "thermal"; the template's settle, rate, held-out
-    attitudes and plateaus; without `readings` the fastest of `readings_options`)."""
+    attitudes and plateaus; without `readings` the fastest of `readings_options`).
+    `stop`: the file carries [stop] with the targets, and the design is predicted where
+    the stop rule predicts: worst over the file's held-out attitudes (not heldout_36)."""
     if model not in MODELS:
         raise ProceduresInputError(f"--model: expected room or thermal, got {model!r}")
+    if stop:
+        check_stop(model, targets, statistic)
     if readings is not None and not 1 <= readings <= MAX_READINGS:
         raise ProceduresInputError(f"--readings: expected 1 to {MAX_READINGS}, got {readings}")
     template = load_procedure(TEMPLATES[model])
@@ -298,7 +321,10 @@ def design_procedure(
             dm = DesignModel(_reference(bench), mag_noise_nt, acc_noise_ms2)
     except CalibrationInputError as exc:
         raise ProceduresInputError(f"design: {exc}") from None
-    envelope = heldout_36()
+    # The stop rule predicts U at the procedure's own held-out attitudes: a design for a
+    # stopping run is predicted there too, so its U and the rule's are one quantity.
+    envelope = (np.array([v.angles for v in template.verify_attitudes], dtype=float)
+                if stop else heldout_36())
     predictor = Predictor(dm, envelope, env_temps)
     bases = parse_candidates(candidates)
     taken = {_place(v.angles) for v in template.verify_attitudes}
@@ -317,10 +343,12 @@ def design_procedure(
     u = design.u.summary(statistic)
     title = (f"Designed ({model}): {len(design.attitudes_deg)} attitudes x "
              f"{design.readings} readings, U(azimuth) {u['azimuth']:.3g} deg")
-    body = procedure_body(name, title, template, design, deg_text)
+    body = procedure_body(name, title, template, design, deg_text, targets if stop else None)
     proc = parse_procedure(body, f"<designed {name}>")
     total, moves = estimate_s(proc, bench.kinematics, bench.chamber)
-    where = (f"{envelope.shape[0]} held-out attitudes (calibration.designs.heldout_36)"
+    where = ((f"the file's {envelope.shape[0]} held-out attitudes (where [stop] predicts U)"
+              if stop else
+              f"{envelope.shape[0]} held-out attitudes (calibration.designs.heldout_36)")
              + (f" at {', '.join(f'{t:g}' for t in env_temps)} deg C" if env_temps else ""))
     header = [
         f"# Designed by `magbench design --model {model}` (calibration.design): "
@@ -340,9 +368,30 @@ def design_procedure(
         f"# Settle, acquisition rate, held-out attitudes from the built-in "
         f"{TEMPLATES[model]}.",
     ]
+    if stop:
+        header += [
+            "# [stop]: the run stops acquiring once the same U (calibration part only, worst",
+            "# held-out attitude, k=2), predicted from the fitted residual sigma after each",
+            "# attitude, meets the targets and the held-out attitudes pass; the duration",
+            "# above is that of the whole plan, an upper bound."]
     text = "\n".join(header) + "\n" + body
     proc = parse_procedure(text, f"<designed {name}>")
     return DesignedProcedure(design, proc, text, total, moves, where)
+
+
+def check_stop(model: str, targets: dict[str, float], statistic: str) -> None:
+    """Refuse, in one line, a [stop] a designed file could not carry."""
+    if model != "room":
+        raise ProceduresInputError("--stop: the stop rule works at room temperature only "
+                                   "(--model room)")
+    if statistic != "max":
+        raise ProceduresInputError("--stop: the stop rule judges the worst held-out "
+                                   "attitude; use --statistic max")
+    flags = {"azimuth": "--target-u-az", "zenith": "--target-u-zen", "toolface": "--target-u-tf"}
+    for q, v in targets.items():
+        if q in flags and math.isfinite(v) and v > MAX_TARGET_U_DEG:
+            raise ProceduresInputError(f"{flags[q]}: the stop rule takes a target up to "
+                                       f"{MAX_TARGET_U_DEG:g} deg, got {v:g}")
 
 
 def _reference(bench: Bench) -> FieldReference:

@@ -27,6 +27,10 @@ def register(subparsers: Any) -> None:
     where.add_argument("--sim", action="store_true", help="the built-in simulated bench")
     p.add_argument("--out", required=True, metavar="P.toml", help="procedure file to write")
     p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    p.add_argument("--stop", action="store_true", help="room: write a [stop] section with "
+                   "the targets, so the run stops acquiring once they are met; the design is "
+                   "then predicted at the file's held-out attitudes, where the stop rule "
+                   "predicts U")
     p.add_argument("--readings", type=int, metavar="N", help="readings per attitude (default: "
                    "the fastest of 20, 50, 100, 200)")
     p.add_argument("--candidates", metavar="SPEC", help="base attitudes of the candidate "
@@ -70,10 +74,15 @@ def run(args: argparse.Namespace) -> int:
     from procedures.outputs import check_output
 
     check_output(args.out, inputs, exclusive=not args.force)
+    if args.stop:  # before minutes of choosing, as --out
+        from procedures.design import check_stop
+
+        check_stop(args.model, targets, args.statistic)
     d = design_procedure(
         args.model, targets, bench, readings=args.readings,
         candidates=args.candidates or DEFAULT_CANDIDATES, statistic=args.statistic,
-        mag_noise_nt=args.noise_nt, acc_noise_ms2=args.acc_noise, degrees=args.degrees)
+        mag_noise_nt=args.noise_nt, acc_noise_ms2=args.acc_noise, degrees=args.degrees,
+        stop=args.stop)
     written = write_designed(args.out, d.text, inputs, args.force)
     des = d.design
     print(f"designed {len(des.attitudes_deg)} attitudes ({len(des.bases_deg)} reversal sets) "
@@ -84,6 +93,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {q:<9}{des.u.of(q, args.statistic):>9.4f} deg{target}")
     print(f"estimated duration on bench {bench.id}: {mmss(d.duration_s)} "
           f"(moves {mmss(d.moves_s)})")
+    if args.stop:
+        print("stop rule: the run stops acquiring once these targets are met (fitted "
+              "covariance, worst held-out attitude) and the held-out attitudes pass")
     print(f"wrote {written}")
     return 0
 
