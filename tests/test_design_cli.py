@@ -3,14 +3,17 @@ bench and says what it predicts; refusals are one line with exit code 2."""
 
 from __future__ import annotations
 
+import json
 import re
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from calibration.design import check_reversals
+from calibration.design import DesignModel, Predictor, check_reversals, evaluate
+from calibration.reference import FieldReference
 from procedures.bench import SIM_BENCH_TOML, sim_bench
 from procedures.design import design_procedure
 from procedures.estimate import estimate_s
@@ -118,3 +121,62 @@ def test_thermal_design_keeps_the_plateaus_and_soaks():
     total, _ = estimate_s(p, sim_bench(thermal=True).kinematics, sim_bench(thermal=True).chamber)
     assert total > 3600 and abs(total - d.duration_s) < 1.0
     assert "Estimated duration on bench SIM-1: " in d.text
+
+
+def test_design_stop_writes_a_stop_rule_whose_run_stops_early(tmp_path):
+    # The design assumes a 30 nT probe; the simulated one has 10 nT, so the plan holds
+    # about nine times the information needed and the [stop] rule ends it early.
+    out = tmp_path / "designed-stop.toml"
+    proc = magbench("design", "--model", "room", "--target-u-az", "0.05", "--sim", "--out",
+                    str(out), "--readings", "100", "--candidates", SMALL, "--noise-nt", "30",
+                    "--stop")
+    assert proc.returncode == 0, proc.stderr
+    assert "stop rule: the run stops acquiring" in proc.stdout
+    p = load_procedure(out)
+    assert p.stop is not None and p.stop.target_u_az_deg == 0.05
+    assert p.stop.target_u_zen_deg is None and p.stop.target_u_tf_deg is None
+    text = out.read_text(encoding="utf-8")
+    assert "Envelope: the file's 8 held-out attitudes" in text
+    # The header's U is the stop rule's quantity: worst over the file's own held-out
+    # attitudes, not over heldout_36.
+    m = re.search(r"Predicted U .*: azimuth ([\d.]+) /", text)
+    assert m
+    verify = np.array([a.angles for a in p.verify_attitudes])
+    ref = FieldReference(50_000.0, 70.0)
+    fit_atts = np.array([a.angles for a in p.fit_attitudes])
+    there = evaluate(Predictor(DesignModel(ref, 30.0, 0.002), verify), fit_atts, 100)
+    assert abs(there.u.of("azimuth") - float(m.group(1))) < 2e-4
+    assert float(m.group(1)) <= 0.05
+
+    db = tmp_path / "s.sqlite"
+    run = magbench("run", "--sim", "--procedure", str(out), "--unit", "SIM-DES2", "--db",
+                   str(db), "--quiet", "--seed", "5")
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "stop rule: target reached: U(azimuth)" in run.stderr
+    with sqlite3.connect(db) as con:
+        plan = dict(con.execute("SELECT idx, role FROM plan"))
+        done = {int(r[0]) for r in con.execute(
+            "SELECT a.plan_idx FROM attempt_done d JOIN attempts a ON a.id = d.attempt_id")}
+        (reached,) = [json.loads(r[0]) for r in con.execute(
+            "SELECT data_json FROM events WHERE kind='target_reached'")]
+    assert {i for i, role in plan.items() if role == "verify"} <= done
+    assert len(done) < len(plan)
+    assert reached["u_az_deg"] <= 0.05
+    assert "PASS" in run.stdout
+
+
+def test_design_stop_refusals_are_one_line_before_choosing(tmp_path):
+    out = tmp_path / "p.toml"
+    proc = magbench("design", "--model", "thermal", "--target-u-az", "0.05", "--sim",
+                    "--out", str(out), "--stop")
+    assert "--stop: the stop rule works at room temperature only" in _one_line_error(proc)
+    proc = magbench("design", "--model", "room", "--target-u-az", "0.05", "--sim",
+                    "--out", str(out), "--stop", "--statistic", "rms")
+    assert "--stop: the stop rule judges the worst held-out attitude" in _one_line_error(proc)
+    proc = magbench("design", "--model", "room", "--target-u-az", "0.05",
+                    "--target-u-tf", "12", "--sim", "--out", str(out), "--stop")
+    assert "--target-u-tf: the stop rule takes a target up to 10 deg" in _one_line_error(proc)
+    proc = magbench("design", "--model", "room", "--target-u-az", "nan", "--sim",
+                    "--out", str(out), "--stop")
+    assert "U(azimuth) must be a positive number" in _one_line_error(proc)
+    assert not out.exists()
