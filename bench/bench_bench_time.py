@@ -21,8 +21,12 @@ printed beside it. Accuracy: the held-out azimuth RMS (heldout_36 x 20 fresh rea
 the same probe) of the stored fit divided by the noise floor (the same readings corrected
 with the true K, o and alpha0), as bench_accuracy.py does.
 
+Table: `sim` (default), the built-in simulated bench's 200 deg/s table (its simulator at
+10x its reference profile), or `real`, the simulator at 1x: 20 deg/s, 60 deg/s^2, the
+bench's kinematics set to match (a real table's move times; each run takes minutes).
+
 Usage: python bench/bench_bench_time.py [probes, 10] [noise nT, 10] [assumed noise nT,
-the noise] [target deg, 0.05]
+the noise] [target deg, 0.05] [table sim|real, sim]
 """
 
 from __future__ import annotations
@@ -45,13 +49,15 @@ from calibration.reference import FieldReference  # noqa: E402
 from calibration.result import CalibrationResult  # noqa: E402
 from calibration.synthetic import Noise, SyntheticProbe  # noqa: E402
 from procedures.api import open_store, run_calibration  # noqa: E402
-from procedures.bench import sim_bench  # noqa: E402
+from procedures.bench import Bench, Kinematics, sim_bench  # noqa: E402
 from procedures.design import design_procedure, mmss  # noqa: E402
 from procedures.estimate import estimate_s  # noqa: E402
 from procedures.procedure import Acquisition, Procedure, load_procedure  # noqa: E402
 from procedures.simbench import SimOptions, unit_truth  # noqa: E402
 
 HELD_READINGS = 20
+#: the simulated turntable's reference profile (its speed_scale 1), as bench.py states it
+REAL_TABLE = Kinematics(20.0, 60.0, 0.1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,8 +72,8 @@ class Run:
 
 
 def run_one(proc: Procedure, serial: str, opt: SimOptions, db: Path, seed: int,
-            site: FieldReference) -> Run:
-    out = run_calibration(proc, serial, sim=opt, db=db, seed=seed)
+            site: FieldReference, bench: Bench) -> Run:
+    out = run_calibration(proc, serial, bench=bench, sim=opt, db=db, seed=seed)
     if out.status != "completed":
         raise RuntimeError(f"{serial} {proc.name}: {out.status} ({out.error})")
     store = open_store(db)
@@ -94,9 +100,14 @@ def run_one(proc: Procedure, serial: str, opt: SimOptions, db: Path, seed: int,
 
 
 def main(probes: int = 10, noise: float = 10.0, assumed: float | None = None,
-         target: float = 0.05) -> None:
+         target: float = 0.05, table: str = "sim") -> None:
     assumed = noise if assumed is None else assumed
+    if table not in ("sim", "real"):
+        raise SystemExit(f"table: expected sim or real, got {table!r}")
     bench = sim_bench()
+    speed_scale = SimOptions().speed_scale
+    if table == "real":
+        bench, speed_scale = dataclasses.replace(bench, kinematics=REAL_TABLE), 1.0
     site = FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
     s36 = load_procedure("standard-36")
     verify = np.array([a.angles for a in s36.verify_attitudes], dtype=float)
@@ -123,9 +134,10 @@ def main(probes: int = 10, noise: float = 10.0, assumed: float | None = None,
         for i in range(probes):
             serial = f"BT-{i + 1:02d}"
             opt = SimOptions(mag_noise_nt=noise, acc_noise_ms2=ACC_NOISE,
-                             alpha0_deg=float(rng.uniform(-20.0, 20.0)))
-            a = run_one(p36, serial, opt, Path(tmp) / f"s36-{i}.sqlite", i, site)
-            b = run_one(d.procedure, serial, opt, Path(tmp) / f"des-{i}.sqlite", i, site)
+                             alpha0_deg=float(rng.uniform(-20.0, 20.0)),
+                             speed_scale=speed_scale)
+            a = run_one(p36, serial, opt, Path(tmp) / f"s36-{i}.sqlite", i, site, bench)
+            b = run_one(d.procedure, serial, opt, Path(tmp) / f"des-{i}.sqlite", i, site, bench)
             rows.append((a, b))
             print(f"{serial:>6} | {a.bench_s:>8.1f}{a.az_floor:>9.4f} | {b.bench_s:>10.1f}"
                   f"{f'{b.done}/{b.total}':>7}{b.az_floor:>9.4f} | "
@@ -146,4 +158,5 @@ def main(probes: int = 10, noise: float = 10.0, assumed: float | None = None,
 if __name__ == "__main__":
     args = sys.argv[1:]
     main(int(args[0]) if args else 10, float(args[1]) if len(args) > 1 else 10.0,
-         float(args[2]) if len(args) > 2 else None, float(args[3]) if len(args) > 3 else 0.05)
+         float(args[2]) if len(args) > 2 else None, float(args[3]) if len(args) > 3 else 0.05,
+         args[4] if len(args) > 4 else "sim")
