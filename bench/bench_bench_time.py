@@ -99,6 +99,10 @@ def run_one(proc: Procedure, serial: str, opt: SimOptions, db: Path, seed: int,
     return Run(t1 - t0, done, out.total, ours / floor, out.passed)
 
 
+def verdict(r: Run) -> str:
+    return {True: "PASS", False: "FAIL", None: "-"}[r.passed]
+
+
 def main(probes: int = 10, noise: float = 10.0, assumed: float | None = None,
          target: float = 0.05, table: str = "sim") -> None:
     assumed = noise if assumed is None else assumed
@@ -126,8 +130,8 @@ def main(probes: int = 10, noise: float = 10.0, assumed: float | None = None,
     print(f"standard-36: 36 x {n36} readings, predicted U {u36:.4f}, estimate {mmss(e36)}; "
           f"designed + [stop]: {len(des.attitudes_deg)} x {des.readings}, predicted U "
           f"{des.u.of('azimuth'):.4f}, estimate of the whole plan {mmss(d.duration_s)}")
-    print(f"{'probe':>6} | {'std-36 s':>8}{'az/floor':>9} | {'des+stop s':>10}{'run':>7}"
-          f"{'az/floor':>9} | {'ratio':>6}")
+    print(f"{'probe':>6} | {'std-36 s':>8}{'az/floor':>9}{'':>5} | {'des+stop s':>10}{'run':>7}"
+          f"{'az/floor':>9}{'':>5} | {'ratio':>6}")
     rng = np.random.default_rng(2026)
     rows: list[tuple[Run, Run]] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -139,8 +143,9 @@ def main(probes: int = 10, noise: float = 10.0, assumed: float | None = None,
             a = run_one(p36, serial, opt, Path(tmp) / f"s36-{i}.sqlite", i, site, bench)
             b = run_one(d.procedure, serial, opt, Path(tmp) / f"des-{i}.sqlite", i, site, bench)
             rows.append((a, b))
-            print(f"{serial:>6} | {a.bench_s:>8.1f}{a.az_floor:>9.4f} | {b.bench_s:>10.1f}"
-                  f"{f'{b.done}/{b.total}':>7}{b.az_floor:>9.4f} | "
+            print(f"{serial:>6} | {a.bench_s:>8.1f}{a.az_floor:>9.4f}{verdict(a):>5} | "
+                  f"{b.bench_s:>10.1f}{f'{b.done}/{b.total}':>7}{b.az_floor:>9.4f}"
+                  f"{verdict(b):>5} | "
                   f"{b.bench_s / a.bench_s:>6.3f}", flush=True)
     ratios = [b.bench_s / a.bench_s for a, b in rows]
     med = statistics.median
