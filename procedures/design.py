@@ -351,7 +351,8 @@ def design_procedure(
               f"{envelope.shape[0]} held-out attitudes (calibration.designs.heldout_36)")
              + (f" at {', '.join(f'{t:g}' for t in env_temps)} deg C" if env_temps else ""))
     header = [
-        f"# Designed by `magbench design --model {model}` (calibration.design): "
+        f"# Designed by `magbench design --model {model}{' --stop' if stop else ''}` "
+        "(calibration.design): "
         f"{len(design.bases_deg)} reversal sets",
         f"# chosen from {len(keep)} candidate sets ({candidates}) for the least bench time to",
         "# the target: " + ", ".join(f"U({q}) <= {v:g} deg" for q, v in targets.items())
