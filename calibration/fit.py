@@ -316,7 +316,8 @@ def parse_free(free: Iterable[str] | str | None) -> tuple[str, ...]:
 
 
 def _temperature_plan(
-    readings: Readings, degrees: Degrees | str | None, t_ref_c: float, source: str
+    readings: Readings, degrees: Degrees | str | None, t_ref_c: float, source: str,
+    given: Plateaus | None = None,
 ) -> tuple[FloatArray | None, Plateaus | None, Degrees | None]:
     """(T - T_ref per reading or None, plateaus or None, degrees asked for: None = choose).
 
@@ -334,7 +335,7 @@ def _temperature_plan(
         temp = temperatures(temp, readings.row, source)
     elif temp is None or not np.all(np.isfinite(temp)):
         return None, None, Degrees()
-    plateaus = find_plateaus(temp)
+    plateaus = find_plateaus(temp) if given is None else given
     if degrees is None and not explicit_auto and len(plateaus) < 2:
         degrees = Degrees()
     return np.asarray(temp, dtype=float) - t_ref_c, plateaus, degrees
@@ -467,6 +468,8 @@ def fit(
     t_ref_c: float = T_REF_C,
     field_blocks: ArrayLike | None = None,
     block_quantities: Iterable[str] | str = ("total_field", "dip"),
+    plateaus: Plateaus | None = None,
+    diagnose: bool = True,
 ) -> CalibrationResult:
     """Fit K, o of the magnetometer (and accelerometer when present) and the free bench
     quantities; refuses attitude sets that cannot separate them.
@@ -483,6 +486,11 @@ def fit(
     With ``readings.field_variation_nt`` each reading expects the site field plus its
     variation; ``field_blocks`` (a label per reading) floats ``block_quantities`` (total
     field, dip) per block (`calibration.field_variation`; the result's ``field_model``).
+
+    ``plateaus``: the temperature groups the degree checks count (default: found from the
+    gaps between the readings' temperatures; a continuous ramp gives bins,
+    `calibration.thermal_lag.temperature_groups`). ``diagnose=False`` skips the
+    per-plateau diagnostic fits (a search that fits many times keeps only the last's).
     """
     if readings.field_variation_nt is not None or field_blocks is not None:
         from calibration.field_variation import fit_in_varying_field
@@ -506,7 +514,7 @@ def fit(
     do_acc = readings.acc is not None if fit_accelerometer is None else fit_accelerometer
     if do_acc and readings.acc is None:
         raise CalibrationInputError(f"{source}: no accelerometer readings (ax, ay, az)")
-    dt, plateaus, asked = _temperature_plan(readings, degrees, t_ref_c, source)
+    dt, plateaus, asked = _temperature_plan(readings, degrees, t_ref_c, source, plateaus)
     raws = {"magnetometer": readings.mag}
     if do_acc:
         assert readings.acc is not None
@@ -570,7 +578,7 @@ def fit(
     if dt is not None and plateaus is not None:
         temp = dt + t_ref_c
         diagnostics: tuple[PlateauFit, ...] = ()
-        if len(plateaus) >= 2:
+        if len(plateaus) >= 2 and diagnose:
             diagnostics = _plateau_fits(
                 readings, plateaus, {n: s_.resid for n, s_ in sols.items()}, reference,
                 bench, robust, alpha0_deg, do_acc, f_scale, source,

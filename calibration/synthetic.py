@@ -25,6 +25,7 @@ from calibration.kinematics import dcm
 from calibration.readings import Readings
 from calibration.reference import FieldReference
 from calibration.thermal import MAX_DEGREE, T_REF_C
+from calibration.thermal_lag import lag_step, lagged
 
 FloatArray = NDArray[np.float64]
 # Geomagnetic variation: times (n,) s -> (n, 3) nT in R0 (north-east-down), added to the site
@@ -327,6 +328,10 @@ class SyntheticProbe:
     drift's ramp at time ``t``, else the truth's reference temperature; a temperature-
     dependent truth is evaluated there. The temperature it reports adds ``Noise.temp_c``.
     With ``variation`` the field at time ``t`` is the site field plus ``variation(t)``.
+    With ``channel_lag_s`` the reported temperature trails that true temperature with a
+    first-order lag (`calibration.thermal_lag.lagged`; each `sample_many` call starts
+    soaked, successive `sample` calls carry the channel's state); the sensors' errors
+    follow the true temperature. Default 0: the channel is the true temperature.
     """
 
     def __init__(
@@ -338,7 +343,14 @@ class SyntheticProbe:
         reference: FieldReference | None = None,
         alpha0_deg: float = 0.0,
         variation: Variation | None = None,
+        channel_lag_s: float = 0.0,
     ) -> None:
+        if not (math.isfinite(channel_lag_s) and channel_lag_s >= 0):
+            raise CalibrationInputError(
+                f"channel_lag_s: expected a non-negative number of seconds, got {channel_lag_s}"
+            )
+        self.channel_lag_s = float(channel_lag_s)
+        self._channel: tuple[float, float, float] | None = None  # (t, true, reported)
         self.truth = truth
         self.variation = variation
         self.noise = noise if noise is not None else Noise()
@@ -360,6 +372,16 @@ class SyntheticProbe:
         if self.drift is not None:
             return self.drift.temperature(t)
         return np.full(np.shape(t), REFERENCE_TEMP_C)
+
+    def _channel_step(self, t: float, temp: float) -> float:
+        """The lagged channel at time ``t`` after the previous `sample` (soaked at first)."""
+        if self._channel is None or t <= self._channel[0]:
+            reported = temp
+        else:
+            t0, u0, y0 = self._channel
+            reported = lag_step(t - t0, u0, y0, temp, self.channel_lag_s)
+        self._channel = (t, temp, reported)
+        return reported
 
     def variation_at(self, t: ArrayLike) -> FloatArray:
         """The field's variation (n, 3) nT (R0) at times ``t`` (s); zeros without one."""
@@ -438,6 +460,8 @@ class SyntheticProbe:
             acc = acc + (acc - oa) * d.acc_scale_per_c * dt + d.acc_offset_per_c * dt
         mag += n[:3]
         acc += n[3:]
+        if self.channel_lag_s:
+            temp = self._channel_step(float(t), temp)
         if self.noise.temp_c:
             temp += self.noise.temp_c * float(self.rng.standard_normal())
         return mag, acc, temp
@@ -475,6 +499,8 @@ class SyntheticProbe:
         n = self.rng.standard_normal((a.size, 6)) * self._sig
         mag = mag + n[:, :3]
         acc = acc + n[:, 3:]
+        if self.channel_lag_s:
+            temp = lagged(tt, temp, self.channel_lag_s)
         if self.noise.temp_c:
             temp = temp + self.noise.temp_c * self.rng.standard_normal(a.size)
         return mag, acc, np.asarray(temp, dtype=float)

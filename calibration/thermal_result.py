@@ -27,6 +27,7 @@ from calibration.thermal import (
     model_at,
     model_jacobian,
 )
+from calibration.thermal_lag import ChannelLag
 
 FloatArray = NDArray[np.float64]
 
@@ -237,6 +238,8 @@ class TemperatureModel:
     triads: dict[str, ThermalTriad]
     plateaus: tuple[PlateauFit, ...] = ()
     selection: dict[str, tuple[tuple[Degrees, float], ...]] = field(default_factory=dict)
+    # The temperature channel's lag the fit corrected for (None: the readings taken as is).
+    channel_lag: ChannelLag | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "valid_c", finite_range(*self.valid_c))
@@ -266,6 +269,7 @@ class TemperatureModel:
                 for name, rows in self.selection.items()
             },
             "plateaus": [p.to_dict() for p in self.plateaus],
+            **({"channel_lag": self.channel_lag.to_dict()} if self.channel_lag else {}),
         }
 
     @classmethod
@@ -300,7 +304,9 @@ class TemperatureModel:
         if not isinstance(listed, list):
             raise CalibrationInputError(f"{where}: temperature.plateaus: expected a list")
         plateaus = tuple(PlateauFit.from_dict(p, where) for p in listed)
+        lag = d.get("channel_lag")
+        channel_lag = None if lag is None else ChannelLag.from_dict(lag, f"{where}: temperature")
         try:
-            return cls(t_ref, (lo, hi), choice, triads, plateaus, selection)
+            return cls(t_ref, (lo, hi), choice, triads, plateaus, selection, channel_lag)
         except CalibrationInputError as exc:
             raise CalibrationInputError(f"{where}: {exc}") from None

@@ -1,0 +1,259 @@
+"""The lag of a probe's temperature channel, and the fit that estimates it.
+
+A probe reports the temperature of a sensor (its channel) that follows the temperature
+its magnetometer and accelerometer are at with a first-order lag ``tau``:
+``dT_ch/dt = (T_s - T_ch) / tau``. On a soaked plateau the two agree; while the chamber
+ramps the channel trails by ``tau * ramp``: 2.5 deg C at 1.5 deg C/min and 100 s, more than
+the temperature model can ignore. The first-order inverse recovers the sensors'
+temperature, ``T_s = T_ch + tau * dT_ch/dt``, with ``dT_ch/dt`` the slope of a local
+straight line through the probe's own readings (``smooth_s`` wide: the channel's noise
+would otherwise be multiplied by ``tau``). ``tau`` is found by a 1-D search minimising the
+fit's residuals (the profile likelihood of every triad's residuals); its 1-sigma from that
+likelihood's curvature. Pure numpy/scipy, times in s, temperatures in deg C.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize_scalar
+
+from calibration.errors import CalibrationInputError
+from calibration.readings import Readings
+from calibration.thermal import AUTO_MAX_DEGREE, Degrees
+
+FloatArray = NDArray[np.float64]
+
+MAX_LAG_S = 1800.0  # the longest channel lag searched (a probe's whole core lag)
+SMOOTH_S = 60.0  # width of the local line giving dT_ch/dt (s)
+BIN_C = 25.0  # a ramp is cut into temperature groups this wide for the fit's degree checks
+
+
+@dataclass(frozen=True)
+class ChannelLag:
+    """The channel lag a fit used: ``tau_s`` (s), its 1-sigma ``u1_s`` (0: given, not
+    estimated) and the width ``smooth_s`` of the slope estimate."""
+
+    tau_s: float
+    u1_s: float = 0.0
+    smooth_s: float = SMOOTH_S
+
+    def __post_init__(self) -> None:
+        for name in ("tau_s", "u1_s", "smooth_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0.0 or (
+                name != "u1_s" and not math.isfinite(v)
+            ):
+                raise CalibrationInputError(
+                    f"channel_lag.{name}: expected a non-negative number of seconds, got {v!r}"
+                )
+
+    def to_dict(self) -> dict[str, float]:
+        """JSON form."""
+        return {"tau_s": self.tau_s, "u1_s": self.u1_s, "smooth_s": self.smooth_s}
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str) -> ChannelLag:
+        """Inverse of `to_dict`."""
+        try:
+            return cls(float(d["tau_s"]), float(d.get("u1_s", 0.0)),
+                       float(d.get("smooth_s", SMOOTH_S)))
+        except CalibrationInputError as exc:
+            raise CalibrationInputError(f"{where}: {exc}") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise CalibrationInputError(
+                f"{where}: channel_lag: missing or bad field {exc}"
+            ) from None
+
+
+def _times(t_s: ArrayLike, n: int) -> FloatArray:
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    if t.size != n or not np.all(np.isfinite(t)):
+        raise CalibrationInputError(f"times: expected {n} finite times (s), got {t.size}")
+    if np.any(np.diff(t) < 0):
+        raise CalibrationInputError("times: expected readings in time order")
+    return t
+
+
+def lag_step(h_s: float, u0: float, y0: float, u1: float, tau_s: float) -> float:
+    """The channel ``h_s`` after it read ``y0`` with the true temperature going from ``u0``
+    to ``u1`` in a straight line (first-order hold, exact)."""
+    if h_s <= 0:
+        return y0
+    a = math.exp(-h_s / tau_s)
+    return a * y0 + (1.0 - a) * u0 + (1.0 - tau_s / h_s * (1.0 - a)) * (u1 - u0)
+
+
+def lagged(t_s: ArrayLike, temp_c: ArrayLike, tau_s: float) -> FloatArray:
+    """What a channel with lag ``tau_s`` reports of ``temp_c`` sampled at times ``t_s``
+    (in order): exact for a temperature linear between samples, starting soaked."""
+    u = np.asarray(temp_c, dtype=float).reshape(-1)
+    t = _times(t_s, u.size)
+    if tau_s <= 0 or u.size == 0:
+        return u.copy()
+    h = np.diff(t)
+    a = np.exp(-h / tau_s)
+    # First-order hold: the input's straight line between samples, integrated exactly.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        b = np.where(h > 0, 1.0 - tau_s / h * (1.0 - a), 0.0)
+    y = np.empty_like(u)
+    y[0] = u[0]
+    for k in range(u.size - 1):  # a recursion; 1e5 steps take ~50 ms
+        y[k + 1] = a[k] * y[k] + (1.0 - a[k]) * u[k] + b[k] * (u[k + 1] - u[k])
+    return y
+
+
+def channel_slope(t_s: ArrayLike, temp_c: ArrayLike, smooth_s: float = SMOOTH_S) -> FloatArray:
+    """dT/dt (deg C/s) at each reading: the slope of a least-squares line through the
+    readings within ``smooth_s / 2`` of it (0 where fewer than two distinct times)."""
+    u = np.asarray(temp_c, dtype=float).reshape(-1)
+    t = _times(t_s, u.size)
+    if u.size < 2:
+        return np.zeros(u.size)
+    tc = t - t.mean()
+    uc = u - u.mean()
+    lo = np.searchsorted(tc, tc - smooth_s / 2, side="left")
+    hi = np.searchsorted(tc, tc + smooth_s / 2, side="right")
+
+    def window(x: FloatArray) -> FloatArray:
+        c = np.concatenate([[0.0], np.cumsum(x)])
+        return np.asarray(c[hi] - c[lo], dtype=float)
+
+    n = (hi - lo).astype(float)
+    st, su = window(tc), window(uc)
+    stt = window(tc * tc) - st * st / n
+    stu = window(tc * uc) - st * su / n
+    ok = stt > 1e-9 * np.maximum(1.0, smooth_s) ** 2
+    return np.where(ok, stu / np.where(ok, stt, 1.0), 0.0)
+
+
+def sensor_temperature(
+    t_s: ArrayLike, temp_c: ArrayLike, tau_s: float, smooth_s: float = SMOOTH_S
+) -> FloatArray:
+    """The temperature the sensors are at: ``T_ch + tau * dT_ch/dt`` (first-order inverse)."""
+    u = np.asarray(temp_c, dtype=float).reshape(-1)
+    if tau_s == 0:
+        return u.copy()
+    return np.asarray(u + tau_s * channel_slope(t_s, u, smooth_s), dtype=float)
+
+
+def temperature_groups(temp_c: ArrayLike, bin_c: float = BIN_C) -> Any:
+    """Readings of a continuous ramp grouped into ``bin_c``-wide temperature bins (the
+    `calibration.thermal.Plateaus` the fit's degree checks count)."""
+    from calibration.thermal import Plateaus
+
+    t = np.asarray(temp_c, dtype=float).reshape(-1)
+    raw = np.floor((t - t.min()) / bin_c).astype(np.int64)
+    _, label = np.unique(raw, return_inverse=True)
+    label = label.astype(np.int64).reshape(-1)
+    k = int(label.max()) + 1
+    return Plateaus(
+        label,
+        np.array([t[label == i].mean() for i in range(k)]),
+        np.array([t[label == i].min() for i in range(k)]),
+        np.array([t[label == i].max() for i in range(k)]),
+    )
+
+
+@dataclass(frozen=True)
+class LagSearch:
+    """The search's trace: each tau tried (s) and its deviance (sum over triads of
+    ``n log SS``)."""
+
+    tau_s: tuple[float, ...]
+    deviance: tuple[float, ...]
+
+
+def _deviance(result: Any) -> float:
+    """-2 log profile likelihood of a fit, up to a constant: each triad's residual SS
+    with its own unknown noise."""
+    total = 0.0
+    for tri in result.triads().values():
+        r = tri.residuals
+        n = 3 * r.n_readings
+        ss = r.sigma**2 * r.dof
+        total += n * math.log(max(ss, 1e-300))
+    return total
+
+
+def fit_with_lag(
+    readings: Readings,
+    t_s: ArrayLike,
+    fitter: Callable[..., Any],
+    *args: Any,
+    tau_s: float | None = None,
+    max_lag_s: float = MAX_LAG_S,
+    smooth_s: float = SMOOTH_S,
+    bin_c: float = BIN_C,
+    **kwargs: Any,
+) -> tuple[Any, LagSearch]:
+    """Fit ``readings`` (taken at times ``t_s``, in order) with each reading's
+    temperature replaced by the sensors' (`sensor_temperature`); ``tau_s`` given, or found
+    in ``[0, max_lag_s]``. ``fitter`` is `calibration.fit.fit` (passed in: this module sits
+    below it), called as ``fitter(readings, *args, plateaus=..., **kwargs)``; the result's
+    temperature model records the `ChannelLag`."""
+    if readings.temp_c is None:
+        raise CalibrationInputError("channel lag: the readings have no temperature")
+    t = _times(t_s, len(readings))
+    ch = np.asarray(readings.temp_c, dtype=float)
+    slope = channel_slope(t, ch, smooth_s)
+    tried: list[tuple[float, float]] = []
+
+    # The search fits at the highest automatic degrees (a model that holds the truth
+    # whatever the lag) without the per-plateau diagnostics; the final fit as asked.
+    search = dict(kwargs, diagnose=False)
+    if not isinstance(kwargs.get("degrees"), Degrees):
+        search["degrees"] = Degrees(AUTO_MAX_DEGREE, AUTO_MAX_DEGREE, AUTO_MAX_DEGREE)
+
+    def run(tau: float, options: dict[str, Any]) -> Any:
+        temp = ch + tau * slope
+        r = replace(readings, temp_c=temp)
+        return fitter(r, *args, plateaus=temperature_groups(temp, bin_c), **options)
+
+    def cost(tau: float) -> float:
+        d = _deviance(run(tau, search))
+        tried.append((tau, d))
+        return d
+
+    sigma = 0.0
+    if tau_s is None:
+        # A coarse scan first: the deviance need not be unimodal over the whole range.
+        grid = np.linspace(0.0, max_lag_s, 7)
+        devs = [cost(float(x)) for x in grid]
+        k = int(np.argmin(devs))
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        opt = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1.0})
+        tau = float(opt.x)
+        sigma = _curvature_sigma(cost, tau, max_lag_s)
+    else:
+        tau = float(tau_s)
+    result = run(tau, kwargs)
+    lag = ChannelLag(tau, sigma, smooth_s)
+    if result.temperature is not None:
+        result = replace(result, temperature=replace(result.temperature, channel_lag=lag))
+    tried.sort()
+    return result, LagSearch(tuple(a for a, _ in tried), tuple(b for _, b in tried))
+
+
+def _curvature_sigma(cost: Callable[[float], float], tau: float, max_lag_s: float) -> float:
+    """1 sigma of tau from the deviance's curvature (deviance + 1 at one sigma); a
+    symmetric step widened until the deviance rises by a measurable amount."""
+    d0 = cost(tau)
+    h = max(2.0, 0.05 * tau)
+    for _ in range(12):
+        lo, hi = max(tau - h, 0.0), min(tau + h, max_lag_s)
+        dl, dh = cost(lo), cost(hi)
+        # Parabola through three points (lo, tau, hi), spacing possibly unequal.
+        a1, a2 = tau - lo, hi - tau
+        if a1 > 0 and a2 > 0:
+            curv = 2.0 * ((dh - d0) / a2 + (dl - d0) / a1) / (a1 + a2)
+            if curv > 0 and (dh - d0) + (dl - d0) > 0.5:
+                return float(math.sqrt(2.0 / curv))
+        h *= 2.0
+    return float("inf")
