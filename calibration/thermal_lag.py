@@ -223,12 +223,12 @@ def fit_with_lag(
     sigma = 0.0
     if tau_s is None:
         # A coarse scan first: the deviance need not be unimodal over the whole range.
-        grid = np.linspace(0.0, max_lag_s, 7)
+        grid = np.linspace(0.0, max_lag_s, 5)
         devs = [cost(float(x)) for x in grid]
         k = int(np.argmin(devs))
         lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
         opt = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
-                              options={"xatol": 1.0})
+                              options={"xatol": 2.0})
         tau = float(opt.x)
         sigma = _curvature_sigma(cost, tau, max_lag_s)
     else:
