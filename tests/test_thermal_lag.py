@@ -131,7 +131,7 @@ def test_the_fit_recovers_the_lag_within_its_uncertainty(tau: float, seed: int) 
     assert res.temperature is not None and res.temperature.channel_lag is not None
     lag = res.temperature.channel_lag
     assert 0 < lag.u1_s < 30.0
-    assert abs(lag.tau_s - tau) <= 4.0 * lag.u1_s + 1.0  # + the search's 1 s tolerance
+    assert abs(lag.tau_s - tau) <= 4.0 * lag.u1_s + 2.0  # + the search's 2 s tolerance
     assert len(search.tau_s) == len(search.deviance) >= 5
 
 
