@@ -5,7 +5,11 @@
   its record, before its first or after its last frame) get no variation and their own
   field block instead: one per run of consecutive uncovered readings, its total field and
   dip floated (the dip alone when the total cannot be told apart).
-- "float-plateau": total field and dip floated per temperature plateau.
+- "float-plateau": the dip floated per temperature plateau. Not the total field: with the
+  sensitivities linear in temperature, a total field per plateau is told apart from them
+  only through the curvature of K(T), so poorly that the fit moved the sensitivities by
+  the error (a constant simulated field: totals 50350 +- 274 and 50743 +- 583 nT, the
+  verification failed by 544 and 741 nT at 95 and 120 deg C; dip alone passes).
 - "float-block": total field and dip floated per block of `block_s` seconds of run time.
 - "fixed": the site field the bench file states, constant (what every fit did before).
 
@@ -30,7 +34,7 @@ REFERENCE, FLOAT_PLATEAU, FLOAT_BLOCK, FIXED = FIELD_CHOICES
 CHOICE_TEXTS = {
     REFERENCE: "site field plus the variation the reference magnetometer saw at each "
                "reading (time-aligned, linearly interpolated)",
-    FLOAT_PLATEAU: "total field and dip floated per temperature plateau",
+    FLOAT_PLATEAU: "dip floated per temperature plateau",
     FLOAT_BLOCK: "total field and dip floated per block of run time",
     FIXED: "the site field as stated, constant over the run",
 }
@@ -86,6 +90,8 @@ class FieldPlan:
     block_s: float | None = None
     n_uncovered: int = 0
     n_disturbed: int = 0
+    #: what each block floats, when they can be told apart (else the dip alone)
+    quantities: str = BOTH
 
 
 def uncovered_blocks(covered: NDArray[np.bool_], host_time: NDArray[np.float64]
@@ -117,7 +123,8 @@ def plan(choice: str, block_s: float | None, host_time: NDArray[np.float64],
         return FieldPlan(choice, var, blocks, None, n_unc,
                          int(np.count_nonzero(alignment.disturbed)))
     if choice == FLOAT_PLATEAU:
-        return FieldPlan(choice, None, np.asarray(plateau, dtype=np.int64))
+        return FieldPlan(choice, None, np.asarray(plateau, dtype=np.int64),
+                         quantities=DIP_ONLY)
     if choice == FLOAT_BLOCK:
         assert block_s is not None
         t0 = float(np.min(host_time)) if host_time.size else 0.0
@@ -138,6 +145,9 @@ def fit_planned(fp: FieldPlan, readings: Any, reference: Any, **options: Any) ->
         readings, field_variation_nt=fp.variation_nt)
     if fp.blocks is None:
         return fit(r, reference, **options)
+    if fp.quantities == DIP_ONLY:
+        return fit(r, reference, field_blocks=fp.blocks, block_quantities=DIP_ONLY,
+                   **options)
     try:
         return fit(r, reference, field_blocks=fp.blocks, block_quantities=BOTH, **options)
     except NotIdentifiableError:

@@ -96,7 +96,8 @@ def test_float_plateau_fits_one_field_block_per_fit_plateau(session):
     assert fu is not None and fu.choice == "float-plateau" and fu.source == "site"
     assert fit.summary["field"]["choice"] == "float-plateau"
     assert fu.n_blocks == len(fit_plateaus) and fu.block_s is None
-    assert "dip" in fu.floated and set(fu.floated) <= {"total_field", "dip"}
+    # the dip alone: a total field per plateau is confounded with K(T) (field_choice.py)
+    assert list(fu.floated) == ["dip"]
     assert f"field: float-plateau: {CHOICE_TEXTS['float-plateau']}" in out.stdout
     # one block per fit plateau, labelled with the plateau's index, holding its readings
     fm = json.loads(fit.result_json)["field"]
@@ -119,6 +120,9 @@ def test_float_plateau_fits_one_field_block_per_fit_plateau(session):
     assert [p.setpoint_c for p in summary.plateaus] == [q.setpoint_c for q in plateaus]
     assert summary.passed == fit.passed
     assert all(p.n_attitudes > 0 for p in summary.plateaus)
+    # in this constant field the calibration is as good as with the field fixed: it
+    # passes (floating the total field too failed by 544 and 741 nT at 95 and 120 deg C)
+    assert fit.passed is True, fit.verification_json
 
 
 def test_fixed_gives_what_the_default_gave(session):

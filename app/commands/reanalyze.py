@@ -31,8 +31,8 @@ def register(subparsers: Any) -> None:
                    help=f"robust loss ({DEFAULT_ROBUST} when given without a value)")
     p.add_argument("--field", default=None, choices=FIELD_CHOICES,
                    help="which field the fit expects: the site field plus the reference "
-                   "magnetometer's variation (reference), total field and dip floated per "
-                   "temperature plateau (float-plateau) or per block of run time "
+                   "magnetometer's variation (reference), the dip floated per temperature "
+                   "plateau (float-plateau), total field and dip per block of run time "
                    "(float-block), or the bench's field as stated (fixed); default: "
                    "reference when the session has reference frames, else fixed")
     p.add_argument("--field-block-s", type=float, default=None, metavar="S",
