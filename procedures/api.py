@@ -604,7 +604,7 @@ def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
     import sys
 
     from drivers.errors import DriverError
-    from procedures.interrupt import stop_requests
+    from procedures.interrupt import ignore_further_stops, stop_requests
 
     if on_engine is not None:
         on_engine(engine)
@@ -627,6 +627,8 @@ def _drive(engine: Engine, on_engine: Callable[[Engine], None] | None) -> Any:
                     interrupt()
                 except DriverError as exc:  # the engine stops it too on its way out
                     print(f"magbench: {exc}", file=sys.stderr, flush=True)
+    if signals:
+        ignore_further_stops()
     return out
 
 

@@ -57,3 +57,13 @@ def sigterm_as_interrupt() -> Iterator[None]:
 
     with _handlers(handler, (signal.SIGTERM,)):
         yield
+
+
+def ignore_further_stops() -> None:
+    """After a signal has stopped a run: the process only finishes recording the stop and
+    prints how to resume, so SIGINT and SIGTERM change nothing from here to its exit (a
+    second Ctrl-C 50 ms after the first arrived after the run's handlers were gone and
+    killed the process after its resume line: exit -2 instead of 2)."""
+    if _in_main_thread():
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
