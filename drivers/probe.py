@@ -32,6 +32,7 @@ from drivers.serial_reader import LineClosed, LineHooks, SerialLineReader
 from drivers.types import ProbeIdentity, ProbeStats, Sample
 
 SEQ_MOD = 1 << 32
+RATE_RANGE = (1, 1000)   # $CMD,RATE,<hz>: what the protocol allows
 # Longest a command waits for its reply behind frames of a stream nobody here started (a
 # client killed mid-stream left the probe streaming): the frames must drain first.
 STALE_STREAM_MAX_S = 10.0
@@ -150,8 +151,9 @@ class Probe:
 
     def set_rate(self, hz: int) -> None:
         """Set the data rate, frames per second (1 to 1000)."""
-        if not (isinstance(hz, int) and 1 <= hz <= 1000):
-            raise ProbeNak(f"probe: rate {hz!r} outside 1..1000 Hz", "rate out of range")
+        lo, hi = RATE_RANGE
+        if not (isinstance(hz, int) and lo <= hz <= hi):
+            raise ProbeNak(f"probe: rate {hz!r} outside {lo}..{hi} Hz", "rate out of range")
         self.command(f"CMD,RATE,{hz}", f"ACK,RATE,{hz}")
         self.rate_hz = hz
 

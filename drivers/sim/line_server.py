@@ -33,8 +33,8 @@ BUCKET_BYTES = 4096.0
 class PtyLineServer:
     """A simulated device on a pty: command replies, a paced stream, faults by name."""
 
-    #: the RATE command's range (Hz)
-    rate_range: tuple[int, int] = (1, 1000)
+    #: the RATE command's range (Hz): each device's driver says what its protocol allows
+    rate_range: tuple[int, int]
 
     def __init__(self, world: World, baud: int, max_line: int, rate_hz: int, *,
                  name: str, link_dir: str | None = None) -> None:

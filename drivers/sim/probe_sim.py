@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from drivers.framing import ascii_frame, binary_frame
+from drivers.probe import RATE_RANGE
 from drivers.profiles import ProbeProfile, load_probe_profile, reference_profile
 from drivers.sim.line_server import PtyLineServer
 from drivers.sim.world import World
@@ -77,7 +78,7 @@ def ideal_source(total_nt: float = 50000.0, dip_deg: float = 65.0,
 class ProbeSimulator(PtyLineServer):
     """The probe end of a pty, reachable at a stable link path that survives a replug."""
 
-    rate_range = (1, 1000)
+    rate_range = RATE_RANGE
 
     def __init__(self, source: Source | ThermalSource | None = None,
                  profile: ProbeProfile | None = None,
