@@ -19,6 +19,7 @@ import threading
 import time
 import weakref
 from pathlib import Path
+from typing import Self
 
 from drivers.framing import StreamParser, ascii_frame
 from drivers.sim.pty_pair import open_pty
@@ -77,12 +78,20 @@ class PtyLineServer:
         raise NotImplementedError
 
     # --- life cycle ----------------------------------------------------------------
-    def _start_thread(self) -> None:
+    def start(self) -> Self:
+        """Create the pty and start answering."""
         self._plug()
         self._running = True
         self._thread = threading.Thread(target=self._run, name=f"{self.name}-sim",
                                         daemon=True)
         self._thread.start()
+        return self
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
 
     def stop(self) -> None:
         """Stop the thread, close the pty and remove the link."""

@@ -97,18 +97,6 @@ class ProbeSimulator(PtyLineServer):
         self.frames_dropped = 0      # by the injected "drop" fault
         self.frames_corrupted = 0    # by the injected "bad_checksum" fault
 
-    # --- life cycle ----------------------------------------------------------------
-    def start(self) -> ProbeSimulator:
-        """Create the pty and start answering."""
-        self._start_thread()
-        return self
-
-    def __enter__(self) -> ProbeSimulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
     # --- faults --------------------------------------------------------------------
     def inject(self, fault: str, rate: float = 1.0) -> None:
         """Start a fault: garbage (bytes between frames), bad_checksum, drop (frames),

@@ -99,18 +99,6 @@ class RefmagSimulator(PtyLineServer):
         """The reference's own clock at world time t, UTC ms."""
         return int((self.utc_at_world_zero + t + self.config.clock_offset_s) * 1000.0)
 
-    # --- life cycle ----------------------------------------------------------------
-    def start(self) -> RefmagSimulator:
-        """Create the pty and start answering."""
-        self._start_thread()
-        return self
-
-    def __enter__(self) -> RefmagSimulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
     # --- faults --------------------------------------------------------------------
     def inject(self, fault: str, rate: float = 1.0) -> None:
         """Start a fault: silence (stop streaming and answering), garbage (random bytes
