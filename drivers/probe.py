@@ -220,8 +220,11 @@ class Probe:
         self._handle(self._parser.feed(chunk), host_time)
 
     def _silent(self, quiet: float, limit: float) -> None:
-        self._lost_line(ProbeSilent(
+        """A silent line: the fault, and the line closed for the reader to reopen."""
+        self._set_fault(ProbeSilent(
             f"probe: no data on {self.port} for {quiet:.2f} s (limit {limit:g} s)"))
+        self._line.close_port()
+        self._parser.reset()
 
     def _lost(self, why: str) -> None:
         self._set_fault(ProbeDisconnected(f"probe: line {self.port} lost ({why})"))
@@ -269,9 +272,3 @@ class Probe:
             if gap < SEQ_MOD // 2:           # a jump backwards is a probe restart, not loss
                 st.lost_frames += gap
         st.last_seq = d.seq
-
-    def _lost_line(self, fault: ProbeError) -> None:
-        """A silent line: the fault, and the line closed for the reader to reopen."""
-        self._set_fault(fault)
-        self._line.close_port()
-        self._parser.reset()
