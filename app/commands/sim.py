@@ -32,6 +32,7 @@ from calibration.synthetic import Drift, Noise, ProbeTruth, SyntheticProbe
 from drivers.identifiers import check_identifier
 from drivers.profiles import (
     ChamberProfile,
+    RefmagProfile,
     load_chamber_profile,
     load_probe_profile,
     load_turntable_profile,
@@ -176,14 +177,12 @@ def reference_config(args: argparse.Namespace, synthetic: SyntheticProbe
                            variation=None, clock_offset_s=offset)
 
 
-def reference_line(bench: Any) -> str:
-    """The reference's pty as printed, then as a bench file's [reference] takes it, e.g.
-    `reference: /tmp/.../refmag (115200 baud, 10 Hz), serial SIMREF01; [reference]
-    profile = "refmag", port = "/tmp/.../refmag"`."""
-    prof, ref = bench.refmag_profile, bench.refmag
-    return (f"reference: {bench.refmag_path} ({prof.baud} baud, {prof.rate_hz} Hz), serial "
-            f'{ref.config.serial}; [reference] profile = "refmag", port = '
-            f'"{bench.refmag_path}"')
+def reference_line(prof: RefmagProfile, serial: str) -> str:
+    """The reference's pty (`prof`: the profile pointing at it) as printed, then as a bench
+    file's [reference] takes it, e.g. `reference: /tmp/.../refmag (115200 baud, 10 Hz),
+    serial SIMREF01; [reference] profile = "refmag", port = "/tmp/.../refmag"`."""
+    return (f"reference: {prof.port} ({prof.baud} baud, {prof.rate_hz} Hz), serial "
+            f'{serial}; [reference] profile = "refmag", port = "{prof.port}"')
 
 
 def load_truth(path: Path, seed: int) -> SyntheticProbe:
@@ -300,8 +299,8 @@ def run(args: argparse.Namespace) -> int:
         if bench.chamber_profile is not None:
             print(chamber_line(bench.chamber_profile, bench.chamber_address,
                                args.chamber_profile))
-        if bench.refmag is not None:
-            print(reference_line(bench))
+        if bench.refmag is not None and bench.refmag_profile is not None:
+            print(reference_line(bench.refmag_profile, bench.refmag.config.serial))
         try:   # a Ctrl+C right after the prompt (a script that read it) is a stop too
             print("Ctrl+C to stop", flush=True)
             while not done.wait(0.2):
