@@ -201,3 +201,16 @@ def test_a_shared_world_with_no_variation_gives_the_reference_a_steady_field():
     assert sim.true_field_ned(0.0) == sim.true_field_ned(5000.0)
     own = RefmagSimulator(RefmagSimConfig())
     assert own.true_field_ned(0.0) != own.true_field_ned(5000.0)
+
+
+@pytest.mark.parametrize("axes", [
+    ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)),   # left-handed
+    ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 2.0)),    # not unit vectors
+    ((1.0, 0.0, 0.0), (0.7071, 0.7071, 0.0), (0.0, 0.0, 1.0)),   # not orthogonal
+    ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),                     # two axes
+])
+def test_the_reference_simulators_axes_must_be_a_right_handed_orthonormal_set(axes):
+    from drivers.sim import RefmagSimConfig
+
+    with pytest.raises(ValueError, match="axes_ned"):
+        RefmagSimConfig(axes_ned=axes)
