@@ -164,6 +164,7 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
                              + ", ".join(CHAMBER_FAULTS))
     tprof = _turntable(turntable_profile)
     pprof = _probe(probe_profile)
+    rprof = _refmag(refmag_profile) if reference is not None else None   # before any start
     world = World(time_scale=time_scale, variation=variation)
     table = TurntableSimulator(tprof, world, config)
     server = ModbusTurntableServer(table, transport=transport or tprof.transport,
@@ -193,8 +194,8 @@ def start_simulated_bench(source: Source | ThermalSource | None = None, *, seed:
         for name in chamber_faults:
             bench.chamber.inject(name)
     if reference is not None:
+        assert rprof is not None
         try:
-            rprof = _refmag(refmag_profile)
             bench.refmag = RefmagSimulator(reference, rprof, world, seed=seed).start()
         except BaseException:
             bench.stop()
