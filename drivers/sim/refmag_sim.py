@@ -22,13 +22,12 @@ import numpy as np
 from drivers.framing import ascii_frame
 from drivers.profiles import RefmagProfile, load_refmag_profile, reference_profile
 from drivers.refmag import RATE_RANGE
-from drivers.sim.field_variation import FieldVariation
+from drivers.sim.field_variation import FieldVariation, Vec3
 from drivers.sim.line_server import PtyLineServer
 from drivers.sim.world import World
 
 REFMAG_FAULTS = ("silence", "garbage", "bad_checksum")
 MAX_CLOCK_OFFSET_S = 5.0
-Vec3 = tuple[float, float, float]
 NED_AXES_NED: tuple[Vec3, Vec3, Vec3] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
