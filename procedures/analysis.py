@@ -88,8 +88,13 @@ def _readings_of(acquisition: Any, role: str) -> tuple[Any, Any]:
 
 def reading_times(store: Store, session_id: int, role: str) -> np.ndarray:
     """Host times (s) of the readings `readings_for` returns, in the same order."""
-    return np.array([r.host_time for p, _, rs in store.acquisition(session_id)
-                     if p.role == role for r in rs], dtype=float)
+    return _times_of(store.acquisition(session_id), role)
+
+
+def _times_of(acquisition: Any, role: str) -> np.ndarray:
+    """`reading_times` from a session's `Store.acquisition` rows (as `_readings_of`)."""
+    return np.array([r.host_time for p, _, rs in acquisition if p.role == role for r in rs],
+                    dtype=float)
 
 
 def reference_record(store: Store, session_id: int
@@ -118,16 +123,18 @@ def session_alignment(
     store: Store, session_id: int, bench: Bench,
     record: tuple[list[ReferenceRow], list[ReferenceStatusRow]] | None = None,
     required: bool = True,
+    acquisition: Any = None,
 ) -> SessionAlignment | None:
     """The reference's record (`record`, else read from the store) aligned with the
-    session's readings; None without frames, and when the frames cannot be aligned (too
-    few) unless `required` (then the one-line ProceduresInputError says why)."""
+    session's readings (`acquisition`: its `Store.acquisition` rows when the caller has
+    read them, else read here); None without frames, and when the frames cannot be
+    aligned (too few) unless `required` (then the one-line ProceduresInputError says why)."""
     frames, status = reference_record(store, session_id) if record is None else record
     if not frames:
         return None
     setup = bench.reference or ReferenceSetup(profile="(not stated)")
-    t_fit = reading_times(store, session_id, "fit")
-    t_ver = reading_times(store, session_id, "verify")
+    rows = store.acquisition(session_id) if acquisition is None else acquisition
+    t_fit, t_ver = _times_of(rows, "fit"), _times_of(rows, "verify")
     try:
         return SessionAlignment(align(np.concatenate([t_fit, t_ver]), frames, status, setup),
                                 t_fit.size)
@@ -283,12 +290,13 @@ def prepare_fit(
         # another choice does not need the reference: a record too short to align is
         # then only not reported on
         aligned = session_alignment(store, session_id, bench, record,
-                                    required=choice == field_choice.REFERENCE)
+                                    required=choice == field_choice.REFERENCE,
+                                    acquisition=acquisition)
         if choice != field_choice.FIXED:  # old sessions' options unchanged
             options["field"] = choice
         if block_s is not None:
             options["field_block_s"] = block_s
-        fp = field_choice.plan(choice, block_s, reading_times(store, session_id, "fit"),
+        fp = field_choice.plan(choice, block_s, _times_of(acquisition, "fit"),
                                fit_p, None if aligned is None else aligned.part("fit"))
         spec = model or ModelSpec()
         result = field_choice.fit_planned(

@@ -181,9 +181,11 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     verified_on = "held-out verification attitudes" if verify_readings is not None else (
         "the fit attitudes (the procedure has no held-out attitudes)")
     bench = Bench.from_dict(info.bench)
+    acquisition = store.acquisition(sid)  # read once: the alignment and the end time
     # required only when the fit used it (a record too short to align: no section)
     alignment = session_alignment(store, sid, bench, required=result.field_model is not None
-                                  and result.field_model.source == "reference")
+                                  and result.field_model.source == "reference",
+                                  acquisition=acquisition)
     # a calibration fitted with the reference's variation is verified, and its residuals
     # stated, on the readings as they would have been in the site field (as the fit step)
     fit_readings = in_site_field(fit_readings, "fit", alignment, result)
@@ -195,7 +197,7 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     lines = list(store.raw_lines(sid))
     raw = store.raw_digest(sid)  # the store defines the canonical digest
     end_candidates = [e[0] for e in events] + [
-        r.host_time for _p, _d, rows in store.acquisition(sid) for r in rows[-1:]
+        r.host_time for _p, _d, rows in acquisition for r in rows[-1:]
     ]
     ref_events = [e[3] for e in events if e[1] == "reference"]
     return SessionRecord(
