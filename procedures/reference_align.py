@@ -52,7 +52,7 @@ GAP_PERIODS = 5.0
 #: where the clock offset came from
 CLOCK_FROM_STATUS = "status"
 CLOCK_FROM_FRAMES = "frames"
-#: the variation's origin: the median of the frames in this many seconds from the start
+#: the variation's origin: a line through the frames of this many seconds from the start
 ORIGIN_WINDOW_S = 5.0
 #: what the variation is measured from (stated on the certificate)
 ORIGIN_TEXT = (f"field at the first reading (a line through the reference frames of the "
