@@ -40,20 +40,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _sim_options(args: argparse.Namespace) -> SimOptions | None:
     """The practice options `--reference` / `--variation` ask for (None: the defaults);
     a misused flag is one line, exit 2, before any window opens."""
+    from app.commands.run import check_sim_field
     from app.errors import UserError
-    from drivers.sim.field_variation import VARIATION_PRESETS
 
     if not args.reference and args.variation == "none":
         return None
     flag = "--reference" if args.reference else "--variation"
     if not args.sim:
         raise UserError(f"{flag}: only with --sim (practice mode)")
-    if args.variation not in VARIATION_PRESETS:
-        raise UserError(f"--variation: expected one of {', '.join(VARIATION_PRESETS)}, "
-                        f"got {args.variation!r}")
-    if args.reference and args.bench:
-        raise UserError("--reference: the built-in simulated bench's reference; with "
-                        "--bench the bench file's [reference] is simulated")
+    check_sim_field(args)
     from procedures.simbench import DEFAULT_SOAK_TIME_SCALE, SimOptions
 
     return SimOptions(soak_time_scale=DEFAULT_SOAK_TIME_SCALE, variation=args.variation,

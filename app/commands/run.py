@@ -110,12 +110,18 @@ def _sim(args: argparse.Namespace) -> Any:
     if not (args.soak_time_scale > 0 and args.soak_time_scale <= MAX_SOAK_TIME_SCALE):
         raise UserError(f"--soak-time-scale: expected a number above 0 and at most "
                         f"{MAX_SOAK_TIME_SCALE:g}, got {args.soak_time_scale:g}")
+    check_sim_field(args)
+    return SimOptions(soak_time_scale=args.soak_time_scale, variation=args.variation,
+                      reference=args.reference)
+
+
+def check_sim_field(args: argparse.Namespace) -> None:
+    """--variation and --reference beside --sim (`run` and `gui` take both): a preset
+    name, and --reference on the built-in bench only; a mistake is one UserError line."""
     if args.variation not in VARIATION_PRESETS:
         raise UserError(f"--variation: expected one of {', '.join(VARIATION_PRESETS)}, "
                         f"got {args.variation!r}")
     if args.reference and args.bench:
         raise UserError("--reference: the built-in simulated bench's reference; with "
                         "--bench the bench file's [reference] is simulated")
-    return SimOptions(soak_time_scale=args.soak_time_scale, variation=args.variation,
-                      reference=args.reference)
 
