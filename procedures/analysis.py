@@ -156,8 +156,7 @@ def in_site_field(readings: Any, role: str, aligned: SessionAlignment | None,
     fm = getattr(result, "field_model", None)
     if aligned is None or fm is None or fm.source != "reference":
         return readings
-    part = aligned.part(role)
-    w = np.where(part.covered[:, None], part.variation_nt, 0.0)
+    w = aligned.part(role).told_variation_nt
     return remove_variation(replace(readings, field_variation_nt=w), result)
 
 

@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from procedures.errors import ProceduresInputError
+
+if TYPE_CHECKING:
+    from procedures.reference_align import ReferenceAlignment
 
 FIELD_CHOICES = ("reference", "float-plateau", "float-block", "fixed")
 REFERENCE, FLOAT_PLATEAU, FLOAT_BLOCK, FIXED = FIELD_CHOICES
@@ -111,13 +114,14 @@ def uncovered_blocks(covered: NDArray[np.bool_], host_time: NDArray[np.float64]
 
 
 def plan(choice: str, block_s: float | None, host_time: NDArray[np.float64],
-         plateau: NDArray[np.int64], alignment: Any = None) -> FieldPlan:
+         plateau: NDArray[np.int64], alignment: ReferenceAlignment | None = None
+         ) -> FieldPlan:
     """The FieldPlan of a choice over the fit readings (`alignment`: their
     procedures.reference_align.ReferenceAlignment, for "reference")."""
     if choice == REFERENCE:
         assert alignment is not None
         covered = alignment.covered
-        var = np.where(covered[:, None], alignment.variation_nt, 0.0)
+        var = alignment.told_variation_nt
         n_unc = int(np.count_nonzero(~covered))
         blocks = uncovered_blocks(covered, host_time) if n_unc else None
         return FieldPlan(choice, var, blocks, None, n_unc,

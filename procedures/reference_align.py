@@ -106,6 +106,11 @@ class ReferenceAlignment:
     origin_ned_nt: tuple[float, float, float]
     conditions: FieldConditions
 
+    @property
+    def told_variation_nt(self) -> FloatArray:
+        """The variation a fit is told (n, 3): zero where not covered."""
+        return np.where(self.covered[:, None], self.variation_nt, 0.0)
+
 
 def clock_of(frames: Sequence[ReferenceRow], status: Sequence[ReferenceStatusRow]
              ) -> tuple[ClockOffset, str]:
