@@ -62,9 +62,9 @@ class Progress:
                 self._line(e.message)
             return
         if isinstance(e, events.TargetReached | events.TargetNotReached):  # the run's outcome
+            reached = "target reached: " if isinstance(e, events.TargetReached) else ""
             with self.lock:
-                self._line(f"stop rule: {'target reached: ' * isinstance(e, events.TargetReached)}"
-                           f"{e.reason}")
+                self._line(f"stop rule: {reached}{e.reason}")
             return
         if self.quiet:
             return
