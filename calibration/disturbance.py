@@ -133,3 +133,40 @@ def verify_undisturbed(
         )
     lab = None if plateau is None else np.asarray(plateau).reshape(-1)[keep]
     return verify(readings.subset(keep), result, reference, lab)
+
+
+#: The span (s) the live field rate is fitted over (`window_rate`): between consecutive
+#: frames at 10-50 Hz the sensor's 0.05 nT of noise alone reaches 2-15 nT/s, a
+#: least-squares slope over one second of frames stays below 0.3 nT/s.
+RATE_WINDOW_S = 1.0
+
+
+def window_rate(t_s: FloatArray, field_nt: FloatArray) -> float | None:
+    """|least-squares slope| (nT/s) of a field (k, 3) over the times (k,); None: too few."""
+    if t_s.size < 3:
+        return None
+    dt = t_s - t_s.mean()
+    denom = float(dt @ dt)
+    if denom <= 0:
+        return None
+    slope = dt @ (field_nt - field_nt.mean(axis=0)) / denom
+    return float(np.linalg.norm(slope))
+
+
+def trailing_rates(
+    at_s: ArrayLike, ref_time_s: ArrayLike, ref_field_nt: ArrayLike,
+    window_s: float = RATE_WINDOW_S,
+) -> FloatArray:
+    """`window_rate` at each time of ``at_s`` over the reference samples in
+    [at - window_s, at] (what the live display showed then); NaN where fewer than 3."""
+    t = _times(ref_time_s, "reference times")
+    f = np.asarray(ref_field_nt, dtype=float).reshape(t.size, 3)
+    at = _times(at_s, "times")
+    lo = np.searchsorted(t, at - window_s, side="left")
+    hi = np.searchsorted(t, at, side="right")
+    out = np.full(at.size, np.nan)
+    for k in range(at.size):
+        r = window_rate(t[lo[k]:hi[k]], f[lo[k]:hi[k]])
+        if r is not None:
+            out[k] = r
+    return out

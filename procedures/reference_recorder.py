@@ -10,10 +10,11 @@ segment's frames, drivers.clock_offset, and the driver's counters).
 While recording it tells listeners what the field does, at most READING_HZ times a
 second (`ReferenceReading`: the variation in NED since the segment's first frame, its
 rate), and records a `FieldDisturbed` event for each spell when the rate exceeds the
-bench's limit. The rate is the least-squares slope of the NED field over the last
-RATE_WINDOW_S of frames on the reference's own clock: consecutive frames at 50 Hz with
-0.05 nT of sensor noise already differ by more than 2 nT/s, a slope over one second does
-not.
+bench's limit. The rate is `calibration.disturbance.window_rate`, the least-squares slope
+of the NED field over the last RATE_WINDOW_S of frames on the reference's own clock
+(`trailing_rates` gives it at any time from the stored frames): consecutive frames at
+50 Hz with 0.05 nT of sensor noise already differ by more than 2 nT/s, a slope over one
+second does not.
 
 A reference whose total field disagrees with the bench's stated total by more than the
 bench's `field_limit_nt` is a fault (`ReferenceFieldError`), raised, like the driver's own
@@ -33,6 +34,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from calibration.disturbance import RATE_WINDOW_S, window_rate
 from drivers.clock_offset import estimate_clock_offset
 from procedures.errors import RunFailed
 from procedures.events import Event, FieldDisturbed, ReferenceReading
@@ -46,8 +48,6 @@ BATCH_S = 0.2
 STATUS_EVERY_S = 5.0
 #: The most ReferenceReading events a second (the live plot needs no more).
 READING_HZ = 5.0
-#: The span of frames the field's rate is fitted over, seconds of the reference's clock.
-RATE_WINDOW_S = 1.0
 
 
 class RefmagLike(Protocol):
@@ -84,18 +84,6 @@ def field_disagreement(total_nt: float, bench_total_nt: float, limit_nt: float,
 def total_field_nt(rows: Sequence[Any]) -> float:
     """The median total field (nT) of frames (anything with `field_nt`)."""
     return float(np.median(np.linalg.norm(np.array([r.field_nt for r in rows]), axis=1)))
-
-
-def window_rate(t_s: NDArray[np.float64], ned_nt: NDArray[np.float64]) -> float | None:
-    """|least-squares slope| of the field (nT/s) over the times `t_s`; None: too few."""
-    if t_s.size < 3:
-        return None
-    dt = t_s - t_s.mean()
-    denom = float(dt @ dt)
-    if denom <= 0:
-        return None
-    slope = dt @ (ned_nt - ned_nt.mean(axis=0)) / denom
-    return float(np.linalg.norm(slope))
 
 
 class ReferenceRecorder(threading.Thread):

@@ -13,14 +13,16 @@ import math
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 
+from calibration.disturbance import RATE_WINDOW_S, field_rates, trailing_rates
 from drivers.refmag import Refmag
 from drivers.sim.field_variation import FieldVariation, Step
 from drivers.sim.refmag_sim import RefmagSimConfig, RefmagSimulator
 from procedures import events as ev
 from procedures.engine import Engine
-from procedures.reference_setup import ReferenceSetup
+from procedures.reference_setup import DEFAULT_RATE_LIMIT_NT_PER_S, ReferenceSetup
 from tests.store_helpers import Rig, rig
 
 RATE_HZ = 20
@@ -126,7 +128,37 @@ def test_a_step_in_the_field_is_one_disturbed_spell_with_its_end(tmp_path):
         for d in spells:
             assert d["end_host_time"] is not None and d["end_host_time"] > d["start_host_time"]
             assert d["max_rate_nt_per_s"] > d["limit_nt_per_s"] == 2.0
-        assert any(e.disturbed for e in heard if isinstance(e, ev.ReferenceReading))
+        readings = [e for e in heard if isinstance(e, ev.ReferenceReading)]
+        assert any(e.disturbed for e in readings)
+        # the live rate is calibration.disturbance's windowed rate over the stored frames
+        frames = r.store.reference_samples(r.session_id)
+        at = {f.host_time: f.utc_ms / 1000.0 for f in frames}
+        live = trailing_rates([at[e.host_time] for e in readings],
+                              [f.utc_ms / 1000.0 for f in frames],
+                              [f.field_nt for f in frames])
+        assert [e.rate_nt_per_s for e in readings] == pytest.approx(
+            np.nan_to_num(live), rel=1e-6, abs=1e-9)
+        assert [e.disturbed for e in readings] == list(live > 2.0)
+
+
+@pytest.mark.parametrize("hz", [10, 50])
+def test_sensor_noise_alone_does_not_reach_the_rate_limit(hz):
+    """0.05 nT of noise (the simulator's): the windowed rate stays far below the default
+    limit, where the rate between consecutive frames does not."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 120.0, 1.0 / hz)
+    f = np.array([20000.0, 0.0, 45000.0]) + rng.normal(0.0, 0.05, (t.size, 3))
+    at = t[t >= RATE_WINDOW_S]
+    assert np.nanmax(trailing_rates(at, t, f)) < DEFAULT_RATE_LIMIT_NT_PER_S / 4
+    assert np.max(field_rates(t, f)) > DEFAULT_RATE_LIMIT_NT_PER_S
+
+
+def test_the_windowed_rate_of_a_ramp_is_its_slope():
+    t = np.arange(0.0, 10.0, 0.05)
+    f = np.outer(t, [3.0, -4.0, 0.0]) + 48000.0
+    r = trailing_rates([0.0, 0.05, 0.1, 5.0, 9.95], t, f)
+    assert np.isnan(r[0]) and np.isnan(r[1])      # one and two frames: no slope
+    assert r[2:] == pytest.approx(5.0, rel=1e-9)
 
 
 def test_a_reference_that_stops_stops_the_run_and_resume_continues(tmp_path):
