@@ -70,10 +70,9 @@ _INSERT_REFERENCE = (
     "FROM unnest(%b::float8[], %b::bigint[], %b::bigint[], %b::float8[], %b::float8[], "
     "%b::float8[], %b::float8[]) WITH ORDINALITY AS u(host_time, seq, utc_ms, fx, fy, fz, "
     "temp_c, ord) ORDER BY u.ord")
-_STATUS_COLUMNS = ("at", "offset_s", "median_latency_s", *reference_checks.STATUS_COUNTERS)
 _INSERT_STATUS = (
-    f"INSERT INTO reference_status (session_id, {', '.join(_STATUS_COLUMNS)}) "
-    f"VALUES (%s, {', '.join(['%s'] * len(_STATUS_COLUMNS))})")
+    f"INSERT INTO reference_status (session_id, {reference_checks.STATUS_COLUMNS}) "
+    f"VALUES (%s, {', '.join(['%s'] * len(reference_checks.STATUS_FIELDS))})")
 
 _CONNECT_TIMEOUT_S = 10
 _LOCK_WAIT_S = 2.0  # how long a dead holder's lock may take to be released by the server
@@ -721,7 +720,7 @@ class PostgresStore:
     def reference_status(self, session_id: int) -> list[ReferenceStatusRow]:
         """A session's reference status rows in the order they were stored."""
         return [reference_checks.status_from_columns(r) for r in self._query(
-            f"SELECT {', '.join(_STATUS_COLUMNS)} FROM reference_status "
+            f"SELECT {reference_checks.STATUS_COLUMNS} FROM reference_status "
             "WHERE session_id=%s ORDER BY id", (session_id,))]
 
     def events(self, session_id: int) -> list[tuple[float, str, int | None, dict[str, Any]]]:

@@ -106,6 +106,9 @@ def status_columns(row: ReferenceStatusRow) -> tuple[Any, ...]:
 
 #: the stored columns of a frame, in ReferenceRow's order (both backends read these)
 FRAME_COLUMNS = "host_time, seq, utc_ms, fx, fy, fz, temp_c"
+#: a status row's stored columns, in the order of `status_columns` (both backends)
+STATUS_FIELDS = ("at", "offset_s", "median_latency_s", *STATUS_COUNTERS)
+STATUS_COLUMNS = ", ".join(STATUS_FIELDS)
 
 
 def frame_from_columns(r: Sequence[Any]) -> ReferenceRow:

@@ -360,8 +360,8 @@ class SessionStore:
             return
         with self._tx() as db:
             db.executemany(
-                "INSERT INTO reference_samples (session_id, host_time, seq, utc_ms, fx, fy, fz, "
-                "temp_c) VALUES (?,?,?,?,?,?,?,?)",
+                f"INSERT INTO reference_samples (session_id, {reference_checks.FRAME_COLUMNS}) "
+                "VALUES (?,?,?,?,?,?,?,?)",
                 [(session_id, float(r.host_time), int(r.seq), int(r.utc_ms),
                   *map(float, r.field_nt), float(r.temp_c)) for r in rows])
 
@@ -370,9 +370,8 @@ class SessionStore:
         reference_checks.check_status(f"session store {self.path}", row)
         with self._tx() as db:
             db.execute(
-                "INSERT INTO reference_status (session_id, at, offset_s, median_latency_s, "
-                f"{', '.join(reference_checks.STATUS_COUNTERS)}) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+                f"INSERT INTO reference_status (session_id, {reference_checks.STATUS_COLUMNS}) "
+                f"VALUES (?{',?' * len(reference_checks.STATUS_FIELDS)})",
                 (session_id, *reference_checks.status_columns(row)))
 
     def finish_attempt(
@@ -569,8 +568,7 @@ class SessionStore:
         """A session's reference status rows in the order they were stored."""
         return [
             reference_checks.status_from_columns(r) for r in self._query(
-                "SELECT at, offset_s, median_latency_s, "
-                f"{', '.join(reference_checks.STATUS_COUNTERS)} FROM reference_status "
+                f"SELECT {reference_checks.STATUS_COLUMNS} FROM reference_status "
                 "WHERE session_id=? ORDER BY id", (session_id,))
         ]
 
