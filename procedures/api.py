@@ -150,11 +150,7 @@ def profile_file(bench: Bench, kind: str) -> SessionFile:
     path, text and SHA-256, as `run` stores it with the session."""
     default = DEFAULT_PROFILES[kind]
     path = profile_path(str(getattr(bench, kind).get("profile", default)), bench, kind)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProceduresInputError(f"{path}: cannot read the {kind} profile ({exc})") from None
-    return SessionFile(f"{kind}-profile", str(path.resolve()), _sha256(text), text)
+    return _session_file(path, kind, kind)
 
 
 def reference_profile_file(bench: Bench) -> SessionFile:
@@ -162,12 +158,16 @@ def reference_profile_file(bench: Bench) -> SessionFile:
     `run` stores it with the session (kind "refmag-profile")."""
     assert bench.reference is not None
     path = profile_path(bench.reference.profile, bench, "reference")
+    return _session_file(path, "refmag", "reference")
+
+
+def _session_file(path: Path, kind: str, what: str) -> SessionFile:
+    """The profile at `path` as a `{kind}-profile` SessionFile (a `what` profile)."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ProceduresInputError(f"{path}: cannot read the reference profile ({exc})"
-                                   ) from None
-    return SessionFile("refmag-profile", str(path.resolve()), _sha256(text), text)
+        raise ProceduresInputError(f"{path}: cannot read the {what} profile ({exc})") from None
+    return SessionFile(f"{kind}-profile", str(path.resolve()), _sha256(text), text)
 
 
 def stored_profile(files: Sequence[SessionFile], kind: str) -> tuple[SessionFile | None, str]:
