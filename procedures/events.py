@@ -385,8 +385,6 @@ class ReferenceLost(Event):
     error: str
 
 
-#: the events a session's record keeps in the store's events table (the engine writes the
-#: run's own, procedures.api a failed fit); the rest are for listeners only
 @dataclass(frozen=True)
 class Notice(Event):
     """Something the operator should know that is not a fault (e.g. a resumed run uses the
@@ -394,12 +392,6 @@ class Notice(Event):
 
     kind: ClassVar[str] = "notice"
     message: str = ""
-
-
-STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTimeout, RunAborted,
-                                   Fault, RunStopped, FitFailed, SoakStarted, Soaked,
-                                   SoakTimeout, ReferenceConnected, FieldDisturbed,
-                                   ReferenceLost)
 
 
 @dataclass(frozen=True)
@@ -448,5 +440,11 @@ class TargetNotReached(Event):
     reason: str
 
 
-# the stop rule's events are kept in the session's record too (procedures.adaptive)
-STORED = (*STORED, UncertaintyPredicted, TargetReached, TargetNotReached)
+#: the events a session's record keeps in the store's events table (the engine writes the
+#: run's own and the stop rule's, procedures.adaptive; procedures.api a failed fit); the
+#: rest are for listeners only
+STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTimeout, RunAborted,
+                                   Fault, RunStopped, FitFailed, SoakStarted, Soaked,
+                                   SoakTimeout, ReferenceConnected, FieldDisturbed,
+                                   ReferenceLost, UncertaintyPredicted, TargetReached,
+                                   TargetNotReached)
