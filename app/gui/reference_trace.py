@@ -16,31 +16,21 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from app.gui.ring_buffer import SlidingRing
+
 #: rows of the variation ring: the NED components and the magnitude of the variation
 VARIATION_CHANNELS: tuple[str, ...] = ("north", "east", "down", "|Δ|")
 #: the most disturbed spells kept (a storm can make many short ones); the oldest go first
 MAX_SPANS = 2000
 
 
-class VariationRing:
+class VariationRing(SlidingRing):
     """The last `capacity` reference readings: host time (s) and N, E, D, |Δ| (nT)."""
 
+    _v: NDArray[np.float64]
+
     def __init__(self, capacity: int) -> None:
-        if capacity < 2:
-            raise ValueError("capacity must be at least 2")
-        self.capacity = int(capacity)
-        # twice the capacity, slid back when full: every window is a contiguous view
-        self._t = np.zeros(2 * self.capacity, dtype=np.float64)
-        self._v = np.zeros((len(VARIATION_CHANNELS), 2 * self.capacity), dtype=np.float64)
-        self._start = 0
-        self._end = 0
-
-    def __len__(self) -> int:
-        return self._end - self._start
-
-    def clear(self) -> None:
-        """Forget every reading."""
-        self._start = self._end = 0
+        super().__init__(capacity, len(VARIATION_CHANNELS), np.float64)
 
     def extend(self, t: ArrayLike, ned: ArrayLike) -> None:
         """Append n readings in time order: times (n,) s, variation (n, 3) NED nT."""
@@ -52,23 +42,10 @@ class VariationRing:
         if n == 0:
             return
         if n > self.capacity:
-            t_arr, v_arr, n = t_arr[-self.capacity :], v_arr[-self.capacity :], self.capacity
-        if self._end + n > self._t.shape[0]:
-            keep = min(len(self), self.capacity - n)
-            src = slice(self._end - keep, self._end)
-            self._t[:keep] = self._t[src]
-            self._v[:, :keep] = self._v[:, src]
-            self._start, self._end = 0, keep
-        s = slice(self._end, self._end + n)
-        self._t[s] = t_arr
+            t_arr, v_arr = t_arr[-self.capacity :], v_arr[-self.capacity :]
+        s = self._claim(t_arr)
         self._v[0:3, s] = v_arr.T
         self._v[3, s] = np.sqrt(np.einsum("ij,ij->i", v_arr, v_arr))
-        self._end += n
-        self._start = max(self._start, self._end - self.capacity)
-
-    def latest_time(self) -> float | None:
-        """Host time of the newest reading, None when empty."""
-        return float(self._t[self._end - 1]) if self._end > self._start else None
 
     def window(self, t_from: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Readings at or after host time `t_from`: (t (n,), values (4, n)), views."""

@@ -12,24 +12,23 @@ from numpy.typing import ArrayLike, NDArray
 CHANNELS: tuple[str, ...] = ("mx", "my", "mz", "|T|", "ax", "ay", "az", "|g|")
 
 
-class ReadingRing:
-    """The last `capacity` readings: host time (s) and 8 channels (mag, |T|, acc, |g|).
+class SlidingRing:
+    """The last `capacity` rows of host time (s) and `channels` values, for a ring that
+    fills its value rows itself (`_claim`).
 
     Stored channel-major in a buffer twice the capacity that slides back once it fills
     (one copy per `capacity` readings), so any window is a contiguous view: no copy
     per frame, and per-channel reductions run on contiguous memory.
     """
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, capacity: int, channels: int, dtype: type[np.floating]) -> None:
         if capacity < 2:
             raise ValueError("capacity must be at least 2")
         self.capacity = int(capacity)
         self._t = np.zeros(2 * self.capacity, dtype=np.float64)
-        # float32 keeps 7 significant digits, more than a screen shows, at half the memory
-        self._v = np.zeros((len(CHANNELS), 2 * self.capacity), dtype=np.float32)
+        self._v = np.zeros((channels, 2 * self.capacity), dtype=dtype)
         self._start = 0
         self._end = 0
-        self.total = 0  # readings ever appended
 
     def __len__(self) -> int:
         return self._end - self._start
@@ -37,6 +36,41 @@ class ReadingRing:
     def clear(self) -> None:
         """Forget every reading."""
         self._start = self._end = 0
+
+    def _claim(self, t: NDArray[np.float64]) -> slice:
+        """Append the times `t` (at most `capacity`, in time order) and return the columns
+        of the value rows the caller fills for them."""
+        n = t.shape[0]
+        if self._end + n > self._t.shape[0]:
+            keep = min(len(self), self.capacity - n)
+            src = slice(self._end - keep, self._end)
+            self._t[:keep] = self._t[src]
+            self._v[:, :keep] = self._v[:, src]
+            self._start, self._end = 0, keep
+        s = slice(self._end, self._end + n)
+        self._t[s] = t
+        self._end += n
+        self._start = max(self._start, self._end - self.capacity)
+        return s
+
+    def latest_time(self) -> float | None:
+        """Host time of the newest reading, None when empty."""
+        return float(self._t[self._end - 1]) if self._end > self._start else None
+
+
+class ReadingRing(SlidingRing):
+    """The last `capacity` readings: host time (s) and 8 channels (mag, |T|, acc, |g|)."""
+
+    _v: NDArray[np.float32]
+
+    def __init__(self, capacity: int) -> None:
+        # float32 keeps 7 significant digits, more than a screen shows, at half the memory
+        super().__init__(capacity, len(CHANNELS), np.float32)
+        self.total = 0  # readings ever appended
+
+    def clear(self) -> None:
+        """Forget every reading."""
+        super().clear()
         self.total = 0
 
     def extend(self, t: ArrayLike, mag: ArrayLike, acc: ArrayLike) -> None:
@@ -52,25 +86,11 @@ class ReadingRing:
         self.total += n
         if n > self.capacity:  # only the newest `capacity` can survive
             t_arr, mag_arr, acc_arr = (a[-self.capacity :] for a in (t_arr, mag_arr, acc_arr))
-            n = self.capacity
-        if self._end + n > self._t.shape[0]:
-            keep = min(len(self), self.capacity - n)
-            src = slice(self._end - keep, self._end)
-            self._t[:keep] = self._t[src]
-            self._v[:, :keep] = self._v[:, src]
-            self._start, self._end = 0, keep
-        s = slice(self._end, self._end + n)
-        self._t[s] = t_arr
+        s = self._claim(t_arr)
         self._v[0:3, s] = mag_arr.T
         self._v[3, s] = np.sqrt(np.einsum("ij,ij->i", mag_arr, mag_arr))
         self._v[4:7, s] = acc_arr.T
         self._v[7, s] = np.sqrt(np.einsum("ij,ij->i", acc_arr, acc_arr))
-        self._end += n
-        self._start = max(self._start, self._end - self.capacity)
-
-    def latest_time(self) -> float | None:
-        """Host time of the newest reading, None when empty."""
-        return float(self._t[self._end - 1]) if self._end > self._start else None
 
     def all(self) -> tuple[NDArray[np.float64], NDArray[np.float32]]:
         """Every kept reading: (t (n,), values (8, n)), views into the buffer."""
