@@ -248,13 +248,31 @@ def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float 
     return out
 
 
+def engine_wait(variant: str) -> float | None:
+    """The engine recorder's wait (s) a variant names (None: the engine's own; also for
+    `sleep`); ValueError naming the variant when it is none of sleep, engine,
+    engine:SECONDS with SECONDS > 0."""
+    if variant == "sleep":
+        return None
+    kind, colon, wait = variant.partition(":")
+    problem = f"--variants: {variant!r} is not sleep, engine or engine:SECONDS (SECONDS > 0)"
+    if kind != "engine" or (colon and not wait):
+        raise ValueError(problem)
+    if not wait:
+        return None
+    try:
+        seconds = float(wait)
+    except ValueError:
+        raise ValueError(problem) from None
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise ValueError(problem)
+    return seconds
+
+
 def _record(db: str, bench: int, seconds: float, rate: float, variant: str) -> BenchResult:
     if variant == "sleep":
         return record(db, bench, seconds, rate)
-    kind, _, wait = variant.partition(":")
-    if kind != "engine":
-        raise SystemExit(f"--variants: {variant!r} is not sleep, engine or engine:SECONDS")
-    return record_engine(db, bench, seconds, rate, float(wait) if wait else None)
+    return record_engine(db, bench, seconds, rate, engine_wait(variant))
 
 
 def _q(values: list[float], p: float) -> float:
@@ -309,6 +327,14 @@ def main() -> int:
                     help="rounds of the variants, every other one in reverse order")
     a = ap.parse_args()
     variants = a.variants.split(",")
+    # checked here: in the pool's workers a wrong variant hung the pool or ended in a trace
+    for variant in variants:
+        try:
+            engine_wait(variant)
+        except ValueError as exc:
+            ap.exit(2, f"{ap.prog}: {exc}\n")
+    if a.pairs < 1:
+        ap.exit(2, f"{ap.prog}: --pairs: expected at least 1, got {a.pairs}\n")
     order = [v for i in range(a.pairs) for v in (variants if i % 2 == 0 else variants[::-1])]
     for backend in a.backends.split(","):
         if backend == "sqlite":
