@@ -25,6 +25,7 @@ Usage: python bench/bench_reanalyze_lab.py [--sessions 2000] [--jobs 1,2]
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing
 import os
 import resource
@@ -144,6 +145,10 @@ def main() -> int:
     ap.add_argument("--fill-procs", type=int, default=4,
                     help="processes filling PostgreSQL (SQLite: always one)")
     a = ap.parse_args()
+    if a.budget is not None and not (math.isfinite(a.budget) and a.budget > 0):
+        ap.exit(2, f"{ap.prog}: --budget: expected seconds > 0, got {a.budget:g}\n")
+    if a.fill_procs < 1:
+        ap.exit(2, f"{ap.prog}: --fill-procs: expected at least 1, got {a.fill_procs}\n")
     jobs = [int(x) for x in a.jobs.split(",")]
     backends = a.backends.split(",")
     print(f"{a.sessions} sessions of 16 attitudes x 30 readings; {os.cpu_count()} cores, "
