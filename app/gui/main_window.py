@@ -472,14 +472,7 @@ class MainWindow(QMainWindow):
         """
         if self.devices is None or self.running() or self.background.busy():
             return
-        self.clear_error()
-        self.plot.clear()
-        self.bridge.clear_reference()
-        self.lights.show_reference_idle()
-        self.thermal.plot.clear()
-        self.uncertainty.clear()
-        self.uncertainty.hide()
-        self.results.clear()
+        self._clear_run_views()
         devices = self.devices
         procedure = str(self.procedure.currentData())
         unit, operator = self.unit.text().strip(), self.operator.text().strip()
@@ -534,13 +527,8 @@ class MainWindow(QMainWindow):
         if self._closing:
             self.close()
 
-    def resume_session(self, session_id: int) -> None:
-        """Continue a stored session at its first attitude not fully recorded."""
-        if self.devices is None:
-            self.show_error("Not connected to the bench: press Connect, then Resume run again.")
-            return
-        if self.running():
-            return
+    def _clear_run_views(self) -> None:
+        """Forget the last run's error, plots, reference light and results (a run starts)."""
         self.clear_error()
         self.plot.clear()
         self.bridge.clear_reference()
@@ -549,6 +537,15 @@ class MainWindow(QMainWindow):
         self.uncertainty.clear()
         self.uncertainty.hide()
         self.results.clear()
+
+    def resume_session(self, session_id: int) -> None:
+        """Continue a stored session at its first attitude not fully recorded."""
+        if self.devices is None:
+            self.show_error("Not connected to the bench: press Connect, then Resume run again.")
+            return
+        if self.running():
+            return
+        self._clear_run_views()
         devices = self.devices
         self.tabs.setCurrentIndex(0)
         self._preparing = True
