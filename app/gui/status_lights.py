@@ -8,6 +8,8 @@ from typing import Any
 from PySide6.QtCore import Qt
 from PySide6.QtWidgets import QFormLayout, QGroupBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
+from procedures.events import ReferenceConnected, ReferenceReading
+
 # state -> colour; "bad" is reserved for what stops a run (fault, emergency stop)
 _COLOURS = {
     "off": "#c8c8c8",
@@ -137,16 +139,13 @@ class StatusLights(QWidget):
         self.reference_text.setText("")
         self._style(self.reference_field, "")
 
-    def show_reference_connected(self, event: Any) -> None:
+    def show_reference_connected(self, event: ReferenceConnected) -> None:
         """A `procedures.events.ReferenceConnected`: who answered, on which port."""
         self.reference_box.show()
         self.reference_link.set_state("on")
-        optional = " (optional)" if getattr(event, "optional", False) else ""
-        self.reference_link.label.setText(f"connected on {getattr(event, 'port', '?')}{optional}")
-        self.reference_identity.setText(
-            f"{getattr(event, 'model', '?')}  SN {getattr(event, 'serial', '?')}"
-            f"  fw {getattr(event, 'firmware', '?')}"
-        )
+        optional = " (optional)" if event.optional else ""
+        self.reference_link.label.setText(f"connected on {event.port}{optional}")
+        self.reference_identity.setText(f"{event.model}  SN {event.serial}  fw {event.firmware}")
         self.reference_text.setText("")
 
     def show_reference_lost(self, error: str, stops_run: bool) -> None:
@@ -159,12 +158,11 @@ class StatusLights(QWidget):
         )
         self.reference_text.setText(error)
 
-    def show_reference_field(self, reading: Any) -> None:
+    def show_reference_field(self, reading: ReferenceReading | None) -> None:
         """The newest `procedures.events.ReferenceReading`: the field's rate of change."""
         if reading is None:
             return
-        rate = float(getattr(reading, "rate_nt_per_s", float("nan")))
-        disturbed = bool(getattr(reading, "disturbed", False))
+        rate, disturbed = float(reading.rate_nt_per_s), bool(reading.disturbed)
         self.reference_field.setText(
             f"{rate:.1f} nT/s" + ("  DISTURBED" if disturbed else "  quiet")
         )
