@@ -49,6 +49,7 @@ import psycopg
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from drivers.types import Sample  # noqa: E402
 from procedures.engine import _Recorder  # noqa: E402
 from procedures.store import ReadingRow, Store, digest  # noqa: E402
 from procedures.store.rows import RawData, StoredReading  # noqa: E402
@@ -129,18 +130,6 @@ def record(db: str, bench: int, seconds: float, rate: float) -> BenchResult:
     return out
 
 
-@dataclass(frozen=True)
-class _Sample:
-    """What the probe driver puts on its queue (drivers.probe.Sample's fields)."""
-
-    host_time: float
-    seq: int
-    t_ms: int
-    mag: tuple[float, float, float]
-    acc: tuple[float, float, float]
-    temp_c: float
-
-
 class _Timed:
     """A store whose add_readings records its commit time and the batch's arrival-to-
     commit (its first reading's host time to the commit's return)."""
@@ -166,7 +155,7 @@ class _Probe:
     serial reader would)."""
 
     def __init__(self, rate: float, seconds: float) -> None:
-        self.samples: queue.Queue[_Sample] = queue.Queue()
+        self.samples: queue.Queue[Sample] = queue.Queue()
         self.produced = 0
         self._rate, self._seconds = rate, seconds
         self._stop = threading.Event()
@@ -178,7 +167,7 @@ class _Probe:
         while not self._stop.is_set() and self.produced < n_max:
             due = min(int((time.time() - self.t0) * rate), n_max)
             for k in range(self.produced, due):
-                self.samples.put(_Sample(self.t0 + k / rate, k, int(k * 1000 / rate),
+                self.samples.put(Sample(self.t0 + k / rate, k, int(k * 1000 / rate),
                                          (21000.0 + k % 97, -3.0, 44000.0), (0.1, -9.8, 0.5),
                                          23.0))
             self.produced = max(self.produced, due)
