@@ -49,6 +49,7 @@ import psycopg
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from drivers.types import Sample  # noqa: E402
 from procedures.engine import _Recorder  # noqa: E402
 from procedures.store import ReadingRow, Store, digest  # noqa: E402
 from procedures.store.rows import RawData, StoredReading  # noqa: E402
@@ -129,18 +130,6 @@ def record(db: str, bench: int, seconds: float, rate: float) -> BenchResult:
     return out
 
 
-@dataclass(frozen=True)
-class _Sample:
-    """What the probe driver puts on its queue (drivers.probe.Sample's fields)."""
-
-    host_time: float
-    seq: int
-    t_ms: int
-    mag: tuple[float, float, float]
-    acc: tuple[float, float, float]
-    temp_c: float
-
-
 class _Timed:
     """A store whose add_readings records its commit time and the batch's arrival-to-
     commit (its first reading's host time to the commit's return)."""
@@ -166,7 +155,7 @@ class _Probe:
     serial reader would)."""
 
     def __init__(self, rate: float, seconds: float) -> None:
-        self.samples: queue.Queue[_Sample] = queue.Queue()
+        self.samples: queue.Queue[Sample] = queue.Queue()
         self.produced = 0
         self._rate, self._seconds = rate, seconds
         self._stop = threading.Event()
@@ -178,7 +167,7 @@ class _Probe:
         while not self._stop.is_set() and self.produced < n_max:
             due = min(int((time.time() - self.t0) * rate), n_max)
             for k in range(self.produced, due):
-                self.samples.put(_Sample(self.t0 + k / rate, k, int(k * 1000 / rate),
+                self.samples.put(Sample(self.t0 + k / rate, k, int(k * 1000 / rate),
                                          (21000.0 + k % 97, -3.0, 44000.0), (0.1, -9.8, 0.5),
                                          23.0))
             self.produced = max(self.produced, due)
@@ -248,13 +237,31 @@ def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float 
     return out
 
 
+def engine_wait(variant: str) -> float | None:
+    """The engine recorder's wait (s) a variant names (None: the engine's own; also for
+    `sleep`); ValueError naming the variant when it is none of sleep, engine,
+    engine:SECONDS with SECONDS > 0."""
+    if variant == "sleep":
+        return None
+    kind, colon, wait = variant.partition(":")
+    problem = f"--variants: {variant!r} is not sleep, engine or engine:SECONDS (SECONDS > 0)"
+    if kind != "engine" or (colon and not wait):
+        raise ValueError(problem)
+    if not wait:
+        return None
+    try:
+        seconds = float(wait)
+    except ValueError:
+        raise ValueError(problem) from None
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise ValueError(problem)
+    return seconds
+
+
 def _record(db: str, bench: int, seconds: float, rate: float, variant: str) -> BenchResult:
     if variant == "sleep":
         return record(db, bench, seconds, rate)
-    kind, _, wait = variant.partition(":")
-    if kind != "engine":
-        raise SystemExit(f"--variants: {variant!r} is not sleep, engine or engine:SECONDS")
-    return record_engine(db, bench, seconds, rate, float(wait) if wait else None)
+    return record_engine(db, bench, seconds, rate, engine_wait(variant))
 
 
 def _q(values: list[float], p: float) -> float:
@@ -309,6 +316,14 @@ def main() -> int:
                     help="rounds of the variants, every other one in reverse order")
     a = ap.parse_args()
     variants = a.variants.split(",")
+    # checked here: in the pool's workers a wrong variant hung the pool or ended in a trace
+    for variant in variants:
+        try:
+            engine_wait(variant)
+        except ValueError as exc:
+            ap.exit(2, f"{ap.prog}: {exc}\n")
+    if a.pairs < 1:
+        ap.exit(2, f"{ap.prog}: --pairs: expected at least 1, got {a.pairs}\n")
     order = [v for i in range(a.pairs) for v in (variants if i % 2 == 0 else variants[::-1])]
     for backend in a.backends.split(","):
         if backend == "sqlite":
