@@ -139,6 +139,8 @@ def verify_undisturbed(
 #: frames at 10-50 Hz the sensor's 0.05 nT of noise alone reaches 2-15 nT/s, a
 #: least-squares slope over one second of frames stays below 0.3 nT/s.
 RATE_WINDOW_S = 1.0
+#: ... and over at least this many frames, so a reference slower than 3 Hz has a rate too
+MIN_RATE_FRAMES = 3
 
 
 def window_rate(t_s: FloatArray, field_nt: FloatArray) -> float | None:
@@ -153,20 +155,39 @@ def window_rate(t_s: FloatArray, field_nt: FloatArray) -> float | None:
     return float(np.linalg.norm(slope))
 
 
-def trailing_rates(
+def windowed_rates(
     at_s: ArrayLike, ref_time_s: ArrayLike, ref_field_nt: ArrayLike,
-    window_s: float = RATE_WINDOW_S,
+    window_s: float = RATE_WINDOW_S, centred: bool = False,
 ) -> FloatArray:
-    """`window_rate` at each time of ``at_s`` over the reference samples in
-    [at - window_s, at] (what the live display showed then); NaN where fewer than 3."""
+    """`window_rate` at each time of ``at_s`` over the reference samples of a window of
+    ``window_s``: the one ending there (``centred`` False: what the live display could
+    know then) or the one centred there (an analysis after the run may look ahead, so a
+    reading between two frames around a step is disturbed), and at least MIN_RATE_FRAMES
+    frames (centred: two on each side); NaN where there are fewer."""
     t = _times(ref_time_s, "reference times")
     f = np.asarray(ref_field_nt, dtype=float).reshape(t.size, 3)
     at = _times(at_s, "times")
-    lo = np.searchsorted(t, at - window_s, side="left")
-    hi = np.searchsorted(t, at, side="right")
+    ahead = window_s / 2 if centred else 0.0
+    lo = np.searchsorted(t, at - (window_s - ahead), side="left")
+    hi = np.searchsorted(t, at + ahead, side="right")
+    if centred:  # at least the two frames on each side
+        i = np.searchsorted(t, at, side="right")
+        lo = np.minimum(lo, np.maximum(i - 2, 0))
+        hi = np.maximum(hi, np.minimum(i + 2, t.size))
+    else:
+        lo = np.minimum(lo, np.maximum(hi - MIN_RATE_FRAMES, 0))
     out = np.full(at.size, np.nan)
     for k in range(at.size):
         r = window_rate(t[lo[k]:hi[k]], f[lo[k]:hi[k]])
         if r is not None:
             out[k] = r
     return out
+
+
+def trailing_rates(
+    at_s: ArrayLike, ref_time_s: ArrayLike, ref_field_nt: ArrayLike,
+    window_s: float = RATE_WINDOW_S,
+) -> FloatArray:
+    """The live rate at each time of ``at_s``: `windowed_rates` over the window ending
+    there."""
+    return windowed_rates(at_s, ref_time_s, ref_field_nt, window_s, centred=False)

@@ -23,9 +23,11 @@ clock), the line's status rows (the clock offset the recorder found) and the ben
   periods (a lost line, a reconnect), or outside the frames' span, is not covered: NaN,
   and the analysis floats the field for it;
 - the run's field conditions: the range (max - min) of each NED component and of the
-  reference's total field over the frames the readings span, the largest rate of change
-  between frames, and the readings taken while the field changed faster than the bench's
-  limit (`calibration.disturbance.flag_disturbed`), grouped into spans.
+  reference's total field over the frames the readings span, the largest rate of change,
+  and the readings taken while the field changed faster than the bench's limit, grouped
+  into spans. The rate is the recorder's live estimator, the least-squares slope over a
+  second of frames (at least three), centred on the reading instead of ending there
+  (`calibration.disturbance.windowed_rates`).
 
 Pure numpy over typed rows: no store, no I/O.
 """
@@ -199,7 +201,7 @@ def align(
 ) -> ReferenceAlignment:
     """The reference's variation at each reading's host time and the run's field
     conditions (module doc)."""
-    from calibration.disturbance import field_rates, flag_disturbed
+    from calibration.disturbance import RATE_WINDOW_S, windowed_rates
 
     tr = np.asarray(reading_host_time, dtype=float).reshape(-1)
     if not np.all(np.isfinite(tr)):
@@ -230,12 +232,18 @@ def align(
     limit = setup.rate_limit_nt_per_s
     rate = np.full(tr.size, np.nan)
     disturbed = np.zeros(tr.size, dtype=bool)
+    # the recorder's live estimator (calibration.disturbance.windowed_rates: a
+    # least-squares slope over a second of frames, between consecutive frames the sensor's
+    # noise alone would pass the limit), centred on the reading: the record looks ahead
     if np.any(covered):
-        d = flag_disturbed(tr[covered], t_ref, ned, limit)
-        rate[covered] = d.rate_nt_s
-        disturbed[covered] = d.flagged
+        rate[covered] = windowed_rates(tr[covered], t_ref, ned, centred=True)
+        disturbed[covered] = rate[covered] > limit
     ts, fs = t_ref[span], ned[span]
-    rates = field_rates(ts, fs) if ts.size >= 2 else np.zeros(1)
+    # the run's largest rate, at most four windows a second (a 10 h record at 50 Hz
+    # is 1.8 million frames)
+    _, first = np.unique(np.floor((ts - ts[0]) / (RATE_WINDOW_S / 4)), return_index=True)
+    rates = windowed_rates(ts[first], t_ref, ned, centred=True)
+    rates = np.zeros(1) if np.all(np.isnan(rates)) else rates[~np.isnan(rates)]
     total = np.linalg.norm(fs, axis=1)
     rng = np.ptp(fs, axis=0)
     conditions = FieldConditions(

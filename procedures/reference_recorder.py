@@ -34,7 +34,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from calibration.disturbance import RATE_WINDOW_S, window_rate
+from calibration.disturbance import MIN_RATE_FRAMES, RATE_WINDOW_S, window_rate
 from drivers.clock_offset import estimate_clock_offset
 from procedures.errors import RunFailed
 from procedures.events import Event, FieldDisturbed, ReferenceReading
@@ -187,7 +187,8 @@ class ReferenceRecorder(threading.Thread):
         for r, v in zip(rows, ned, strict=True):
             self._window.append((r.utc_ms / 1000.0, v))
         t_last = self._window[-1][0]
-        while self._window and self._window[0][0] < t_last - RATE_WINDOW_S:
+        while (len(self._window) > MIN_RATE_FRAMES
+               and self._window[0][0] < t_last - RATE_WINDOW_S):
             self._window.popleft()
         rate = window_rate(np.array([t for t, _ in self._window]),
                            np.array([v for _, v in self._window]))

@@ -93,8 +93,9 @@ def test_the_conditions_state_the_variation_the_reference_saw(storm):
     want = np.ptp(truth, axis=0)
     got = [fv["range_nt"][k] for k in ("north", "east", "down")]
     np.testing.assert_allclose(got, want, atol=2.0)  # the frames' 0.1 nT noise, 0.5 s apart
-    # the 30 nT step between two frames 0.5 s apart
-    assert fv["max_rate_nt_per_s"] == pytest.approx(60.0, rel=0.05)
+    # the 30 nT step mid-way through the one-second window's four frames, 0.5 s apart:
+    # a least-squares slope of 30 / 1.25 = 24 nT/s (calibration.disturbance.window_rate)
+    assert fv["max_rate_nt_per_s"] == pytest.approx(24.0, rel=0.05)
     assert fv["rate_limit_nt_per_s"] == 2.0
 
 

@@ -91,12 +91,15 @@ def test_a_step_flags_the_readings_beside_it_as_one_span():
     frames = frames_of(stamps, ned, 0.0, setup, np.zeros(stamps.size))
     t = HOST0 + np.arange(0.25, 59.0, 0.5)
     al = align(t, frames, [], setup)
+    # at 1 Hz the rate is the slope over the two frames on each side of the reading: the
+    # readings whose four frames hold the step, one frame period either side of it; the
+    # largest, 30 nT mid-way through four frames 1 s apart, is 12 nT/s
     flagged = t[al.disturbed] - HOST0
-    assert flagged.min() >= 29.0 and flagged.max() <= 30.0 and flagged.size == 2
+    assert flagged.min() > 28.0 and flagged.max() < 31.0 and flagged.size == 6
     (span,) = al.conditions.disturbed
-    assert span.n_readings == 2 and span.max_rate_nt_per_s == pytest.approx(30.0)
+    assert span.n_readings == 6 and span.max_rate_nt_per_s == pytest.approx(12.0)
     assert al.conditions.range_ned_nt[1] == pytest.approx(30.0)
-    assert al.conditions.max_rate_nt_per_s == pytest.approx(30.0)
+    assert al.conditions.max_rate_nt_per_s == pytest.approx(12.0)
 
 
 def test_too_few_frames_is_one_line():
@@ -145,3 +148,40 @@ def test_the_variation_is_zero_at_the_first_reading_even_on_a_ramp():
     al = align(t, frames, [], setup)
     assert np.abs(al.variation_nt[0]).max() < 0.5
     assert al.variation_nt[-1] == pytest.approx([0.5 * 189, -0.4 * 189, 0.1 * 189], abs=0.5)
+
+
+@pytest.mark.parametrize("hz", [10, 50])
+def test_sensor_noise_alone_flags_no_reading(hz):
+    """A quiet field with the sensor's 0.05 nT of noise: no reading is disturbed and the
+    largest rate stays far below the limit, as the live display shows it (the rate
+    between consecutive frames alone reaches 2.9 nT/s at 10 Hz and 15 nT/s at 50 Hz)."""
+    setup = ReferenceSetup("refmag", rate_limit_nt_per_s=2.0)
+    rng = np.random.default_rng(7)
+    stamps = HOST0 + np.arange(0.0, 600.0, 1.0 / hz)
+    ned = SITE_NED + rng.normal(0.0, 0.05, (stamps.size, 3))
+    frames = frames_of(stamps, ned, 0.0, setup, np.zeros(stamps.size))
+    t = HOST0 + np.arange(1.5, 599.0, 1.0)
+    al = align(t, frames, [], setup)
+    assert not np.any(al.disturbed) and al.conditions.disturbed == ()
+    assert al.conditions.max_rate_nt_per_s < 0.5
+
+
+def test_the_certificate_rate_is_the_live_estimator_centred():
+    """The rate at each reading is the live display's estimator (a slope over a second of
+    frames) centred on the reading, and on a smooth ramp both read alike."""
+    from calibration.disturbance import trailing_rates, windowed_rates
+
+    setup = ReferenceSetup("refmag", rate_limit_nt_per_s=2.0)
+    stamps = HOST0 + np.arange(0.0, 60.0, 0.1)
+    ned = np.tile(SITE_NED, (stamps.size, 1))
+    ned[:, 0] += 0.5 * np.maximum(stamps - HOST0 - 20.0, 0.0) ** 1.5  # a growing ramp
+    frames = frames_of(stamps, ned, 0.0, setup, np.zeros(stamps.size))
+    t = HOST0 + np.arange(2.05, 59.0, 0.5)
+    al = align(t, frames, [], setup)
+    centred = windowed_rates(t, stamps, ned, centred=True)
+    assert al.rate_nt_per_s == pytest.approx(centred, rel=1e-9, abs=1e-9)
+    assert list(al.disturbed) == list(centred > 2.0) and np.any(al.disturbed)
+    # half a window later the live display showed the same rate, within the ramp's
+    # change over that half second
+    live = trailing_rates(t + 0.5, stamps, ned)
+    assert live == pytest.approx(centred, rel=0.05, abs=0.05)
