@@ -128,25 +128,7 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
             if tri.name == "magnetometer"
             else ""
         )
-    J = tri.jac_means(x)
-    norms = np.linalg.norm(J, axis=0)
-    names = tri.param_names()
-    # A column at rounding level (e.g. a field component that is zero at every attitude)
-    # is a parameter the readings never see; scaling it up would hide that.
-    dead_mask = norms <= 1e-9 * norms.max()
-    dead = [names[k] for k in np.flatnonzero(dead_mask)]
-    J = J[:, ~dead_mask]
-    names = [n for n, d in zip(names, dead_mask, strict=True) if not d]
-    norms = norms[~dead_mask]
-    Js = J / norms
-    _, s, vt = np.linalg.svd(Js, full_matrices=False)
-    bad = np.flatnonzero(s < RANK_RTOL * s[0])
-    involved: list[str] = list(dead)
-    for k in bad:
-        v = np.abs(vt[k])
-        for j in np.flatnonzero(v > 0.15 * v.max()):
-            if names[j] not in involved:
-                involved.append(names[j])
+    involved, condition = unidentified(tri.jac_means(x), tri.param_names())
     if involved:
         hints = _design_hints(tri.angles, involved)
         if at:
@@ -156,7 +138,25 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
             f"add {'; '.join(hints)}",
             tuple(involved),
         )
-    return float(s[0] / s[-1])
+    return condition
+
+
+def unidentified(J: FloatArray, names: Sequence[str]) -> tuple[list[str], float]:
+    """The parameters (by ``names``, one per column of ``J``) the rows cannot tell apart,
+    and the condition number of the column-scaled ``J`` (its live columns)."""
+    norms = np.linalg.norm(J, axis=0)
+    # A column at rounding level (e.g. a field component that is zero at every attitude)
+    # is a parameter the readings never see; scaling it up would hide that.
+    dead_mask = norms <= 1e-9 * norms.max()
+    involved = [n for n, d in zip(names, dead_mask, strict=True) if d]
+    live = [n for n, d in zip(names, dead_mask, strict=True) if not d]
+    _, s, vt = np.linalg.svd(J[:, ~dead_mask] / norms[~dead_mask], full_matrices=False)
+    for k in np.flatnonzero(s < RANK_RTOL * s[0]):
+        v = np.abs(vt[k])
+        for j in np.flatnonzero(v > 0.15 * v.max()):
+            if live[j] not in involved:
+                involved.append(live[j])
+    return involved, float(s[0] / s[-1])
 
 
 def _robust_weights(r: FloatArray, f: float, loss: str) -> FloatArray:

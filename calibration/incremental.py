@@ -31,7 +31,7 @@ from scipy.optimize import least_squares
 
 from calibration.azimuth import azimuth, wrap_pi, zenith_toolface
 from calibration.errors import CalibrationInputError
-from calibration.fit import RANK_RTOL, parse_free
+from calibration.fit import parse_free, unidentified
 from calibration.kinematics import dcm, field_vector
 from calibration.reference import FieldReference
 from calibration.result import COVERAGE_K
@@ -190,17 +190,7 @@ class _Triad:
         calibration.fit judges them (singular values of the column-scaled Jacobian at a
         nominal triad); checked only until the first solution (more attitudes only add)."""
         tri = self.problem()
-        J = tri.jac_means(tri.x_nominal())
-        norms = np.linalg.norm(J, axis=0)
-        dead = norms <= 1e-9 * norms.max()
-        out = [self.names[k] for k in np.flatnonzero(dead)]
-        live = np.flatnonzero(~dead)
-        _, sv, vt = np.linalg.svd(J[:, live] / norms[live], full_matrices=False)
-        for k in np.flatnonzero(sv < RANK_RTOL * sv[0]):
-            v = np.abs(vt[k])
-            out += [self.names[live[j]] for j in np.flatnonzero(v > 0.15 * v.max())
-                    if self.names[live[j]] not in out]
-        return out
+        return unidentified(tri.jac_means(tri.x_nominal()), self.names)[0]
 
     def start(self) -> FloatArray:
         """The first solution, found as calibration.fit finds it: closed form over a scan
