@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from calibration.azimuth import azimuth, wrap_pi, zenith_toolface
+from calibration.azimuth import wrap_pi
 from calibration.errors import CalibrationInputError
 from calibration.fit import parse_free
 from calibration.kinematics import dcm
@@ -40,7 +40,7 @@ from calibration.readings import Readings
 from calibration.reference import FieldReference
 from calibration.thermal import T_REF_C, Degrees
 from calibration.triad_problem import TriadProblem, make_problem
-from calibration.verify import VERTICAL_DEG
+from calibration.verify import VERTICAL_DEG, angle_errors
 
 FloatArray = NDArray[np.float64]
 
@@ -237,6 +237,35 @@ def check_reversals(attitudes_deg: ArrayLike, kinds: Sequence[str] = REVERSALS) 
                 )
 
 
+def angle_error_gradients(
+    alpha: FloatArray, theta: FloatArray, phi: FloatArray, alpha0: float, b3: FloatArray,
+    a3: FloatArray | None, reference: FieldReference,
+) -> tuple[FloatArray, FloatArray | None]:
+    """d(azimuth, zenith, toolface error)/d(b3) and /d(a3), each (n, 3 errors, 3
+    components) in rad per nT and per m/s^2, at field ``b3`` and gravity ``a3`` (n, 3) of
+    attitudes (alpha, theta, phi) rad: central differences of `verify.angle_errors` in one
+    vectorised call (NaN where it leaves an error undefined, e.g. azimuth near vertical).
+    Without ``a3`` the commanded theta and phi are used, as verification does, and the
+    gravity gradient is None."""
+    hb, hg = 1e-6 * reference.total_nt, 1e-6 * reference.gravity
+    E = np.vstack([np.eye(3), -np.eye(3)])[:, None, :]  # (6, 1, 3): +h, then -h, per axis
+    if a3 is None:
+        B, G = b3 + hb * E, None
+    else:
+        zeros = np.zeros((6, 1, 3))
+        B = b3 + np.concatenate([hb * E, zeros])  # rows 0-5 move b3, rows 6-11 move a3
+        G = a3 + np.concatenate([zeros, hg * E])
+    e = angle_errors(alpha, theta, phi, B, G, alpha0, reference.total_nt, reference.dip)
+    err = np.radians(np.stack([e.azimuth, e.zenith, e.toolface], axis=-1))
+
+    def slope(rows: slice, h: float) -> FloatArray:
+        up, dn = err[rows][:3], err[rows][3:6]
+        return np.asarray(np.moveaxis(wrap_pi(up - dn) / (2.0 * h), 0, -1), np.float64)
+
+    d_b = slope(slice(0, 6), hb)
+    return d_b, None if a3 is None else slope(slice(6, 12), hg)
+
+
 class Predictor:
     """Per-attitude information and envelope gradients for one model: built once, then
     any subset and number of readings is a sum and a small inverse."""
@@ -308,21 +337,8 @@ class Predictor:
         b = C @ ref.field_vector()
         g = C @ ref.gravity_vector()
 
-        def errors(bv: FloatArray, gv: FloatArray) -> FloatArray:
-            th, ph = zenith_toolface(gv)
-            az = azimuth(bv, th, ph)
-            return np.stack([wrap_pi(az - a), th - t, wrap_pi(ph - p)], axis=1)
-
-        base_h = (1e-6 * ref.total_nt, 1e-6 * ref.gravity)
-        d_b = np.zeros((pts.shape[0], 3, 3))  # (point, quantity, component)
-        d_g = np.zeros((pts.shape[0], 3, 3))
-        for c in range(3):
-            e = np.zeros(3)
-            e[c] = 1.0
-            for vec, out, h in ((b, d_b, base_h[0]), (g, d_g, base_h[1])):
-                up = errors(b + h * e, g) if vec is b else errors(b, g + h * e)
-                dn = errors(b - h * e, g) if vec is b else errors(b, g - h * e)
-                out[:, :, c] = wrap_pi(up - dn) / (2.0 * h)
+        d_b, d_g = angle_error_gradients(a, t, p, math.radians(self.model.alpha0_deg), b, g, ref)
+        assert d_g is not None
         vertical = (np.degrees(t) < VERTICAL_DEG) | (np.degrees(t) > 180.0 - VERTICAL_DEG)
         result: dict[str, tuple[FloatArray, FloatArray]] = {}
         for qi, quantity in enumerate(QUANTITIES):

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from calibration.azimuth import azimuth, wrap_pi, zenith_toolface
+from calibration.design import angle_error_gradients
 from calibration.errors import CalibrationInputError
 from calibration.fit import parse_free, unidentified
 from calibration.kinematics import dcm, field_vector
@@ -355,17 +355,8 @@ def predicted_u(mag: TriadEstimate, acc: TriadEstimate | None, reference: FieldR
     a3 = dcm(a, t, p) @ reference.gravity_vector()
     k = envelope.shape[0]
 
-    # d(errors)/d(b3) and d(errors)/d(a3) by central differences, every perturbation in
-    # one vectorised evaluation: rows 0-5 move b3 by +-h e_j, rows 6-11 move a3
-    hb, hg = 1e-6 * reference.total_nt, 1e-6 * reference.gravity
-    E = np.vstack([np.eye(3), -np.eye(3)])[:, None, :]  # (6, 1, 3)
-    zeros = np.zeros((6, 1, 3))
-    B = b3 + np.concatenate([hb * E, zeros])
-    G = a3 + np.concatenate([zeros, hg * E])
-    th, ph = zenith_toolface(G) if acc is not None else (t, p)
-    err = np.stack([wrap_pi(azimuth(B, th, ph) - (a + a0)), th - t, wrap_pi(ph - p)], -1)
-    de_db = np.moveaxis((err[0:3] - err[3:6]) / (2.0 * hb), 0, -1)  # (k, 3 errors, 3)
-    de_dg = np.moveaxis((err[6:9] - err[9:12]) / (2.0 * hg), 0, -1)
+    de_db, de_dg = angle_error_gradients(a, t, p, a0, b3, None if acc is None else a3,
+                                         reference)
 
     def through(K: FloatArray, v: FloatArray, p_: int) -> FloatArray:
         """d(corrected vector)/dx of a triad at corrected value v: -M (dK v + do)."""
@@ -381,6 +372,7 @@ def predicted_u(mag: TriadEstimate, acc: TriadEstimate | None, reference: FieldR
         G_m[:, 0, mag.names.index("alpha0")] -= 1.0  # the reference azimuth alpha + alpha0
     var = np.einsum("kqp,pr,kqr->kq", G_m, mag.cov, G_m)
     if acc is not None:
+        assert de_dg is not None
         G_a = np.einsum("kqi,kip->kqp", de_dg, through(acc.K, a3, acc.x.size))
         var = var + np.einsum("kqp,pr,kqr->kq", G_a, acc.cov, G_a)
     vertical = (t < math.radians(VERTICAL_DEG)) | (t > math.radians(180.0 - VERTICAL_DEG))
