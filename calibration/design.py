@@ -255,6 +255,9 @@ def angle_error_gradients(
         zeros = np.zeros((6, 1, 3))
         B = b3 + np.concatenate([hb * E, zeros])  # rows 0-5 move b3, rows 6-11 move a3
         G = a3 + np.concatenate([zeros, hg * E])
+    # the attitudes broadcast to the perturbed rows: without a3, angle_errors shapes its
+    # undefined zenith and toolface errors as alpha
+    alpha, theta, phi = np.broadcast_arrays(alpha, theta, phi, B[..., 0])[:3]
     e = angle_errors(alpha, theta, phi, B, G, alpha0, reference.total_nt, reference.dip)
     err = np.radians(np.stack([e.azimuth, e.zenith, e.toolface], axis=-1))
 

@@ -125,3 +125,20 @@ def test_bad_readings_are_refused_in_one_line(mag, acc, expected):
 def test_an_empty_envelope_is_refused():
     with pytest.raises(CalibrationInputError, match="envelope"):
         IncrementalFit(REF, np.zeros((0, 3)))
+
+
+def test_a_magnetometer_only_fit_predicts_the_azimuth_alone():
+    rng = np.random.default_rng(5)
+    probe = SyntheticProbe(random_truth(rng), Noise(10.0, 0.002), rng=rng, reference=REF)
+    att = standard_36()
+    readings = probe.readings(att, 10)
+    both = run(IncrementalFit(REF, ENVELOPE), att, readings)
+    inc = IncrementalFit(REF, ENVELOPE, fit_accelerometer=False)
+    pred = None
+    for k in range(len(att)):
+        pred = inc.add(*att[k], readings.mag[readings.attitude_id == k])
+    assert pred is not None and pred.identifiable and pred.accelerometer is None
+    assert pred.u_zen_deg is None and pred.u_tf_deg is None
+    # the same magnetometer solution; without the accelerometer's share the U is no larger
+    assert np.allclose(pred.magnetometer.x, both.magnetometer.x, rtol=1e-9, atol=1e-9)
+    assert 0.0 < pred.u_az_deg <= both.u_az_deg * (1.0 + 1e-9)
