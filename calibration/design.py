@@ -122,8 +122,9 @@ class Information:
         return Information(self.mag * factor, self.acc * factor)
 
 
-def _covariance(info: FloatArray) -> FloatArray:
-    """inv(info), scaled to unit diagonal first (dT^k columns span many decades)."""
+def scaled_inverse(info: FloatArray) -> FloatArray:
+    """inv(info), scaled to unit diagonal first (dT^k columns, and K's and the offsets',
+    span many decades)."""
     d = np.diag(info)
     s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
     return np.asarray(s[:, None] * np.linalg.inv(info * np.outer(s, s)) * s, np.float64)
@@ -363,7 +364,7 @@ class Predictor:
 
     def u(self, info: Information) -> PredictedU:
         """Predicted U (k=2, deg) at every envelope point from the information of a set."""
-        cm, ca = _covariance(info.mag), _covariance(info.acc)
+        cm, ca = self.covariance(info)
         out = {}
         for q in QUANTITIES:
             gm, ga = self._grad[q]
@@ -373,7 +374,7 @@ class Predictor:
 
     def covariance(self, info: Information) -> tuple[FloatArray, FloatArray]:
         """Predicted covariance of both triads' parameters (`mag_names`, `acc_names`)."""
-        return _covariance(info.mag), _covariance(info.acc)
+        return scaled_inverse(info.mag), scaled_inverse(info.acc)
 
     def condition(self, info: Information) -> float:
         """The worse of both triads' condition numbers (column-scaled, as `fit` reports)."""

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from calibration.design import angle_error_gradients
+from calibration.design import angle_error_gradients, scaled_inverse
 from calibration.errors import CalibrationInputError
 from calibration.fit import parse_free, unidentified
 from calibration.kinematics import dcm, field_vector
@@ -224,9 +224,7 @@ class _Triad:
     def solve(self) -> tuple[FloatArray, FloatArray]:
         """The Gauss-Newton step from the linearisation point and the inverse information
         (column-scaled first: the offsets' and K's columns differ by decades)."""
-        d = np.diag(self.H)
-        s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-        Hinv = s[:, None] * np.linalg.inv(self.H * np.outer(s, s)) * s
+        Hinv = scaled_inverse(self.H)
         return -Hinv @ self.g, Hinv
 
     def update(self) -> bool:
