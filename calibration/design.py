@@ -380,15 +380,15 @@ class Predictor:
         """The worse of both triads' condition numbers (column-scaled, as `fit` reports)."""
         return max(_condition(info.mag), _condition(info.acc))
 
-    def weakest(self, info: Information) -> list[str]:
-        """The parameters with weight in the least-determined direction of either triad."""
+    def weakest(self, info: Information, max_condition: float = MAX_CONDITION) -> list[str]:
+        """The parameters with weight in the least-determined direction of each triad whose
+        condition number is above `max_condition`."""
         names: list[str] = []
         for F, labels in ((info.mag, self.mag_names), (info.acc, self.acc_names)):
-            d = np.diag(F)
-            s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-            w, v = np.linalg.eigh(F * np.outer(s, s))
-            if w[-1] <= 0 or w[0] <= 0 or math.sqrt(w[-1] / w[0]) > MAX_CONDITION:
-                vec = np.abs(v[:, 0])
+            if _condition(F) > max_condition:
+                d = np.diag(F)
+                s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+                vec = np.abs(np.linalg.eigh(F * np.outer(s, s))[1][:, 0])
                 names += [labels[j] for j in np.flatnonzero(vec > 0.3 * vec.max())]
         return names
 
@@ -413,7 +413,7 @@ def evaluate(predictor: Predictor, attitudes_deg: ArrayLike, readings: int,
     info = predictor.information(atts, readings)
     cond = predictor.condition(info)
     if not cond <= max_condition:
-        weak = ", ".join(predictor.weakest(info)) or "the parameters"
+        weak = ", ".join(predictor.weakest(info, max_condition)) or "the parameters"
         raise DesignInputError(
             f"design: the {atts.shape[0]} attitudes cannot separate {weak} (condition "
             f"number {cond:.3g}, at most {max_condition:g}); add reversal sets at more "
@@ -493,7 +493,7 @@ def select(
         total = total + extra
     best_u = predictor.u(total)
     if predictor.condition(total) > max_condition:
-        weak = ", ".join(predictor.weakest(total)) or "the parameters"
+        weak = ", ".join(predictor.weakest(total, max_condition)) or "the parameters"
         raise DesignInputError(f"candidates: even all {len(sets)} reversal sets together "
                                f"cannot separate {weak}; add zenith angles and toolfaces")
     missed = {q: best_u.of(q, statistic) for q, v in targets.items()

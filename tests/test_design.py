@@ -82,6 +82,17 @@ def test_too_few_attitudes_are_refused_naming_parameters():
         evaluate(PRED, SETS[0], 20)
 
 
+def test_a_stricter_condition_limit_names_the_weak_parameters():
+    q12 = evaluate(PRED, QUICK, 20)
+    limit = 0.9 * q12.condition
+    with pytest.raises(DesignInputError) as exc:
+        evaluate(PRED, QUICK, 20, max_condition=limit)
+    msg = str(exc.value)
+    assert f"at most {limit:g}" in msg
+    assert "cannot separate the parameters" not in msg
+    assert "cannot separate magnetometer" in msg or "cannot separate accelerometer" in msg
+
+
 @settings(max_examples=20, deadline=None)
 @given(st.lists(st.integers(0, len(SETS) - 1), min_size=1, max_size=6, unique=True))
 def test_predicted_u_falls_as_attitudes_are_added(picks):
