@@ -93,6 +93,7 @@ class AdaptiveStop:
         self._inc: Any = None
         self._setup: Any = None
         self._seed: set[int] = set()
+        self._n_verify = 0  # the plan's held-out entries (read by the worker's _prepare)
 
     # -- the engine's side (engine thread, recorder thread) ---------------------------
     def hear(self, event: Event) -> None:
@@ -226,6 +227,7 @@ class AdaptiveStop:
                     for e in self.store.plan(self.session_id) if e.role == "verify"]
         ref = reference_of(bench)
         self._setup = (bench, ref, info.probe_model)
+        self._n_verify = len(envelope)  # the plan is fixed: read once, not per attitude
         self._inc = IncrementalFit(ref, envelope, DEFAULT_FREE)
 
     def _collect(self, attempt: int, first: int, last: int) -> tuple[np.ndarray, np.ndarray]:
@@ -275,9 +277,8 @@ class AdaptiveStop:
         verification and decision rule on the attitudes so far."""
         with self._lock:
             latest, verified = self._latest, self._verified
-        n_verify = sum(1 for e in self.store.plan(self.session_id) if e.role == "verify")
         if (latest is None or not meets(self.targets, latest.u)
-                or len(self._verify_rows) < n_verify
+                or len(self._verify_rows) < self._n_verify
                 or (verified is not None and verified[0] >= latest.after)):
             return
         passed, why = self._heldout_verdict()
