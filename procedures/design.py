@@ -74,6 +74,8 @@ DEFAULT_THERMAL_DEGREES = "2,1,1"
 #: [stop] key of each design target (procedures.procedure's names).
 STOP_KEYS = {"azimuth": "target_u_az_deg", "zenith": "target_u_zen_deg",
              "toolface": "target_u_tf_deg"}
+#: Most angles one axis of --candidates may list.
+MAX_AXIS_ANGLES = 360
 _AXIS_RE = re.compile(r"^(alpha|theta|phi)=(.+)$")
 
 
@@ -94,9 +96,13 @@ def _axis(name: str, text: str, lo: float, hi: float) -> list[float]:
     try:
         if ":" in text:
             start, stop, step = (float(v) for v in text.split(":"))
-            if not (step > 0 and stop > start):
+            if not (math.isfinite(start) and math.isfinite(stop) and step > 0
+                    and stop > start):
                 raise ValueError
-            n = int((stop - start) / step + 1e-9)
+            count = (stop - start) / step  # a float: a tiny step would overflow int()
+            if count > MAX_AXIS_ANGLES + 1:  # refused from the count, not a huge list
+                raise ProceduresInputError(_too_many(name, text, lo, hi))
+            n = int(count + 1e-9)
             vals = [start + i * step for i in range(n + 1) if start + i * step < stop - 1e-9]
         else:
             vals = [float(v) for v in text.split(",")]
@@ -105,10 +111,14 @@ def _axis(name: str, text: str, lo: float, hi: float) -> list[float]:
             f"--candidates: {name}={text}: expected start:stop:step or a comma list of "
             "angles in degrees") from None
     bad = [v for v in vals if not (math.isfinite(v) and lo <= v <= hi)]
-    if bad or not vals or len(vals) > 360:
-        raise ProceduresInputError(
-            f"--candidates: {name}={text}: expected 1 to 360 angles within {lo:g}..{hi:g} deg")
+    if bad or not vals or len(vals) > MAX_AXIS_ANGLES:
+        raise ProceduresInputError(_too_many(name, text, lo, hi))
     return vals
+
+
+def _too_many(name: str, text: str, lo: float, hi: float) -> str:
+    return (f"--candidates: {name}={text}: expected 1 to {MAX_AXIS_ANGLES} angles within "
+            f"{lo:g}..{hi:g} deg")
 
 
 def parse_candidates(spec: str) -> FloatArray:

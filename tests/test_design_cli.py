@@ -110,6 +110,19 @@ def test_bad_candidates_and_targets_are_one_line(tmp_path):
     assert not out.exists()
 
 
+def test_a_candidate_step_too_fine_is_refused_before_listing_the_angles(tmp_path):
+    # 1.8e11 angles: refused from their count, not after building the list
+    out = tmp_path / "p.toml"
+    proc = magbench("design", "--model", "room", "--target-u-az", "0.05", "--sim", "--out",
+                    str(out), "--candidates", "alpha=0:180:1e-9 theta=30:91:30 phi=0")
+    assert "--candidates: alpha=0:180:1e-9: expected 1 to 360 angles" in _one_line_error(proc)
+    # an infinite stop is a typing mistake, not an overflow traceback
+    proc = magbench("design", "--model", "room", "--target-u-az", "0.05", "--sim", "--out",
+                    str(out), "--candidates", "alpha=0:inf:1 theta=30:91:30 phi=0")
+    assert "--candidates: alpha=0:inf:1: expected start:stop:step" in _one_line_error(proc)
+    assert not out.exists()
+
+
 def test_thermal_design_keeps_the_plateaus_and_soaks():
     d = design_procedure("thermal", {"azimuth": 0.05}, sim_bench(thermal=True), readings=20,
                          candidates=SMALL)
