@@ -41,8 +41,8 @@ from calibration.design import (
 from calibration.designs import heldout_36
 from calibration.errors import CalibrationInputError
 from calibration.kinematics import dcm
-from calibration.reference import FieldReference
 from calibration.thermal import parse_degrees
+from procedures.analysis import reference_of
 from procedures.bench import DEFAULT_PROBE_LAG_S, DEFAULT_RAMP_C_PER_MIN, Bench, Kinematics
 from procedures.errors import ProceduresInputError
 from procedures.estimate import estimate_s, per_attitude_s, soaks_s
@@ -325,10 +325,10 @@ def design_procedure(
             deg_text = degrees
             plateaus = tuple(p.setpoint_c for p in template.plateaus if p.role == "fit")
             env_temps = tuple(sorted(p.setpoint_c for p in template.plateaus))
-            dm = DesignModel(_reference(bench), mag_noise_nt, acc_noise_ms2, degrees=parsed,
+            dm = DesignModel(reference_of(bench), mag_noise_nt, acc_noise_ms2, degrees=parsed,
                              plateaus_c=plateaus, t_ref_c=template.model.t_ref_c)
         else:
-            dm = DesignModel(_reference(bench), mag_noise_nt, acc_noise_ms2)
+            dm = DesignModel(reference_of(bench), mag_noise_nt, acc_noise_ms2)
     except CalibrationInputError as exc:
         raise ProceduresInputError(f"design: {exc}") from None
     # The stop rule predicts U at the procedure's own held-out attitudes: a design for a
@@ -403,11 +403,6 @@ def check_stop(model: str, targets: dict[str, float], statistic: str) -> None:
         if q in flags and math.isfinite(v) and v > MAX_TARGET_U_DEG:
             raise ProceduresInputError(f"{flags[q]}: the stop rule takes a target up to "
                                        f"{MAX_TARGET_U_DEG:g} deg, got {v:g}")
-
-
-def _reference(bench: Bench) -> FieldReference:
-    f = bench.field
-    return FieldReference(f.total_nt, f.dip_deg, f.gravity_ms2)
 
 
 def write_designed(out: str | Path, text: str, inputs: list[tuple[str, str | Path]],
