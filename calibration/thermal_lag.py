@@ -230,7 +230,7 @@ def fit_with_lag(
         opt = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
                               options={"xatol": 2.0})
         tau = float(opt.x)
-        sigma = _curvature_sigma(cost, tau, max_lag_s)
+        sigma = _curvature_sigma(cost, tau, float(opt.fun), max_lag_s)
     else:
         tau = float(tau_s)
     result = run(tau, kwargs)
@@ -241,10 +241,11 @@ def fit_with_lag(
     return result, LagSearch(tuple(a for a, _ in tried), tuple(b for _, b in tried))
 
 
-def _curvature_sigma(cost: Callable[[float], float], tau: float, max_lag_s: float) -> float:
-    """1 sigma of tau from the deviance's curvature (deviance + 1 at one sigma); a
-    symmetric step widened until the deviance rises by a measurable amount."""
-    d0 = cost(tau)
+def _curvature_sigma(cost: Callable[[float], float], tau: float, d0: float,
+                     max_lag_s: float) -> float:
+    """1 sigma of tau from the deviance's curvature (deviance + 1 at one sigma; ``d0`` the
+    deviance at ``tau``, which the search has already fitted); a symmetric step widened
+    until the deviance rises by a measurable amount."""
     h = max(2.0, 0.05 * tau)
     for _ in range(12):
         lo, hi = max(tau - h, 0.0), min(tau + h, max_lag_s)
