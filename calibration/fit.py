@@ -185,7 +185,9 @@ class _Solution:
     nfev: int
 
 
-def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
+def start_solution(tri: _Triad) -> tuple[FloatArray, int]:
+    """The least-squares solution of the compressed problem from its closed form (over a
+    scan of alpha0 when free) and the function evaluations it took."""
     # Stage 1: closed form; a coarse scan of alpha0 (when free) picks the basin.
     dip, a0 = tri.dip0, tri.alpha00
     starts = [a0]
@@ -216,7 +218,11 @@ def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
         if best is None or score < best[0]:
             best = (score, x)
     assert best is not None
-    x = best[1]
+    return best[1], nfev
+
+
+def _solve(tri: _Triad, robust: str | None, f_scale: float | None) -> _Solution:
+    x, nfev = start_solution(tri)
     resid = tri.res_readings(x).reshape(-1, 3)
     weights = None
     if robust is not None:

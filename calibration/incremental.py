@@ -27,11 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
 from calibration.design import angle_error_gradients, scaled_inverse
 from calibration.errors import CalibrationInputError
-from calibration.fit import parse_free, unidentified
+from calibration.fit import parse_free, start_solution, unidentified
 from calibration.kinematics import dcm, field_vector
 from calibration.reference import FieldReference
 from calibration.result import COVERAGE_K
@@ -49,7 +48,6 @@ FloatArray = NDArray[np.float64]
 RELINEARISE_NOISE = 0.01
 #: Gauss-Newton passes at most when rebuilding (the model is nearly linear: 2-3 suffice)
 MAX_PASSES = 8
-ALPHA0_SCAN_DEG = 15.0  # the start's scan of alpha0, as calibration.fit scans it
 SHOWN_NAMES = 4  # parameters a "not yet identifiable" reason names (then "and N more")
 
 
@@ -193,33 +191,8 @@ class _Triad:
         return unidentified(tri.jac_means(tri.x_nominal()), self.names)[0]
 
     def start(self) -> FloatArray:
-        """The first solution, found as calibration.fit finds it: closed form over a scan
-        of alpha0 (when free) keeping the upright branch, then Gauss-Newton."""
-        tri = self.problem()
-        dip, a0 = tri.dip0, tri.alpha00
-        starts = [a0]
-        if "alpha0" in self.bench:
-            grid = a0 + np.radians(np.arange(0.0, 360.0, ALPHA0_SCAN_DEG))
-            Ks, ss = tri.linear_scan(dip, grid)
-            upright = np.all(np.diagonal(Ks, axis1=1, axis2=2) > 0, axis=1)
-            order = np.argsort(np.where(upright, ss, np.inf) if upright.any() else ss)
-            starts = [float(grid[k]) for k in order[:2]]
-        best: tuple[float, FloatArray] | None = None
-        for s0 in starts:
-            c, ss0 = tri.linear(dip, s0)
-            x = tri.x_of(c, dip, s0)
-            cost = ss0
-            if self.bench:
-                sol = least_squares(tri.res_means, x, jac=tri.jac_means, method="lm",
-                                    x_scale="jac")
-                x, cost = sol.x, 2.0 * float(sol.cost)
-                if "alpha0" in self.bench and "dip" in self.bench and np.trace(tri.k0(x)) < 0:
-                    x = tri.flip(x)
-            score = cost if bool(np.all(np.diag(tri.k0(x)) > 0)) else math.inf
-            if best is None or score < best[0]:
-                best = (score, x)
-        assert best is not None
-        return best[1]
+        """The first solution, found as calibration.fit finds it (`fit.start_solution`)."""
+        return start_solution(self.problem())[0]
 
     def solve(self) -> tuple[FloatArray, FloatArray]:
         """The Gauss-Newton step from the linearisation point and the inverse information
