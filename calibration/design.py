@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from calibration.azimuth import azimuth, wrap_pi, zenith_toolface
+from calibration.azimuth import wrap_pi
 from calibration.errors import CalibrationInputError
 from calibration.fit import parse_free
 from calibration.kinematics import dcm
@@ -40,7 +40,7 @@ from calibration.readings import Readings
 from calibration.reference import FieldReference
 from calibration.thermal import T_REF_C, Degrees
 from calibration.triad_problem import TriadProblem, make_problem
-from calibration.verify import VERTICAL_DEG
+from calibration.verify import VERTICAL_DEG, angle_errors
 
 FloatArray = NDArray[np.float64]
 
@@ -122,8 +122,9 @@ class Information:
         return Information(self.mag * factor, self.acc * factor)
 
 
-def _covariance(info: FloatArray) -> FloatArray:
-    """inv(info), scaled to unit diagonal first (dT^k columns span many decades)."""
+def scaled_inverse(info: FloatArray) -> FloatArray:
+    """inv(info), scaled to unit diagonal first (dT^k columns, and K's and the offsets',
+    span many decades)."""
     d = np.diag(info)
     s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
     return np.asarray(s[:, None] * np.linalg.inv(info * np.outer(s, s)) * s, np.float64)
@@ -237,6 +238,38 @@ def check_reversals(attitudes_deg: ArrayLike, kinds: Sequence[str] = REVERSALS) 
                 )
 
 
+def angle_error_gradients(
+    alpha: FloatArray, theta: FloatArray, phi: FloatArray, alpha0: float, b3: FloatArray,
+    a3: FloatArray | None, reference: FieldReference,
+) -> tuple[FloatArray, FloatArray | None]:
+    """d(azimuth, zenith, toolface error)/d(b3) and /d(a3), each (n, 3 errors, 3
+    components) in rad per nT and per m/s^2, at field ``b3`` and gravity ``a3`` (n, 3) of
+    attitudes (alpha, theta, phi) rad: central differences of `verify.angle_errors` in one
+    vectorised call (NaN where it leaves an error undefined, e.g. azimuth near vertical).
+    Without ``a3`` the commanded theta and phi are used, as verification does, and the
+    gravity gradient is None."""
+    hb, hg = 1e-6 * reference.total_nt, 1e-6 * reference.gravity
+    E = np.vstack([np.eye(3), -np.eye(3)])[:, None, :]  # (6, 1, 3): +h, then -h, per axis
+    if a3 is None:
+        B, G = b3 + hb * E, None
+    else:
+        zeros = np.zeros((6, 1, 3))
+        B = b3 + np.concatenate([hb * E, zeros])  # rows 0-5 move b3, rows 6-11 move a3
+        G = a3 + np.concatenate([zeros, hg * E])
+    # the attitudes broadcast to the perturbed rows: without a3, angle_errors shapes its
+    # undefined zenith and toolface errors as alpha
+    alpha, theta, phi = np.broadcast_arrays(alpha, theta, phi, B[..., 0])[:3]
+    e = angle_errors(alpha, theta, phi, B, G, alpha0, reference.total_nt, reference.dip)
+    err = np.radians(np.stack([e.azimuth, e.zenith, e.toolface], axis=-1))
+
+    def slope(rows: slice, h: float) -> FloatArray:
+        up, dn = err[rows][:3], err[rows][3:6]
+        return np.asarray(np.moveaxis(wrap_pi(up - dn) / (2.0 * h), 0, -1), np.float64)
+
+    d_b = slope(slice(0, 6), hb)
+    return d_b, None if a3 is None else slope(slice(6, 12), hg)
+
+
 class Predictor:
     """Per-attitude information and envelope gradients for one model: built once, then
     any subset and number of readings is a sum and a small inverse."""
@@ -308,21 +341,8 @@ class Predictor:
         b = C @ ref.field_vector()
         g = C @ ref.gravity_vector()
 
-        def errors(bv: FloatArray, gv: FloatArray) -> FloatArray:
-            th, ph = zenith_toolface(gv)
-            az = azimuth(bv, th, ph)
-            return np.stack([wrap_pi(az - a), th - t, wrap_pi(ph - p)], axis=1)
-
-        base_h = (1e-6 * ref.total_nt, 1e-6 * ref.gravity)
-        d_b = np.zeros((pts.shape[0], 3, 3))  # (point, quantity, component)
-        d_g = np.zeros((pts.shape[0], 3, 3))
-        for c in range(3):
-            e = np.zeros(3)
-            e[c] = 1.0
-            for vec, out, h in ((b, d_b, base_h[0]), (g, d_g, base_h[1])):
-                up = errors(b + h * e, g) if vec is b else errors(b, g + h * e)
-                dn = errors(b - h * e, g) if vec is b else errors(b, g - h * e)
-                out[:, :, c] = wrap_pi(up - dn) / (2.0 * h)
+        d_b, d_g = angle_error_gradients(a, t, p, math.radians(self.model.alpha0_deg), b, g, ref)
+        assert d_g is not None
         vertical = (np.degrees(t) < VERTICAL_DEG) | (np.degrees(t) > 180.0 - VERTICAL_DEG)
         result: dict[str, tuple[FloatArray, FloatArray]] = {}
         for qi, quantity in enumerate(QUANTITIES):
@@ -344,7 +364,7 @@ class Predictor:
 
     def u(self, info: Information) -> PredictedU:
         """Predicted U (k=2, deg) at every envelope point from the information of a set."""
-        cm, ca = _covariance(info.mag), _covariance(info.acc)
+        cm, ca = self.covariance(info)
         out = {}
         for q in QUANTITIES:
             gm, ga = self._grad[q]
@@ -354,21 +374,21 @@ class Predictor:
 
     def covariance(self, info: Information) -> tuple[FloatArray, FloatArray]:
         """Predicted covariance of both triads' parameters (`mag_names`, `acc_names`)."""
-        return _covariance(info.mag), _covariance(info.acc)
+        return scaled_inverse(info.mag), scaled_inverse(info.acc)
 
     def condition(self, info: Information) -> float:
         """The worse of both triads' condition numbers (column-scaled, as `fit` reports)."""
         return max(_condition(info.mag), _condition(info.acc))
 
-    def weakest(self, info: Information) -> list[str]:
-        """The parameters with weight in the least-determined direction of either triad."""
+    def weakest(self, info: Information, max_condition: float = MAX_CONDITION) -> list[str]:
+        """The parameters with weight in the least-determined direction of each triad whose
+        condition number is above `max_condition`."""
         names: list[str] = []
         for F, labels in ((info.mag, self.mag_names), (info.acc, self.acc_names)):
-            d = np.diag(F)
-            s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-            w, v = np.linalg.eigh(F * np.outer(s, s))
-            if w[-1] <= 0 or w[0] <= 0 or math.sqrt(w[-1] / w[0]) > MAX_CONDITION:
-                vec = np.abs(v[:, 0])
+            if _condition(F) > max_condition:
+                d = np.diag(F)
+                s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+                vec = np.abs(np.linalg.eigh(F * np.outer(s, s))[1][:, 0])
                 names += [labels[j] for j in np.flatnonzero(vec > 0.3 * vec.max())]
         return names
 
@@ -393,7 +413,7 @@ def evaluate(predictor: Predictor, attitudes_deg: ArrayLike, readings: int,
     info = predictor.information(atts, readings)
     cond = predictor.condition(info)
     if not cond <= max_condition:
-        weak = ", ".join(predictor.weakest(info)) or "the parameters"
+        weak = ", ".join(predictor.weakest(info, max_condition)) or "the parameters"
         raise DesignInputError(
             f"design: the {atts.shape[0]} attitudes cannot separate {weak} (condition "
             f"number {cond:.3g}, at most {max_condition:g}); add reversal sets at more "
@@ -473,7 +493,7 @@ def select(
         total = total + extra
     best_u = predictor.u(total)
     if predictor.condition(total) > max_condition:
-        weak = ", ".join(predictor.weakest(total)) or "the parameters"
+        weak = ", ".join(predictor.weakest(total, max_condition)) or "the parameters"
         raise DesignInputError(f"candidates: even all {len(sets)} reversal sets together "
                                f"cannot separate {weak}; add zenith angles and toolfaces")
     missed = {q: best_u.of(q, statistic) for q, v in targets.items()

@@ -27,11 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares
 
-from calibration.azimuth import azimuth, wrap_pi, zenith_toolface
+from calibration.design import angle_error_gradients, scaled_inverse
 from calibration.errors import CalibrationInputError
-from calibration.fit import RANK_RTOL, parse_free
+from calibration.fit import parse_free, start_solution, unidentified
 from calibration.kinematics import dcm, field_vector
 from calibration.reference import FieldReference
 from calibration.result import COVERAGE_K
@@ -49,7 +48,6 @@ FloatArray = NDArray[np.float64]
 RELINEARISE_NOISE = 0.01
 #: Gauss-Newton passes at most when rebuilding (the model is nearly linear: 2-3 suffice)
 MAX_PASSES = 8
-ALPHA0_SCAN_DEG = 15.0  # the start's scan of alpha0, as calibration.fit scans it
 SHOWN_NAMES = 4  # parameters a "not yet identifiable" reason names (then "and N more")
 
 
@@ -190,53 +188,16 @@ class _Triad:
         calibration.fit judges them (singular values of the column-scaled Jacobian at a
         nominal triad); checked only until the first solution (more attitudes only add)."""
         tri = self.problem()
-        J = tri.jac_means(tri.x_nominal())
-        norms = np.linalg.norm(J, axis=0)
-        dead = norms <= 1e-9 * norms.max()
-        out = [self.names[k] for k in np.flatnonzero(dead)]
-        live = np.flatnonzero(~dead)
-        _, sv, vt = np.linalg.svd(J[:, live] / norms[live], full_matrices=False)
-        for k in np.flatnonzero(sv < RANK_RTOL * sv[0]):
-            v = np.abs(vt[k])
-            out += [self.names[live[j]] for j in np.flatnonzero(v > 0.15 * v.max())
-                    if self.names[live[j]] not in out]
-        return out
+        return unidentified(tri.jac_means(tri.x_nominal()), self.names)[0]
 
     def start(self) -> FloatArray:
-        """The first solution, found as calibration.fit finds it: closed form over a scan
-        of alpha0 (when free) keeping the upright branch, then Gauss-Newton."""
-        tri = self.problem()
-        dip, a0 = tri.dip0, tri.alpha00
-        starts = [a0]
-        if "alpha0" in self.bench:
-            grid = a0 + np.radians(np.arange(0.0, 360.0, ALPHA0_SCAN_DEG))
-            Ks, ss = tri.linear_scan(dip, grid)
-            upright = np.all(np.diagonal(Ks, axis1=1, axis2=2) > 0, axis=1)
-            order = np.argsort(np.where(upright, ss, np.inf) if upright.any() else ss)
-            starts = [float(grid[k]) for k in order[:2]]
-        best: tuple[float, FloatArray] | None = None
-        for s0 in starts:
-            c, ss0 = tri.linear(dip, s0)
-            x = tri.x_of(c, dip, s0)
-            cost = ss0
-            if self.bench:
-                sol = least_squares(tri.res_means, x, jac=tri.jac_means, method="lm",
-                                    x_scale="jac")
-                x, cost = sol.x, 2.0 * float(sol.cost)
-                if "alpha0" in self.bench and "dip" in self.bench and np.trace(tri.k0(x)) < 0:
-                    x = tri.flip(x)
-            score = cost if bool(np.all(np.diag(tri.k0(x)) > 0)) else math.inf
-            if best is None or score < best[0]:
-                best = (score, x)
-        assert best is not None
-        return best[1]
+        """The first solution, found as calibration.fit finds it (`fit.start_solution`)."""
+        return start_solution(self.problem())[0]
 
     def solve(self) -> tuple[FloatArray, FloatArray]:
         """The Gauss-Newton step from the linearisation point and the inverse information
         (column-scaled first: the offsets' and K's columns differ by decades)."""
-        d = np.diag(self.H)
-        s = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
-        Hinv = s[:, None] * np.linalg.inv(self.H * np.outer(s, s)) * s
+        Hinv = scaled_inverse(self.H)
         return -Hinv @ self.g, Hinv
 
     def update(self) -> bool:
@@ -365,17 +326,8 @@ def predicted_u(mag: TriadEstimate, acc: TriadEstimate | None, reference: FieldR
     a3 = dcm(a, t, p) @ reference.gravity_vector()
     k = envelope.shape[0]
 
-    # d(errors)/d(b3) and d(errors)/d(a3) by central differences, every perturbation in
-    # one vectorised evaluation: rows 0-5 move b3 by +-h e_j, rows 6-11 move a3
-    hb, hg = 1e-6 * reference.total_nt, 1e-6 * reference.gravity
-    E = np.vstack([np.eye(3), -np.eye(3)])[:, None, :]  # (6, 1, 3)
-    zeros = np.zeros((6, 1, 3))
-    B = b3 + np.concatenate([hb * E, zeros])
-    G = a3 + np.concatenate([zeros, hg * E])
-    th, ph = zenith_toolface(G) if acc is not None else (t, p)
-    err = np.stack([wrap_pi(azimuth(B, th, ph) - (a + a0)), th - t, wrap_pi(ph - p)], -1)
-    de_db = np.moveaxis((err[0:3] - err[3:6]) / (2.0 * hb), 0, -1)  # (k, 3 errors, 3)
-    de_dg = np.moveaxis((err[6:9] - err[9:12]) / (2.0 * hg), 0, -1)
+    de_db, de_dg = angle_error_gradients(a, t, p, a0, b3, None if acc is None else a3,
+                                         reference)
 
     def through(K: FloatArray, v: FloatArray, p_: int) -> FloatArray:
         """d(corrected vector)/dx of a triad at corrected value v: -M (dK v + do)."""
@@ -391,6 +343,7 @@ def predicted_u(mag: TriadEstimate, acc: TriadEstimate | None, reference: FieldR
         G_m[:, 0, mag.names.index("alpha0")] -= 1.0  # the reference azimuth alpha + alpha0
     var = np.einsum("kqp,pr,kqr->kq", G_m, mag.cov, G_m)
     if acc is not None:
+        assert de_dg is not None
         G_a = np.einsum("kqi,kip->kqp", de_dg, through(acc.K, a3, acc.x.size))
         var = var + np.einsum("kqp,pr,kqr->kq", G_a, acc.cov, G_a)
     vertical = (t < math.radians(VERTICAL_DEG)) | (t > math.radians(180.0 - VERTICAL_DEG))

@@ -41,8 +41,8 @@ from calibration.design import (
 from calibration.designs import heldout_36
 from calibration.errors import CalibrationInputError
 from calibration.kinematics import dcm
-from calibration.reference import FieldReference
 from calibration.thermal import parse_degrees
+from procedures.analysis import reference_of
 from procedures.bench import DEFAULT_PROBE_LAG_S, DEFAULT_RAMP_C_PER_MIN, Bench, Kinematics
 from procedures.errors import ProceduresInputError
 from procedures.estimate import estimate_s, per_attitude_s, soaks_s
@@ -74,6 +74,8 @@ DEFAULT_THERMAL_DEGREES = "2,1,1"
 #: [stop] key of each design target (procedures.procedure's names).
 STOP_KEYS = {"azimuth": "target_u_az_deg", "zenith": "target_u_zen_deg",
              "toolface": "target_u_tf_deg"}
+#: Most angles one axis of --candidates may list.
+MAX_AXIS_ANGLES = 360
 _AXIS_RE = re.compile(r"^(alpha|theta|phi)=(.+)$")
 
 
@@ -94,9 +96,13 @@ def _axis(name: str, text: str, lo: float, hi: float) -> list[float]:
     try:
         if ":" in text:
             start, stop, step = (float(v) for v in text.split(":"))
-            if not (step > 0 and stop > start):
+            if not (math.isfinite(start) and math.isfinite(stop) and step > 0
+                    and stop > start):
                 raise ValueError
-            n = int((stop - start) / step + 1e-9)
+            count = (stop - start) / step  # a float: a tiny step would overflow int()
+            if count > MAX_AXIS_ANGLES + 1:  # refused from the count, not a huge list
+                raise ProceduresInputError(_too_many(name, text, lo, hi))
+            n = int(count + 1e-9)
             vals = [start + i * step for i in range(n + 1) if start + i * step < stop - 1e-9]
         else:
             vals = [float(v) for v in text.split(",")]
@@ -105,10 +111,14 @@ def _axis(name: str, text: str, lo: float, hi: float) -> list[float]:
             f"--candidates: {name}={text}: expected start:stop:step or a comma list of "
             "angles in degrees") from None
     bad = [v for v in vals if not (math.isfinite(v) and lo <= v <= hi)]
-    if bad or not vals or len(vals) > 360:
-        raise ProceduresInputError(
-            f"--candidates: {name}={text}: expected 1 to 360 angles within {lo:g}..{hi:g} deg")
+    if bad or not vals or len(vals) > MAX_AXIS_ANGLES:
+        raise ProceduresInputError(_too_many(name, text, lo, hi))
     return vals
+
+
+def _too_many(name: str, text: str, lo: float, hi: float) -> str:
+    return (f"--candidates: {name}={text}: expected 1 to {MAX_AXIS_ANGLES} angles within "
+            f"{lo:g}..{hi:g} deg")
 
 
 def parse_candidates(spec: str) -> FloatArray:
@@ -315,10 +325,10 @@ def design_procedure(
             deg_text = degrees
             plateaus = tuple(p.setpoint_c for p in template.plateaus if p.role == "fit")
             env_temps = tuple(sorted(p.setpoint_c for p in template.plateaus))
-            dm = DesignModel(_reference(bench), mag_noise_nt, acc_noise_ms2, degrees=parsed,
+            dm = DesignModel(reference_of(bench), mag_noise_nt, acc_noise_ms2, degrees=parsed,
                              plateaus_c=plateaus, t_ref_c=template.model.t_ref_c)
         else:
-            dm = DesignModel(_reference(bench), mag_noise_nt, acc_noise_ms2)
+            dm = DesignModel(reference_of(bench), mag_noise_nt, acc_noise_ms2)
     except CalibrationInputError as exc:
         raise ProceduresInputError(f"design: {exc}") from None
     # The stop rule predicts U at the procedure's own held-out attitudes: a design for a
@@ -393,11 +403,6 @@ def check_stop(model: str, targets: dict[str, float], statistic: str) -> None:
         if q in flags and math.isfinite(v) and v > MAX_TARGET_U_DEG:
             raise ProceduresInputError(f"{flags[q]}: the stop rule takes a target up to "
                                        f"{MAX_TARGET_U_DEG:g} deg, got {v:g}")
-
-
-def _reference(bench: Bench) -> FieldReference:
-    f = bench.field
-    return FieldReference(f.total_nt, f.dip_deg, f.gravity_ms2)
 
 
 def write_designed(out: str | Path, text: str, inputs: list[tuple[str, str | Path]],
