@@ -155,10 +155,32 @@ class Plateau:
 @dataclass(frozen=True)
 class ModelSpec:
     """[model]: the temperature model's degrees ("auto", or text for
-    calibration.thermal.parse_degrees) and its reference temperature (deg C)."""
+    calibration.thermal.parse_degrees) and its reference temperature (deg C); `lag_s`: the
+    probe temperature channel's lag behind its sensors (calibration.thermal_lag), None to
+    estimate it (a procedure with [ramp]), 0 to ignore it, else given in seconds."""
 
     degrees: str = "auto"
     t_ref_c: float = T_REF_C
+    lag_s: float | None = None
+
+
+@dataclass(frozen=True)
+class RampSpec:
+    """[ramp]: acquire while the chamber ramps instead of soaking at every fit plateau.
+
+    The probe is first soaked at `from_c` (the [soak] rule); the chamber's setpoint then goes
+    to `to_c` at `rate_c_per_min`, is held `hold_min`, and (with `down_to_c`) comes back
+    down at the same rate. All the while the table tours `attitudes` (keys, in procedure
+    order) over and over, taking `readings` readings at each visit. Held-out plateaus
+    ([[plateau]] role = "verify") are soaked and run as in a plateau procedure."""
+
+    from_c: float
+    to_c: float
+    rate_c_per_min: float
+    hold_min: float
+    down_to_c: float | None
+    attitudes: tuple[str, ...]
+    readings: int
 
 
 @dataclass(frozen=True)
@@ -197,6 +219,7 @@ class Procedure:
     plateaus: tuple[Plateau, ...] = ()
     model: ModelSpec = ModelSpec()
     stop: StopRule | None = None
+    ramp: RampSpec | None = None
 
     def plan_items(self) -> list[PlanItem]:
         """The plan in procedure order: each attitude once, or each plateau's attitudes
