@@ -17,11 +17,17 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from procedures.store import Store
 from tests import pg_cluster
 
 _ENV = "MAGBENCH_TEST_PG_URL"
+
+# Timing is never pass/fail: hypothesis's 200 ms deadline per example failed a pure numpy
+# test that took 387 ms on a loaded machine (105 ms when retried).
+settings.register_profile("magbench", deadline=None)
+settings.load_profile("magbench")
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import dataclasses
 import sqlite3
 
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from drivers.profiles import load_turntable_profile, reference_profile
@@ -75,8 +75,17 @@ def test_limits_check_passes_exactly_when_every_angle_is_inside(angles):
         assert "outside" in c.detail
 
 
+def _apart(a, b):
+    """Two attitudes farther apart than the checker's tolerance on some axis."""
+    return any(abs((x - y + 180.0) % 360.0 - 180.0) > 2 * pf.SAME_ATTITUDE_DEG
+               for x, y in zip(a, b, strict=True))
+
+
+# Distinct beyond the tolerance: hypothesis found 0 and 3e-224 deg, "unique" as floats but
+# the same attitude, so the checker named that pair (and stopped listing) instead of "again".
 @given(st.lists(st.tuples(angle, angle, angle), min_size=1, max_size=12, unique=True))
 def test_a_repeated_attitude_is_always_found(angles):
+    assume(all(_apart(a, b) for i, a in enumerate(angles) for b in angles[:i]))
     plan = [(f"K{i}", "fit", *a) for i, a in enumerate(angles)]
     plan.append(("again", "fit", *angles[0]))
     c = pf.duplicates_check(plan)

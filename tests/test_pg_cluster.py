@@ -10,10 +10,11 @@ def test_the_test_server_listens_on_loopback_and_not_as_root(pg_server):
     with psycopg.connect(pg_server) as conn:
         listen = conn.execute("SELECT current_setting('listen_addresses')").fetchone()
         pid = conn.execute("SELECT pg_backend_pid()").fetchone()
+        assert pid is not None
+        # while connected: the backend process ends with its connection
+        with open(f"/proc/{pid[0]}/status") as f:
+            uid = next(int(line.split()[1]) for line in f if line.startswith("Uid:"))
     assert listen == ("127.0.0.1",)
-    assert pid is not None
-    with open(f"/proc/{pid[0]}/status") as f:
-        uid = next(int(line.split()[1]) for line in f if line.startswith("Uid:"))
     assert uid != 0  # the server refuses root; the cluster runs as an unprivileged user
 
 

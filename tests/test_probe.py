@@ -167,7 +167,10 @@ def test_probe_fault_during_a_move_stops_the_turntable(bench, probe, fault, exc_
         with pytest.raises(exc_type) as err, stop_on_fault(t):
             bench.turntable.log.entries.clear()
             t.start_move(180, 100, 180)
-            time.sleep(0.2)
+            # samples taken before the fault (on a loaded machine 0.2 s may bring none)
+            wait_until = time.monotonic() + 10
+            while probe.stats.frames < 5 and time.monotonic() < wait_until:
+                time.sleep(0.02)
             t0 = time.monotonic()
             bench.probe.inject(fault)
             probe.collect(duration=5)

@@ -35,7 +35,12 @@ def test_while_a_window_lives_workers_never_collect_and_the_gui_thread_does(qtbo
         def worker() -> None:
             for _ in range(200):
                 _Cycle()  # dropped at once: garbage only the cyclic collector frees
-            [object() for _ in range(100_000)]  # noqa: B018 - allocations past every threshold
+            # More cyclic garbage, past generation 0's threshold. A freed object lowers the
+            # count again, so freed allocations (the object()s this test made before) never
+            # made a collection due: the test waited on the GUI thread's own allocations.
+            for _ in range(2 * gc.get_threshold()[0]):
+                loop: list[object] = []
+                loop.append(loop)
 
         t = threading.Thread(target=worker, name="worker")
         t.start()
