@@ -43,7 +43,10 @@ SIM_MODEL = "MB-3"
 #: this process, so a paused interpreter (a loaded machine, a long repaint or collection on
 #: another thread) pauses the sender with the reader; a real device keeps sending into the
 #: OS buffer. The GUI's practice run failed with "no data for 0.53 s (limit 0.5 s)" so.
-SIM_SILENCE_TIMEOUT_S = 2.0
+SIM_SILENCE_TIMEOUT_S = 5.0
+#: the same for a command's reply: at load 12-15 on two cores the GUI's practice run also
+#: failed with "no reply to $CMD,RATE,1 within 0.5 s", and once with "no data for 2.01 s"
+SIM_REPLY_TIMEOUT_S = 2.0
 SIM_FIRMWARE = "1.2.0"
 
 
@@ -308,9 +311,11 @@ def set_unit(sim: Any, serial: str, bench: Bench, options: SimOptions | None = N
 
 
 def sim_line_profile(profile: Any) -> Any:
-    """A simulated device's profile (probe or reference) with its silence limit raised to
-    SIM_SILENCE_TIMEOUT_S: the simulator shares this interpreter (see the constant)."""
+    """A simulated device's profile (probe or reference) with its silence and reply limits
+    raised to SIM_SILENCE_TIMEOUT_S and SIM_REPLY_TIMEOUT_S: the simulator shares this
+    interpreter (see the constants)."""
     import dataclasses
 
     return dataclasses.replace(
-        profile, silence_timeout_s=max(profile.silence_timeout_s, SIM_SILENCE_TIMEOUT_S))
+        profile, silence_timeout_s=max(profile.silence_timeout_s, SIM_SILENCE_TIMEOUT_S),
+        timeout_s=max(profile.timeout_s, SIM_REPLY_TIMEOUT_S))
