@@ -23,8 +23,12 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
+# Two workers (the machine's two cores); a file's tests stay on one worker, so its
+# module fixtures start once. Each worker starts its own throwaway PostgreSQL.
+TEST_WORKERS ?= 2
+
 test: $(STAMP) lint typecheck
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 demo: $(STAMP)
 	$(PY) -m app.demo
