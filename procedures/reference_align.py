@@ -125,8 +125,10 @@ def clock_of(frames: Sequence[ReferenceRow], status: Sequence[ReferenceStatusRow
     if not frames:
         raise ProceduresInputError("reference: no frames to estimate the clock offset from")
     try:
-        c = estimate_clock_offset([f.utc_ms / 1000.0 for f in frames],
-                                  [f.host_time for f in frames])
+        c = estimate_clock_offset(np.fromiter((f.utc_ms for f in frames), np.float64,
+                                              len(frames)) / 1000.0,
+                                  np.fromiter((f.host_time for f in frames), np.float64,
+                                              len(frames)))
     except ValueError as exc:
         raise ProceduresInputError(f"reference: {exc}") from None
     return c, CLOCK_FROM_FRAMES

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibration.disturbance import MIN_RATE_FRAMES, RATE_WINDOW_S, window_rate
-from drivers.clock_offset import estimate_clock_offset
+from drivers.clock_offset import ClockOffsetTracker
 from procedures.errors import RunFailed
 from procedures.events import Event, FieldDisturbed, ReferenceReading
 from procedures.reference_setup import ReferenceSetup
@@ -107,8 +107,9 @@ class ReferenceRecorder(threading.Thread):
         self.fault: ReferenceFieldError | None = None
         self.frames = 0                           # stored in this segment
         self._halt = threading.Event()
-        self._stamps: list[float] = []             # reference clock, s
-        self._arrivals: list[float] = []           # host clock, s
+        # the clock offset over this segment's frames, kept running (not re-estimated
+        # over every frame at each status)
+        self._clock = ClockOffsetTracker()
         self._origin: NDArray[np.float64] | None = None
         self._window: deque[tuple[float, NDArray[np.float64]]] = deque()
         self._published = 0.0
@@ -167,10 +168,7 @@ class ReferenceRecorder(threading.Thread):
                              float(s.temp_c)) for s in batch]
         self.store.add_reference_samples(self.session_id, rows)
         self.frames += len(rows)
-        for r in rows:
-            stamp = r.utc_ms / 1000.0
-            self._stamps.append(stamp)
-            self._arrivals.append(r.host_time)
+        self._clock.add([r.utc_ms / 1000.0 for r in rows], [r.host_time for r in rows])
         self._watch(rows)
 
     def _watch(self, rows: Sequence[ReferenceRow]) -> None:
@@ -216,8 +214,8 @@ class ReferenceRecorder(threading.Thread):
     def _store_status(self) -> None:
         self._status_at = time.monotonic()
         offset = median = None
-        if self._stamps:
-            est = estimate_clock_offset(self._stamps, self._arrivals)
+        est = self._clock.estimate()
+        if est is not None:
             offset, median = est.offset_s, est.median_latency_s
         st = getattr(self.reference, "stats", None)
         self.store.add_reference_status(self.session_id, ReferenceStatusRow(
