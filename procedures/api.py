@@ -46,6 +46,7 @@ from procedures.procedure import PlanItem, Procedure, load_procedure, parse_proc
 from procedures.simbench import SimOptions, default_bench, unit_truth
 from procedures.store import PlateauRow, SessionFile, Store
 from procedures.store import select as store_select
+from procedures.store.rows import REFERENCE_PROFILE_KIND, profile_kind
 
 
 @dataclass(frozen=True)
@@ -155,7 +156,7 @@ def profile_file(bench: Bench, kind: str) -> SessionFile:
 
 def reference_profile_file(bench: Bench) -> SessionFile:
     """The bench's reference magnetometer profile ([reference] profile) as found now, as
-    `run` stores it with the session (kind "refmag-profile")."""
+    `run` stores it with the session (kind REFERENCE_PROFILE_KIND)."""
     assert bench.reference is not None
     path = profile_path(bench.reference.profile, bench, "reference")
     return _session_file(path, "refmag", "reference")
@@ -167,13 +168,13 @@ def _session_file(path: Path, kind: str, what: str) -> SessionFile:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ProceduresInputError(f"{path}: cannot read the {what} profile ({exc})") from None
-    return SessionFile(f"{kind}-profile", str(path.resolve()), _sha256(text), text)
+    return SessionFile(profile_kind(kind), str(path.resolve()), _sha256(text), text)
 
 
 def stored_profile(files: Sequence[SessionFile], kind: str) -> tuple[SessionFile | None, str]:
     """The `kind` profile a session was run with, and a line saying how the file on disk
     at its recorded path differs (changed or gone; "" if the same); (None, "") if not stored."""
-    f = next((x for x in files if x.kind == f"{kind}-profile"), None)
+    f = next((x for x in files if x.kind == profile_kind(kind)), None)
     if f is None:
         return None, ""
     try:
@@ -212,14 +213,14 @@ def device_files(bench: Bench, stored: Sequence[SessionFile] | None = None,
 
 
 def reference_profile(bench: Bench, files: Sequence[SessionFile] | None = None) -> Any:
-    """The bench's reference magnetometer profile, from the `refmag-profile` among `files`
-    (the copy stored with a session) when there is one, else as found now; its port is the
-    bench's [reference] port when it gives one."""
+    """The bench's reference magnetometer profile, from the REFERENCE_PROFILE_KIND file
+    among `files` (the copy stored with a session) when there is one, else as found now;
+    its port is the bench's [reference] port when it gives one."""
     from drivers.errors import ProfileError
     from drivers.profiles import load_refmag_profile
 
     assert bench.reference is not None
-    f = next((x for x in files or () if x.kind == "refmag-profile"), None)
+    f = next((x for x in files or () if x.kind == REFERENCE_PROFILE_KIND), None)
     if f is None:
         f = reference_profile_file(bench)
     try:
@@ -238,7 +239,7 @@ def device_profiles(bench: Bench, files: Sequence[SessionFile] | None = None
     from drivers.profiles import probe_profile_from_text, turntable_profile_from_text
 
     by_kind = {f.kind: f for f in (files if files is not None else device_files(bench)[0])}
-    tf, pf = by_kind["turntable-profile"], by_kind["probe-profile"]
+    tf, pf = by_kind[profile_kind("turntable")], by_kind[profile_kind("probe")]
     tprof = turntable_profile_from_text(tf.text, tf.source)
     overrides = {k: bench.turntable[k] for k in ("host", "port", "serial_port", "device_id")
                  if k in bench.turntable}
@@ -255,7 +256,7 @@ def chamber_profile(bench: Bench, files: Sequence[SessionFile] | None = None) ->
     from drivers.errors import ProfileError
     from drivers.profiles import load_chamber_profile
 
-    f = next((x for x in files or () if x.kind == "chamber-profile"), None)
+    f = next((x for x in files or () if x.kind == profile_kind("chamber")), None)
     if f is None:
         f = profile_file(bench, "chamber")
     try:

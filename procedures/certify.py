@@ -33,6 +33,7 @@ from procedures.fit_summary import FieldUsed, FitSummary, PlateauVerdict
 from procedures.outputs import check_output, same_file, store_files, write_atomic
 from procedures.reference_align import ORIGIN_TEXT
 from procedures.store import FitRevision, PlanEntry, SessionInfo, Store
+from procedures.store.rows import REFERENCE_PROFILE_KIND
 from procedures.store.select import is_url, open_store
 from reports import (
     assemble,
@@ -221,10 +222,6 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
         reference_event=ref_events[0] if ref_events else None,
         reference_profile=_reference_profile(store, sid, bench) if alignment else "",
     )
-
-
-#: the session-file kind the run stores the reference magnetometer's profile under
-REFERENCE_PROFILE_KIND = "refmag-profile"
 
 
 def _reference_profile(store: Store, sid: int, bench: Bench) -> str:

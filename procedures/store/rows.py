@@ -160,6 +160,17 @@ class SessionFile:
     text: str
 
 
+def profile_kind(device: str) -> str:
+    """The `SessionFile.kind` a device's profile is stored under ("probe" ->
+    "probe-profile")."""
+    return f"{device}-profile"
+
+
+#: the kind the reference magnetometer's profile is stored under (written by `run`,
+#: read by a resume, `magbench check` and the certificate)
+REFERENCE_PROFILE_KIND = profile_kind("refmag")
+
+
 @dataclass(frozen=True)
 class ReferenceRow:
     """One raw reference-magnetometer frame as stored: host arrival time (s, time.time()),
