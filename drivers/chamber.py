@@ -30,6 +30,7 @@ from drivers.errors import (
     SetpointOutOfRange,
 )
 from drivers.modbus_link import Client, call, make_client, where
+from drivers.numeric import is_number
 from drivers.profiles import ChamberProfile
 from drivers.registers import bit, decode_value, encode_value
 from drivers.types import ChamberSettings, ChamberStatus
@@ -139,8 +140,11 @@ class Chamber:
     def set_setpoint(self, celsius: float) -> None:
         """Write the setpoint, deg C, after checking it against the rated range."""
         p = self.profile
-        if not (isinstance(celsius, int | float) and math.isfinite(celsius)
-                and p.min_c <= celsius <= p.max_c):
+        if not is_number(celsius):
+            raise SetpointOutOfRange(
+                f"chamber: setpoint {celsius!r} is not a number; expected deg C in the rated "
+                f"range {p.min_c:g}..{p.max_c:g} deg C ({p.path}); nothing was sent")
+        if not (math.isfinite(celsius) and p.min_c <= celsius <= p.max_c):
             raise SetpointOutOfRange(
                 f"chamber: setpoint {celsius!r} deg C outside the rated range "
                 f"{p.min_c:g}..{p.max_c:g} deg C ({p.path}); nothing was sent")
@@ -149,8 +153,11 @@ class Chamber:
     def set_ramp(self, c_per_min: float) -> None:
         """Write the ramp limit, deg C per minute (0: no limit), after a range check."""
         p = self.profile
-        if not (isinstance(c_per_min, int | float) and math.isfinite(c_per_min)
-                and 0 <= c_per_min <= p.max_ramp_c_min):
+        if not is_number(c_per_min):
+            raise SetpointOutOfRange(
+                f"chamber: ramp limit {c_per_min!r} is not a number; expected deg C/min in "
+                f"0..{p.max_ramp_c_min:g} ({p.path}); nothing was sent")
+        if not (math.isfinite(c_per_min) and 0 <= c_per_min <= p.max_ramp_c_min):
             raise SetpointOutOfRange(
                 f"chamber: ramp limit {c_per_min!r} deg C/min outside 0..{p.max_ramp_c_min:g} "
                 f"({p.path}); nothing was sent")

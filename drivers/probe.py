@@ -27,6 +27,7 @@ from drivers.errors import (
 )
 from drivers.framing import ParsedData, ParseResult, StreamParser, ascii_frame
 from drivers.identifiers import RULE, identifier_problem
+from drivers.numeric import is_whole
 from drivers.profiles import ProbeProfile
 from drivers.serial_reader import LineClosed, LineHooks, SerialLineReader
 from drivers.types import ProbeIdentity, ProbeStats, Sample
@@ -152,7 +153,10 @@ class Probe:
     def set_rate(self, hz: int) -> None:
         """Set the data rate, frames per second (1 to 1000)."""
         lo, hi = RATE_RANGE
-        if not (isinstance(hz, int) and lo <= hz <= hi):
+        if not is_whole(hz):
+            raise ProbeNak(f"probe: rate {hz!r} is not a whole number of Hz (expected "
+                           f"{lo}..{hi})", "rate not a number")
+        if not lo <= hz <= hi:
             raise ProbeNak(f"probe: rate {hz!r} outside {lo}..{hi} Hz", "rate out of range")
         self.command(f"CMD,RATE,{hz}", f"ACK,RATE,{hz}")
         self.rate_hz = hz

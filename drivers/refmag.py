@@ -32,6 +32,7 @@ import serial
 from drivers.errors import DriverError
 from drivers.framing import StreamParser, ascii_frame
 from drivers.identifiers import RULE, identifier_problem
+from drivers.numeric import is_whole
 from drivers.profiles import RefmagProfile
 from drivers.serial_reader import LineClosed, LineHooks, SerialLineReader
 
@@ -250,7 +251,10 @@ class Refmag:
     def set_rate(self, hz: int) -> None:
         """Set the data rate, frames per second (1 to 100)."""
         lo, hi = RATE_RANGE
-        if not (isinstance(hz, int) and not isinstance(hz, bool) and lo <= hz <= hi):
+        if not is_whole(hz):
+            raise RefmagNak(f"refmag: rate {hz!r} is not a whole number of Hz (expected "
+                            f"{lo}..{hi})", "rate not a number")
+        if not lo <= hz <= hi:
             raise RefmagNak(f"refmag: rate {hz!r} outside {lo}..{hi} Hz", "rate out of range")
         self.command(f"CMD,RATE,{hz}", f"ACK,RATE,{hz}")
         self.rate_hz = hz

@@ -29,6 +29,7 @@ from drivers.errors import (
     TurntableFault,
 )
 from drivers.modbus_link import Client, call, make_client, where
+from drivers.numeric import is_number
 from drivers.profiles import TurntableProfile
 from drivers.registers import bit, decode_angle, encode_angle
 from drivers.types import Attitude, TurntableStatus
@@ -194,6 +195,9 @@ class Turntable:
     def set_speed(self, deg_s: float) -> None:
         """Set the speed limit for every axis, deg/s (capped by the profile's axes)."""
         top = min(ax.max_speed_deg_s for ax in self.profile.axes)
+        if not is_number(deg_s):
+            raise TargetOutOfLimits(f"turntable: speed {deg_s!r} is not a number; expected "
+                                    f"deg/s in 0..{top:g}")
         if not 0 < deg_s <= top:
             raise TargetOutOfLimits(f"turntable: speed {deg_s} deg/s outside 0..{top:g}")
         self._write(self.profile.holding["speed"], self._angle_words(deg_s), "set speed")
@@ -216,7 +220,11 @@ class Turntable:
     def check_target(self, alpha_deg: float, theta_deg: float, phi_deg: float) -> None:
         """Raise TargetOutOfLimits if a target lies outside the profile's limits."""
         for ax, value in zip(self.profile.axes, (alpha_deg, theta_deg, phi_deg), strict=True):
-            if not (isinstance(value, int | float) and math.isfinite(value)
+            if not is_number(value):
+                raise TargetOutOfLimits(
+                    f"turntable: {ax.name}={value!r} is not a number; expected deg within "
+                    f"the profile's limits {ax.min_deg:g}..{ax.max_deg:g} ({self.profile.path})")
+            if not (math.isfinite(value)
                     and ax.min_deg <= value <= ax.max_deg):
                 raise TargetOutOfLimits(
                     f"turntable: {ax.name}={value!r} deg outside the profile's limits "
