@@ -319,6 +319,46 @@ def _read(path: str | Path, kind: str, text: str | None = None) -> _Reader:
     return reader
 
 
+@dataclass(frozen=True)
+class ModbusLink:
+    """A Modbus device's [transport] block (turntable, chamber): TCP host and port, or the
+    RTU serial line; the fields of the same names in each profile."""
+
+    transport: Literal["tcp", "rtu"]
+    host: str
+    port: int
+    serial_port: str
+    baud: int
+    parity: str
+    stopbits: int
+    bytesize: int
+    device_id: int
+
+    def fields(self) -> dict[str, Any]:
+        """The profile's keyword arguments."""
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
+
+
+def _modbus_link(r: _Reader, transport: Literal["tcp", "rtu"]) -> ModbusLink:
+    """The [transport] block of a Modbus profile whose `type` is `transport`. A profile
+    may carry both the TCP and the serial settings; only one set is read, the other is
+    known (not refused as unknown)."""
+    tcp = transport == "tcp"
+    link = ModbusLink(
+        transport=transport,
+        host=r.get("transport", "host", str) if tcp else "",
+        port=r.get("transport", "port", int, min=0, max=65535) if tcp else 0,
+        serial_port=r.get("transport", "serial_port", str) if not tcp else "",
+        baud=r.get("transport", "baud", int, positive=True) if not tcp else 0,
+        parity=r.get("transport", "parity", str, default="N", choices=("N", "E", "O")),
+        stopbits=r.get("transport", "stopbits", int, default=1, choices=(1, 2)),
+        bytesize=r.get("transport", "bytesize", int, default=8, choices=(7, 8)),
+        device_id=r.get("transport", "device_id", int, min=0, max=247),
+    )
+    r.known |= {("transport", k) for k in ("host", "port", "serial_port", "baud")}
+    return link
+
+
 def reference_profile(name: str) -> Path:
     """Path of a reference profile shipped with the project (e.g. 'turntable-tcp')."""
     if name not in REFERENCE_PROFILES:
@@ -338,7 +378,6 @@ def load_turntable_profile(path: str | Path, text: str | None = None) -> Turntab
     """Read and validate a turntable profile TOML file (or `text`, its content)."""
     r = _read(path, "turntable", text)
     transport = r.get("transport", "type", str, choices=("tcp", "rtu"))
-    tcp = transport == "tcp"
     axes = []
     for name, (lo, hi, wraps) in {"alpha": (0.0, 360.0, True), "theta": (0.0, 180.0, False),
                                   "phi": (0.0, 360.0, True)}.items():
@@ -353,18 +392,12 @@ def load_turntable_profile(path: str | Path, text: str | None = None) -> Turntab
         ))
     encoding = r.get("encoding", "angle", str, choices=("float32", "int32"))
     timeout = r.get("timing", "timeout_s", float, positive=True)
+    name = r.get("device", "name", str, default=Path(r.path).stem)
+    link = _modbus_link(r, transport)
     profile = TurntableProfile(
         path=r.path,
-        name=r.get("device", "name", str, default=Path(r.path).stem),
-        transport=transport,
-        host=r.get("transport", "host", str) if tcp else "",
-        port=r.get("transport", "port", int, min=0, max=65535) if tcp else 0,
-        serial_port=r.get("transport", "serial_port", str) if not tcp else "",
-        baud=r.get("transport", "baud", int, positive=True) if not tcp else 0,
-        parity=r.get("transport", "parity", str, default="N", choices=("N", "E", "O")),
-        stopbits=r.get("transport", "stopbits", int, default=1, choices=(1, 2)),
-        bytesize=r.get("transport", "bytesize", int, default=8, choices=(7, 8)),
-        device_id=r.get("transport", "device_id", int, min=0, max=247),
+        name=name,
+        **link.fields(),
         angle_encoding=encoding,
         angle_scale=(r.get("encoding", "scale", float, positive=True)
                      if encoding == "int32" else 1.0),
@@ -384,8 +417,6 @@ def load_turntable_profile(path: str | Path, text: str | None = None) -> Turntab
         move_timeout_s=r.get("timing", "move_timeout_s", float, positive=True),
         home_timeout_s=r.get("timing", "home_timeout_s", float, positive=True),
     )
-    # A profile may carry both the TCP and the serial settings; only one set is used.
-    r.known |= {("transport", k) for k in ("host", "port", "serial_port", "baud")}
     if encoding == "float32":
         r.known.add(("encoding", "scale"))
     r.check_unknown()
@@ -481,23 +512,17 @@ def load_chamber_profile(path: str | Path, text: str | None = None) -> ChamberPr
     earlier and stored with a session)."""
     r = _read(path, "chamber", text)
     transport = r.get("transport", "type", str, choices=("tcp", "rtu"))
-    tcp = transport == "tcp"
     encoding = r.get("encoding", "value", str, choices=("int16", "float32"))
     scale = r.get("encoding", "scale", float, positive=True) if encoding == "int16" else 1.0
     min_c = r.get("range", "min_c", float, min=-273.15)
+    name = r.get("device", "name", str, default=Path(r.path).stem)
+    driver = r.get("device", "driver", str, default="modbus-pid")
+    link = _modbus_link(r, transport)
     profile = ChamberProfile(
         path=r.path,
-        name=r.get("device", "name", str, default=Path(r.path).stem),
-        driver=r.get("device", "driver", str, default="modbus-pid"),
-        transport=transport,
-        host=r.get("transport", "host", str) if tcp else "",
-        port=r.get("transport", "port", int, min=0, max=65535) if tcp else 0,
-        serial_port=r.get("transport", "serial_port", str) if not tcp else "",
-        baud=r.get("transport", "baud", int, positive=True) if not tcp else 0,
-        parity=r.get("transport", "parity", str, default="N", choices=("N", "E", "O")),
-        stopbits=r.get("transport", "stopbits", int, default=1, choices=(1, 2)),
-        bytesize=r.get("transport", "bytesize", int, default=8, choices=(7, 8)),
-        device_id=r.get("transport", "device_id", int, min=0, max=247),
+        name=name,
+        driver=driver,
+        **link.fields(),
         value_encoding=encoding,
         value_scale=scale,
         word_order=r.get("encoding", "word_order", str, default="big",
@@ -516,7 +541,6 @@ def load_chamber_profile(path: str | Path, text: str | None = None) -> ChamberPr
         poll_interval_s=r.get("timing", "poll_interval_s", float, positive=True),
         heartbeat_timeout_s=r.get("timing", "heartbeat_timeout_s", float, positive=True),
     )
-    r.known |= {("transport", k) for k in ("host", "port", "serial_port", "baud")}
     if encoding == "float32":
         r.known.add(("encoding", "scale"))
     r.check_unknown()
