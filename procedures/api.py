@@ -439,7 +439,7 @@ def prepare_session(
     """
     check_identifier(unit, unit_label)
     preflight.require(preflight.before_moving(  # refused here: nothing moved or recorded
-        bench, preflight.plan_of(procedure), turntable.profile, getattr(store, "path", None),
+        bench, preflight.plan_of(procedure), turntable.profile, store,
         procedure.plateaus, getattr(chamber, "profile", None)))
     ref_ident, ref_notes = reference_preflight(reference, bench)
     ident = check_serial(probe, unit, f"not {unit_label}")
@@ -580,7 +580,7 @@ def prepare_resume(store: Store, session_id: int, turntable: Any, probe: Any,
     preflight.require(preflight.before_moving(
         Bench.from_dict(info.bench),
         [(k, e.role, e.alpha_deg, e.theta_deg, e.phi_deg) for k, e in once.items()],
-        turntable.profile, getattr(store, "path", None),
+        turntable.profile, store,
         [by_key[plateaus[i].key] for i in sorted({e.plateau for e in rest
                                                   if e.plateau is not None})],
         getattr(chamber, "profile", None)))

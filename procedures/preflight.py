@@ -16,13 +16,17 @@ import sqlite3
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from calibration.limits import DIP_DEG, GRAVITY_MS2, TOTAL_FIELD_NT
 from procedures.bench import Bench
 from procedures.errors import ProceduresInputError, StoreError
 from procedures.procedure import MAX_ATTITUDES, Plateau, Procedure
+from procedures.store import Store
 from procedures.store import select as store_select
+
+if TYPE_CHECKING:
+    from procedures.store.postgres import PostgresStore
 
 # Two attitudes closer than this on every axis are the same attitude, degrees.
 SAME_ATTITUDE_DEG = 1e-6
@@ -157,9 +161,18 @@ def plateau_check(bench: Bench, plateaus: Sequence[Plateau],
     return Check(name, True, f"{len(plateaus)} plateaus inside {lo:g} to {hi:g} deg C")
 
 
-def store_check(path: str | Path) -> Check:
-    """The session store can be written (or created): a write transaction, rolled back."""
+def store_check(path: str | Path | Store) -> Check:
+    """The session store can be written (or created): a write transaction, rolled back; on
+    PostgreSQL, the role may insert into every table a run writes. `path` is where the
+    store is, or the open store a run is about to record to."""
     name = "session store writable"
+    if not isinstance(path, str | Path):   # an open store: a file's path, or a database
+        if store_select.is_url(path.identity):
+            from procedures.store.postgres import PostgresStore
+
+            if isinstance(path, PostgresStore):
+                return _privileges_check(name, path)
+        return store_check(getattr(path, "path", path.identity))
     if store_select.is_url(path):
         return _database_check(name, str(path))
     p = Path(path)
@@ -191,12 +204,27 @@ def _database_check(name: str, url: str) -> Check:
     from procedures.store.postgres import PostgresStore, shown_url
 
     try:
-        PostgresStore(url, create=False).close()
+        store = PostgresStore(url, create=False)   # refuses a newer schema
     except StoreError as exc:
         if "is an empty database" in str(exc):  # a new lab database: run creates the schema
             return Check(name, True, f"{shown_url(url)} (schema created on the first run)")
         return Check(name, False, str(exc))
-    return Check(name, True, shown_url(url))
+    with store:
+        return _privileges_check(name, store)
+
+
+def _privileges_check(name: str, store: PostgresStore) -> Check:
+    """An open PostgreSQL store (`PostgresStore`): the role may insert into every table a
+    run writes (asked of the server: nothing is written)."""
+    try:
+        got = store.run_privileges()
+    except StoreError as exc:
+        return Check(name, False, str(exc))
+    if got.missing_insert:
+        return Check(name, False, f"{store.url}: role {got.role} may not INSERT into "
+                     f"{', '.join(got.missing_insert)} (a viewer role?); record with a bench "
+                     "role (the owner grants one: magbench db roles --bench-role NAME)")
+    return Check(name, True, f"{store.url} (role {got.role})")
 
 
 def plan_of(procedure: Procedure) -> list[tuple[str, str, float, float, float]]:
@@ -216,7 +244,7 @@ def plan_checks(plan: Sequence[tuple[str, str, float, float, float]], turntable_
 
 
 def before_moving(bench: Bench, plan: Sequence[tuple[str, str, float, float, float]],
-                  turntable_profile: Any, store_path: str | Path | None,
+                  turntable_profile: Any, store_path: str | Path | Store | None,
                   plateaus: Sequence[Plateau] = (), chamber_profile: Any = None
                   ) -> list[Check]:
     """Every check that needs no device: the field, the plan, the plateaus, the store."""

@@ -76,7 +76,8 @@ def test_a_read_only_role_trying_to_record_is_one_line_and_writes_nothing(ran):
     r = magbench("run", "--procedure", str(d / "fast.toml"), "--unit", "SN-RO", "--sim",
                  "--db", ro, "--quiet", timeout=120)
     line = one_error_line(r)
-    assert "the role may not write here" in line and "audit" not in line
+    # refused by the pre-flight, before the table moves
+    assert f"role {role} may not INSERT into sessions" in line and "audit" not in line, line
     with psycopg.connect(url) as conn:
         after = conn.execute("SELECT (SELECT count(*) FROM sessions), "
                              "(SELECT count(*) FROM readings)").fetchone()

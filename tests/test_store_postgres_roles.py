@@ -81,7 +81,9 @@ def test_a_viewer_role_lists_but_recording_is_one_line_and_writes_nothing(lab):
     for args in (["run", "--procedure", str(d / "fast.toml"), "--unit", "SN-V2", "--sim",
                   "--quiet"], ["reanalyze", "1"], ["reanalyze", "--all"]):
         line = one_error_line(magbench(*args, "--db", viewer, timeout=120))
-        assert "the role may not write here" in line, (args, line)
+        said = ("may not INSERT into sessions" if args[0] == "run"  # its pre-flight
+                else "the role may not write here")
+        assert said in line, (args, line)
         assert ":v1@" not in line  # the viewer's password
     assert _counts(owner) == before
 
@@ -204,3 +206,87 @@ def test_a_bench_role_on_an_older_schema_is_told_the_owner_must_migrate(pg_url):
     assert _schema_version(pg_url) > older
     listed = magbench("sessions", "--db", bench)
     assert listed.returncode == 0, listed.stderr
+
+
+# -- the pre-flight: a role that may not record is refused before the table moves ---------
+def _login(url: str) -> str:
+    return url.split("://", 1)[1].split(":", 1)[0]
+
+
+def test_the_pre_flight_store_check_names_a_role_that_may_not_insert(lab):
+    from procedures.preflight import store_check
+
+    _, owner, bench, viewer = lab
+    assert store_check(owner).ok and store_check(bench).ok
+    c = store_check(viewer)
+    assert not c.ok, c
+    assert f"role {_login(viewer)}" in c.detail and "INSERT" in c.detail, c.detail
+    for table in ("sessions", "readings", "events"):
+        assert table in c.detail, c.detail
+    assert "\n" not in c.detail and ":v1@" not in c.detail
+
+
+def test_check_as_a_viewer_fails_the_store_check_alone_and_moves_nothing(lab, tmp_path):
+    from drivers.sim import start_simulated_bench
+    from tests.sim_process import bench_file
+    from tests.test_check import command_writes, lines
+    from tests.test_check import magbench as magbench_env
+
+    _, owner, _, viewer = lab
+    with start_simulated_bench() as b:
+        path = bench_file(tmp_path, b.server.port, b.probe_path)
+        out = magbench_env("check", "--bench", str(path), "--procedure", "quick-12",
+                           "--db", viewer, "--unit", "SIM0001")
+        assert out.returncode == 2, out.stdout + out.stderr
+        got = lines(out.stdout)
+        failed = {k: v for k, v in got.items() if v.startswith("FAIL")}
+        assert list(failed) == ["session store writable"], out.stdout
+        assert f"role {_login(viewer)}" in failed["session store writable"]
+        assert command_writes(b) == 0
+
+
+def test_run_as_a_viewer_is_refused_before_the_table_moves(lab):
+    d, owner, _, viewer = lab
+    before = _counts(owner)
+    r = magbench("run", "--procedure", str(d / "fast.toml"), "--unit", "SN-V3", "--sim",
+                 "--db", viewer, timeout=240)
+    line = one_error_line(r)
+    assert f"role {_login(viewer)}" in line and "INSERT" in line, line
+    assert ":v1@" not in line
+    assert _counts(owner) == before
+
+
+def test_a_run_as_a_viewer_never_moves_the_table(lab):
+    import dataclasses
+
+    from drivers.sim import TurntableSimConfig, start_simulated_bench
+    from procedures.api import run_calibration
+    from procedures.bench import sim_bench
+    from procedures.preflight import PreflightFailed
+    from tests.store_helpers import fast_procedure
+
+    _, owner, _, viewer = lab
+    before = _counts(owner)
+    with start_simulated_bench(config=TurntableSimConfig(speed_scale=20.0)) as b:
+        base = sim_bench()
+        bench = dataclasses.replace(
+            base, turntable={**base.turntable, "host": "127.0.0.1", "port": b.server.port},
+            probe={**base.probe, "port": b.probe_path})
+        with pytest.raises(PreflightFailed, match=f"role {_login(viewer)} may not INSERT"):
+            run_calibration(fast_procedure(), "SIM0001", bench=bench, db=viewer)
+        prof = b.turntable_profile   # (connecting writes the speed limit: no motion)
+        assert [w for k in ("command", "target_alpha", "target_theta", "target_phi")
+                for w in b.server.writes(prof.holding[k])] == []   # no home, no move
+        assert "home" not in b.turntable.log.names()
+    assert _counts(owner) == before
+
+
+def test_the_pre_flight_store_check_refuses_a_newer_schema(pg_url):
+    from procedures.preflight import store_check
+    from procedures.store.postgres import PostgresStore
+
+    PostgresStore(pg_url).close()
+    with psycopg.connect(pg_url, autocommit=True) as conn:
+        conn.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x')")
+    c = store_check(pg_url)
+    assert not c.ok and "schema version 99" in c.detail and "upgrade magbench" in c.detail

@@ -100,3 +100,29 @@ def grant_roles(db: psycopg.Connection[Any], where: str, bench: str | None,
                                "SEQUENCES TO {}").format(s, r))
         out.append(RoleGrant(name, kind, created))
     return out
+
+
+#: the tables a run inserts into (a bench role's grant covers them, a viewer's none)
+RUN_TABLES = ("sessions", "plan", "plateaus", "plan_plateau", "session_files", "attempts",
+              "readings", "attempt_done", "events", "fits", "reference_samples",
+              "reference_status")
+
+
+@dataclass(frozen=True)
+class RunPrivileges:
+    """The connected role and the run's tables (RUN_TABLES present) it may not INSERT into."""
+
+    role: str
+    missing_insert: tuple[str, ...]
+
+
+def run_privileges(db: psycopg.Connection[Any]) -> RunPrivileges:
+    """What the connected role may record, asked of the server (nothing written): a role's
+    grants through its group roles count."""
+    (me,) = db.execute("SELECT current_user").fetchone() or ("",)
+    rows = db.execute(
+        "SELECT t FROM unnest(%s::text[]) WITH ORDINALITY AS u(t, n) "
+        "WHERE to_regclass(quote_ident(t)) IS NOT NULL "
+        "AND NOT has_table_privilege(quote_ident(t), 'INSERT') ORDER BY n",
+        (list(RUN_TABLES),)).fetchall()
+    return RunPrivileges(str(me), tuple(str(r[0]) for r in rows))

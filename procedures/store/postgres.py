@@ -261,6 +261,12 @@ class PostgresStore:
         with self._lock, self._errors():
             return self._version()
 
+    def run_privileges(self) -> pg_roles.RunPrivileges:
+        """The connected role and the tables of a run it may not insert into (the
+        pre-flight's question, `procedures.store.pg_roles`)."""
+        with self._lock, self._errors():
+            return pg_roles.run_privileges(self._db)
+
     def close(self) -> None:
         """Close the connection (everything committed is on the server)."""
         with self._lock:
