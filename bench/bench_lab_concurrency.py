@@ -30,6 +30,7 @@ Usage: python bench/bench_lab_concurrency.py [--seconds 60] [--benches 4] [--rat
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import multiprocessing
 import os
@@ -69,6 +70,13 @@ class BenchResult:
     stored: int
     commits: list[float] = field(default_factory=list)  # seconds per add_readings
     delays: list[float] = field(default_factory=list)  # arrival of a batch's first -> commit
+    # where a batch's first reading spent its arrival-to-commit: from its due time to its
+    # put on the queue (the probe thread late), from there to add_readings (queued), in it
+    late: list[float] = field(default_factory=list)
+    queued: list[float] = field(default_factory=list)
+    # of `queued`: from the later of its put and the previous commit's return to the call
+    # (the recorder's own time between commits, not the wait for the previous commit)
+    between: list[float] = field(default_factory=list)
     fault: str = ""
     digest: str = ""  # computed from what this bench sent
 
@@ -100,11 +108,14 @@ def record(db: str, bench: int, seconds: float, rate: float) -> BenchResult:
                                                    (21000.0 + k % 97, -3.0, 44000.0),
                                                    (0.1, -9.8, 0.5), 23.0))
                             for k in range(produced, due)]
-                    c = time.perf_counter()
+                    c, entered = time.perf_counter(), time.time()
                     ids = store.add_readings(att, rows)
                     done = time.perf_counter()
                     out.commits.append(done - c)
                     out.delays.append(time.time() - rows[0][1].host_time)
+                    out.late.append(now - rows[0][1].host_time)  # noticed due at `now`
+                    out.queued.append(entered - now)
+                    out.between.append(entered - now)
                     sent.extend(StoredReading(i, att, p, r)
                                 for i, (p, r) in zip(ids, rows, strict=True))
                     first = ids[0] if first is None else first
@@ -134,15 +145,22 @@ class _Timed:
     """A store whose add_readings records its commit time and the batch's arrival-to-
     commit (its first reading's host time to the commit's return)."""
 
-    def __init__(self, store: Store, out: BenchResult) -> None:
-        self._store, self._out = store, out
+    def __init__(self, store: Store, out: BenchResult, probe: _Probe) -> None:
+        self._store, self._out, self._probe = store, out, probe
+        self._returned = 0.0  # when the previous add_readings returned
 
     def add_readings(self, attempt_id: int, rows: Sequence[tuple[str, ReadingRow]]
                      ) -> list[int]:
-        c = time.perf_counter()
+        c, entered = time.perf_counter(), time.time()
         ids = self._store.add_readings(attempt_id, rows)
         self._out.commits.append(time.perf_counter() - c)
-        self._out.delays.append(time.time() - rows[0][1].host_time)
+        first = rows[0][1]
+        self._out.delays.append(time.time() - first.host_time)
+        put = self._probe.put_at[first.seq]
+        self._out.late.append(put - first.host_time)
+        self._out.queued.append(entered - put)
+        self._out.between.append(entered - max(put, self._returned))
+        self._returned = time.time()
         return ids
 
     def __getattr__(self, name: str) -> Any:
@@ -157,6 +175,7 @@ class _Probe:
     def __init__(self, rate: float, seconds: float) -> None:
         self.samples: queue.Queue[Sample] = queue.Queue()
         self.produced = 0
+        self.put_at: list[float] = []  # when each reading (by seq) was put on the queue
         self._rate, self._seconds = rate, seconds
         self._stop = threading.Event()
         self.t0 = time.time()
@@ -167,6 +186,7 @@ class _Probe:
         while not self._stop.is_set() and self.produced < n_max:
             due = min(int((time.time() - self.t0) * rate), n_max)
             for k in range(self.produced, due):
+                self.put_at.append(time.time())  # before the put: the recorder may read it
                 self.samples.put(Sample(self.t0 + k / rate, k, int(k * 1000 / rate),
                                          (21000.0 + k % 97, -3.0, 44000.0), (0.1, -9.8, 0.5),
                                          23.0))
@@ -194,7 +214,7 @@ def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float 
         plan=[(f"a{i}", "fit", float(i * 30 % 360), 90.0, 0.0) for i in range(n_att)])
     out = BenchResult(bench, sid, 0, 0)
     probe = _Probe(rate, seconds)
-    rec = _Recorder(_Timed(store, out), probe, lambda _event: None)  # type: ignore[arg-type]
+    rec = _Recorder(_Timed(store, out, probe), probe, lambda _event: None)  # type: ignore[arg-type]
     if wait is not None:
         rec.WAIT_S = wait
     atts = [store.start_attempt(sid, 0)]
@@ -237,14 +257,155 @@ def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float 
     return out
 
 
+# the `overlap` prototype: the batch's explicit ids (reserved from the table's sequence in
+# blocks, so they are ascending in arrival order whichever batch commits first)
+_INSERT_WITH_IDS = (
+    "INSERT INTO readings (id, attempt_id, phase, host_time, seq, t_ms, mx, my, mz, ax, ay, "
+    "az, temp_c) SELECT u.id, %s, 'acquire', u.host_time, u.seq, u.t_ms, u.mx, u.my, u.mz, "
+    "u.ax, u.ay, u.az, u.temp_c FROM unnest(%b::bigint[], %b::float8[], %b::bigint[], "
+    "%b::bigint[], %b::float8[], %b::float8[], %b::float8[], %b::float8[], %b::float8[], "
+    "%b::float8[], %b::float8[]) AS u(id, host_time, seq, t_ms, mx, my, mz, ax, ay, az, "
+    "temp_c)")
+OVERLAP_CONNECTIONS = 2  # commits in flight at once
+ID_BLOCK = 4096  # ids reserved per round trip
+
+
+def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchResult:
+    """The `overlap` prototype (PostgreSQL only; not the product): the recorder drains the
+    queue as the engine's does but hands each batch to one of OVERLAP_CONNECTIONS committer
+    threads, each on a connection of its own, and drains again at once: a reading arriving
+    while a batch commits no longer waits for that commit, its own commit shares the
+    server's WAL flush with it (group commit). The ids are reserved in blocks and given in
+    arrival order, so the stored order (and the digest) is the arrival order whichever
+    commit lands first. What it would change: a failed batch with a later one committed
+    leaves a hole in the raw data of an attempt the fault leaves unfinished."""
+    store = open_store(db)
+    n_att = int(math.ceil(seconds / ATTITUDE_S))
+    sid = store.create_session(
+        operator="bench", unit_serial=f"SN-{bench}", probe_model="MB-3",
+        probe_serial=f"SN-{bench}", probe_firmware="1", bench_id=f"B{bench}", bench={},
+        procedure_name="concurrency", procedure_text="concurrency",
+        plan=[(f"a{i}", "fit", float(i * 30 % 360), 90.0, 0.0) for i in range(n_att)])
+    out = BenchResult(bench, sid, 0, 0)
+    probe = _Probe(rate, seconds)
+    atts = [store.start_attempt(sid, 0)]
+    sent: list[StoredReading] = []
+    idle: queue.Queue[psycopg.Connection[Any]] = queue.Queue()
+    for _ in range(OVERLAP_CONNECTIONS):
+        idle.put(psycopg.connect(db, autocommit=True))
+    ids_conn = psycopg.connect(db, autocommit=True)
+    free_ids: list[int] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+    returned = [0.0]
+    lock = threading.Lock()
+
+    def commit(conn: psycopg.Connection[Any], att: int, batch: list[tuple[int, Sample]],
+               entered: float, put: float, between: float) -> None:
+        try:
+            cols: list[list[Any]] = [[] for _ in range(11)]
+            for rid, smp in batch:
+                for col, v in zip(cols, (rid, float(smp.host_time), int(smp.seq),
+                                         int(smp.t_ms), *map(float, smp.mag),
+                                         *map(float, smp.acc), float(smp.temp_c)),
+                                  strict=True):
+                    col.append(v)
+            c = time.perf_counter()
+            conn.execute(_INSERT_WITH_IDS, (att, *cols), prepare=True)
+            with lock:
+                out.commits.append(time.perf_counter() - c)
+                out.delays.append(time.time() - batch[0][1].host_time)
+                out.late.append(put - batch[0][1].host_time)
+                out.queued.append(entered - put)
+                out.between.append(between)
+                returned[0] = time.time()
+                sent.extend(StoredReading(rid, att, "acquire", ReadingRow(
+                    smp.host_time, smp.seq, smp.t_ms, smp.mag, smp.acc, smp.temp_c))
+                    for rid, smp in batch)
+        except BaseException as exc:  # the run stops at the first store fault
+            errors.append(exc)
+        finally:
+            idle.put(conn)
+
+    def drain() -> None:
+        while not errors:
+            try:
+                first = probe.samples.get(timeout=0.05)
+            except queue.Empty:
+                if done.is_set():
+                    return
+                continue
+            # a committer free (the drain waits here when all are busy)
+            conn: psycopg.Connection[Any] | None = idle.get()
+            batch = [first]
+            with contextlib.suppress(queue.Empty):
+                while True:
+                    batch.append(probe.samples.get_nowait())
+            if len(free_ids) < len(batch):
+                free_ids.extend(sorted(int(r[0]) for r in ids_conn.execute(
+                    "SELECT nextval(pg_get_serial_sequence('readings', 'id')) "
+                    "FROM generate_series(1, %s)", (max(ID_BLOCK, len(batch)),))))
+            rids = free_ids[:len(batch)]
+            del free_ids[:len(batch)]
+            entered, put = time.time(), probe.put_at[first.seq]
+            by_att: dict[int, list[tuple[int, Sample]]] = {}
+            for rid, smp in zip(rids, batch, strict=True):
+                idx = min(len(atts) - 1, int((smp.host_time - probe.t0) / ATTITUDE_S))
+                by_att.setdefault(atts[idx], []).append((rid, smp))
+            for att, part in by_att.items():
+                if conn is None:
+                    conn = idle.get()
+                threading.Thread(target=commit, args=(conn, att, part, entered, put,
+                                                      entered - max(put, returned[0])),
+                                 daemon=True).start()
+                conn = None
+
+    drainer = threading.Thread(target=drain, daemon=True)
+    drainer.start()
+    probe.start()
+    try:
+        for idx in range(1, n_att):
+            time.sleep(max(0.0, probe.t0 + idx * ATTITUDE_S - time.time()))
+            if errors:
+                break
+            atts.append(store.start_attempt(sid, idx))
+        time.sleep(max(0.0, probe.t0 + seconds - time.time()))
+    finally:
+        probe.stop()
+        done.set()
+        drainer.join()
+        conns = [idle.get() for _ in range(OVERLAP_CONNECTIONS)]  # every commit returned
+        for conn in (*conns, ids_conn):
+            conn.close()
+    out.produced = probe.produced
+    sent.sort(key=lambda r: r.id)
+    if errors:
+        out.fault = f"{type(errors[0]).__name__}: {str(errors[0]).splitlines()[0]}"
+    try:
+        for idx, att in enumerate(atts):
+            ids = [r.id for r in sent if r.attempt_id == att]
+            if ids:
+                store.finish_attempt(att, (float(idx * 30 % 360), 90.0, 0.0), {}, ids[0],
+                                     ids[-1])
+        raw = store.raw_data(sid)
+        out.stored = len(sent)
+        out.digest = digest.raw_digest(RawData(raw.session, raw.plan, raw.attempts, sent,
+                                               raw.plateaus))
+    except Exception as exc:
+        out.fault = out.fault or f"{type(exc).__name__}: {exc}"
+    store.close()
+    return out
+
+
 def engine_wait(variant: str) -> float | None:
     """The engine recorder's wait (s) a variant names (None: the engine's own; also for
     `sleep`); ValueError naming the variant when it is none of sleep, engine,
     engine:SECONDS with SECONDS > 0."""
-    if variant == "sleep":
+    if variant in ("sleep", "overlap"):
         return None
     kind, colon, wait = variant.partition(":")
-    problem = f"--variants: {variant!r} is not sleep, engine or engine:SECONDS (SECONDS > 0)"
+    problem = (f"--variants: {variant!r} is not sleep, overlap, engine or engine:SECONDS "
+               "(SECONDS > 0)")
     if kind != "engine" or (colon and not wait):
         raise ValueError(problem)
     if not wait:
@@ -261,6 +422,8 @@ def engine_wait(variant: str) -> float | None:
 def _record(db: str, bench: int, seconds: float, rate: float, variant: str) -> BenchResult:
     if variant == "sleep":
         return record(db, bench, seconds, rate)
+    if variant == "overlap":
+        return record_overlap(db, bench, seconds, rate)
     return record_engine(db, bench, seconds, rate, engine_wait(variant))
 
 
@@ -287,7 +450,10 @@ def run(name: str, db: str, benches: int, seconds: float, rate: float,
         store.close()
     commits = [c for r in results for c in r.commits]
     delays = [d for r in results for d in r.delays]
-    late = sum(d > LATE_S for d in delays)
+    late = [d for r in results for d in r.late]
+    queued = [d for r in results for d in r.queued]
+    between = [d for r in results for d in r.between]
+    n_late = sum(d > LATE_S for d in delays)
     print(f"{name}, {variant} recorder: {benches} benches x {rate:g} readings/s x "
           f"{seconds:g} s (load {load:.1f} -> {os.getloadavg()[0]:.1f})")
     print(f"  readings produced {produced}, stored {stored} (sent and acknowledged {sent}), "
@@ -296,7 +462,19 @@ def run(name: str, db: str, benches: int, seconds: float, rate: float,
     print(f"  commit latency p50 {_q(commits, 0.5):.2f} ms  p99 {_q(commits, 0.99):.2f} ms  "
           f"max {_q(commits, 1.0):.2f} ms over {len(commits)} commits")
     print(f"  arrival to commit p50 {_q(delays, 0.5):.2f} ms  p99 {_q(delays, 0.99):.2f} ms; "
-          f"{late} of {len(delays)} batches later than {LATE_S * 1e3:.0f} ms")
+          f"{n_late} of {len(delays)} batches later than {LATE_S * 1e3:.0f} ms")
+    print(f"  of which: probe thread late p50 {_q(late, 0.5):.2f} p99 {_q(late, 0.99):.2f} ms, "
+          f"queued p50 {_q(queued, 0.5):.2f} p99 {_q(queued, 0.99):.2f} ms (the recorder's "
+          f"own p50 {_q(between, 0.5):.2f} p99 {_q(between, 0.99):.2f} ms), then the commit")
+    slow = [(lt, qd, b, c) for r in results
+            for lt, qd, b, c, d in zip(r.late, r.queued, r.between, r.commits, r.delays,
+                                       strict=True)
+            if d > LATE_S]
+    if slow:
+        print(f"  in the batches later than {LATE_S * 1e3:.0f} ms, median: probe thread late "
+              f"{_q([x[0] for x in slow], 0.5):.2f} ms, queued {_q([x[1] for x in slow], 0.5):.2f}"
+              f" ms (the recorder's own {_q([x[2] for x in slow], 0.5):.2f} ms), commit "
+              f"{_q([x[3] for x in slow], 0.5):.2f} ms")
     for r in results:
         if r.fault:
             print(f"  bench {r.bench} stopped: {r.fault}")
@@ -328,6 +506,10 @@ def main() -> int:
     for backend in a.backends.split(","):
         if backend == "sqlite":
             for variant in order:
+                if variant == "overlap":
+                    print("SQLite (one file), overlap recorder: skipped (a PostgreSQL "
+                          "prototype)\n")
+                    continue
                 d = Path(tempfile.mkdtemp(prefix="magbench-bench-"))
                 try:
                     run("SQLite (one file)", str(d / "lab.sqlite"), a.benches, a.seconds,
