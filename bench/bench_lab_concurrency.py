@@ -290,9 +290,12 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
     probe = _Probe(rate, seconds)
     atts = [store.start_attempt(sid, 0)]
     sent: list[StoredReading] = []
-    idle: queue.Queue[psycopg.Connection[Any]] = queue.Queue()
-    for _ in range(OVERLAP_CONNECTIONS):
-        idle.put(psycopg.connect(db, autocommit=True))
+    # committer threads, each with its connection and its jobs; `idle`: those free
+    conns = [psycopg.connect(db, autocommit=True) for _ in range(OVERLAP_CONNECTIONS)]
+    jobs: list[queue.Queue[tuple[Any, ...] | None]] = [queue.Queue() for _ in conns]
+    idle: queue.Queue[int] = queue.Queue()
+    for w in range(len(conns)):
+        idle.put(w)
     ids_conn = psycopg.connect(db, autocommit=True)
     free_ids: list[int] = []
     errors: list[BaseException] = []
@@ -300,8 +303,13 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
     returned = [0.0]
     lock = threading.Lock()
 
-    def commit(conn: psycopg.Connection[Any], att: int, batch: list[tuple[int, Sample]],
-               entered: float, put: float, between: float) -> None:
+    def committer(w: int) -> None:
+        while (job := jobs[w].get()) is not None:
+            commit(w, *job)
+
+    def commit(w: int, att: int, batch: list[tuple[int, Sample]], entered: float,
+               put: float, between: float) -> None:
+        conn = conns[w]
         try:
             cols: list[list[Any]] = [[] for _ in range(11)]
             for rid, smp in batch:
@@ -325,7 +333,7 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
         except BaseException as exc:  # the run stops at the first store fault
             errors.append(exc)
         finally:
-            idle.put(conn)
+            idle.put(w)
 
     def drain() -> None:
         while not errors:
@@ -336,7 +344,7 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
                     return
                 continue
             # a committer free (the drain waits here when all are busy)
-            conn: psycopg.Connection[Any] | None = idle.get()
+            w: int | None = idle.get()
             batch = [first]
             with contextlib.suppress(queue.Empty):
                 while True:
@@ -353,15 +361,15 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
                 idx = min(len(atts) - 1, int((smp.host_time - probe.t0) / ATTITUDE_S))
                 by_att.setdefault(atts[idx], []).append((rid, smp))
             for att, part in by_att.items():
-                if conn is None:
-                    conn = idle.get()
-                threading.Thread(target=commit, args=(conn, att, part, entered, put,
-                                                      entered - max(put, returned[0])),
-                                 daemon=True).start()
-                conn = None
+                w = idle.get() if w is None else w
+                jobs[w].put((att, part, entered, put, entered - max(put, returned[0])))
+                w = None
 
+    committers = [threading.Thread(target=committer, args=(w,), daemon=True)
+                  for w in range(len(conns))]
     drainer = threading.Thread(target=drain, daemon=True)
-    drainer.start()
+    for t in (*committers, drainer):
+        t.start()
     probe.start()
     try:
         for idx in range(1, n_att):
@@ -374,7 +382,9 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
         probe.stop()
         done.set()
         drainer.join()
-        conns = [idle.get() for _ in range(OVERLAP_CONNECTIONS)]  # every commit returned
+        for w, t in enumerate(committers):  # each ends after its last commit returned
+            jobs[w].put(None)
+            t.join()
         for conn in (*conns, ids_conn):
             conn.close()
     out.produced = probe.produced
