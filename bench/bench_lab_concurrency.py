@@ -13,18 +13,25 @@ database, so a comparison sees the same load): `engine` is the engine's own reco
 (procedures.engine._Recorder, with its wait for a first sample, or `engine:SECONDS` for
 another wait) draining a queue that a probe thread fills at the rate, stamping each reading
 with the time it became due; `sleep` is a loop that stores what is due, then sleeps
-10 ms (what this benchmark did before: it adds up to 10 ms to every arrival-to-commit).
+10 ms (what this benchmark did before: it adds up to 10 ms to every arrival-to-commit);
+`overlap` (PostgreSQL only) is a prototype, not the product: the engine recorder's drain
+handing each batch to one of two committer threads with connections of their own, the ids
+reserved in blocks in arrival order (`record_overlap`), so a reading arriving during a
+commit does not wait for it.
 
 Printed per backend and run: readings produced/stored/lost, digests correct, commit latency
 p50/p99/max of one add_readings, readings committed later than 50 ms after they arrived
-(the store's contract), and the faults (where SQLite stops serving: locked, late). The
+(the store's contract), where a batch's first reading spent that time (the probe thread
+late putting it on the queue; queued, and of that the recorder's own time rather than the
+wait for the previous commit; then the commit), and the faults (where SQLite stops
+serving: locked, late). The
 PostgreSQL cluster is a throwaway local one with PostgreSQL's durable defaults (fsync on,
 tests/pg_cluster.py); SQLite is WAL with synchronous=NORMAL. Timing is printed, never
 asserted.
 
 Usage: python bench/bench_lab_concurrency.py [--seconds 60] [--benches 4] [--rate 1000]
                                              [--backends postgres,sqlite]
-                                             [--variants engine] [--pairs 1]
+                                             [--variants engine,overlap] [--pairs 1]
 """
 
 from __future__ import annotations
@@ -499,7 +506,7 @@ def main() -> int:
     ap.add_argument("--backends", default="postgres,sqlite")
     ap.add_argument("--variants", default="engine",
                     help="recorders to compare, comma-separated: engine, engine:SECONDS "
-                    "(its wait for a first sample), sleep")
+                    "(its wait for a first sample), sleep, overlap (a PostgreSQL prototype)")
     ap.add_argument("--pairs", type=int, default=1,
                     help="rounds of the variants, every other one in reverse order")
     a = ap.parse_args()
