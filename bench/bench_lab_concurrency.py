@@ -59,6 +59,7 @@ sys.path.insert(0, str(ROOT))
 
 from drivers.types import Sample  # noqa: E402
 from procedures.engine import _Recorder  # noqa: E402
+from procedures.events import Reading  # noqa: E402
 from procedures.store import ReadingRow, Store, digest  # noqa: E402
 from procedures.store.rows import RawData, StoredReading  # noqa: E402
 from procedures.store.select import open_store  # noqa: E402
@@ -296,7 +297,7 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
     out = BenchResult(bench, sid, 0, 0)
     probe = _Probe(rate, seconds)
     atts = [store.start_attempt(sid, 0)]
-    sent: list[StoredReading] = []
+    stored: queue.Queue[StoredReading] = queue.Queue()
     # committer threads, each with its connection and its jobs; `idle`: those free
     conns = [psycopg.connect(db, autocommit=True) for _ in range(OVERLAP_CONNECTIONS)]
     jobs: list[queue.Queue[tuple[Any, ...] | None]] = [queue.Queue() for _ in conns]
@@ -334,9 +335,15 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
                 out.queued.append(entered - put)
                 out.between.append(between)
                 returned[0] = time.time()
-                sent.extend(StoredReading(rid, att, "acquire", ReadingRow(
-                    smp.host_time, smp.seq, smp.t_ms, smp.mag, smp.acc, smp.temp_c))
-                    for rid, smp in batch)
+            for rid, smp in batch:  # the engine recorder's work per stored reading
+                row = ReadingRow(float(smp.host_time), int(smp.seq), int(smp.t_ms),
+                                 tuple(float(x) for x in smp.mag),  # type: ignore[arg-type]
+                                 tuple(float(x) for x in smp.acc),  # type: ignore[arg-type]
+                                 float(smp.temp_c))
+                stored.put(StoredReading(rid, att, "acquire", row))
+                Reading(id=rid, attempt=att, phase="acquire", seq=row.seq, t_ms=row.t_ms,
+                        host_time=row.host_time, mag=list(row.mag), acc=list(row.acc),
+                        temp_c=row.temp_c)  # its event, which nothing hears here
         except BaseException as exc:  # the run stops at the first store fault
             errors.append(exc)
         finally:
@@ -395,6 +402,9 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
         for conn in (*conns, ids_conn):
             conn.close()
     out.produced = probe.produced
+    sent: list[StoredReading] = []
+    while not stored.empty():
+        sent.append(stored.get_nowait())
     sent.sort(key=lambda r: r.id)
     if errors:
         out.fault = f"{type(errors[0]).__name__}: {str(errors[0]).splitlines()[0]}"
