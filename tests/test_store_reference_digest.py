@@ -58,7 +58,7 @@ def test_a_schema_3_store_is_brought_to_5_with_its_data_and_certified_digest(tmp
         path, certified = _certified(fixture, d)
         before = _counts(path)
         with SessionStore(path, create=False) as store:
-            assert store.schema_version() == 5
+            assert store.schema_version() == 6
             (sid,) = store.session_ids()
             assert store.raw_digest(sid) == certified
             assert store.reference_samples(sid) == [] and store.reference_status(sid) == []
@@ -194,7 +194,7 @@ def test_a_schema_4_lab_database_is_upgraded_and_its_bench_role_records_frames(
     # the session a bench recorded at schema 4, copied in from its file
     path, certified = _certified(V1, tmp_path)
     with SessionStore(path, create=False) as src, PostgresStore(pg_url) as dst:
-        assert dst.schema_version() == 5
+        assert dst.schema_version() == 6
         copy_store(src, dst)
         old = _copied(src, dst, 1)
         assert dst.raw_digest(old) == certified

@@ -33,7 +33,7 @@ def test_a_schema_1_store_is_migrated_and_keeps_its_sessions(tmp_path):
     path = tmp_path / "old.sqlite"
     _schema_1_store(path)
     store = SessionStore(path, create=False)
-    assert store.schema_version() == MIGRATIONS[-1][0] == 5
+    assert store.schema_version() == MIGRATIONS[-1][0] == 6
     assert store.plateaus(1) == []  # recorded before plateaus existed
     assert store.session(1).uid == "abcdef0123"
     assert store.session_files(1) == []  # recorded before profiles were stored

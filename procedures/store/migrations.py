@@ -184,12 +184,20 @@ CREATE TABLE reference_status (
 CREATE INDEX reference_status_session ON reference_status(session_id, id);
 """ + _append_only(("reference_samples", "reference_status"))
 
+# v6: a session's attempts found through an index: every read of one session starts from
+# its attempts (done, acquisition, the raw digest's readings), which without it walked every
+# stored attempt, or every stored reading, so a pass over all sessions was quadratic.
+_V6 = """
+CREATE INDEX attempts_session ON attempts(session_id);
+"""
+
 # (version, description, SQL); a new schema version appends here and never edits a row.
 MIGRATIONS: list[tuple[int, str, str]] = [
     (1, "initial schema", _V1),
     (2, "files a session was run with (device profiles)", _V2),
     (3, "temperature plateaus of a session's plan", _V3),
     (5, "reference magnetometer frames and line status", _V5),
+    (6, "index of attempts by session", _V6),
 ]
 SCHEMA_VERSION = MIGRATIONS[-1][0]
 

@@ -260,7 +260,7 @@ REGISTER_TABLES = ("certificate_numbers", "certificate_issued", "certificate_imp
 # The statements of each version, by version: every version of MIGRATIONS (the same
 # tables on both backends), and the lab database's own (PG_ONLY, with no SQLite
 # counterpart: an SQLite store's register is the file beside it, and nothing is ever
-# copied into an SQLite store). One numbering: SQLite's next migration is 5.
+# copied into an SQLite store). One numbering: SQLite's next migration is 7.
 PG_ONLY: dict[int, tuple[str, list[str]]] = {
     4: ("the lab's certificate register; the origin ids of copied attempts and readings",
         _V4 + _append_only(REGISTER_TABLES)),
@@ -270,6 +270,7 @@ PG_SQL: dict[int, list[str]] = {
     2: _V2 + _append_only(("session_files",)),
     3: _V3 + _append_only(("plateaus", "plan_plateau")),
     5: _V5 + _append_only(_V5_TABLES),
+    6: ["CREATE INDEX attempts_session ON attempts(session_id)"],
     **{v: sql for v, (_, sql) in PG_ONLY.items()},
 }
 
