@@ -7,15 +7,18 @@ The sessions are synthesised through the Store API the way the engine records th
 25 acquisition readings each, one add_readings per attitude, as quick-12 records), not by
 running the simulators. Each pass is the CLI in a subprocess, timed from start to exit (so
 its start-up and the pool's start-up are counted), and adds one revision to every session.
-Prints sessions per second for each backend and number of jobs, side by side with the
-first number of jobs's rate (the ratio), and the load average around each pass. Timing is
-printed, never asserted.
+One run prints, for each backend, every number of jobs side by side: sessions per second,
+its ratio to the first number of jobs's, the cores the pass kept busy (CPU seconds of the
+CLI and its pool per second, and PostgreSQL's server processes' apart: on a loaded machine
+the rate alone hides whether the second core was used) and the load average before and
+after it. Timing is printed, never asserted.
 
 On a shared machine a pass may not finish: with `--budget S` a pass still running after S
 seconds is interrupted (SIGINT, as Ctrl-C: the CLI stops at a session boundary, every
 session it printed is stored) and its rate is the sessions it printed over the time it ran,
-reported as "N of M sessions". PostgreSQL is filled by `--fill-procs` processes at once
-(each call waits on the server; the SQLite file has one writer, so it is filled by one).
+reported as "N of M sessions" (a pass that printed none in its budget has no ratio).
+PostgreSQL is filled by `--fill-procs` processes at once (each call waits on the server;
+the SQLite file has one writer, so it is filled by one).
 
 Usage: python bench/bench_reanalyze_lab.py [--sessions 2000] [--jobs 1,2]
                                            [--backends sqlite,postgres] [--budget S]
@@ -35,6 +38,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -80,33 +84,72 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def reanalyze(db: str, jobs: int, n: int, budget: float | None) -> tuple[int, float, float]:
+def _server_cpu(pg_dir: Path | None) -> float:
+    """CPU seconds of a PostgreSQL server and of its connections' processes that have
+    ended (the postmaster's own and reaped children's times, /proc/PID/stat): a pass's
+    share is the difference around it, once its connections are closed."""
+    if pg_dir is None:
+        return 0.0
+    try:
+        pid = int((pg_dir / "data" / "postmaster.pid").read_text().split()[0])
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, ValueError, IndexError):
+        return math.nan
+    # after the ")" of the command name: state is field 3, utime..cstime fields 14..17
+    return sum(int(x) for x in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass(frozen=True)
+class Pass:
+    """One timed `reanalyze --all` pass."""
+
+    jobs: int
+    done: int  # sessions it printed (all of them unless the budget interrupted it)
+    n: int
+    wall_s: float
+    cores: float  # CPU seconds of the CLI and its pool per second of the pass
+    server_cores: float  # the database server's, PostgreSQL only (0 for SQLite)
+    load: tuple[float, float]  # 1-minute load average before, after
+
+    @property
+    def rate(self) -> float:
+        """Sessions per second (0 when the pass printed none in its budget)."""
+        return self.done / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def reanalyze(db: str, jobs: int, n: int, budget: float | None,
+              pg_dir: Path | None = None) -> Pass:
     """One `magbench reanalyze --all --jobs N` pass: sessions refitted (all `n`, or those
-    done when `budget` seconds ran out), sessions per second, and the cores it kept busy
+    done when `budget` seconds ran out), how long it took, and the cores it kept busy
     (CPU seconds of the CLI and its pool per second: on a loaded machine the rate alone
     hides whether the second core was used)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    load0 = os.getloadavg()[0]
     with tempfile.TemporaryFile("w+") as out:
-        c0, t0 = _cpu(), time.perf_counter()
+        c0, s0, t0 = _cpu(), _server_cpu(pg_dir), time.perf_counter()
         p = subprocess.Popen([sys.executable, "-m", "app.cli", "reanalyze", "--all", "--jobs",
                               str(jobs), "--db", db], cwd=ROOT, env=env, stdout=out,
                              stderr=subprocess.PIPE, text=True,
                              preexec_fn=_hear_sigint)
+        interrupted = False
         try:
             _, err = p.communicate(timeout=budget)
-            dt = time.perf_counter() - t0
         except subprocess.TimeoutExpired:
-            dt = time.perf_counter() - t0
             p.send_signal(signal.SIGINT)  # the CLI's Ctrl-C: its pool shuts down cleanly
             _, err = p.communicate()
-        cpu = _cpu() - c0
+            interrupted = True
+        dt = time.perf_counter() - t0
+        cpu, server = _cpu() - c0, _server_cpu(pg_dir) - s0
         out.seek(0)
         done = sum(line.startswith("session ") for line in out)
-    if p.returncode not in (0, 1, 130):
+    # 130: the CLI heard the Ctrl-C; -SIGINT: it came before Python's handler was set
+    stopped = interrupted and p.returncode in (130, -signal.SIGINT)
+    if p.returncode not in (0, 1) and not stopped:
         raise SystemExit(f"reanalyze --jobs {jobs} failed: {err.strip()}")
-    if p.returncode != 130 and done != n:
-        raise SystemExit(f"reanalyze --jobs {jobs} refitted {done} of {n} sessions")
-    return done, done / dt, cpu / (time.perf_counter() - t0)
+    if not stopped and done != n:
+        raise SystemExit(f"reanalyze --jobs {jobs} refitted {done} of {n} sessions "
+                         f"(exit code {p.returncode}: {err.strip()})")
+    return Pass(jobs, done, n, dt, cpu / dt, server / dt, (load0, os.getloadavg()[0]))
 
 
 def _hear_sigint() -> None:
@@ -120,19 +163,45 @@ def _load() -> str:
     return f"load {os.getloadavg()[0]:.1f}"
 
 
+def describe(p: Pass, base: Pass | None) -> str:
+    """A pass in one cell: its rate, how far it got, the cores it used, the ratio of its
+    rate to `base`'s (none when `base` printed no session: nothing to compare with)."""
+    ratio = ("" if base is None or base is p else
+             f" = {p.rate / base.rate:.2f}x jobs {base.jobs}" if base.rate > 0 else
+             f" (jobs {base.jobs} refitted none: no ratio)")
+    server = f" + server {p.server_cores:.2f}" if p.server_cores else ""
+    return (f"{p.rate:6.2f} sessions/s{ratio} ({p.done} of {p.n} in {p.wall_s:.0f} s; "
+            f"{p.cores:.2f} cores busy{server}; load {p.load[0]:.1f} -> {p.load[1]:.1f})")
+
+
 def run_backend(name: str, db: str, n: int, jobs: list[int], budget: float | None,
-                fill_procs: int) -> None:
+                fill_procs: int, pg_dir: Path | None = None) -> list[Pass]:
+    """Fill a store and time a pass for each number of jobs, one after the other."""
     load = _load()
     print(f"{name}: synthesised {n} sessions in {fill(db, n, fill_procs):.1f} s "
           f"({load} -> {_load()})", flush=True)
-    base = None
+    passes: list[Pass] = []
     for j in jobs:
-        load = _load()
-        done, rate, cores = reanalyze(db, j, n, budget)
-        base = base or rate
-        print(f"{name:<11} reanalyze --all --jobs {j}: {rate:7.2f} sessions/s "
-              f"({rate / base:.2f}x jobs {jobs[0]}) over {done} of {n} sessions, "
-              f"{cores:.2f} cores busy ({load} -> {_load()})", flush=True)
+        passes.append(reanalyze(db, j, n, budget, pg_dir))
+        print(f"  {name} --jobs {j}: {describe(passes[-1], passes[0])}", flush=True)
+    return passes
+
+
+def table(results: dict[str, list[Pass]]) -> str:
+    """Every backend's passes side by side, one line a pass."""
+    head = (f"{'':<10} {'jobs':>4} {'sessions/s':>10} {'vs first':>8} {'refitted':>11} "
+            f"{'wall s':>6} {'cores busy':>10} {'server':>6}  load before -> after")
+    lines = ["", "reanalyze --all side by side (cores busy: CPU seconds of the CLI and its "
+             "pool per second; server: the database server's)", head]
+    for name, passes in results.items():
+        base = passes[0]
+        for p in passes:
+            ratio = f"{p.rate / base.rate:7.2f}x" if base.rate > 0 else f"{'n/a':>8}"
+            server = f"{p.server_cores:6.2f}" if p.server_cores else f"{'-':>6}"
+            lines.append(f"{name:<10} {p.jobs:>4} {p.rate:>10.2f} {ratio} "
+                         f"{f'{p.done}/{p.n}':>11} {p.wall_s:>6.0f} {p.cores:>10.2f} {server}"
+                         f"  {p.load[0]:.1f} -> {p.load[1]:.1f}")
+    return "\n".join(lines)
 
 
 def main() -> int:
@@ -153,10 +222,12 @@ def main() -> int:
     backends = a.backends.split(",")
     print(f"{a.sessions} sessions of 16 attitudes x 30 readings; {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.1f}")
+    results: dict[str, list[Pass]] = {}
     if "sqlite" in backends:
         d = Path(tempfile.mkdtemp(prefix="magbench-bench-"))
         try:
-            run_backend("SQLite", str(d / "lab.sqlite"), a.sessions, jobs, a.budget, 1)
+            results["SQLite"] = run_backend("SQLite", str(d / "lab.sqlite"), a.sessions, jobs,
+                                            a.budget, 1)
         finally:
             shutil.rmtree(d, ignore_errors=True)
     if "postgres" in backends:
@@ -165,12 +236,15 @@ def main() -> int:
             url = pg_cluster.start(pg, durable=True)
         except pg_cluster.ClusterUnavailable as exc:
             print(f"PostgreSQL  skipped: {exc}")
-            return 0
-        try:
-            run_backend("PostgreSQL", url, a.sessions, jobs, a.budget, a.fill_procs)
-        finally:
-            pg_cluster.stop(pg)
-            shutil.rmtree(pg, ignore_errors=True)
+            url = None
+        if url is not None:
+            try:
+                results["PostgreSQL"] = run_backend("PostgreSQL", url, a.sessions, jobs,
+                                                    a.budget, a.fill_procs, pg)
+            finally:
+                pg_cluster.stop(pg)
+                shutil.rmtree(pg, ignore_errors=True)
+    print(table(results))
     return 0
 
 
