@@ -680,17 +680,22 @@ class PostgresStore:
                     ) -> list[tuple[PlanEntry, AttemptDone, list[ReadingRow]]]:
         """The readings the fit uses: each complete attitude's acquisition readings."""
         plan = {p.idx: p for p in self.plan(session_id)}
-        out = []
-        for idx, d in sorted(self.done(session_id).items()):
-            rows = self._query(
-                "SELECT host_time, seq, t_ms, mx, my, mz, ax, ay, az, temp_c FROM readings "
-                f"WHERE attempt_id=%s AND phase='acquire' AND {_READING_ID} BETWEEN %s AND %s "
-                "ORDER BY id",
-                (d.attempt_id, d.first_reading_id, d.last_reading_id))
-            out.append((plan[idx], d, [
-                ReadingRow(r[0], int(r[1]), int(r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]),
-                           r[9]) for r in rows]))
-        return out
+        done = sorted(self.done(session_id).items())
+        # every attitude's readings in one round trip, not one each: a refit of a lab's
+        # sessions otherwise spends its time waiting on the server
+        by_attempt: dict[int, list[ReadingRow]] = {d.attempt_id: [] for _, d in done}
+        for r in self._query(
+                "SELECT r.attempt_id, r.host_time, r.seq, r.t_ms, r.mx, r.my, r.mz, r.ax, r.ay, "
+                "r.az, r.temp_c FROM unnest(%s::bigint[], %s::bigint[], %s::bigint[]) "
+                "AS u(attempt_id, first_id, last_id) JOIN readings r "
+                "ON r.attempt_id = u.attempt_id AND r.phase = 'acquire' "
+                f"AND {_READING_ID_R} BETWEEN u.first_id AND u.last_id "
+                "ORDER BY r.attempt_id, r.id",
+                ([d.attempt_id for _, d in done], [d.first_reading_id for _, d in done],
+                 [d.last_reading_id for _, d in done])):
+            by_attempt[int(r[0])].append(ReadingRow(
+                r[1], int(r[2]), int(r[3]), (r[4], r[5], r[6]), (r[7], r[8], r[9]), r[10]))
+        return [(plan[idx], d, by_attempt[d.attempt_id]) for idx, d in done]
 
     def count_readings(self, session_id: int) -> int:
         """How many raw readings a session holds, of every phase and attempt."""
