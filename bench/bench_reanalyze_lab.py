@@ -16,7 +16,8 @@ after it. Timing is printed, never asserted.
 On a shared machine a pass may not finish: with `--budget S` a pass still running after S
 seconds is interrupted (SIGINT, as Ctrl-C: the CLI stops at a session boundary, every
 session it printed is stored) and its rate is the sessions it printed over the time it ran,
-reported as "N of M sessions" (a pass that printed none in its budget has no ratio).
+reported as "N of M sessions" (a pass that printed none in its budget has no ratio), with
+the time it took to stop after the interrupt apart.
 PostgreSQL is filled by `--fill-procs` processes at once (each call waits on the server;
 the SQLite file has one writer, so it is filled by one).
 
@@ -106,7 +107,8 @@ class Pass:
     jobs: int
     done: int  # sessions it printed (all of them unless the budget interrupted it)
     n: int
-    wall_s: float
+    wall_s: float  # until it exited, or until the budget's interrupt
+    stop_s: float  # from the interrupt to its exit (the refits under way finishing)
     cores: float  # CPU seconds of the CLI and its pool per second of the pass
     server_cores: float  # the database server's, PostgreSQL only (0 for SQLite)
     load: tuple[float, float]  # 1-minute load average before, after
@@ -134,7 +136,9 @@ def reanalyze(db: str, jobs: int, n: int, budget: float | None,
         interrupted = False
         try:
             _, err = p.communicate(timeout=budget)
+            ran = time.perf_counter() - t0
         except subprocess.TimeoutExpired:
+            ran = time.perf_counter() - t0  # what it printed, it printed by now
             p.send_signal(signal.SIGINT)  # the CLI's Ctrl-C: its pool shuts down cleanly
             _, err = p.communicate()
             interrupted = True
@@ -149,7 +153,8 @@ def reanalyze(db: str, jobs: int, n: int, budget: float | None,
     if not stopped and done != n:
         raise SystemExit(f"reanalyze --jobs {jobs} refitted {done} of {n} sessions "
                          f"(exit code {p.returncode}: {err.strip()})")
-    return Pass(jobs, done, n, dt, cpu / dt, server / dt, (load0, os.getloadavg()[0]))
+    return Pass(jobs, done, n, ran, dt - ran, cpu / dt, server / dt,
+                (load0, os.getloadavg()[0]))
 
 
 def _hear_sigint() -> None:
@@ -170,7 +175,8 @@ def describe(p: Pass, base: Pass | None) -> str:
              f" = {p.rate / base.rate:.2f}x jobs {base.jobs}" if base.rate > 0 else
              f" (jobs {base.jobs} refitted none: no ratio)")
     server = f" + server {p.server_cores:.2f}" if p.server_cores else ""
-    return (f"{p.rate:6.2f} sessions/s{ratio} ({p.done} of {p.n} in {p.wall_s:.0f} s; "
+    stop = f", stopped in {p.stop_s:.0f} s" if p.stop_s else ""
+    return (f"{p.rate:6.2f} sessions/s{ratio} ({p.done} of {p.n} in {p.wall_s:.0f} s{stop}; "
             f"{p.cores:.2f} cores busy{server}; load {p.load[0]:.1f} -> {p.load[1]:.1f})")
 
 

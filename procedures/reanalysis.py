@@ -29,6 +29,10 @@ from procedures.store import Store
 from procedures.store.select import open_store
 
 _worker_store: Store | None = None  # each pool process's own connection
+#: sessions a pool process takes at a time: few, so a Ctrl-C (which waits for the refits
+#: under way) stops within a session or two per process, not a chunk of 32 (over a minute
+#: on a loaded machine); a session's fit dwarfs the cost of handing one over
+CHUNK = 2
 
 
 def default_jobs() -> int:
@@ -82,10 +86,9 @@ def reanalyze_many(store: Store, db: str | Path, session_ids: Sequence[int], job
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_open,
                              initargs=(db,)) as pool:
-        chunk = max(1, min(32, len(session_ids) // (4 * jobs)))
         n = len(session_ids)
         pending = pool.map(_prepare, session_ids, [free] * n, [robust] * n, [field] * n,
-                           [field_block_s] * n, chunksize=chunk)
+                           [field_block_s] * n, chunksize=CHUNK)
         try:
             for sid, p in zip(session_ids, pending, strict=True):
                 prev = _previous(store, sid)
