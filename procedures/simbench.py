@@ -6,7 +6,10 @@ session, `magbench sim`-style tools and tests all see the same probe. On a bench
 chamber the unit's truth is thermal (`unit_truth(serial, thermal=True)`): the same
 room-temperature errors, plus typical temperature coefficients of every parameter
 (calibration.synthetic.random_thermal_truth), evaluated at the probe's simulated core
-temperature for every frame (`probe_source`).
+temperature for every frame (`probe_source`). Its temperature channel lags that core
+temperature (`SimOptions.lag_s`, DEFAULT_CHANNEL_LAG_S with a chamber): while the chamber
+ramps the probe reports a temperature that trails its sensors' by about lag x slope, as a
+real probe's does (issue 13), and equals it when soaked.
 
 The field at the bench may vary (`SimOptions.variation`, a name of
 drivers.sim.field_variation.VARIATION_PRESETS): the world carries the variation, the
@@ -33,6 +36,7 @@ from calibration.synthetic import (
     random_thermal_truth,
     random_truth,
 )
+from calibration.thermal_lag import MAX_LAG_S
 from procedures.bench import Bench, sim_bench
 
 if TYPE_CHECKING:  # drivers.sim (pymodbus servers, ptys) is imported when a bench starts
@@ -87,6 +91,19 @@ DEFAULT_REFERENCE_CLOCK_OFFSET_S = 1.7
 #: SimOptions.faults names that go to the reference magnetometer simulator: this prefix
 #: and one of drivers.sim.REFMAG_FAULTS (e.g. "reference.silence")
 REFERENCE_FAULT_PREFIX = "reference."
+#: The simulated probe's temperature channel lags its sensors by this much (s) on a bench
+#: with a chamber (issue 13): the order of a probe's sensor-to-channel lag, 1-5 minutes
+#: (bench/bench_ramp.py draws 60-300 s), so a fit that ignores it is judged honestly. At
+#: room temperature the temperature does not move and the default is 0.
+DEFAULT_CHANNEL_LAG_S = 120.0
+
+
+def channel_lag_problem(value: object) -> str | None:
+    """What is wrong with a simulated channel lag (s), or None: a number 0..MAX_LAG_S."""
+    if isinstance(value, bool) or not isinstance(value, int | float) \
+            or not 0.0 <= value <= MAX_LAG_S:
+        return f"expected a lag in seconds from 0 to {MAX_LAG_S:g}, got {value!r}"
+    return None
 
 
 @dataclass(frozen=True)
@@ -112,6 +129,9 @@ class SimOptions:
     reference: bool = False
     #: the simulated reference's clock minus the host's, s (|offset| <= 5)
     reference_clock_offset_s: float = DEFAULT_REFERENCE_CLOCK_OFFSET_S
+    #: the lag (s, 0..calibration.thermal_lag.MAX_LAG_S) of the probe's temperature channel
+    #: behind its sensors' temperature on a bench with a chamber (`lag_s`)
+    channel_lag_s: float = DEFAULT_CHANNEL_LAG_S
 
     def __post_init__(self) -> None:
         from drivers.sim.field_variation import variation_preset
@@ -121,6 +141,15 @@ class SimOptions:
         if not abs(self.reference_clock_offset_s) <= MAX_CLOCK_OFFSET_S:
             raise ValueError(f"reference_clock_offset_s {self.reference_clock_offset_s!r} "
                              f"outside +-{MAX_CLOCK_OFFSET_S:g} s")
+        if (problem := channel_lag_problem(self.channel_lag_s)) is not None:
+            raise ValueError(f"channel_lag_s: {problem}")
+
+    @property
+    def lag_s(self) -> float:
+        """The channel lag the simulated probe has (s): `channel_lag_s` with a chamber; 0
+        without one (at room temperature the probe's temperature does not move). Read
+        when used, so `dataclasses.replace(options, chamber=True)` gets the lag."""
+        return float(self.channel_lag_s) if self.chamber else 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for the session's sim record (a room-temperature session in a steady
@@ -138,17 +167,21 @@ class SimOptions:
             d["reference"] = True
         if self.reference_clock_offset_s != DEFAULT_REFERENCE_CLOCK_OFFSET_S:
             d["reference_clock_offset_s"] = self.reference_clock_offset_s
+        if self.lag_s:  # the lag in effect, so a resume simulates the same probe
+            d["channel_lag_s"] = self.lag_s
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SimOptions:
-        """Inverse of to_dict."""
+        """Inverse of to_dict (a thermal record from before the channel lag: no lag)."""
         return cls(float(d["mag_noise_nt"]), float(d["acc_noise_ms2"]), float(d["alpha0_deg"]),
                    float(d["speed_scale"]), str(d["model"]), str(d["firmware"]),
                    tuple((str(a), float(b)) for a, b in d.get("faults", [])),
                    bool(d.get("chamber", False)), float(d.get("soak_time_scale", 1.0)),
                    str(d.get("variation", "none")), bool(d.get("reference", False)),
-                   float(d.get("reference_clock_offset_s", DEFAULT_REFERENCE_CLOCK_OFFSET_S)))
+                   float(d.get("reference_clock_offset_s", DEFAULT_REFERENCE_CLOCK_OFFSET_S)),
+                   float(d.get("channel_lag_s",
+                               0.0 if d.get("chamber") else DEFAULT_CHANNEL_LAG_S)))
 
 
 def default_bench(opt: SimOptions, thermal: bool = False) -> Bench:
@@ -185,6 +218,7 @@ def _source(serial: str, bench: Bench, opt: SimOptions, rng: np.random.Generator
         reference=_site(bench),
         alpha0_deg=opt.alpha0_deg,
         variation=variation_function(variation),
+        channel_lag_s=opt.lag_s,
     ))
 
 

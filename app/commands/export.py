@@ -81,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
                "noise": {"mag_nt": info.sim["mag_noise_nt"],
                          "acc_ms2": info.sim["acc_noise_ms2"]},
                "field": {"total_nt": field["total_nt"], "dip_deg": field["dip_deg"]},
-               "alpha0_deg": info.sim["alpha0_deg"]}
+               "alpha0_deg": info.sim["alpha0_deg"],
+               "channel_lag_s": info.sim.get("channel_lag_s", 0.0)}
         write_atomic(args.truth, json.dumps(doc, indent=2) + "\n", truth_protected)
         print(f"session {sid}: simulated probe truth written to {args.truth}")
     return 0

@@ -8,9 +8,15 @@ from typing import Any
 
 from app.commands._store_args import Progress, add_db, print_outcome
 from app.errors import UserError
+from calibration.thermal_lag import MAX_LAG_S
 from drivers.sim.field_variation import VARIATION_PRESETS
 from procedures.events import Event
-from procedures.simbench import DEFAULT_SOAK_TIME_SCALE, MAX_SOAK_TIME_SCALE
+from procedures.simbench import (
+    DEFAULT_CHANNEL_LAG_S,
+    DEFAULT_SOAK_TIME_SCALE,
+    MAX_SOAK_TIME_SCALE,
+    channel_lag_problem,
+)
 
 
 def register(subparsers: Any) -> None:
@@ -39,6 +45,10 @@ def register(subparsers: Any) -> None:
                    help="with --sim and the built-in bench: a simulated reference "
                    "magnetometer records the field's variation beside the probe (a bench "
                    "file states its own in [reference])")
+    p.add_argument("--channel-lag", metavar="S", type=float, default=None,
+                   help="with --sim and a procedure with temperatures: the simulated probe's "
+                   "temperature channel lags its sensors by S seconds (default "
+                   f"{DEFAULT_CHANNEL_LAG_S:g}; 0 to {MAX_LAG_S:g})")
     p.add_argument("--events", metavar="FILE.jsonl",
                    help="append every event (progress, readings, faults) as JSON lines")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -98,6 +108,9 @@ def run(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> Any:
     """--sim as run_calibration takes it (with the soak time scale, for thermal runs)."""
     if not args.sim:
+        if args.channel_lag is not None:
+            raise UserError("--channel-lag: only with --sim (a real probe's channel lag is "
+                            "what it is; [model] lag estimates it)")
         for flag, given in (("--reference", args.reference),
                             ("--variation", args.variation != "none")):
             if given:
@@ -111,8 +124,11 @@ def _sim(args: argparse.Namespace) -> Any:
         raise UserError(f"--soak-time-scale: expected a number above 0 and at most "
                         f"{MAX_SOAK_TIME_SCALE:g}, got {args.soak_time_scale:g}")
     check_sim_field(args)
+    if args.channel_lag is not None and (problem := channel_lag_problem(args.channel_lag)):
+        raise UserError(f"--channel-lag: {problem}")
     return SimOptions(soak_time_scale=args.soak_time_scale, variation=args.variation,
-                      reference=args.reference)
+                      reference=args.reference,
+                      **({} if args.channel_lag is None else {"channel_lag_s": args.channel_lag}))
 
 
 def check_sim_field(args: argparse.Namespace) -> None:

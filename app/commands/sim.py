@@ -3,7 +3,8 @@
 Ctrl+C. The probe's readings come from `calibration.synthetic` with the truth given by
 `--unit-truth` (docs/calibration.md, "Simulated truth file"); it answers ID with the
 serial number given by `--serial`. With the chamber the probe reports the temperature its
-core reaches in the simulated chamber (and the truth is evaluated there). `--variation`
+core reaches in the simulated chamber (and the truth is evaluated there), through a channel
+that lags it by `--channel-lag` seconds (issue 13). `--variation`
 makes the field at the bench vary (a named preset); `--reference` starts a simulated
 reference magnetometer (a pty) that measures the same variation, north-east-down, its
 clock `--reference-clock-offset` seconds off the host's.
@@ -29,6 +30,7 @@ from app.errors import UserError
 from calibration.errors import CalibrationInputError
 from calibration.reference import FieldReference
 from calibration.synthetic import Drift, Noise, ProbeTruth, SyntheticProbe
+from calibration.thermal_lag import MAX_LAG_S
 from drivers.identifiers import check_identifier
 from drivers.profiles import (
     ChamberProfile,
@@ -47,7 +49,9 @@ from drivers.sim import (
 from drivers.sim.field_variation import VARIATION_PRESETS, FieldVariation
 from drivers.sim.refmag_sim import MAX_CLOCK_OFFSET_S
 from procedures.simbench import (
+    DEFAULT_CHANNEL_LAG_S,
     DEFAULT_REFERENCE_CLOCK_OFFSET_S,
+    channel_lag_problem,
     probe_source,
     variation_function,
 )
@@ -102,7 +106,24 @@ def register(subparsers: Any) -> None:
                    help="the reference's clock minus the host's, seconds (default "
                         f"{DEFAULT_REFERENCE_CLOCK_OFFSET_S:g}, at most "
                         f"{MAX_CLOCK_OFFSET_S:g} either way)")
+    p.add_argument("--channel-lag", metavar="S", type=float, default=None,
+                   help="the probe's temperature channel lags its sensors' temperature by S "
+                        "seconds (default: the truth file's channel_lag_s, else "
+                        f"{DEFAULT_CHANNEL_LAG_S:g} with --chamber and 0 without; at most "
+                        f"{MAX_LAG_S:g})")
     p.set_defaults(func=run)
+
+
+def channel_lag(args: argparse.Namespace, synthetic: SyntheticProbe, chamber: bool) -> float:
+    """The simulated channel lag (s): --channel-lag (checked: one UserError line), else the
+    truth file's `channel_lag_s`, else the default of a bench with or without a chamber."""
+    if args.channel_lag is not None:
+        if (problem := channel_lag_problem(args.channel_lag)) is not None:
+            raise UserError(f"--channel-lag: {problem}")
+        return float(args.channel_lag)
+    if args.unit_truth is not None:
+        return synthetic.channel_lag_s
+    return DEFAULT_CHANNEL_LAG_S if chamber else 0.0
 
 
 def check_serial(value: str) -> str:
@@ -222,8 +243,12 @@ def load_truth(path: Path, seed: int) -> SyntheticProbe:
     if not isinstance(alpha0, int | float) or isinstance(alpha0, bool) \
             or not math.isfinite(alpha0):
         raise UserError(f"{where}: alpha0_deg: expected a finite number, got {alpha0!r}")
+    lag = doc.get("channel_lag_s", 0.0)
+    if (problem := channel_lag_problem(lag)) is not None:
+        raise UserError(f"{where}: channel_lag_s: {problem}")
     return SyntheticProbe(truth, noise=noise, drift=drift, rng=np.random.default_rng(seed),
-                          reference=reference, alpha0_deg=float(alpha0))
+                          reference=reference, alpha0_deg=float(alpha0),
+                          channel_lag_s=float(lag))
 
 
 def _numbers(d: Any, where: str, name: str, keys: set[str], vector: bool) -> dict[str, Any]:
@@ -268,6 +293,7 @@ def run(args: argparse.Namespace) -> int:
     refcfg = reference_config(args, synthetic)
     port = check_port(tprof.port if args.port is None else args.port, "--port")
     cprof = chamber_profile(args)
+    synthetic.channel_lag_s = channel_lag(args, synthetic, cprof is not None)
     cport = 0
     if cprof is not None:
         cport = check_port(cprof.port if args.chamber_port is None else args.chamber_port,
