@@ -71,6 +71,18 @@ class ChannelLag:
             ) from None
 
 
+def _seconds(name: str, value: Any, positive: bool, unit: str = "s") -> float:
+    """A parameter of `fit_with_lag`: a finite number, > 0 (`positive`) or >= 0, else one
+    CalibrationInputError line naming it."""
+    ok = (not isinstance(value, bool) and isinstance(value, int | float)
+          and math.isfinite(value) and (value > 0 if positive else value >= 0))
+    if not ok:
+        want = "a finite number > 0" if positive else "a finite number >= 0"
+        raise CalibrationInputError(f"channel lag: {name}: expected {want} ({unit}), "
+                                    f"got {value!r}")
+    return float(value)
+
+
 def _times(t_s: ArrayLike, n: int) -> FloatArray:
     t = np.asarray(t_s, dtype=float).reshape(-1)
     if t.size != n or not np.all(np.isfinite(t)):
@@ -197,6 +209,11 @@ def fit_with_lag(
     in ``[0, max_lag_s]``. ``fitter`` is `calibration.fit.fit` (passed in: this module sits
     below it), called as ``fitter(readings, *args, plateaus=..., **kwargs)``; the result's
     temperature model records the `ChannelLag`."""
+    max_lag_s = _seconds("max_lag_s", max_lag_s, positive=True)
+    smooth_s = _seconds("smooth_s", smooth_s, positive=True)
+    bin_c = _seconds("bin_c", bin_c, positive=True, unit="deg C")
+    if tau_s is not None:
+        tau_s = _seconds("tau_s", tau_s, positive=False)
     if readings.temp_c is None:
         raise CalibrationInputError("channel lag: the readings have no temperature")
     t = _times(t_s, len(readings))

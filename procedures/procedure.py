@@ -13,7 +13,9 @@ A procedure is TOML (format 1):
     [[plateau]]   key, setpoint_c, role = "fit" | "verify", attitudes = "all" | a subset
                   name | [attitude or grid keys], [plateau.soak] overrides [soak]
     [model]       degrees = "auto" | "2,1,1" | "offset=2,sensitivity=1,misalignment=1",
-                  t_ref_c (the temperature model's reference temperature, deg C)
+                  t_ref_c (the temperature model's reference temperature, deg C),
+                  lag = "estimate" | "ignore" | seconds (the probe temperature channel's
+                  lag behind its sensors; default "estimate" with [ramp], else "ignore")
     [stop]        target_u_az_deg, target_u_zen_deg, target_u_tf_deg (any of them): stop
                   acquiring once the predicted U (k=2) at the held-out attitudes meets each
                   target and the held-out attitudes pass (procedures.adaptive)
@@ -51,6 +53,7 @@ from calibration.errors import CalibrationInputError
 from calibration.kinematics import dcm
 from calibration.limits import GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
 from calibration.thermal import T_REF_C, find_plateaus, parse_degrees, unsupported_terms
+from calibration.thermal_lag import MAX_LAG_S
 from drivers.identifiers import identifier_problem
 from procedures.errors import ProceduresInputError
 from procedures.files import KeyPath, TomlDoc, dotted, line_of
@@ -486,7 +489,7 @@ def _model(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Platea
     """[model], refused when the fit plateaus cannot support its degrees (the fitter's own
     rule: degree d needs d + 1 plateaus, temperatures closer than its gap being one)."""
     path: KeyPath = ("model",)
-    doc.known(path, {"degrees", "t_ref_c"})
+    doc.known(path, {"degrees", "t_ref_c", "lag"})
     text = doc.string((*path, "degrees"), "auto")
     try:
         degrees = parse_degrees(text)
@@ -504,7 +507,31 @@ def _model(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Platea
                   f"distinct temperatures; this procedure fits at {n} "
                   f"({temps.describe() if plateaus else 'room temperature, no [[plateau]]'}): "
                   f"add fit plateaus or lower the degree to {max(n - 1, 0)}")
-    return ModelSpec(text.strip(), t_ref)
+    return ModelSpec(text.strip(), t_ref, _lag(doc, plateaus))
+
+
+#: [model] lag's words: estimate the channel lag (ModelSpec.lag_s None), or ignore it (0)
+LAG_ESTIMATE, LAG_IGNORE = "estimate", "ignore"
+
+
+def _lag(doc: TomlDoc, plateaus: tuple[Plateau, ...]) -> float | None:
+    """[model] lag: "estimate" (None, the default with [ramp]: readings taken while the
+    temperature moves need the channel's lag), "ignore" (0, the default otherwise: soaked
+    plateaus do not see it) or seconds (0..calibration.thermal_lag.MAX_LAG_S)."""
+    path: KeyPath = ("model", "lag")
+    ramps = doc.has(("ramp",))
+    if not doc.has(path):
+        return None if ramps else 0.0
+    doc.check(path, ramps or bool(plateaus), "a channel lag needs readings at temperatures "
+              "([[plateau]] or [ramp]); this procedure runs at room temperature")
+    v = doc.node(path)
+    if isinstance(v, str):
+        word = v.strip().lower()
+        doc.check(path, word in (LAG_ESTIMATE, LAG_IGNORE),
+                  f'expected "{LAG_ESTIMATE}", "{LAG_IGNORE}" or a lag in seconds, got {v!r}')
+        return None if word == LAG_ESTIMATE else 0.0
+    return doc.number(path, min=0, max=MAX_LAG_S,
+                      what=f'"{LAG_ESTIMATE}", "{LAG_IGNORE}" or a lag in seconds')
 
 
 def parse_procedure(text: str, source: str | Path) -> Procedure:
