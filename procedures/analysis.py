@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -32,7 +33,7 @@ from procedures import field_choice
 from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
 from procedures.fit_summary import Check, FieldUsed, FitSummary, PlateauVerdict
-from procedures.procedure import ModelSpec, parse_procedure
+from procedures.procedure import LAG_ESTIMATE, ModelSpec, parse_procedure
 from procedures.reference_align import ReferenceAlignment, align
 from procedures.reference_setup import ReferenceSetup
 from procedures.store import Store
@@ -266,9 +267,14 @@ def prepare_fit(
     ref = reference_of(bench)
     tol = bench.tolerance_for(info.probe_model)
     plateau_rows = store.plateaus(session_id)
-    model = model_of(info.procedure_text, session_id) if plateau_rows else None
+    proc = (parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
+            if plateau_rows or _may_ramp(info.procedure_text) else None)
     acquisition = store.acquisition(session_id)
     fit_r, fit_p = _readings_of(acquisition, "fit")
+    ramps = fit_while_ramping(proc, fit_p, bool(plateau_rows))
+    model = proc.model if proc is not None and (plateau_rows or ramps) else None
+    # the channel lag is fitted when the readings ramp or the procedure asks for it
+    lag_fit = model is not None and (ramps or model.lag_s != 0)
     ver_r, ver_p = _readings_of(acquisition, "verify")
     if store.next_plan_index(session_id) is not None:
         raise ProceduresInputError(
@@ -280,8 +286,12 @@ def prepare_fit(
                                "reference": ref.to_dict()}
     if model is not None:
         options.update({"degrees": model.degrees, "t_ref_c": model.t_ref_c})
+    if lag_fit:
+        assert model is not None
+        options["channel_lag"] = LAG_ESTIMATE if model.lag_s is None else model.lag_s
     field_used: FieldUsed | None = None
     aligned = None
+    fit_r_sensors = fit_r
     if fit_r is not None:
         record = reference_record(store, session_id)
         choice, block_s = field_choice.check_choice(
@@ -298,10 +308,14 @@ def prepare_fit(
         fp = field_choice.plan(choice, block_s, _times_of(acquisition, "fit"),
                                fit_p, None if aligned is None else aligned.part("fit"))
         spec = model or ModelSpec()
-        result = field_choice.fit_planned(
-            fp, fit_r, ref, free=options["free"], robust=robust,
-            source=f"session {session_id}",
+        fit_options: dict[str, Any] = dict(
+            free=options["free"], robust=robust, source=f"session {session_id}",
             degrees=None if model is None else spec.degrees, t_ref_c=spec.t_ref_c)
+        if lag_fit:
+            result, fit_r_sensors = fit_lagged(fp, fit_r, _times_of(acquisition, "fit"), ref,
+                                               spec.lag_s, fit_options)
+        else:
+            result = field_choice.fit_planned(fp, fit_r, ref, **fit_options)
         result_json = result.to_json()
         fm = result.field_model
         field_used = FieldUsed(
@@ -318,7 +332,8 @@ def prepare_fit(
     verification = None
     in_sample = ver_r is None
     if ver_r is None:
-        ver_r, ver_p = fit_r, fit_p
+        # in-sample: corrected at the sensors' temperature when the fit modelled the lag
+        ver_r, ver_p = (fit_r_sensors if lag_fit else fit_r), fit_p
     ver_r = in_site_field(ver_r, "fit" if in_sample else "verify", aligned, result)
     verification = verify(ver_r, result, ref, plateau=ver_p if plateau_rows else None)
     dec = decide(verification, ver_r, bench, info.probe_model)
@@ -347,11 +362,70 @@ def prepare_fit(
         "raw_sha256": store.raw_digest(session_id),
         "plateaus": [p.to_dict() for p in plateau_verdicts(
             plateau_rows, verification, ver_r, fit_r, fit_p, bench, info.probe_model, tol)],
-        **({"temperature_model": temperature_summary(result)} if plateau_rows else {}),
+        **({"temperature_model": temperature_summary(result)} if model is not None else {}),
     })
     summary = replace(FitSummary.from_dict(stored), field_used=field_used)
     ver_json = json.dumps(_clean(verification.to_dict()))
     return PendingFit(session_id, options, result_json, ver_json, passed, summary)
+
+
+def fit_while_ramping(proc: Any, fit_p: Any, thermal: bool) -> bool:
+    """Whether a session's fit readings were taken while the temperature moved: its
+    procedure has [ramp], or it is thermal and fit readings belong to no plateau (the
+    engine stores a ramp's visits so)."""
+    if proc is not None and proc.ramp is not None:
+        return True
+    return thermal and fit_p is not None and bool(np.any(fit_p < 0))
+
+
+def _may_ramp(procedure_text: str) -> bool:
+    """Whether a procedure text may have a [ramp] table (parsed only then: an old room-
+    temperature session's text is not parsed again to be refitted)."""
+    return re.search(r"^\s*\[\s*ramp\s*\]", procedure_text, re.MULTILINE) is not None
+
+
+def time_order(fp: field_choice.FieldPlan, readings: Any, host_time: np.ndarray
+               ) -> tuple[np.ndarray, field_choice.FieldPlan, Any, np.ndarray]:
+    """(the permutation into time order, the plan, readings and times in that order)."""
+    order = np.argsort(host_time, kind="stable")
+    plan = replace(
+        fp, variation_nt=None if fp.variation_nt is None else fp.variation_nt[order],
+        blocks=None if fp.blocks is None else fp.blocks[order])
+    return order, plan, readings.subset(order), host_time[order]
+
+
+def fit_lagged(fp: field_choice.FieldPlan, readings: Any, host_time: np.ndarray,
+               reference: Any, lag_s: float | None, options: dict[str, Any]
+               ) -> tuple[Any, Any]:
+    """The fit of readings taken while the temperature moves: calibration.thermal_lag.
+    fit_with_lag over them in time order (their host times), the channel lag `lag_s` given
+    or (None) estimated, each reading at its sensors' temperature. Returns the result
+    (its temperature model records the ChannelLag) and the readings, in their given order,
+    with the sensors' temperature the fit used."""
+    from calibration.thermal_lag import fit_with_lag
+
+    _, plan, r, t = time_order(fp, readings, host_time)
+
+    def fitter(rr: Any, *, plateaus: Any, **kw: Any) -> Any:
+        return field_choice.fit_planned(plan, rr, reference, plateaus=plateaus, **kw)
+
+    result, _ = fit_with_lag(r, t, fitter, tau_s=lag_s, **options)
+    tm = result.temperature
+    lag = None if tm is None else tm.channel_lag
+    return result, readings if lag is None else at_sensor_temperature(readings, host_time, lag)
+
+
+def at_sensor_temperature(readings: Any, host_time: np.ndarray, lag: Any) -> Any:
+    """`readings` (in any order, taken at `host_time`) with each one's temperature the
+    sensors' that a fit with channel lag `lag` (calibration.thermal_lag.ChannelLag) used:
+    the fit's residuals and an in-sample verification are stated at it."""
+    from calibration.thermal_lag import sensor_temperature
+
+    order = np.argsort(host_time, kind="stable")
+    sensors = np.empty(len(readings))
+    sensors[order] = sensor_temperature(host_time[order], readings.temp_c[order], lag.tau_s,
+                                        lag.smooth_s)
+    return replace(readings, temp_c=sensors)
 
 
 def model_of(procedure_text: str, session_id: int) -> ModelSpec:
@@ -362,12 +436,23 @@ def model_of(procedure_text: str, session_id: int) -> ModelSpec:
 def temperature_summary(result: Any) -> dict[str, Any] | None:
     """What a thermal fit's summary says of its temperature model: T_ref, validity range,
     how the degrees were chosen and the degrees per triad (the coefficients and their
-    uncertainty are in the result JSON)."""
+    uncertainty are in the result JSON), and the channel lag when one was fitted."""
     tm = result.temperature
     if tm is None:
         return None
-    return {"t_ref_c": tm.t_ref_c, "valid_c": list(tm.valid_c), "choice": tm.choice,
-            "degrees": {name: t.degrees.to_dict() for name, t in tm.triads.items()}}
+    out = {"t_ref_c": tm.t_ref_c, "valid_c": list(tm.valid_c), "choice": tm.choice,
+           "degrees": {name: t.degrees.to_dict() for name, t in tm.triads.items()}}
+    if tm.channel_lag is not None:
+        out["channel_lag"] = lag_summary(tm.channel_lag)
+    return out
+
+
+def lag_summary(lag: Any) -> dict[str, Any]:
+    """A fitted ChannelLag as the summary states it: tau (s), its U (k=2; 0 when given, not
+    estimated; None when the readings could not tell it) and whether it was estimated."""
+    return {"tau_s": lag.tau_s, "estimated": lag.u1_s > 0,
+            "U_k2_s": 2.0 * lag.u1_s if math.isfinite(lag.u1_s) else None,
+            "smooth_s": lag.smooth_s}
 
 
 def plateau_verdicts(plateaus: Any, verification: Any, ver_r: Any, fit_r: Any, fit_p: Any,

@@ -21,7 +21,9 @@ from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
 from procedures.analysis import (
     SessionAlignment,
+    at_sensor_temperature,
     in_site_field,
+    reading_times,
     readings_for,
     reference_of,
     session_alignment,
@@ -176,6 +178,11 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     verify_readings = readings_for(store, sid, "verify")
     temps = [float(t) for r in (fit_readings, verify_readings) if r is not None
              for t in (r.temp_c if r.temp_c is not None else [])]
+    lag = None if result.temperature is None else result.temperature.channel_lag
+    if lag is not None:  # residuals at the sensors' temperature the fit used (issue 13);
+        # the conditions above state the probe's own readings
+        fit_readings = at_sensor_temperature(fit_readings, reading_times(store, sid, "fit"),
+                                             lag)
     # Recomputed from the stored readings (deterministic, so it equals what the fit step
     # stored); held-out attitudes when the procedure has them, else the fit attitudes.
     verified_on = "held-out verification attitudes" if verify_readings is not None else (

@@ -253,7 +253,20 @@ class FitSummary:
                        f"dip {_num(self.dip_deg, 3)} deg")
         if self.field_used is not None and self.field_used.choice != "fixed":
             out.append(self.field_used.line())
+        lag = (self.extra.get("temperature_model") or {}).get("channel_lag")
+        if lag:
+            out.append(lag_line(lag))
         return out + [p.line() for p in self.plateaus]
+
+
+def lag_line(lag: Mapping[str, Any]) -> str:
+    """The channel lag a thermal fit used (procedures.analysis.lag_summary) in words."""
+    tau = _num(lag.get("tau_s"), 1)
+    if not lag.get("estimated"):
+        return f"temperature channel lag: {tau} s (given, not estimated)"
+    u = lag.get("U_k2_s")
+    return (f"temperature channel lag: {tau} s, U (k=2) "
+            f"{'not determined' if u is None else _num(u, 1) + ' s'} (estimated)")
 
 
 def verdict_word(passed: bool | None) -> str:

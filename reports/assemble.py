@@ -18,6 +18,7 @@ from calibration.verify import Verification
 from reports.content import (
     AttitudeCheck,
     AttitudeResidual,
+    ChannelLagInput,
     Coefficient,
     FitInput,
     ParametersAt,
@@ -216,6 +217,9 @@ def thermal_input(result: CalibrationResult,
             points.append((dec.mean_temp_c, dec.role))
     points.sort()
     at = [ParametersAt(t, role, bool(tm.in_range(t)), _at(result, t)) for t, role in points]
+    lag = tm.channel_lag
     return ThermalInput(t_ref_c=tm.t_ref_c, valid_c=(lo, hi), choice=tm.choice,
                         triads=triads, plateaus=plateaus, parameters_at=at,
-                        decisions=list(decisions))
+                        decisions=list(decisions),
+                        channel_lag=None if lag is None else ChannelLagInput(
+                            lag.tau_s, 2.0 * lag.u1_s, lag.u1_s > 0, lag.smooth_s))

@@ -183,6 +183,17 @@ class PlateauDecision:
 
 
 @dataclass(frozen=True)
+class ChannelLagInput:
+    """The channel lag a thermal fit used: ``tau_s``, its ``u_k2_s`` (k=2; 0 when given,
+    inf when the readings could not tell it), whether ``estimated``, the slope width."""
+
+    tau_s: float
+    u_k2_s: float
+    estimated: bool
+    smooth_s: float
+
+
+@dataclass(frozen=True)
 class ThermalInput:
     """A certificate's temperature model (absent for a room-temperature calibration)."""
 
@@ -193,6 +204,9 @@ class ThermalInput:
     plateaus: Sequence[PlateauDiagnostic]
     parameters_at: Sequence[ParametersAt]
     decisions: Sequence[PlateauDecision]
+    #: the probe temperature channel's lag behind its sensors the fit used (issue 13);
+    #: None when the fit did not model it
+    channel_lag: ChannelLagInput | None = None
 
 
 @dataclass(frozen=True)
@@ -679,7 +693,18 @@ def _temperature(th: ThermalInput) -> dict[str, Any]:
             for d in th.decisions
         ],
         "decision_rule": PLATEAU_RULE,
+        **({"channel_lag": _channel_lag(th.channel_lag)} if th.channel_lag else {}),
     }
+
+
+def _channel_lag(lag: ChannelLagInput) -> dict[str, Any]:
+    """The channel lag as a certificate states it: 0.1 s, U (k=2) to two significant
+    digits (None: the readings could not tell it), whether estimated or given."""
+    u = lag.u_k2_s
+    return {"tau_s": round(lag.tau_s, 1),
+            "u_k2_s": (numbers.significant(u, numbers.UNCERTAINTY_DIGITS) if u > 0 else 0.0)
+            if math.isfinite(u) else None,
+            "estimated": bool(lag.estimated), "smooth_s": round(lag.smooth_s, 1)}
 
 
 def _fit(f: FitInput) -> dict[str, Any]:

@@ -397,6 +397,11 @@
     ([Model], [every element of K and o in raw = K v + o is a polynomial in ΔT, fitted jointly over all readings of all plateaus; the tool applies v = K(T)#super[−1] (raw − o(T))]),
     ([Degrees], [#TM.triads.pairs().map(((k, t)) => [#tri-name(k): offset #t.degrees.offset, sensitivity #t.degrees.sensitivity, misalignment #t.degrees.misalignment]).join([; ])]),
     ([How chosen], [#TM.degree_choice.text]),
+    ..if TM.at("channel_lag", default: none) != none {
+      let L = TM.channel_lag
+      let u = if not L.estimated [given, not estimated] else if L.u_k2_s == none [estimated; U not determined by the readings] else [estimated; U = #L.u_k2_s s (k=2)]
+      (([Temperature channel lag], [τ = #L.tau_s s (#u): each reading's temperature is taken as the probe's reading + τ · its rate of change (slope over #L.smooth_s s), the sensors' temperature while the chamber ramps]),)
+    } else { () },
   )
   [= Coefficients of the temperature model (U is the expanded uncertainty, k=2)]
   {
