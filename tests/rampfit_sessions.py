@@ -168,3 +168,55 @@ def record_ramp_session(db: Path, *, lag: str, channel_lag_s: float = 150.0, see
         store.add_event(sid, "stop", {"status": "complete"})
     return RampSession(sid, truth, channel_lag_s, int(t_fit.size),
                        (float(temp.min()), float(temp.max())))
+
+
+PLATEAUS_C = (25.0, 70.0, 120.0)
+
+
+def record_plateau_session(db: Path, *, seed: int = 7, serial: str = "SN-PLAT-1",
+                           lag: str = "") -> int:
+    """A plateau-and-soak session of the same probe model (its channel lags too, but every
+    reading is soaked): standard-36 x 3 readings at PLATEAUS_C, 12 held out at 85 deg C."""
+    bench = sim_bench(thermal=True)
+    ref = FieldReference(bench.field.total_nt, bench.field.dip_deg, bench.field.gravity_ms2)
+    probe = SyntheticProbe(random_thermal_truth(np.random.default_rng(seed)),
+                           Noise(mag_nt=10.0, acc_ms2=0.002, temp_c=0.05),
+                           rng=np.random.default_rng(seed + 1), reference=ref,
+                           alpha0_deg=ALPHA0_DEG, channel_lag_s=150.0)
+    plan: list[tuple[str, str, float, float, float]] = []
+    plan_plateaus: list[int | None] = []
+    temps: list[float] = []
+    for q, t in enumerate(PLATEAUS_C):
+        for i, row in enumerate(standard_36()):
+            plan.append((f"T{t:g}-{i:02d}", "fit", *map(float, row)))
+            plan_plateaus.append(q)
+            temps.append(t)
+    for i, row in enumerate(heldout_36()[:12]):
+        plan.append((f"V-{i:02d}", "verify", *map(float, row)))
+        plan_plateaus.append(len(PLATEAUS_C))
+        temps.append(HELD_C[0])
+    plateaus = [PlateauRow(q, f"p{t:g}", "fit", t, SOAK) for q, t in enumerate(PLATEAUS_C)]
+    plateaus.append(PlateauRow(len(PLATEAUS_C), f"v{HELD_C[0]:g}", "verify", HELD_C[0], SOAK))
+    with SessionStore(db) as store:
+        sid = store.create_session(
+            operator="A. Operator", unit_serial=serial, probe_model="MB-SIM-1",
+            probe_serial=serial, probe_firmware="2.4.1", bench_id=bench.id,
+            bench=bench.to_dict(), procedure_name="plateau-test",
+            procedure_text=procedure_text(lag), plan=plan, simulated=True,
+            sim={"seed": seed}, software_version="0.1.0", plateaus=plateaus,
+            plan_plateaus=plan_plateaus)
+        store.add_event(sid, "start", {})
+        clock, seq = 1.8e9, 0
+        for idx, ((_k, _r, a, th, p), temp_c) in enumerate(zip(plan, temps, strict=True)):
+            att_id = store.start_attempt(sid, idx)
+            m, g, c = probe.sample_many([a] * 3, [th] * 3, [p] * 3, temp_c=[temp_c] * 3)
+            rows = []
+            for k in range(3):
+                rows.append(("acquire", ReadingRow(
+                    clock, seq, seq, (float(m[k][0]), float(m[k][1]), float(m[k][2])),
+                    (float(g[k][0]), float(g[k][1]), float(g[k][2])), float(c[k]))))
+                clock, seq = clock + 0.1, seq + 1
+            ids = store.add_readings(att_id, rows)
+            store.finish_attempt(att_id, (a, th, p), {"stable": True}, ids[0], ids[-1])
+        store.add_event(sid, "stop", {"status": "complete"})
+    return sid
