@@ -31,7 +31,8 @@ def _with_model(text: str, body: str) -> tuple[str, int]:
 
 
 def test_without_model_the_degrees_are_automatic_at_25_deg_c():
-    assert parse_procedure(THERMAL_3, "t.toml").model == ModelSpec("auto", 25.0)
+    # and a plateau procedure ignores the channel lag (lag_s 0: soaked, it does not see it)
+    assert parse_procedure(THERMAL_3, "t.toml").model == ModelSpec("auto", 25.0, 0.0)
 
 
 @pytest.mark.parametrize("text, want", [
@@ -43,7 +44,7 @@ def test_without_model_the_degrees_are_automatic_at_25_deg_c():
 def test_degrees_three_fit_plateaus_support(text, want):
     full, _ = _with_model(THERMAL_3, text + "t_ref_c = 30\n")
     m = parse_procedure(full, "t.toml").model
-    assert m == ModelSpec(want, 30.0)
+    assert m == ModelSpec(want, 30.0, 0.0)
 
 
 @pytest.mark.parametrize("body, says", [

@@ -152,6 +152,9 @@ def test_the_running_probe_reports_a_channel_that_trails_its_core_while_ramping(
                 close()
     assert world.now() >= 2 * 3600.0, "the simulated world did not get there"
     trail_a, want_a = np.array(trail), np.array(want)
+    print(f"ramping: channel trails the core by {trail_a.mean():.2f} deg C, tau x slope "
+          f"{want_a.mean():.2f} deg C; soaked: channel - core "
+          f"{max(abs(s.temp_c - now) for s, now, _ in soaked):.3f} deg C at most")
     # the core ramps (at least 1 deg C/min here), the channel trails it by tau x slope
     assert want_a.min() > tau * 1.0 / 60.0, want_a
     np.testing.assert_allclose(trail_a, want_a, rtol=0.1, atol=0.05)

@@ -55,7 +55,10 @@ def test_probe_source_evaluates_the_truth_at_the_probe_temperature():
 def test_the_running_simulated_probe_follows_the_chamber(tmp_path):
     serial = "SN-FOLLOW"
     bench = sim_bench(thermal=True)
-    opt = simbench.SimOptions(mag_noise_nt=0.0, acc_noise_ms2=0.0, chamber=True)
+    # no channel lag: the frame is compared with the truth at the temperature it reports
+    # (tests/test_rampfit_sim.py checks the lag)
+    opt = simbench.SimOptions(mag_noise_nt=0.0, acc_noise_ms2=0.0, chamber=True,
+                              channel_lag_s=0.0)
     sim = simbench.start(serial, bench, opt, seed=2)
     probe = Probe(sim.probe_profile).open()
     chamber = open_chamber(sim.chamber_profile)
