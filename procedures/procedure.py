@@ -17,6 +17,8 @@ A procedure is TOML (format 1):
     [stop]        target_u_az_deg, target_u_zen_deg, target_u_tf_deg (any of them): stop
                   acquiring once the predicted U (k=2) at the held-out attitudes meets each
                   target and the held-out attitudes pass (procedures.adaptive)
+    [ramp]        from_c, to_c, rate_c_per_min, hold_min, down_to_c, attitudes, readings:
+                  acquire while the chamber ramps (RampSpec; docs/procedures.md "Ramps")
 
 `reversal` lists the partners added to each attitude: "azimuth" (alpha + 180) and
 "zenith" (180 - theta, phi + 180); both together give the four-attitude reversal set
@@ -34,6 +36,12 @@ its attitudes are verify attitudes.
 automatically, T_ref 25 deg C). A degree d needs fitted readings at d + 1 distinct
 temperatures: a procedure whose fit plateaus cannot support its degrees is refused here,
 before anything moves.
+
+With `[ramp]` the run first soaks at `from_c`, then tours the ramp's attitudes while the
+chamber ramps (`RampSpec`); the ramp is the first of `Procedure.plateaus` (key `RAMP_KEY`,
+role fit, setpoint `from_c`, `Plateau.ramp` set), so its plan entries are
+`ramp.<attitude>` and the [[plateau]]s (typically held-out ones) run after it, in the
+order written.
 """
 
 from __future__ import annotations
@@ -50,7 +58,14 @@ import numpy as np
 from calibration.errors import CalibrationInputError
 from calibration.kinematics import dcm
 from calibration.limits import GRAVITY_MS2, TEMPERATURE_C, TOTAL_FIELD_NT
-from calibration.thermal import T_REF_C, find_plateaus, parse_degrees, unsupported_terms
+from calibration.thermal import (
+    PLATEAU_GAP_C,
+    T_REF_C,
+    find_plateaus,
+    parse_degrees,
+    unsupported_terms,
+)
+from calibration.thermal_lag import BIN_C
 from drivers.identifiers import identifier_problem
 from procedures.errors import ProceduresInputError
 from procedures.files import KeyPath, TomlDoc, dotted, line_of
@@ -84,6 +99,13 @@ SAME_PLATEAU_C = 0.5
 #: Loosest target uncertainty [stop] accepts, deg: beyond it any fit meets it (a typing
 #: mistake, e.g. a target in arc minutes); the tightest is any positive number.
 MAX_TARGET_U_DEG = 10.0
+#: The key of a ramp's plateau (its soak at from_c) and the prefix of its plan entries.
+RAMP_KEY = "ramp"
+#: Steepest ramp a procedure may ask for, deg C per minute (the reference chamber
+#: profiles' max_ramp_c_min; a probe's core could not follow a faster one anyway).
+MAX_RAMP_C_PER_MIN = 10.0
+#: Longest hold at the top of a ramp, minutes (a soak's bound, MAX_SOAK_S).
+MAX_HOLD_MIN = MAX_SOAK_S / 60.0
 
 
 @dataclass(frozen=True)
@@ -150,6 +172,8 @@ class Plateau:
     role: str
     attitudes: tuple[str, ...]
     soak: SoakRule
+    #: set on a ramp's plateau (key RAMP_KEY): soaked at from_c, then toured while ramping
+    ramp: RampSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -181,6 +205,36 @@ class RampSpec:
     down_to_c: float | None
     attitudes: tuple[str, ...]
     readings: int
+
+    def temperatures(self) -> tuple[float, ...]:
+        """The setpoints the chamber is sent: from_c, to_c and down_to_c if given."""
+        return (self.from_c, self.to_c) + (() if self.down_to_c is None else
+                                           (self.down_to_c,))
+
+    @property
+    def end_c(self) -> float:
+        """Where the chamber is when the ramp is over."""
+        return self.to_c if self.down_to_c is None else self.down_to_c
+
+    def schedule_s(self) -> float:
+        """Seconds of the chamber's schedule after the soak at from_c: up, hold, down."""
+        down = 0.0 if self.down_to_c is None else abs(self.to_c - self.down_to_c)
+        return ((abs(self.to_c - self.from_c) + down) / self.rate_c_per_min
+                + self.hold_min) * 60.0
+
+    def span_groups(self) -> int:
+        """How many temperature groups of the fit's degree checks the ramp's span makes
+        (calibration.thermal_lag.BIN_C wide, as temperature_groups cuts a ramp)."""
+        t = self.temperatures()
+        return max(1, math.ceil((max(t) - min(t)) / BIN_C - 1e-9))
+
+    def describe(self) -> str:
+        """One line: `ramp 25 -> 150 deg C at 2 deg C/min, hold 15 min, down to 60 deg C,
+        12 attitudes x 10 readings per visit`."""
+        down = "" if self.down_to_c is None else f", down to {self.down_to_c:g} deg C"
+        return (f"ramp {self.from_c:g} -> {self.to_c:g} deg C at {self.rate_c_per_min:g} "
+                f"deg C/min, hold {self.hold_min:g} min{down}, {len(self.attitudes)} "
+                f"attitudes x {self.readings} readings per visit")
 
 
 @dataclass(frozen=True)
@@ -342,7 +396,7 @@ def _check_duplicates(doc: TomlDoc, attitudes: list[tuple[Attitude, KeyPath]]) -
 
 _DEG = "an angle in degrees"
 _TOP = {"procedure", "settle", "acquisition", "ordering", "attitudes", "grids", "subsets",
-        "soak", "plateau", "model", "stop"}
+        "soak", "plateau", "model", "stop", "ramp"}
 _STOP_KEYS = ("target_u_az_deg", "target_u_zen_deg", "target_u_tf_deg")
 
 
@@ -360,6 +414,8 @@ def _stop(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau
               if doc.has(("stop", k)) else None for k in _STOP_KEYS]
     doc.check(("stop",), any(v is not None for v in values),
               f"expected a target: any of {', '.join(_STOP_KEYS)}")
+    doc.check(("stop",), not doc.has(("ramp",)), "a stop rule works at room temperature "
+              "only; remove [stop] or [ramp]")
     doc.check(("stop",), any(a.role == "verify" for a in attitudes),
               'a stop rule needs held-out attitudes (role = "verify") to predict U at '
               "and to check before it stops")
@@ -406,9 +462,29 @@ def _selection(doc: TomlDoc, path: KeyPath, groups: dict[str, list[str]],
     return out
 
 
-def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str]
-              ) -> tuple[Plateau, ...]:
-    """The [[plateau]] tables, with [soak] as every plateau's default rule."""
+def _attitude_keys(doc: TomlDoc, sel: KeyPath, groups: dict[str, list[str]],
+                   subsets: dict[str, list[str]], order: list[str]) -> list[str]:
+    """The attitude keys `sel` chooses ("all" when absent, a subset name or a list of
+    attitude or grid keys), in procedure order, each once."""
+    if not doc.has(sel) or doc.node(sel) == "all":
+        keys = list(order)
+    elif isinstance(doc.node(sel), str):
+        name = doc.node(sel)
+        if name not in subsets:
+            raise doc.error(sel, f"{name!r} is not \"all\" or a subset name (subsets: "
+                            f"{', '.join(sorted(subsets)) or 'none'})")
+        keys = subsets[name]
+    else:
+        keys = _selection(doc, sel, groups, subsets,
+                          "\"all\", a subset name or a list of attitude or grid keys")
+    chosen = set(keys)
+    return [k for k in order if k in chosen]
+
+
+def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str],
+              roles: dict[str, str] | None = None) -> tuple[Plateau, ...]:
+    """The [[plateau]] tables, with [soak] as every plateau's default rule; with [ramp]
+    (`roles`: each attitude's role) the ramp's plateau first."""
     subsets: dict[str, list[str]] = {}
     doc.table(("subsets",), required=False)
     for name in doc.table(("subsets",), required=False):
@@ -417,18 +493,20 @@ def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str]
                   f"subset name {name!r} is not an identifier ({problem})")
         subsets[name] = _selection(doc, ("subsets", name), groups, subsets,
                                    "a list of attitude or grid keys")
+    default = _soak_rule(doc, ("soak",), SoakRule()) if doc.has(("soak",)) else SoakRule()
+    ramp = _ramp(doc, groups, subsets, order, roles or {}, default)
     if not doc.has(("plateau",)):
-        doc.check(("soak",), not doc.has(("soak",)), "a soak rule without [[plateau]]; "
-                  "add plateaus or remove [soak]")
-        doc.check(("subsets",), not subsets, "subsets are chosen by [[plateau]] attitudes; "
-                  "add plateaus or remove [subsets]")
-        return ()
+        doc.check(("soak",), ramp is not None or not doc.has(("soak",)),
+                  "a soak rule without [[plateau]] or [ramp]; add plateaus or remove [soak]")
+        doc.check(("subsets",), ramp is not None or not subsets,
+                  "subsets are chosen by [[plateau]] or [ramp] attitudes; add plateaus or "
+                  "remove [subsets]")
+        return () if ramp is None else (ramp,)
     listed = doc.node(("plateau",))
     if not isinstance(listed, list):
         raise doc.error(("plateau",), "expected an array of tables [[plateau]]")
     doc.check(("plateau", min(len(listed) - 1, MAX_PLATEAUS)), 0 < len(listed) <= MAX_PLATEAUS,
               f"{len(listed)} plateaus; a procedure holds 1 to {MAX_PLATEAUS}")
-    default = _soak_rule(doc, ("soak",), SoakRule()) if doc.has(("soak",)) else SoakRule()
     out: list[Plateau] = []
     where: dict[str, KeyPath] = {}
     for i in range(len(listed)):
@@ -438,6 +516,8 @@ def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str]
         sp = doc.quantity((*p, "setpoint_c"), TEMPERATURE_C)
         key = doc.identifier((*p, "key"), f"T{i + 1}")
         role = doc.string((*p, "role"), "fit", choices=ROLES)
+        doc.check((*p, "key"), ramp is None or key != RAMP_KEY,
+                  f"plateau key {RAMP_KEY!r} is the [ramp]'s; choose another key")
         if key in where:
             raise doc.error((*p, "key"), f"plateau key {key!r} is used twice (first at "
                             f"line {line_of(doc.text, where[key])})")
@@ -445,40 +525,88 @@ def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str]
             doc.check((*p, "setpoint_c"), abs(q.setpoint_c - sp) >= SAME_PLATEAU_C,
                       f"{sp:g} deg C is plateau {q.key!r}'s setpoint ({q.setpoint_c:g} deg "
                       f"C, line {line_of(doc.text, where[q.key])}); each plateau once")
-        sel = (*p, "attitudes")
-        if not doc.has(sel) or doc.node(sel) == "all":
-            keys = list(order)
-        elif isinstance(doc.node(sel), str):
-            name = doc.node(sel)
-            if name not in subsets:
-                raise doc.error(sel, f"{name!r} is not \"all\" or a subset name (subsets: "
-                                f"{', '.join(sorted(subsets)) or 'none'})")
-            keys = subsets[name]
-        else:
-            keys = _selection(doc, sel, groups, subsets,
-                              "\"all\", a subset name or a list of attitude or grid keys")
-        chosen = set(keys)
-        keys = [k for k in order if k in chosen]  # procedure order, each once
+        keys = _attitude_keys(doc, (*p, "attitudes"), groups, subsets, order)
         soak = _soak_rule(doc, (*p, "soak"), default) if doc.has((*p, "soak")) else default
         out.append(Plateau(key, sp, role, tuple(keys), soak))
         where[key] = p
-    doc.check(("plateau", 0), any(q.role == "fit" for q in out),
+    doc.check(("plateau", 0), ramp is not None or any(q.role == "fit" for q in out),
               "every plateau is held out (role = \"verify\"); at least one must be fitted")
+    if ramp is not None:
+        out.insert(0, ramp)
     n = sum(len(q.attitudes) for q in out)
-    doc.check(("plateau", len(out) - 1), n <= MAX_ATTITUDES,
+    doc.check(("plateau", len(listed) - 1), n <= MAX_ATTITUDES,
               f"{n} attitudes over {len(out)} plateaus; a plan holds at most {MAX_ATTITUDES}")
     return tuple(out)
+
+
+_RAMP_KEYS = {"from_c", "to_c", "rate_c_per_min", "hold_min", "down_to_c", "attitudes",
+              "readings"}
+
+
+def _ramp(doc: TomlDoc, groups: dict[str, list[str]], subsets: dict[str, list[str]],
+          order: list[str], roles: dict[str, str], soak: SoakRule) -> Plateau | None:
+    """[ramp] as the plateau of its soak at from_c (None without one)."""
+    path: KeyPath = ("ramp",)
+    if not doc.has(path):
+        return None
+    doc.table(path)
+    doc.known(path, _RAMP_KEYS)
+    from_c = doc.quantity((*path, "from_c"), TEMPERATURE_C)
+    to_c = doc.quantity((*path, "to_c"), TEMPERATURE_C)
+    doc.check((*path, "to_c"), abs(to_c - from_c) >= SAME_PLATEAU_C,
+              f"{to_c:g} deg C is from_c ({from_c:g} deg C): a ramp must change the "
+              f"temperature (at least {SAME_PLATEAU_C:g} deg C)")
+    rate = doc.number((*path, "rate_c_per_min"), positive=True, min=0, max=MAX_RAMP_C_PER_MIN,
+                      what="a ramp in deg C per minute")
+    hold = doc.number((*path, "hold_min"), 0.0, min=0, max=MAX_HOLD_MIN,
+                      what="a hold in minutes")
+    down: float | None = None
+    if doc.has((*path, "down_to_c")):
+        down = doc.quantity((*path, "down_to_c"), TEMPERATURE_C)
+        doc.check((*path, "down_to_c"), (to_c - down) * (to_c - from_c) > 0
+                  and abs(to_c - down) >= SAME_PLATEAU_C,
+                  f"{down:g} deg C is not back from to_c ({to_c:g} deg C) towards from_c "
+                  f"({from_c:g} deg C)")
+    readings = doc.integer((*path, "readings"), 10, min=1, max=MAX_READINGS)
+    keys = _attitude_keys(doc, (*path, "attitudes"), groups, subsets, order)
+    held = [k for k in keys if roles.get(k) == "verify"]
+    doc.check((*path, "attitudes"), not held,
+              f"held-out attitude{'s' if len(held) > 1 else ''} {', '.join(held[:3])}"
+              f"{' ...' if len(held) > 3 else ''} in the ramp's set: a ramp is fitted; hold "
+              "attitudes out at a [[plateau]] with role = \"verify\"")
+    spec = RampSpec(from_c, to_c, rate, hold, down, tuple(keys), readings)
+    return Plateau(RAMP_KEY, from_c, "fit", tuple(keys), soak, spec)
 
 
 def fit_temperatures(attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]
                      ) -> list[float]:
     """The setpoints at which the fit gets readings: fit plateaus with a fit attitude (the
-    bench's room temperature, 25 deg C nominal, for a procedure without plateaus)."""
+    bench's room temperature, 25 deg C nominal, for a procedure without plateaus); a
+    ramp's plateau is not one (its readings span the ramp: `RampSpec.span_groups`)."""
     if not plateaus:
         return [T_REF_C]
     fit_keys = {a.key for a in attitudes if a.role == "fit"}
     return [q.setpoint_c for q in plateaus
-            if q.role == "fit" and any(k in fit_keys for k in q.attitudes)]
+            if q.role == "fit" and q.ramp is None and any(k in fit_keys for k in q.attitudes)]
+
+
+def _fit_groups(attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]
+                ) -> tuple[int, str]:
+    """How many distinct temperatures the fit gets readings at, and where: a ramp counts
+    its span in BIN_C-wide groups, and each fit plateau outside its span (by more than the
+    fitter's plateau gap) one more."""
+    ramp = next((q.ramp for q in plateaus if q.ramp is not None), None)
+    temps = fit_temperatures(attitudes, plateaus)
+    if ramp is None:
+        found = find_plateaus(temps)
+        return len(found), (found.describe() if plateaus
+                            else "room temperature, no [[plateau]]")
+    lo, hi = min(ramp.temperatures()), max(ramp.temperatures())
+    outside = [t for t in temps if not lo - PLATEAU_GAP_C <= t <= hi + PLATEAU_GAP_C]
+    found = find_plateaus(outside)
+    shown = (f"ramp {lo:g}..{hi:g} deg C: {ramp.span_groups()} groups of {BIN_C:g} deg C"
+             + (f"; plateaus {found.describe()}" if outside else ""))
+    return ramp.span_groups() + len(found), shown
 
 
 def _model(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]
@@ -494,16 +622,14 @@ def _model(doc: TomlDoc, attitudes: tuple[Attitude, ...], plateaus: tuple[Platea
         raise doc.error((*path, "degrees"), str(exc).removeprefix("degrees: ")) from None
     t_ref = doc.quantity((*path, "t_ref_c"), TEMPERATURE_C, T_REF_C)
     if degrees is not None:
-        temps = find_plateaus(fit_temperatures(attitudes, plateaus))
-        groups = unsupported_terms(degrees, len(temps))
-        n = len(temps)
+        n, shown = _fit_groups(attitudes, plateaus)
+        groups = unsupported_terms(degrees, n)
         need = max((getattr(degrees, g) for g in groups), default=0) + 1
         doc.check((*path, "degrees"), not groups,
                   f"{' and '.join(f'{g} degree {getattr(degrees, g)}' for g in groups)} "
                   f"need{'s' if len(groups) == 1 else ''} fitted readings at {need} or more "
-                  f"distinct temperatures; this procedure fits at {n} "
-                  f"({temps.describe() if plateaus else 'room temperature, no [[plateau]]'}): "
-                  f"add fit plateaus or lower the degree to {max(n - 1, 0)}")
+                  f"distinct temperatures; this procedure fits at {n} ({shown}): "
+                  f"add fit plateaus, widen the ramp or lower the degree to {max(n - 1, 0)}")
     return ModelSpec(text.strip(), t_ref)
 
 
@@ -601,10 +727,12 @@ def parse_procedure(text: str, source: str | Path) -> Procedure:
             raise doc.error(where, f"attitude key {att.key!r} is used twice")
         seen[att.key] = where
     _check_duplicates(doc, attitudes)
-    plateaus = _plateaus(doc, groups, [a.key for a, _ in attitudes])
+    plateaus = _plateaus(doc, groups, [a.key for a, _ in attitudes],
+                         {a.key: a.role for a, _ in attitudes})
     atts = tuple(a for a, _ in attitudes)
     return Procedure(name, title, atts, settle, acq, ordering, text, str(source), plateaus,
-                     _model(doc, atts, plateaus), _stop(doc, atts, plateaus))
+                     _model(doc, atts, plateaus), _stop(doc, atts, plateaus),
+                     next((q.ramp for q in plateaus if q.ramp is not None), None))
 
 
 def builtin_names() -> list[str]:
@@ -634,4 +762,5 @@ def describe(proc: Procedure) -> dict[str, Any]:
         "fit": len(proc.fit_attitudes),
         "verify": len(proc.verify_attitudes),
         "ordering": proc.ordering,
+        "ramp": None if proc.ramp is None else proc.ramp.describe(),
     }
