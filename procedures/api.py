@@ -540,7 +540,7 @@ def engine_for(
                   b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber,
                   reference=reference if b.reference is not None else None,
                   reference_setup=b.reference, field_total_nt=b.field.total_nt,
-                  stop=proc.stop)
+                  stop=proc.stop, ramp=proc.ramp)
 
 
 def session_started(store: Store, session_id: int,

@@ -13,6 +13,14 @@ chamber is in use it is polled; a chamber fault (ChamberError) stops the table a
 the heater in its safe state, like a turntable fault; the heater is also made safe when
 the run ends.
 
+A ramp (the plateau of a procedure's [ramp], procedures.procedure.RampSpec) is soaked
+at from_c like a plateau, then RampStart writes the chamber's ramp limit and setpoint and
+the table tours the ramp's entries over and over (Checkpoint, Move, Settle, Acquire of
+the ramp's `readings`, Record: each visit one complete attempt at its entry) until the
+schedule (procedures.ramp_schedule) is over and every ramp entry has been visited; then
+RampEnd records `ramp_done`. A run stopped mid-ramp resumes without a soak, at the stage
+its events recorded (a hold starts again from reaching to_c).
+
 Pause takes effect at the next checkpoint (there is one before every move); abort at the
 next checkpoint or during a settle or an acquisition, and stops the table. A driver
 exception stops the table, records a fault and leaves the session resumable.
@@ -40,6 +48,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import itertools
 import logging
 import queue
 import threading
@@ -64,6 +73,9 @@ from procedures.events import (
     Moved,
     Paused,
     Progress,
+    RampDone,
+    RampStage,
+    RampStarted,
     Reading,
     Recorded,
     ReferenceLost,
@@ -80,7 +92,8 @@ from procedures.events import (
     SoakTimeout,
 )
 from procedures.ordering import move_time
-from procedures.procedure import Acquisition, SettleRule, StopRule
+from procedures.procedure import RAMP_KEY, Acquisition, RampSpec, SettleRule, StopRule
+from procedures.ramp_schedule import RampSchedule
 from procedures.reference_recorder import ReferenceRecorder, RefmagLike
 from procedures.reference_setup import ReferenceSetup
 from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store
@@ -114,6 +127,8 @@ class ChamberLike(Protocol):
     """The chamber calls the engine makes (drivers.chamber.ChamberDriver)."""
 
     def set_setpoint(self, celsius: float) -> None: ...
+
+    def set_ramp(self, c_per_min: float) -> None: ...
 
     def set_mode(self, mode: str) -> None: ...
 
@@ -192,17 +207,67 @@ class Record:
     entry: PlanEntry
 
 
-Step = Checkpoint | Soak | Move | Settle | Acquire | Record
+@dataclass(frozen=True)
+class RampStart:
+    """Write the chamber's ramp limit and setpoint: the tour of the ramp begins."""
+
+    entry: PlanEntry
+    plateau: PlateauRow
+
+
+@dataclass(frozen=True)
+class RampEnd:
+    """The ramp's schedule is over: record it done."""
+
+    entry: PlanEntry
+    plateau: PlateauRow
+
+
+Step = Checkpoint | Soak | Move | Settle | Acquire | Record | RampStart | RampEnd
+
+
+@dataclass(frozen=True)
+class RampTour:
+    """How `steps` runs a ramp: its plateau (index), the acquisition of each visit, whether
+    to soak first (not when a resumed run continues a ramp), and `over()`, asked before
+    each visit."""
+
+    plateau: int
+    acquisition: Acquisition
+    soak: bool
+    over: Callable[[], bool]
 
 
 def steps(
     plan: Iterable[PlanEntry], settle: SettleRule, acquisition: Acquisition,
-    plateaus: dict[int, PlateauRow] | None = None,
+    plateaus: dict[int, PlateauRow] | None = None, ramp: RampTour | None = None,
 ) -> Iterator[Step]:
     """The steps of a run over `plan` (the entries still to do, in order); a soak before
-    the first entry of each plateau (of `plateaus`, by index) met in this segment."""
+    the first entry of each plateau (of `plateaus`, by index) met in this segment; the
+    entries of `ramp`'s plateau toured over and over until `ramp.over()`."""
+    plan = list(plan)
     soaked: int | None = None
+    tour = [] if ramp is None else [e for e in plan if e.plateau == ramp.plateau]
     for entry in plan:
+        if ramp is not None and entry.plateau == ramp.plateau:
+            if entry is not tour[0]:
+                continue
+            q = (plateaus or {})[ramp.plateau]
+            yield Checkpoint(entry)
+            if ramp.soak:
+                yield Soak(entry, q)
+            soaked = q.idx
+            yield RampStart(entry, q)
+            for e in itertools.cycle(tour):
+                if ramp.over():
+                    break
+                yield Checkpoint(e)
+                yield Move(e)
+                yield Settle(e, settle)
+                yield Acquire(e, ramp.acquisition)
+                yield Record(e)
+            yield RampEnd(entry, q)
+            continue
         yield Checkpoint(entry)
         if entry.plateau is not None and entry.plateau != soaked:
             yield Soak(entry, (plateaus or {})[entry.plateau])
@@ -256,6 +321,9 @@ class _Recorder(threading.Thread):
         self.stored: queue.Queue[tuple[int, int, str, ReadingRow]] = queue.Queue()
         self.error: BaseException | None = None
         self.last_reading = time.time()
+        # the probe's clock (ms) and temperature of the newest reading: a ramp's bench time
+        self.last_t_ms: int | None = None
+        self.last_temp_c: float | None = None
         # True while a batch waits on the store: silence then is the store's, not the probe's.
         self.storing = False
 
@@ -304,6 +372,7 @@ class _Recorder(threading.Thread):
             if tag is None:
                 continue
             groups.setdefault(tag[0], []).append((tag[1], row))
+            self.last_t_ms, self.last_temp_c = row.t_ms, row.temp_c
         for attempt_id, rows in groups.items():
             self.storing = True
             try:
@@ -344,6 +413,7 @@ class Engine:
         reference_setup: ReferenceSetup | None = None,
         field_total_nt: float | None = None,
         stop: StopRule | None = None,
+        ramp: RampSpec | None = None,
     ) -> None:
         self.store = store
         self.session_id = session_id
@@ -381,6 +451,16 @@ class Engine:
                                                                 self._publish)
         if self.adaptive is not None:
             self.listeners.append(self.adaptive.hear)
+        # the procedure's [ramp]: its schedule while touring, the plan entries it tours and
+        # those visited at least once, visits and probe temperatures in this segment
+        self.ramp = ramp
+        self._sched: RampSchedule | None = None
+        self._ramp_entries: set[int] = set()
+        self._ramp_visited: set[int] = set()
+        self._ramp_visits = 0
+        self._ramp_t0_ms: int | None = None
+        self._ramp_temps: list[float] = []
+        self._ramp_plateau = -1
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -492,9 +572,22 @@ class Engine:
         plan = self.store.plan(self.session_id)
         plateaus = {q.idx: q for q in self.store.plateaus(self.session_id)}
         done = self.store.done(self.session_id)
-        todo = [e for e in plan if e.idx not in done]
+        ramp_q = next((q for q in plateaus.values() if q.key == RAMP_KEY), None
+                      ) if self.ramp is not None else None
+        ramp_at = None if ramp_q is None else self._ramp_record(ramp_q.idx)
+        tour: RampTour | None = None
+        if ramp_q is not None and ramp_at != "done":
+            self._ramp_entries = {e.idx for e in plan if e.plateau == ramp_q.idx}
+            self._ramp_visited = self._ramp_entries & set(done)
+            assert self.ramp is not None
+            tour = RampTour(ramp_q.idx, Acquisition(self.acquisition.rate_hz,
+                                                    self.ramp.readings, None),
+                            soak=ramp_at is None, over=self._ramp_over)
+        # a ramp still to run tours all its entries, visited before or not
+        todo = [e for e in plan if e.idx not in done or e.idx in self._ramp_entries]
+        counted = set(done)
         total = len(plan)
-        n_done = total - len(todo)
+        n_done = len(counted)
         resumed = bool(self.store.attempts(self.session_id))
         self._record(RunStarted(resumed=resumed, done=n_done, total=total,
                                 next=todo[0].idx if todo else None))
@@ -513,9 +606,16 @@ class Engine:
                 self._recorder = _Recorder(self.store, self.probe, self._publish)
                 started = False
                 chosen = todo if self.adaptive is None else self.adaptive.plan(todo, self._record)
-                for step in steps(chosen, self.settle_rule, self.acquisition, plateaus):
+                for step in steps(chosen, self.settle_rule, self.acquisition, plateaus, tour):
                     if isinstance(step, Checkpoint):
                         self._checkpoint(step.entry)
+                    elif isinstance(step, RampStart):
+                        if not started:
+                            self._start_streams()
+                            started = True
+                        self._ramp_start(step.plateau, ramp_at)
+                    elif isinstance(step, RampEnd):
+                        self._ramp_end(step.plateau)
                     elif isinstance(step, Soak):
                         self._open(step.entry, "soak")
                         if not started:
@@ -551,12 +651,15 @@ class Engine:
                         assert self._attempt is not None
                         actual = _angles(self.turntable.attitude())
                         soak = {} if self._soak_data is None else {"soak": self._soak_data}
+                        ramp = self._visit_record(step.entry)
                         self.store.finish_attempt(self._attempt, actual,
                                                   {**settle_data, **self._acq_quality,
-                                                   **soak}, first, last)
+                                                   **soak, **ramp}, first, last)
                         self._recorder.phase(self._attempt, "idle")
                         self._open_entry, self._soak_data = None, None
-                        n_done += 1
+                        if step.entry.idx not in counted:
+                            counted.add(step.entry.idx)
+                            n_done += 1
                         self._done_times.append(time.time())
                         self._publish(Recorded(
                             idx=step.entry.idx, key=step.entry.key, readings=n,
@@ -719,6 +822,96 @@ class Engine:
                       mean_c=float(np.mean(temps)))
         self._record(outcome)
         return outcome.to_dict()
+
+    # -- ramps ---------------------------------------------------------------------------
+    def _ramp_record(self, plateau: int) -> str | None:
+        """Where the session's record leaves the ramp of `plateau`: None (not started:
+        soak first), "done", or the stage a stopped run was in ("up", "hold", "down")."""
+        stage: str | None = None
+        for _, kind, _, data in self.store.events(self.session_id):
+            if data.get("plateau") != plateau:
+                continue
+            if kind == RampStarted.kind:
+                stage = str(data["stage"])
+            elif kind == RampStage.kind:
+                stage = str(data["stage"])
+            elif kind == RampDone.kind:
+                return "done"
+        return stage
+
+    def _ramp_start(self, q: PlateauRow, resumed_at: str | None) -> None:
+        """Write the ramp limit, the setpoint of the schedule's stage and mode auto; a ramp
+        resumed in its hold goes back to to_c first and holds in full."""
+        assert self.ramp is not None and self.chamber is not None
+        spec = self.ramp
+        stage = "up" if resumed_at in (None, "hold") else resumed_at
+        self._sched, self._ramp_plateau = RampSchedule(spec, stage), q.idx
+        self._ramp_t0_ms, self._ramp_visits, self._ramp_temps = None, 0, []
+        self._chamber_used = True
+        self._set_rate(int(round(self.acquisition.rate_hz)))
+        self.chamber.set_ramp(spec.rate_c_per_min)
+        self.chamber.set_setpoint(self._sched.target_c)
+        self.chamber.set_mode("auto")
+        self._record(RampStarted(plateau=q.idx, key=q.key, from_c=spec.from_c, to_c=spec.to_c,
+                                 rate_c_per_min=spec.rate_c_per_min, hold_min=spec.hold_min,
+                                 down_to_c=spec.down_to_c, readings=spec.readings,
+                                 rate_hz=self.acquisition.rate_hz, stage=stage,
+                                 resumed=resumed_at is not None))
+
+    def _ramp_bench_s(self) -> float:
+        """Bench seconds (the probe's clock) since this segment's ramp started."""
+        assert self._recorder is not None
+        now = self._recorder.last_t_ms
+        if now is None:
+            return 0.0
+        if self._ramp_t0_ms is None:
+            self._ramp_t0_ms = now
+        return (now - self._ramp_t0_ms) / 1000.0
+
+    def _ramp_over(self) -> bool:
+        """Before each visit: poll the chamber, move the schedule on (a new setpoint going
+        down), and say whether the ramp is over (and every ramp entry visited)."""
+        assert self._sched is not None and self.chamber is not None
+        assert self._recorder is not None and self.ramp is not None
+        self._check_recorder()
+        st = self.chamber.check()  # a fault raises: the table stops, the heater is made safe
+        self._publish(ChamberPolled.of(st))
+        bench = self._ramp_bench_s()
+        if self._recorder.last_temp_c is not None:
+            self._ramp_temps.append(float(self._recorder.last_temp_c))
+        for stage in self._sched.advance(st.working_setpoint_c, bench):
+            if stage == "down":
+                assert self.ramp.down_to_c is not None
+                self.chamber.set_setpoint(self.ramp.down_to_c)
+            if stage != "done":
+                self._record(RampStage(plateau=self._ramp_plateau, stage=stage,
+                                       working_setpoint_c=st.working_setpoint_c,
+                                       bench_s=bench, visits=self._ramp_visits))
+        if self._sched.overdue(bench):
+            raise RunFailed(
+                f"the chamber's working setpoint is at {st.working_setpoint_c:g} deg C "
+                f"after {bench / 60:.1f} min of the ramp's stage {self._sched.stage!r} "
+                f"(planned {self._sched.planned_s() / 60:.1f} min to "
+                f"{self._sched.target_c:g} deg C): the chamber does not follow its ramp")
+        return self._sched.done and self._ramp_visited >= self._ramp_entries
+
+    def _visit_record(self, entry: PlanEntry) -> dict[str, Any]:
+        """What a ramp visit adds to its attempt's settle data: the schedule's stage and the
+        visit's number in this run segment (nothing for any other entry)."""
+        if self._sched is None or entry.idx not in self._ramp_entries:
+            return {}
+        self._ramp_visits += 1
+        self._ramp_visited.add(entry.idx)
+        return {"ramp": {"stage": self._sched.stage, "visit": self._ramp_visits}}
+
+    def _ramp_end(self, q: PlateauRow) -> None:
+        """The schedule is over: record it done (a resumed run will not tour again)."""
+        temps = self._ramp_temps
+        self._record(RampDone(plateau=q.idx, key=q.key, visits=self._ramp_visits,
+                              bench_s=self._ramp_bench_s(),
+                              min_c=min(temps) if temps else None,
+                              max_c=max(temps) if temps else None))
+        self._sched = None
 
     def _set_rate(self, hz: int) -> None:
         """Set the probe's stream rate (a probe that cannot keeps its rate)."""

@@ -32,11 +32,16 @@ def soak_s(from_c: float, rule: SoakRule, setpoint_c: float,
 
 def soaks_s(plateaus: Sequence[Plateau], ramp_c_per_min: float = DEFAULT_RAMP_C_PER_MIN,
             probe_lag_s: float = DEFAULT_PROBE_LAG_S) -> float:
-    """Seconds of soak over a procedure's plateaus in their order, from the room."""
+    """Seconds of soak over a procedure's plateaus in their order, from the room; a ramp's
+    plateau costs its soak at from_c and its schedule (`RampSpec.schedule_s`: up, hold,
+    down) and leaves the chamber at its end."""
     total, here = 0.0, ROOM_C
     for p in plateaus:
         total += soak_s(here, p.soak, p.setpoint_c, ramp_c_per_min, probe_lag_s)
         here = p.setpoint_c
+        if p.ramp is not None:
+            total += p.ramp.schedule_s()
+            here = p.ramp.end_c
     return total
 
 
@@ -45,9 +50,10 @@ def estimate_s(proc: Procedure, kin: Kinematics, chamber: dict[str, float] | Non
     """(total seconds, move seconds) of a procedure in its run order from (0, 0, 0); with
     plateaus the total includes the soaks (`chamber`: a bench's [chamber] ramp and lag)."""
     start = (0.0, 0.0, 0.0)
+    # a ramp's tour runs while the chamber ramps: its time is the schedule's (soaks_s)
     groups = ([[a.angles for a in proc.attitudes]] if not proc.plateaus else
               [[i.attitude.angles for i in proc.plan_items() if i.plateau is p]
-               for p in proc.plateaus])
+               for p in proc.plateaus if p.ramp is None])
     moves, n = 0.0, 0
     for pts in groups:
         if proc.ordering == "optimised":

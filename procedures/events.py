@@ -440,6 +440,59 @@ class TargetNotReached(Event):
     reason: str
 
 
+#: the stages of a ramp's schedule (RampStarted.stage, RampStage.stage): the setpoint
+#: going to to_c, held there, going to down_to_c
+RAMP_STAGES = ("up", "hold", "down")
+
+
+@dataclass(frozen=True)
+class RampStarted(Event):
+    """The chamber's ramp limit and setpoint are written and the table starts touring the
+    ramp's attitudes (`stage`: where the schedule starts, "up" unless a resumed run
+    continues a ramp in its hold or on the way down; `rate_hz`: the probe's rate)."""
+
+    kind: ClassVar[str] = "ramp_start"
+    plateau: int
+    key: str
+    from_c: float
+    to_c: float
+    rate_c_per_min: float
+    hold_min: float
+    down_to_c: float | None
+    readings: int
+    rate_hz: float
+    stage: str
+    resumed: bool
+
+
+@dataclass(frozen=True)
+class RampStage(Event):
+    """The ramp's schedule moved on: the working setpoint reached to_c ("hold") or the hold
+    is over and the setpoint goes to down_to_c ("down"); `bench_s`: bench seconds since
+    this segment's RampStarted; `visits`: visits recorded in this segment so far."""
+
+    kind: ClassVar[str] = "ramp_stage"
+    plateau: int
+    stage: str
+    working_setpoint_c: float | None
+    bench_s: float
+    visits: int
+
+
+@dataclass(frozen=True)
+class RampDone(Event):
+    """The ramp's schedule is over (this segment's visits and bench seconds; the probe's
+    temperatures over the ramp's visits in this segment)."""
+
+    kind: ClassVar[str] = "ramp_done"
+    plateau: int
+    key: str
+    visits: int
+    bench_s: float
+    min_c: float | None
+    max_c: float | None
+
+
 #: the events a session's record keeps in the store's events table (the engine writes the
 #: run's own and the stop rule's, procedures.adaptive; procedures.api a failed fit); the
 #: rest are for listeners only
@@ -447,4 +500,4 @@ STORED: tuple[type[Event], ...] = (Notice, RunStarted, Paused, Resumed, SettleTi
                                    Fault, RunStopped, FitFailed, SoakStarted, Soaked,
                                    SoakTimeout, ReferenceConnected, FieldDisturbed,
                                    ReferenceLost, UncertaintyPredicted, TargetReached,
-                                   TargetNotReached)
+                                   TargetNotReached, RampStarted, RampStage, RampDone)

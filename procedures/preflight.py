@@ -129,8 +129,9 @@ def _wrap(d: float) -> float:
 
 def plateau_check(bench: Bench, plateaus: Sequence[Plateau],
                   chamber_profile: Any = None) -> Check:
-    """Every plateau's setpoint inside the chamber's rated range (the bench file's and the
-    chamber profile's) and the probe model's (the bench file's [probe] min_c, max_c)."""
+    """Every plateau's setpoint (a ramp's from_c, to_c and down_to_c) inside the chamber's
+    rated range (the bench file's and the chamber profile's) and the probe model's (the
+    bench file's [probe] min_c, max_c); a ramp no faster than the chamber profile's."""
     name = "plateaus within the rated temperatures"
     if not bench.chamber:
         return Check(name, False, f"the procedure has {len(plateaus)} temperature plateaus "
@@ -146,12 +147,22 @@ def plateau_check(bench: Bench, plateaus: Sequence[Plateau],
         ranges.append(("the chamber profile's range",
                        (float(chamber_profile.min_c), float(chamber_profile.max_c)),
                        str(getattr(chamber_profile, "path", "the chamber profile"))))
+    # a ramp's plateau is soaked at from_c; the chamber is also sent its to_c and down_to_c
+    temps = [(p.key, t) for p in plateaus
+             for t in (p.ramp.temperatures() if p.ramp is not None else (p.setpoint_c,))]
     for what, (lo, hi), where in ranges:
-        bad = [p for p in plateaus if not lo <= p.setpoint_c <= hi]
+        bad = [(k, t) for k, t in temps if not lo <= t <= hi]
         if bad:
-            shown = ", ".join(f"{p.key} {p.setpoint_c:g}" for p in bad)
+            shown = ", ".join(f"{k} {t:g}" for k, t in bad)
             return Check(name, False, f"{shown} deg C outside {what} {lo:g} to {hi:g} deg C "
                          f"({where}); use a procedure inside it or the right bench file")
+    top = getattr(chamber_profile, "max_ramp_c_min", None)
+    for p in plateaus:
+        if p.ramp is not None and top is not None and p.ramp.rate_c_per_min > top:
+            return Check(name, False, f"the ramp's {p.ramp.rate_c_per_min:g} deg C/min is "
+                         f"faster than the chamber profile's {float(top):g} deg C/min "
+                         f"({getattr(chamber_profile, 'path', 'the chamber profile')}); "
+                         "slow the ramp or use the right profile")
     lo = max(r[1][0] for r in ranges)
     hi = min(r[1][1] for r in ranges)
     return Check(name, True, f"{len(plateaus)} plateaus inside {lo:g} to {hi:g} deg C")

@@ -79,6 +79,8 @@ def probe_source(probe: SyntheticProbe) -> Any:
 #: 160 of its ~70-byte frames a second, and at 200 the command replies queue behind them
 #: until the run ends in ProbeNoReply. 120 leaves the line a margin.
 MAX_SOAK_TIME_SCALE = 120.0
+#: The frames per wall second that bound MAX_SOAK_TIME_SCALE, for ramps (`ramp_time_scale`).
+MAX_FRAMES_PER_WALL_S = 120.0
 #: `magbench run --sim` and the GUI's practice mode: hours of soak in minutes
 DEFAULT_SOAK_TIME_SCALE = 100.0
 #: The simulated reference's clock runs this far ahead of the host's (s): off enough that
@@ -261,9 +263,19 @@ def _refmag_profile(profile: str) -> Path:
     return reference_profile(profile) if profile in REFERENCE_PROFILES else Path(profile)
 
 
+def ramp_time_scale(soak_time_scale: float, rate_hz: float) -> float:
+    """How much faster than real time a simulated world runs during a ramp: the soak's
+    scale, unless the probe's stream would then overrun its line. While ramping the probe
+    streams at the acquisition rate (not the soak's 1 Hz), so `rate_hz` frames per
+    simulated second are `rate_hz * scale` per wall second, and the line carries about
+    MAX_FRAMES_PER_WALL_S (see MAX_SOAK_TIME_SCALE): at 10 Hz a ramp runs at 12x."""
+    return max(1.0, min(soak_time_scale, MAX_FRAMES_PER_WALL_S / rate_hz))
+
+
 class SoakClock:
-    """A listener that runs a simulated world `scale` times faster during each soak and in
-    real time otherwise; `bench_s` is the world time the run stood for so far."""
+    """A listener that runs a simulated world `scale` times faster during each soak, at
+    `ramp_time_scale` during a ramp, and in real time otherwise; `bench_s` is the world
+    time the run stood for so far."""
 
     def __init__(self, world: Any, scale: float) -> None:
         self.world = world
@@ -276,11 +288,13 @@ class SoakClock:
         return float(self.world.now() - self.start)
 
     def __call__(self, event: Any) -> None:
-        from procedures.events import RunStopped, SoakOutcome, SoakStarted
+        from procedures.events import RampDone, RampStarted, RunStopped, SoakOutcome, SoakStarted
 
         if isinstance(event, SoakStarted):
             self.world.set_time_scale(self.scale)
-        elif isinstance(event, SoakOutcome | RunStopped):
+        elif isinstance(event, RampStarted):
+            self.world.set_time_scale(ramp_time_scale(self.scale, event.rate_hz))
+        elif isinstance(event, SoakOutcome | RampDone | RunStopped):
             self.world.set_time_scale(1.0)
 
 

@@ -16,12 +16,30 @@ def skipped(store: Store, session_id: int) -> set[int]:
             if kind == TargetReached.kind for i in data.get("skipped", ())}
 
 
+def unfinished_ramps(store: Store, session_id: int) -> set[int]:
+    """Plateaus whose ramp (procedures.procedure.RampSpec) was started and is not done:
+    their plan entries are visited again and again, so one recorded visit does not finish
+    them; a `ramp_done` event does (procedures.engine)."""
+    from procedures.events import RampDone, RampStarted
+
+    started: set[int] = set()
+    ended: set[int] = set()
+    for _, kind, _, data in store.events(session_id):
+        if kind == RampStarted.kind:
+            started.add(int(data["plateau"]))
+        elif kind == RampDone.kind:
+            ended.add(int(data["plateau"]))
+    return started - ended
+
+
 def next_plan_index(store: Store, session_id: int) -> int | None:
-    """The first plan entry not fully recorded (nor skipped by a stop rule), or None."""
+    """The first plan entry not fully recorded (nor skipped by a stop rule; an entry of a
+    ramp still running is not fully recorded), or None."""
     done = store.done(session_id)
+    ramping = unfinished_ramps(store, session_id)
     skip: set[int] | None = None
     for entry in store.plan(session_id):
-        if entry.idx not in done:
+        if entry.idx not in done or entry.plateau in ramping:
             skip = skipped(store, session_id) if skip is None else skip
             if entry.idx not in skip:
                 return entry.idx
