@@ -45,8 +45,18 @@ def run(args: argparse.Namespace) -> int:
     for p in procs:
         total, moves = estimate_s(p, kin, chamber)
         print(f"{p.name:<16}{len(p.fit_attitudes):>5}{len(p.verify_attitudes):>9}"
-              f"{_mmss(total):>10}{_mmss(moves):>8}{len(p.plateaus) or '-':>9}  {p.title}")
+              f"{_mmss(total):>10}{_mmss(moves):>8}{_plateaus(p):>9}  {p.title}")
+    for p in procs:
+        if p.ramp is not None:  # its schedule is in the duration: say what it is
+            print(f"{p.name}: {p.ramp.describe()}")
     return 0
+
+
+def _plateaus(p: Any) -> str:
+    """The plateaus column: how many, a ramp shown as `ramp+N` (N [[plateau]]s after it)."""
+    if p.ramp is not None:
+        return f"ramp+{len(p.plateaus) - 1}"
+    return str(len(p.plateaus) or "-")
 
 
 def _mmss(s: float) -> str:
