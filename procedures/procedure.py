@@ -568,7 +568,11 @@ def _ramp(doc: TomlDoc, groups: dict[str, list[str]], subsets: dict[str, list[st
                   f"{down:g} deg C is not back from to_c ({to_c:g} deg C) towards from_c "
                   f"({from_c:g} deg C)")
     readings = doc.integer((*path, "readings"), 10, min=1, max=MAX_READINGS)
-    keys = _attitude_keys(doc, (*path, "attitudes"), groups, subsets, order)
+    sel = (*path, "attitudes")
+    if not doc.has(sel) or doc.node(sel) == "all":  # every attitude the fit may use
+        keys = [k for k in order if roles.get(k) != "verify"]
+    else:
+        keys = _attitude_keys(doc, sel, groups, subsets, order)
     held = [k for k in keys if roles.get(k) == "verify"]
     doc.check((*path, "attitudes"), not held,
               f"held-out attitude{'s' if len(held) > 1 else ''} {', '.join(held[:3])}"

@@ -222,8 +222,10 @@ def test_a_session_being_recorded_cannot_be_resumed_twice(tmp_path, capsys):
 def test_procedures_lists_builtins_with_durations(capsys):
     assert main(["procedures", "--sim"]) == 0
     out = capsys.readouterr().out
-    rows = {line.split()[0]: line.split() for line in out.splitlines()[2:]}
-    assert set(rows) == {"quick-12", "standard-36", "full-72", "thermal-4", "verification"}
+    rows = {line.split()[0]: line.split() for line in out.splitlines()[2:]
+            if not line.split()[0].endswith(":")}  # "NAME: ramp ..." says what a ramp does
+    assert set(rows) == {"quick-12", "standard-36", "full-72", "thermal-4", "thermal-ramp",
+                         "verification"}
     assert rows["standard-36"][1:3] == ["36", "8"]
     minutes, seconds = rows["standard-36"][3].split(":")
     assert 30 < int(minutes) * 60 + int(seconds) < 180  # a simulated standard run

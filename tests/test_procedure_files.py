@@ -21,11 +21,11 @@ readings = 20
 
 def test_builtins_have_the_documented_sizes():
     assert builtin_names() == ["full-72", "quick-12", "standard-36", "thermal-4",
-                               "verification"]
+                               "thermal-ramp", "verification"]
     sizes = {n: (len(load_procedure(n).fit_attitudes), len(load_procedure(n).verify_attitudes))
              for n in builtin_names()}
     assert sizes == {"quick-12": (12, 4), "standard-36": (36, 8), "full-72": (72, 12),
-                     "thermal-4": (12, 2), "verification": (0, 12)}
+                     "thermal-4": (12, 2), "thermal-ramp": (12, 2), "verification": (0, 12)}
 
 
 def test_standard_has_full_reversal_pairs():
