@@ -44,7 +44,7 @@ from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import PlanItem, Procedure, load_procedure, parse_procedure
 from procedures.simbench import SimOptions, default_bench, unit_truth
-from procedures.store import PlateauRow, SessionFile, Store
+from procedures.store import PlateauRow, SessionFile, Store, derived
 from procedures.store import select as store_select
 
 
@@ -570,7 +570,8 @@ def prepare_resume(store: Store, session_id: int, turntable: Any, probe: Any,
         _note(store, session_id, Notice(message=message), listeners)
     info = store.session(session_id)
     done = store.done(session_id)
-    rest = [e for e in store.plan(session_id) if e.idx not in done]
+    ramping = derived.unfinished_ramps(store, session_id)  # toured again, visited or not
+    rest = [e for e in store.plan(session_id) if e.idx not in done or e.plateau in ramping]
     plateaus = {q.idx: q for q in store.plateaus(session_id)}
     proc = parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
     by_key = {q.key: q for q in proc.plateaus}

@@ -276,3 +276,28 @@ def test_a_simulated_ramp_runs_no_faster_than_the_probe_line_carries(scale, rate
                                                                      expected):
     assert ramp_time_scale(scale, rate_hz) == pytest.approx(expected)
     assert rate_hz * ramp_time_scale(scale, rate_hz) <= max(MAX_FRAMES_PER_WALL_S, rate_hz)
+
+
+def test_a_ramp_outside_the_probes_rated_range_is_refused_before_anything_moves(tmp_path):
+    from procedures.bench import sim_bench
+    from procedures.preflight import plateau_check
+
+    bench = sim_bench(thermal=True)  # probe rated -20..175, chamber -40..180 deg C
+    ok = plateau_check(bench, parse(BASE + RAMP).plateaus)
+    assert ok.ok, ok
+    hot = parse(BASE + RAMP.replace("to_c = 150", "to_c = 178")).plateaus
+    check = plateau_check(bench, hot)
+    assert not check.ok and "ramp 178 deg C outside the probe's rated range -20 to 175" in \
+        check.detail, check
+    # through the CLI: one line, exit 2, before a simulator starts
+    path = tmp_path / "hot.toml"
+    path.write_text(BASE + RAMP.replace("to_c = 150", "to_c = 178"))
+    out = subprocess.run([sys.executable, "-m", "app.cli", "run", "--sim", "--procedure",
+                          str(path), "--unit", "SN-HOT", "--db", str(tmp_path / "s.sqlite")],
+                         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("magbench: error: pre-flight: "), lines
+    assert "ramp 178 deg C outside the probe's rated range" in lines[0]
+    assert not (tmp_path / "s.sqlite").exists()  # refused before the store was opened
