@@ -437,6 +437,7 @@ class Engine:
         self.chamber = chamber
         self._chamber_used = False
         self._chamber_polled = 0.0
+        self._chamber_status: Any = None  # the newest poll's ChamberStatus
         self._open_entry: int | None = None  # the plan entry whose attempt is open
         self._soak_data: dict[str, Any] | None = None
         # the reference magnetometer: its setup, the bench's stated total field it is
@@ -523,7 +524,8 @@ class Engine:
             if now - self._chamber_polled >= CHAMBER_POLL_S:
                 self._chamber_polled = now
                 # an alarm, trip, sensor break or silence: a fault; else heard by listeners
-                self._publish(ChamberPolled.of(self.chamber.check()))
+                self._chamber_status = self.chamber.check()
+                self._publish(ChamberPolled.of(self._chamber_status))
 
     def _interruptible_sleep(self, seconds: float) -> None:
         end = time.time() + seconds
@@ -873,9 +875,12 @@ class Engine:
         down), and say whether the ramp is over (and every ramp entry visited)."""
         assert self._sched is not None and self.chamber is not None
         assert self._recorder is not None and self.ramp is not None
+        # the poll every CHAMBER_POLL_S (a fault raises: the table stops, the heater is made
+        # safe); the schedule reads its working setpoint, no extra request per visit
         self._check_recorder()
-        st = self.chamber.check()  # a fault raises: the table stops, the heater is made safe
-        self._publish(ChamberPolled.of(st))
+        st = self._chamber_status
+        if st is None:
+            st = self._chamber_status = self.chamber.check()
         bench = self._ramp_bench_s()
         if self._recorder.last_temp_c is not None:
             self._ramp_temps.append(float(self._recorder.last_temp_c))
