@@ -53,15 +53,17 @@ class ChannelLag:
                     f"channel_lag.{name}: expected a non-negative number of seconds, got {v!r}"
                 )
 
-    def to_dict(self) -> dict[str, float]:
-        """JSON form."""
-        return {"tau_s": self.tau_s, "u1_s": self.u1_s, "smooth_s": self.smooth_s}
+    def to_dict(self) -> dict[str, float | None]:
+        """JSON form (`u1_s` null: unbounded, a lag the data could not tell)."""
+        return {"tau_s": self.tau_s, "u1_s": self.u1_s if math.isfinite(self.u1_s) else None,
+                "smooth_s": self.smooth_s}
 
     @classmethod
     def from_dict(cls, d: Any, where: str) -> ChannelLag:
         """Inverse of `to_dict`."""
         try:
-            return cls(float(d["tau_s"]), float(d.get("u1_s", 0.0)),
+            u1 = d.get("u1_s", 0.0)
+            return cls(float(d["tau_s"]), math.inf if u1 is None else float(u1),
                        float(d.get("smooth_s", SMOOTH_S)))
         except CalibrationInputError as exc:
             raise CalibrationInputError(f"{where}: {exc}") from None
@@ -223,9 +225,12 @@ def fit_with_lag(
 
     # The search fits at the highest automatic degrees (a model that holds the truth
     # whatever the lag) without the per-plateau diagnostics; the final fit as asked.
+    # Capped at what the ramp's span supports (degree d needs d + 1 temperature groups): a
+    # 24-40 deg C ramp is one group, and a degree-2 search refused it.
     search = dict(kwargs, diagnose=False)
+    top = min(AUTO_MAX_DEGREE, len(temperature_groups(ch, bin_c)) - 1)
     if not isinstance(kwargs.get("degrees"), Degrees):
-        search["degrees"] = Degrees(AUTO_MAX_DEGREE, AUTO_MAX_DEGREE, AUTO_MAX_DEGREE)
+        search["degrees"] = Degrees(top, top, top)
 
     def run(tau: float, options: dict[str, Any]) -> Any:
         temp = ch + tau * slope
@@ -238,7 +243,11 @@ def fit_with_lag(
         return d
 
     sigma = 0.0
-    if tau_s is None:
+    if tau_s is None and top == 0:
+        # Constant parameters do not see the temperature, so no lag can be told: none used,
+        # and its uncertainty unbounded (the result says so, rather than a made-up tau).
+        tau, sigma = 0.0, math.inf
+    elif tau_s is None:
         # A coarse scan first: the deviance need not be unimodal over the whole range.
         grid = np.linspace(0.0, max_lag_s, 5)
         devs = [cost(float(x)) for x in grid]

@@ -265,8 +265,10 @@ def lag_line(lag: Mapping[str, Any]) -> str:
     if not lag.get("estimated"):
         return f"temperature channel lag: {tau} s (given, not estimated)"
     u = lag.get("U_k2_s")
-    return (f"temperature channel lag: {tau} s, U (k=2) "
-            f"{'not determined' if u is None else _num(u, 1) + ' s'} (estimated)")
+    if u is None:
+        return (f"temperature channel lag: not determined by these readings (a ramp too "
+                f"short or too slow to show it), {tau} s used")
+    return f"temperature channel lag: {tau} s, U (k=2) {_num(u, 1)} s (estimated)"
 
 
 def verdict_word(passed: bool | None) -> str:

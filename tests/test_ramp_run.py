@@ -83,6 +83,12 @@ def test_a_ramp_run_records_visits_at_rising_temperatures_as_fit_attempts(tmp_pa
     assert {e.role for e in plan if e.key.startswith(f"{RAMP_KEY}.")} == {"fit"}
     done = store.done(1)
     assert len(done) == len(plan)
+    # the fit gets every visit, not each entry's first: the readings the analysis reads
+    acquired = [(e.key, len(rows)) for e, _, rows in store.acquisition(1)
+                if e.key.startswith(f"{RAMP_KEY}.")]
+    assert sorted(acquired) == sorted((key, len(t)) for key, t, _ in v)
+    # and fits them with the channel's lag (the run's summary line)
+    assert "temperature channel lag:" in out.stdout, out.stdout
     ev = kinds(store)
     names = [k for k, _ in ev]
     assert names.count("ramp_start") == 1 and names.count("ramp_done") == 1

@@ -72,7 +72,7 @@ def test_schema_is_versioned_and_wal(tmp_path):
     db = sqlite3.connect(path)
     assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     assert [v for v, _ in db.execute("SELECT version, description FROM schema_migrations")] == [
-        1, 2, 3, 5]  # 4 is the lab database's own (pg_schema.PG_ONLY)
+        1, 2, 3, 5, 6]  # 4 is the lab database's own (pg_schema.PG_ONLY)
     db.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x')")
     db.commit()
     db.close()

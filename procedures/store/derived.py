@@ -4,7 +4,7 @@ record, a session's state and its one-line summary (read through the `Store` int
 from __future__ import annotations
 
 from procedures.store.interface import Store
-from procedures.store.rows import SessionSummary
+from procedures.store.rows import AttemptDone, SessionSummary
 
 
 def skipped(store: Store, session_id: int) -> set[int]:
@@ -30,6 +30,32 @@ def unfinished_ramps(store: Store, session_id: int) -> set[int]:
         elif kind == RampDone.kind:
             ended.add(int(data["plateau"]))
     return started - ended
+
+
+def ramp_plateaus(store: Store, session_id: int) -> set[int]:
+    """Plateaus a ramp was run at (a `ramp_start` event; procedures.engine)."""
+    from procedures.events import RampStarted
+
+    return {int(data["plateau"]) for _, kind, _, data in store.events(session_id)
+            if kind == RampStarted.kind}
+
+
+def fit_attempts(store: Store, session_id: int) -> list[AttemptDone]:
+    """The complete attempts whose acquisition readings the analysis uses, by plan index
+    then attempt: each plan entry's first, and every visit of an entry at a ramp (the engine
+    tours a ramp's attitudes again and again, each visit at another temperature)."""
+    completed = store.completed(session_id)
+    if len({d.plan_idx for d in completed}) == len(completed):  # no entry visited twice:
+        return sorted(completed, key=lambda d: d.plan_idx)      # no ramp, no more reads
+    ramps = ramp_plateaus(store, session_id)
+    at_ramp = {p.idx for p in store.plan(session_id) if p.plateau in ramps} if ramps else set()
+    seen: set[int] = set()
+    out = []
+    for d in completed:
+        if d.plan_idx not in seen or d.plan_idx in at_ramp:
+            out.append(d)
+        seen.add(d.plan_idx)
+    return sorted(out, key=lambda d: (d.plan_idx, d.attempt_id))
 
 
 def next_plan_index(store: Store, session_id: int) -> int | None:

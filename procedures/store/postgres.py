@@ -660,16 +660,20 @@ class PostgresStore:
     def done(self, session_id: int) -> dict[int, AttemptDone]:
         """The completing attempt of each finished plan entry, by plan index."""
         out: dict[int, AttemptDone] = {}
-        for r in self._query(
+        for d in self.completed(session_id):
+            out.setdefault(d.plan_idx, d)  # re-acquired only at a ramp: the first finished it
+        return out
+
+    def completed(self, session_id: int) -> list[AttemptDone]:
+        """Every complete attempt of a session, in the order they were recorded."""
+        return [AttemptDone(
+            attempt_id=int(r[0]), plan_idx=int(r[1]), actual=(r[2], r[3], r[4]),
+            settle=self._json(r[5]), first_reading_id=int(r[6]),
+            last_reading_id=int(r[7]), n_readings=int(r[8])) for r in self._query(
             "SELECT d.attempt_id, a.plan_idx, d.actual_alpha_deg, d.actual_theta_deg, "
             "d.actual_phi_deg, d.settle_json, d.first_reading_id, d.last_reading_id, "
             "d.n_readings FROM attempt_done d JOIN attempts a ON a.id = d.attempt_id "
-            "WHERE a.session_id=%s ORDER BY d.attempt_id", (session_id,)):
-            out.setdefault(int(r[1]), AttemptDone(
-                attempt_id=int(r[0]), plan_idx=int(r[1]), actual=(r[2], r[3], r[4]),
-                settle=self._json(r[5]), first_reading_id=int(r[6]),
-                last_reading_id=int(r[7]), n_readings=int(r[8])))
-        return out
+            "WHERE a.session_id=%s ORDER BY d.attempt_id", (session_id,))]
 
     def attempts(self, session_id: int) -> list[tuple[int, int, bool]]:
         """Every attempt of a session: (attempt id, plan index, complete)."""
@@ -686,7 +690,7 @@ class PostgresStore:
                     ) -> list[tuple[PlanEntry, AttemptDone, list[ReadingRow]]]:
         """The readings the fit uses: each complete attitude's acquisition readings."""
         plan = {p.idx: p for p in self.plan(session_id)}
-        done = sorted(self.done(session_id).items())
+        done = [(d.plan_idx, d) for d in derived.fit_attempts(self, session_id)]
         # every attitude's readings in one round trip, not one each: a refit of a lab's
         # sessions otherwise spends its time waiting on the server
         by_attempt: dict[int, list[ReadingRow]] = {d.attempt_id: [] for _, d in done}

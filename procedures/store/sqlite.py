@@ -489,20 +489,25 @@ class SessionStore:
     def done(self, session_id: int) -> dict[int, AttemptDone]:
         """The completing attempt of each finished plan entry, by plan index."""
         out: dict[int, AttemptDone] = {}
-        for r in self._query(
+        for d in self.completed(session_id):
+            # The engine re-acquires a finished entry only at a ramp (each visit another
+            # temperature); the entry's first complete attempt is the one that finished it.
+            out.setdefault(d.plan_idx, d)
+        return out
+
+    def completed(self, session_id: int) -> list[AttemptDone]:
+        """Every complete attempt of a session, in the order they were recorded."""
+        return [AttemptDone(
+            attempt_id=r[0], plan_idx=r[1], actual=(r[2], r[3], r[4]),
+            settle=self._json(r[5]), first_reading_id=r[6], last_reading_id=r[7],
+            n_readings=r[8],
+        ) for r in self._query(
             "SELECT d.attempt_id, a.plan_idx, d.actual_alpha_deg, d.actual_theta_deg, "
             "d.actual_phi_deg, d.settle_json, d.first_reading_id, d.last_reading_id, "
             "d.n_readings FROM attempt_done d JOIN attempts a ON a.id = d.attempt_id "
             "WHERE a.session_id=? ORDER BY d.attempt_id",
             (session_id,),
-        ):
-            # The engine never re-acquires a finished entry; keep the first if it ever did.
-            out.setdefault(int(r[1]), AttemptDone(
-                attempt_id=r[0], plan_idx=r[1], actual=(r[2], r[3], r[4]),
-                settle=self._json(r[5]), first_reading_id=r[6], last_reading_id=r[7],
-                n_readings=r[8],
-            ))
-        return out
+        )]
 
     def attempts(self, session_id: int) -> list[tuple[int, int, bool]]:
         """Every attempt of a session: (attempt id, plan index, complete)."""
@@ -521,10 +526,12 @@ class SessionStore:
         return derived.next_plan_index(self, session_id)
 
     def acquisition(self, session_id: int) -> list[tuple[PlanEntry, AttemptDone, list[ReadingRow]]]:
-        """The readings the fit uses: each complete attitude's acquisition readings."""
+        """The readings the fit uses: each complete attitude's acquisition readings (every
+        visit at a ramp: `derived.fit_attempts`)."""
         plan = {p.idx: p for p in self.plan(session_id)}
         out = []
-        for idx, d in sorted(self.done(session_id).items()):
+        for d in derived.fit_attempts(self, session_id):
+            idx = d.plan_idx
             rows = self._query(
                 "SELECT host_time, seq, t_ms, mx, my, mz, ax, ay, az, temp_c FROM readings "
                 "WHERE attempt_id=? AND phase='acquire' AND id BETWEEN ? AND ? ORDER BY id",
