@@ -185,8 +185,9 @@ def test_magbench_procedures_shows_the_ramp_and_its_duration_beside_thermal_4():
         return h + m / 60 + s / 3600
 
     assert rows["thermal-ramp"][5] == "ramp+1"
-    assert 3.0 < hours(rows["thermal-ramp"][3]) < hours(rows["thermal-4"][3])
-    assert ("thermal-ramp: ramp 25 -> 150 deg C at 2 deg C/min, hold 20 min, down to 60 deg C, "
+    # issue 13's target: at most half the plateau-and-soak procedure's bench hours
+    assert 1.5 < hours(rows["thermal-ramp"][3]) <= 0.5 * hours(rows["thermal-4"][3])
+    assert ("thermal-ramp: ramp 25 -> 150 deg C at 2 deg C/min, hold 10 min, down to 100 deg C, "
             "12 attitudes x 10 readings per visit") in out.stdout
 
 
@@ -212,7 +213,7 @@ def test_the_builtin_thermal_ramp_is_what_the_issue_describes():
     p = load_procedure("thermal-ramp")
     assert p.ramp is not None
     assert (p.ramp.from_c, p.ramp.to_c, p.ramp.down_to_c, p.ramp.rate_c_per_min) == (
-        25.0, 150.0, 60.0, 2.0)
+        25.0, 150.0, 100.0, 2.0)
     assert len(p.ramp.attitudes) == 12 and p.acquisition.rate_hz == 10
     assert p.ramp.readings == 10
     held = [q for q in p.plateaus if q.role == "verify"]
