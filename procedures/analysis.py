@@ -98,6 +98,35 @@ def _times_of(acquisition: Any, role: str) -> np.ndarray:
                     dtype=float)
 
 
+def probe_clock_times(host_s: np.ndarray, t_ms: np.ndarray) -> np.ndarray:
+    """Times (s) for the slope of the probe's temperature channel, in the readings' order:
+    the probe's own clock (its channel is sampled on it; a simulated world runs 12 times
+    faster than the host during a ramp, so host times made a 120 s lag look like 1440 s),
+    steps where that clock went back (a power cycle, a resumed session's new probe, a
+    wrap) bridged by the host's gap; starting at the first reading's host time."""
+    host = np.asarray(host_s, dtype=float).reshape(-1)
+    probe = np.asarray(t_ms, dtype=float).reshape(-1) / 1000.0
+    order = np.argsort(host, kind="stable")
+    dh, dp = np.diff(host[order]), np.diff(probe[order])
+    steps = np.where(dp >= 0.0, dp, dh)
+    out = np.empty_like(host)
+    if host.size:
+        out[order] = host[order[0]] + np.concatenate([[0.0], np.cumsum(steps)])
+    return out
+
+
+def clock_times(store: Store, session_id: int, role: str) -> np.ndarray:
+    """`probe_clock_times` of the readings `readings_for` returns, in the same order."""
+    return _clock_of(store.acquisition(session_id), role)
+
+
+def _clock_of(acquisition: Any, role: str) -> np.ndarray:
+    """`probe_clock_times` of the readings `_readings_of` returns, in the same order."""
+    rows = [r for p, _, rs in acquisition if p.role == role for r in rs]
+    return probe_clock_times(np.array([r.host_time for r in rows], dtype=float),
+                             np.array([r.t_ms for r in rows], dtype=float))
+
+
 def reference_record(store: Store, session_id: int
                      ) -> tuple[list[ReferenceRow], list[ReferenceStatusRow]]:
     """A session's stored reference frames and line status rows (empty: none)."""
@@ -312,7 +341,7 @@ def prepare_fit(
             free=options["free"], robust=robust, source=f"session {session_id}",
             degrees=None if model is None else spec.degrees, t_ref_c=spec.t_ref_c)
         if lag_fit:
-            result, fit_r_sensors = fit_lagged(fp, fit_r, _times_of(acquisition, "fit"), ref,
+            result, fit_r_sensors = fit_lagged(fp, fit_r, _clock_of(acquisition, "fit"), ref,
                                                spec.lag_s, fit_options)
         else:
             result = field_choice.fit_planned(fp, fit_r, ref, **fit_options)

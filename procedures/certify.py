@@ -22,8 +22,8 @@ from calibration.verify import Verification, verify
 from procedures.analysis import (
     SessionAlignment,
     at_sensor_temperature,
+    clock_times,
     in_site_field,
-    reading_times,
     readings_for,
     reference_of,
     session_alignment,
@@ -182,7 +182,7 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     lag = None if result.temperature is None else result.temperature.channel_lag
     if lag is not None:  # residuals at the sensors' temperature the fit used (issue 13);
         # the conditions above state the probe's own readings
-        fit_readings = at_sensor_temperature(fit_readings, reading_times(store, sid, "fit"),
+        fit_readings = at_sensor_temperature(fit_readings, clock_times(store, sid, "fit"),
                                              lag)
     # Recomputed from the stored readings (deterministic, so it equals what the fit step
     # stored); held-out attitudes when the procedure has them, else the fit attitudes.
