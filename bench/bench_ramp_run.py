@@ -1,0 +1,206 @@
+"""The ramp method against plateau-and-soak, end to end on the simulated bench (issue 13).
+
+For one unit serial, `magbench run --sim --procedure thermal-4` and `... thermal-ramp`
+(same unit, same --channel-lag, each on its own fresh SQLite store, --quiet --events FILE)
+run IN PARALLEL as two subprocesses. Printed per session: the simulated bench hours (the
+run's "simulated: X bench hours" line), wall time, exit code, and on the same held-out
+plateau (T090, soaked, attitudes A, V1, V2 in both procedures):
+
+- the held-out azimuth RMS and max |error| of the session's stored fit (revision 1's result
+  JSON; every held-out reading corrected at its reported temperature through
+  calibration.correct, referenced to commanded alpha + the fit's alpha0, as
+  calibration.verify does);
+- the noise floor: the same readings corrected with the unit's TRUE parameters (`magbench
+  export SID --truth T`, ProbeTruth) at the reported temperature (the plateau is soaked, so
+  the channel reads the sensors' temperature within noise), referenced to the true alpha0
+  (the session's stored sim options), as bench_ramp.floor_errors;
+- ratio = held-out azimuth RMS / floor; target (issue 13) <= 1.05, and hours ramp/plateau
+  <= 0.5.
+
+For the ramp session also the same figure with the channel lag ignored: the stored
+readings refitted through procedures.analysis.prepare_fit (nothing stored) with the
+session's procedure text plus `[model] lag = "ignore"`.
+Timing is printed, never asserted.
+
+Usage: python bench/bench_ramp_run.py [unit serial, default SN-RAMP1] [channel lag s,
+default 120] [--workdir DIR: keep the stores there] [--reuse: analyse DIR's stores of an
+earlier run of this script instead of running again]
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from bench_ramp import floor_errors, rms  # noqa: E402
+
+from calibration.azimuth import wrap_pi  # noqa: E402
+from calibration.correct import correct  # noqa: E402
+from calibration.result import CalibrationResult  # noqa: E402
+from calibration.synthetic import ProbeTruth  # noqa: E402
+from procedures.analysis import prepare_fit, readings_and_plateaus  # noqa: E402
+from procedures.store import SessionStore  # noqa: E402
+
+PROCEDURES = ("thermal-4", "thermal-ramp")
+HELD_KEY = "T090"  # the held-out plateau both procedures share
+TARGET_RATIO = 1.05
+TARGET_HOURS = 0.5
+
+
+@dataclass
+class Run:
+    procedure: str
+    rc: int
+    wall_s: float
+    bench_h: float
+    stdout: str
+
+
+def start(proc: str, unit: str, lag: float, work: Path) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "app.cli", "run", "--procedure", proc, "--unit", unit,
+           "--sim", "--channel-lag", f"{lag:g}", "--db", str(work / f"{proc}.sqlite"),
+           "--quiet", "--events", str(work / f"{proc}.events.jsonl")]
+    return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=open(work / f"{proc}.stdout", "w"),
+                            stderr=open(work / f"{proc}.stderr", "w"))
+
+
+def run_both(unit: str, lag: float, work: Path) -> None:
+    """Both runs in parallel; each one's exit code and wall time to PROC.rc."""
+    t0 = time.time()
+    procs = {p: start(p, unit, lag, work) for p in PROCEDURES}
+    pending = dict(procs)
+    while pending:
+        for p, h in list(pending.items()):
+            if h.poll() is not None:
+                (work / f"{p}.rc").write_text(f"rc={h.returncode} start={t0} end={time.time()}\n")
+                del pending[p]
+        time.sleep(1.0)
+
+
+def load_run(proc: str, work: Path) -> Run:
+    fields = dict(kv.split("=") for kv in (work / f"{proc}.rc").read_text().split())
+    out = (work / f"{proc}.stdout").read_text()
+    hours = next((float(ln.split()[1]) for ln in out.splitlines()
+                  if ln.startswith("simulated:")), math.nan)
+    return Run(proc, int(fields["rc"]), float(fields["end"]) - float(fields["start"]), hours, out)
+
+
+class _LagIgnored:
+    """A store whose sessions' procedure texts say `[model] lag = "ignore"` (read-only use
+    by prepare_fit: the fit of the same stored readings with the channel lag not modelled)."""
+
+    def __init__(self, store: Any) -> None:
+        self._store = store
+
+    def session(self, sid: int) -> Any:
+        info = self._store.session(sid)
+        return replace(info, procedure_text=info.procedure_text + '\n[model]\nlag = "ignore"\n')
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._store, name)
+
+
+@dataclass
+class Held:
+    n: int
+    temp_c: float
+    az_rms: float
+    az_max: float
+    floor: float
+    tau_s: float | None
+
+
+def held_figures(result: CalibrationResult, r: Any, truth: ProbeTruth, alpha0: float) -> Held:
+    err = np.degrees(wrap_pi(correct(result, r).azimuth - (r.alpha + result.alpha0)))
+    fl = np.degrees(floor_errors(r, r.temp_c, truth, alpha0))
+    tm = result.temperature
+    tau = None if tm is None or tm.channel_lag is None else tm.channel_lag.tau_s
+    return Held(len(r), float(np.mean(r.temp_c)), rms(err), float(np.max(np.abs(err))),
+                rms(fl), tau)
+
+
+def analyse(run: Run, work: Path) -> dict[str, Held]:
+    db = work / f"{run.procedure}.sqlite"
+    truth_file = work / f"{run.procedure}.truth.json"
+    x = subprocess.run([sys.executable, "-m", "app.cli", "export", "1", "--truth",
+                        str(truth_file), "--db", str(db)], cwd=ROOT,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True,
+                       text=True)
+    if x.returncode != 0:
+        raise SystemExit(f"export of {db} failed: {x.stderr.strip()}")
+    truth = ProbeTruth.from_json(truth_file.read_text(), str(truth_file))
+    store = SessionStore(db, create=False)
+    try:
+        info = store.session(1)
+        alpha0 = float((info.sim or {})["alpha0_deg"])
+        idx = next(q.idx for q in store.plateaus(1) if q.key == HELD_KEY)
+        ver, plat = readings_and_plateaus(store, 1, "verify")
+        r = ver.subset(np.flatnonzero(plat == idx))
+        fits = {"stored fit": CalibrationResult.from_json(store.fits(1)[0].result_json)}
+        if run.procedure == "thermal-ramp":
+            pending = prepare_fit(_LagIgnored(store), 1, reason="bench: lag ignored")  # type: ignore[arg-type]
+            fits["lag ignored"] = CalibrationResult.from_json(pending.result_json)
+        return {name: held_figures(res, r, truth, alpha0) for name, res in fits.items()}
+    finally:
+        store.close()
+
+
+def main() -> int:
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    unit = args[0] if args else "SN-RAMP1"
+    lag = float(args[1]) if len(args) > 1 else 120.0
+    reuse = "--reuse" in sys.argv
+    wd = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--workdir=")), None)
+    with tempfile.TemporaryDirectory(prefix="magbench-ramp-run-") as tmp:
+        work = Path(wd or tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        if not reuse:
+            run_both(unit, lag, work)
+        runs = {p: load_run(p, work) for p in PROCEDURES}
+        print(f"unit {unit}, channel lag {lag:g} s, both runs in parallel; held-out plateau "
+              f"{HELD_KEY} (soaked), azimuth errors in deg")
+        figures: dict[str, dict[str, Held]] = {}
+        for p, run in runs.items():
+            print(f"{p}: exit code {run.rc}, wall {run.wall_s:.0f} s ({run.wall_s / 60:.1f} min),"
+                  f" simulated {run.bench_h:.2f} bench hours")
+            for ln in run.stdout.splitlines():
+                if not ln.startswith("simulated:"):
+                    print(f"    | {ln}")
+            if run.rc not in (0, 1):
+                print(f"    stderr: {(work / f'{p}.stderr').read_text().strip()[-300:]}")
+                continue
+            figures[p] = analyse(run, work)
+        print(f"{'session':>13} {'fit':>12} {'n':>4} {'T mean':>7} {'az RMS':>8} {'max|e|':>8} "
+              f"{'floor':>8} {'ratio':>6} {'tau s':>6}")
+        for p, per in figures.items():
+            for name, h in per.items():
+                tau = "-" if h.tau_s is None else f"{h.tau_s:.0f}"
+                print(f"{p:>13} {name:>12} {h.n:4d} {h.temp_c:7.2f} {h.az_rms:8.4f} "
+                      f"{h.az_max:8.4f} {h.floor:8.4f} {h.az_rms / h.floor:6.3f} {tau:>6}")
+        hp, hr = runs["thermal-4"].bench_h, runs["thermal-ramp"].bench_h
+        print(f"bench hours ramp / plateau: {hr:.2f} / {hp:.2f} = {hr / hp:.3f} "
+              f"(target <= {TARGET_HOURS}: {'met' if hr / hp <= TARGET_HOURS else 'MISSED'})")
+        if "thermal-ramp" in figures:
+            h = figures["thermal-ramp"]["stored fit"]
+            ok = h.az_rms / h.floor <= TARGET_RATIO
+            print(f"ramp held-out az RMS / floor {h.az_rms / h.floor:.3f} (target <= "
+                  f"{TARGET_RATIO}: {'met' if ok else 'MISSED'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
