@@ -19,7 +19,13 @@ plateau (T090, soaked, attitudes A, V1, V2 in both procedures):
 
 For the ramp session also the same figure with the channel lag ignored: the stored
 readings refitted through procedures.analysis.prepare_fit (nothing stored) with the
-session's procedure text plus `[model] lag = "ignore"`.
+session's procedure text plus `[model] lag = "ignore"`. When the run stored no fit (on
+main at 19c8c83 the simulated ramp's fit is refused: the lag search runs on host seconds
+while the simulated world runs 12x faster during the ramp, so at a trial lag of 150 host
+seconds the sensors' temperature is extrapolated to -88..298 deg C and fit.unidentified
+judges the offsets dead), the ramp is also refitted through procedures.analysis.fit_lagged
+on the probe's own clock (t_ms: simulated seconds), the lag estimated ("probe clock") and
+0 ("clock, lag 0").
 Timing is printed, never asserted.
 
 Usage: python bench/bench_ramp_run.py [unit serial, default SN-RAMP1] [channel lag s,
@@ -51,7 +57,16 @@ from calibration.azimuth import wrap_pi  # noqa: E402
 from calibration.correct import correct  # noqa: E402
 from calibration.result import CalibrationResult  # noqa: E402
 from calibration.synthetic import ProbeTruth  # noqa: E402
-from procedures.analysis import prepare_fit, readings_and_plateaus  # noqa: E402
+from procedures import field_choice  # noqa: E402
+from procedures.analysis import (  # noqa: E402
+    DEFAULT_FREE,
+    fit_lagged,
+    model_of,
+    prepare_fit,
+    readings_and_plateaus,
+    reference_of,
+)
+from procedures.bench import Bench  # noqa: E402
 from procedures.store import SessionStore  # noqa: E402
 
 PROCEDURES = ("thermal-4", "thermal-ramp")
@@ -114,6 +129,25 @@ class _LagIgnored:
         return getattr(self._store, name)
 
 
+def probe_clock_fit(store: Any, lag_s: float | None) -> CalibrationResult:
+    """The ramp session's fit as prepare_fit makes it (procedures.analysis.fit_lagged, the
+    constant site field, the session's [model]) but in time order of the probe's clock
+    (t_ms, the simulated seconds) instead of the host's: with --sim a ramp runs
+    simbench.ramp_time_scale (12x at 10 Hz) faster than the host clock, so host seconds
+    are not the seconds the lag is stated in (see the report of this bench)."""
+    info = store.session(1)
+    acq = store.acquisition(1)
+    fit_r, fit_p = readings_and_plateaus(store, 1, "fit")
+    t = np.array([r.t_ms / 1000.0 for p, _, rs in acq if p.role == "fit" for r in rs])
+    fp = field_choice.plan(field_choice.FIXED, None, t, fit_p)
+    model = model_of(info.procedure_text, 1)
+    opts: dict[str, Any] = dict(free=list(DEFAULT_FREE), robust=None, source="session 1",
+                                degrees=model.degrees, t_ref_c=model.t_ref_c)
+    result, _ = fit_lagged(fp, fit_r, t, reference_of(Bench.from_dict(info.bench)), lag_s,
+                           opts)
+    return result  # type: ignore[no-any-return]
+
+
 @dataclass
 class Held:
     n: int
@@ -122,6 +156,7 @@ class Held:
     az_max: float
     floor: float
     tau_s: float | None
+    stored_max: float | None = None  # the stored plateau verdict's azimuth max |e|
 
 
 def held_figures(result: CalibrationResult, r: Any, truth: ProbeTruth, alpha0: float) -> Held:
@@ -150,11 +185,27 @@ def analyse(run: Run, work: Path) -> dict[str, Held]:
         idx = next(q.idx for q in store.plateaus(1) if q.key == HELD_KEY)
         ver, plat = readings_and_plateaus(store, 1, "verify")
         r = ver.subset(np.flatnonzero(plat == idx))
-        fits = {"stored fit": CalibrationResult.from_json(store.fits(1)[0].result_json)}
+        fits: dict[str, CalibrationResult] = {}
+        stored = store.fits(1)
+        if stored:
+            fits["stored fit"] = CalibrationResult.from_json(stored[0].result_json)
         if run.procedure == "thermal-ramp":
+            if not stored:
+                print(f"{run.procedure}: no stored fit; refitting on the probe's clock")
+                fits["probe clock"] = probe_clock_fit(store, None)
+                fits["clock, lag 0"] = probe_clock_fit(store, 0.0)
+            # the product's own path with the lag ignored (no clock involved at lag 0)
             pending = prepare_fit(_LagIgnored(store), 1, reason="bench: lag ignored")  # type: ignore[arg-type]
             fits["lag ignored"] = CalibrationResult.from_json(pending.result_json)
-        return {name: held_figures(res, r, truth, alpha0) for name, res in fits.items()}
+        out = {name: held_figures(res, r, truth, alpha0) for name, res in fits.items()}
+        # cross-check: the run's own verdict of the plateau (per attitude's mean reading)
+        pv = next((q for q in (stored[0].summary.get("plateaus", []) if stored else [])
+                   if q.get("setpoint_c") == next(x.setpoint_c for x in store.plateaus(1)
+                                                  if x.key == HELD_KEY)), None)
+        az = None if pv is None else pv.get("checks", {}).get("azimuth", {}).get("max_abs")
+        if "stored fit" in out:
+            out["stored fit"].stored_max = None if az is None else float(az)
+        return out
     finally:
         store.close()
 
@@ -180,24 +231,25 @@ def main() -> int:
             for ln in run.stdout.splitlines():
                 if not ln.startswith("simulated:"):
                     print(f"    | {ln}")
-            if run.rc not in (0, 1):
-                print(f"    stderr: {(work / f'{p}.stderr').read_text().strip()[-300:]}")
-                continue
-            figures[p] = analyse(run, work)
+            err = (work / f"{p}.stderr").read_text().strip()
+            if err:
+                print(f"    stderr: {err[-300:]}")
+            if (work / f"{p}.sqlite").exists():
+                figures[p] = analyse(run, work)
         print(f"{'session':>13} {'fit':>12} {'n':>4} {'T mean':>7} {'az RMS':>8} {'max|e|':>8} "
-              f"{'floor':>8} {'ratio':>6} {'tau s':>6}")
+              f"{'floor':>8} {'ratio':>6} {'tau s':>6} {'stored max|e| (att. means)':>27}")
         for p, per in figures.items():
             for name, h in per.items():
                 tau = "-" if h.tau_s is None else f"{h.tau_s:.0f}"
+                sm = "-" if h.stored_max is None else f"{h.stored_max:.4f}"
                 print(f"{p:>13} {name:>12} {h.n:4d} {h.temp_c:7.2f} {h.az_rms:8.4f} "
-                      f"{h.az_max:8.4f} {h.floor:8.4f} {h.az_rms / h.floor:6.3f} {tau:>6}")
+                      f"{h.az_max:8.4f} {h.floor:8.4f} {h.az_rms / h.floor:6.3f} {tau:>6} {sm:>27}")
         hp, hr = runs["thermal-4"].bench_h, runs["thermal-ramp"].bench_h
         print(f"bench hours ramp / plateau: {hr:.2f} / {hp:.2f} = {hr / hp:.3f} "
               f"(target <= {TARGET_HOURS}: {'met' if hr / hp <= TARGET_HOURS else 'MISSED'})")
-        if "thermal-ramp" in figures:
-            h = figures["thermal-ramp"]["stored fit"]
+        for name, h in figures.get("thermal-ramp", {}).items():
             ok = h.az_rms / h.floor <= TARGET_RATIO
-            print(f"ramp held-out az RMS / floor {h.az_rms / h.floor:.3f} (target <= "
+            print(f"ramp ({name}) held-out az RMS / floor {h.az_rms / h.floor:.3f} (target <= "
                   f"{TARGET_RATIO}: {'met' if ok else 'MISSED'})")
     return 0
 
