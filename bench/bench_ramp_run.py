@@ -21,7 +21,7 @@ For the ramp session also the same figure with the channel lag ignored: the stor
 readings refitted through procedures.analysis.prepare_fit (nothing stored) with the
 session's procedure text plus `[model] lag = "ignore"`. When the run stored no fit (on
 main at 19c8c83 the simulated ramp's fit is refused: the lag search runs on host seconds
-while the simulated world runs 12x faster during the ramp, so at a trial lag of 150 host
+while the simulated world runs 12x faster during the ramp, so at the trial lag of 450 host
 seconds the sensors' temperature is extrapolated to -88..298 deg C and fit.unidentified
 judges the offsets dead), the ramp is also refitted through procedures.analysis.fit_lagged
 on the probe's own clock (t_ms: simulated seconds), the lag estimated ("probe clock") and
@@ -145,7 +145,7 @@ def probe_clock_fit(store: Any, lag_s: float | None) -> CalibrationResult:
                                 degrees=model.degrees, t_ref_c=model.t_ref_c)
     result, _ = fit_lagged(fp, fit_r, t, reference_of(Bench.from_dict(info.bench)), lag_s,
                            opts)
-    return result  # type: ignore[no-any-return]
+    return result
 
 
 @dataclass
@@ -195,7 +195,7 @@ def analyse(run: Run, work: Path) -> dict[str, Held]:
                 fits["probe clock"] = probe_clock_fit(store, None)
                 fits["clock, lag 0"] = probe_clock_fit(store, 0.0)
             # the product's own path with the lag ignored (no clock involved at lag 0)
-            pending = prepare_fit(_LagIgnored(store), 1, reason="bench: lag ignored")  # type: ignore[arg-type]
+            pending = prepare_fit(_LagIgnored(store), 1, reason="bench: lag ignored")
             fits["lag ignored"] = CalibrationResult.from_json(pending.result_json)
         out = {name: held_figures(res, r, truth, alpha0) for name, res in fits.items()}
         # cross-check: the run's own verdict of the plateau (per attitude's mean reading)
