@@ -245,7 +245,12 @@ def steps(
     """The steps of a run over `plan` (the entries still to do, in order); a soak before
     the first entry of each plateau (of `plateaus`, by index) met in this segment; the
     entries of `ramp`'s plateau toured over and over until `ramp.over()`."""
-    plan = list(plan)
+    # Listed only for a ramp's tour: a stop rule's plan (procedures.adaptive) is a generator
+    # that chooses each next entry after the last one recorded, and must stay lazy (a list
+    # here ran all its choices before the first attitude: the rule never stopped a run).
+    # A procedure with [ramp] has no [stop] (procedures.procedure refuses the two together).
+    if ramp is not None:
+        plan = list(plan)
     soaked: int | None = None
     tour = [] if ramp is None else [e for e in plan if e.plateau == ramp.plateau]
     for entry in plan:

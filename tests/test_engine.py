@@ -222,3 +222,23 @@ def test_the_store_keeps_exactly_the_stored_kinds(tmp_path):
         kinds = [k for _, k, _, _ in r.store.events(r.session_id)]
         assert kinds == ["start", "pause", "resume", "abort", "stop"]
         assert set(kinds) <= {e.kind for e in ev.STORED}
+
+
+def test_steps_take_the_plan_one_entry_at_a_time():
+    """A stop rule chooses each next entry after the last one is recorded (its plan is a
+    generator): the steps must not read ahead. They once listed the plan first, and every
+    [stop] run went through its whole plan ("the target was not reached: no prediction")."""
+    from procedures.procedure import Acquisition, SettleRule
+
+    pulled: list[int] = []
+
+    def plan():
+        for i in range(3):
+            pulled.append(i)
+            yield PlanEntry(i, f"A{i}", "fit", 0.0, 90.0, 30.0 * i)
+
+    it = steps(plan(), SettleRule(), Acquisition())
+    assert isinstance(next(it), Checkpoint) and pulled == [0]
+    kinds = [type(next(it)) for _ in range(4)]
+    assert kinds == [Move, Settle, Acquire, Record] and pulled == [0]
+    assert isinstance(next(it), Checkpoint) and pulled == [0, 1]

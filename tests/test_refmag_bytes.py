@@ -107,8 +107,11 @@ def test_frames_only_out_of_range_are_a_typed_fault():
 
 def test_a_rate_outside_the_protocol_is_refused_before_sending():
     with ScriptedDevice([]) as dev, Refmag(PROFILE, port=dev.path) as ref:
-        for bad in (0, 101, 2.5, True):
+        for bad in (0, 101):
             with pytest.raises(RefmagNak, match="outside 1..100 Hz"):
+                ref.set_rate(bad)
+        for bad in (2.5, True):  # a bool is not a number of Hz (True once sent rate 1)
+            with pytest.raises(RefmagNak, match=r"not a whole number of Hz \(expected 1..100\)"):
                 ref.set_rate(bad)
 
 
