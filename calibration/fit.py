@@ -50,6 +50,7 @@ from calibration.thermal import (
     parse_degrees,
     refuse_unsupported,
     temperatures,
+    term_scales,
 )
 from calibration.thermal_result import PlateauFit, TemperatureModel, ThermalTriad
 from calibration.triad_problem import TriadProblem as _Triad
@@ -62,6 +63,7 @@ FREE_CHOICES = ("dip", "alpha0")
 ROBUST_CHOICES = ("soft_l1", "huber")
 DOWNWEIGHT_BELOW = 0.5  # a reading is named when its robust weight falls below this
 RANK_RTOL = 1e-9  # relative singular value below which a direction is not identifiable
+DEAD_RTOL = 1e-9  # a column (at its own scale) this far below the largest is never seen
 F_SCALE_SIGMAS = 3.0  # robust loss scale in units of the (MAD) noise estimate
 def _design_hints(angles: FloatArray, names: Sequence[str]) -> list[str]:
     """Kinds of attitudes that would separate what could not be told apart."""
@@ -128,7 +130,7 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
             if tri.name == "magnetometer"
             else ""
         )
-    involved, condition = unidentified(tri.jac_means(x), tri.param_names())
+    involved, condition = unidentified(tri.jac_means(x), tri.param_names(), column_scales(tri))
     if involved:
         hints = _design_hints(tri.angles, involved)
         if at:
@@ -141,16 +143,33 @@ def _check(tri: _Triad, source: str, x: FloatArray | None = None) -> float:
     return condition
 
 
-def unidentified(J: FloatArray, names: Sequence[str]) -> tuple[list[str], float]:
+def column_scales(tri: _Triad) -> FloatArray:
+    """Each parameter's own scale in ``tri``'s Jacobian: ``T_scale^k`` for a ``dT^k``
+    coefficient (`calibration.thermal.term_scales`), 1 for a bench quantity."""
+    return np.concatenate([term_scales(tri.terms, tri.dt_read), np.ones(len(tri.bench))])
+
+
+def unidentified(
+    J: FloatArray, names: Sequence[str], scales: ArrayLike | None = None
+) -> tuple[list[str], float]:
     """The parameters (by ``names``, one per column of ``J``) the rows cannot tell apart,
-    and the condition number of the column-scaled ``J`` (its live columns)."""
-    norms = np.linalg.norm(J, axis=0)
+    and the condition number of the column-scaled ``J`` (its live columns).
+
+    ``scales`` (one per column, default 1): what each column's size is only because of
+    its parameter's unit (`column_scales`); the columns are judged divided by it, so the
+    verdict does not depend on the units a coefficient is stored in."""
+    Js = np.asarray(J, dtype=float)
+    if scales is not None:
+        Js = Js / np.asarray(scales, dtype=float)
+    norms = np.linalg.norm(Js, axis=0)
     # A column at rounding level (e.g. a field component that is zero at every attitude)
-    # is a parameter the readings never see; scaling it up would hide that.
-    dead_mask = norms <= 1e-9 * norms.max()
+    # is a parameter the readings never see; scaling it up would hide that. Judged at the
+    # parameters' own scales: over 25-150 deg C the columns of K's dT^3 coefficients (per
+    # deg C^3) are ~1e10 times an offset's, and the offsets would look unseen.
+    dead_mask = norms <= DEAD_RTOL * norms.max()
     involved = [n for n, d in zip(names, dead_mask, strict=True) if d]
     live = [n for n, d in zip(names, dead_mask, strict=True) if not d]
-    _, s, vt = np.linalg.svd(J[:, ~dead_mask] / norms[~dead_mask], full_matrices=False)
+    _, s, vt = np.linalg.svd(Js[:, ~dead_mask] / norms[~dead_mask], full_matrices=False)
     for k in np.flatnonzero(s < RANK_RTOL * s[0]):
         v = np.abs(vt[k])
         for j in np.flatnonzero(v > 0.15 * v.max()):

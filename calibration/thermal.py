@@ -159,6 +159,22 @@ def powers(dt: ArrayLike, terms: tuple[Term, ...]) -> FloatArray:
     return np.asarray(d[:, None] ** k[None, :], dtype=np.float64)
 
 
+def temperature_scale(dt: ArrayLike) -> float:
+    """The largest ``|T - T_ref|`` of the readings (1 deg C when every one is at T_ref)."""
+    d = np.abs(np.asarray(dt, dtype=float))
+    top = float(d.max()) if d.size else 0.0
+    return top if top > 0.0 else 1.0
+
+
+def term_scales(terms: tuple[Term, ...], dt: ArrayLike) -> FloatArray:
+    """``T_scale^k`` of each term (`temperature_scale`): how much larger a ``dT^k``
+    coefficient's regressor is than a constant's only because of its unit (per deg C^k).
+    Dividing a fit's columns by it judges every power on ``(dT / T_scale)^k``, within
+    [-1, 1]; the coefficients keep their unit."""
+    k = np.array([t.power for t in terms], dtype=float)
+    return np.asarray(temperature_scale(dt) ** k, dtype=np.float64)
+
+
 def model_at(
     coefficients: ArrayLike, terms: tuple[Term, ...], dt: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
