@@ -142,7 +142,7 @@ def _block_step(
 ) -> tuple[FloatArray, FloatArray]:
     """Gauss-Newton step of the block offsets and their covariance with the dip (first
     when the dip is free); refuses blocks that cannot be identified."""
-    from calibration.fit import _group_names
+    from calibration.fit import DEAD_RTOL, _group_names, column_scales
 
     tri, x = _mag_problem(res, readings, raw)
     Jx = tri.jac_readings(x)
@@ -173,7 +173,9 @@ def _block_step(
     norms = np.linalg.norm(J, axis=0)
     all_names = tri.param_names() + names
     if check:
-        dead = [all_names[k] for k in np.flatnonzero(norms <= 1e-9 * norms.max())]
+        # At each parameter's own scale, as calibration.fit.unidentified judges it.
+        own = norms / np.concatenate([column_scales(tri), np.ones(len(names))])
+        dead = [all_names[k] for k in np.flatnonzero(own <= DEAD_RTOL * own.max())]
         Js = J / np.where(norms > 0, norms, 1.0)
         _, s, vt = np.linalg.svd(Js, full_matrices=False)
         involved = list(dead)

@@ -129,3 +129,16 @@ def test_the_verdict_does_not_depend_on_the_units_of_a_parameter(seed, log_units
     assert got == base
     assert cond_u == pytest.approx(cond, rel=1e-6)
 
+
+def test_a_degree_3_fit_floating_the_dip_per_plateau_is_not_refused():
+    # The field blocks' own check (calibration.field_variation) judges the triad's columns
+    # as the fit does: the offsets are seen at degree 3 too.
+    rng = np.random.default_rng(11)
+    probe = SyntheticProbe(random_thermal_truth(rng), Noise(10.0, 0.002), rng=rng,
+                           reference=TRUE)
+    r = concatenate([probe.readings(standard_36(), 2, temp_c=t) for t in PLATEAUS_C])
+    plateau = np.repeat(np.arange(len(PLATEAUS_C)), 36 * 2)
+    res = fit(r, TRUE, degrees="3,3,3", field_blocks=plateau, block_quantities="dip")
+    assert res.field_model is not None and len(res.field_model.blocks) == len(PLATEAUS_C)
+    for b in res.field_model.blocks:
+        assert abs(np.degrees(b.dip.value) - 65.0) < 0.05
