@@ -34,10 +34,10 @@ def wrapped_deg(x):
 
 
 def cubic_truth(rng):
-    """A typical thermal probe whose magnetometer offsets also have a cubic term: 1e-5 to
-    3e-5 nT/deg C^3, 20 to 60 nT at 150 deg C (the noise is 10 nT)."""
+    """A typical thermal probe whose magnetometer offsets also have a cubic term: 1e-4 to
+    2e-4 nT/deg C^3, 200 to 400 nT at 150 deg C (the noise is 10 nT)."""
     base = random_thermal_truth(rng)
-    cubic = rng.uniform(1e-5, 3e-5, 3) * rng.choice([-1.0, 1.0], 3)
+    cubic = rng.uniform(1e-4, 2e-4, 3) * rng.choice([-1.0, 1.0], 3)
     coef = dict(base.mag.temperature)
     for k, ax in enumerate("xyz"):
         coef[f"offset_{ax}"] = np.append(coef[f"offset_{ax}"], cubic[k])
@@ -57,6 +57,20 @@ def floor_azimuth_deg(truth, held, temp_c):
     return wrapped_deg(np.degrees(azimuth(m, zt, tt)) - np.degrees(held.alpha) - ALPHA0_DEG)
 
 
+def held_out_azimuth_rms_deg(res, probe, truth):
+    """RMS azimuth error of ``res`` and of the noise floor at held-out attitudes and
+    temperatures (tilted attitudes: a vertical one has no azimuth)."""
+    fitted, floor = [], []
+    for t in HELD_C:
+        held = probe.readings(heldout_36(), 3, temp_c=t)
+        out = correct(res, held)
+        tilted = (np.degrees(held.theta) > 10.0) & (np.degrees(held.theta) < 170.0)
+        fitted.append(wrapped_deg(np.degrees(out.azimuth - held.alpha - res.alpha0))[tilted])
+        floor.append(floor_azimuth_deg(truth, held, t)[tilted])
+    rms = float(np.sqrt(np.mean(np.concatenate(fitted) ** 2)))
+    return rms, float(np.sqrt(np.mean(np.concatenate(floor) ** 2)))
+
+
 def test_a_degree_3_thermal_fit_over_25_to_150_reaches_the_noise_floor():
     rng = np.random.default_rng(31)
     truth, cubic = cubic_truth(rng)
@@ -68,23 +82,16 @@ def test_a_degree_3_thermal_fit_over_25_to_150_reaches_the_noise_floor():
     assert tm is not None
     th = tm.triads["magnetometer"]
     assert th.degrees == Degrees(3, 3, 3)
-    # The cubic drift of each offset is found, in nT per deg C^3 as stored, within 4 sigma.
+    # The cubic drift of each offset is found, in nT per deg C^3 as stored, within 4 sigma
+    # (the truth is 15 to 25 sigma from zero: a fit without it would fail here).
     for k in range(3):
         m = th.terms.index(Term(k, 3, 3))
         assert abs(th.coefficients[m] - cubic[k]) < 4.0 * th.sigma[m], (k, cubic[k])
     # Held-out attitudes at held-out temperatures: about the noise floor.
-    fitted, floor = [], []
-    for t in HELD_C:
-        held = probe.readings(heldout_36(), 3, temp_c=t)
-        out = correct(res, held)
-        tilted = (np.degrees(held.theta) > 10.0) & (np.degrees(held.theta) < 170.0)
-        fitted.append(wrapped_deg(np.degrees(out.azimuth - held.alpha - res.alpha0))[tilted])
-        floor.append(floor_azimuth_deg(truth, held, t)[tilted])
-    rms = float(np.sqrt(np.mean(np.concatenate(fitted) ** 2)))
-    rms_floor = float(np.sqrt(np.mean(np.concatenate(floor) ** 2)))
+    rms, rms_floor = held_out_azimuth_rms_deg(res, probe, truth)
     print(f"degree 3: held-out azimuth RMS {rms:.5f} deg, noise floor {rms_floor:.5f} deg, "
           f"ratio {rms / rms_floor:.3f}")
-    assert rms < 1.25 * rms_floor, (rms, rms_floor)
+    assert rms < 1.1 * rms_floor, (rms, rms_floor)
 
 
 def test_a_field_component_no_attitude_sees_is_still_named_at_degree_3():
