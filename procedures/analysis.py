@@ -29,15 +29,15 @@ from typing import Any
 
 import numpy as np
 
-from procedures import field_choice
+from procedures import field_choice, ramp_holdout
 from procedures.bench import Bench, Tolerance
 from procedures.errors import ProceduresInputError
 from procedures.fit_summary import Check, FieldUsed, FitSummary, PlateauVerdict
-from procedures.procedure import LAG_ESTIMATE, ModelSpec, parse_procedure
+from procedures.procedure import LAG_ESTIMATE, RAMP_KEY, ModelSpec, parse_procedure
 from procedures.reference_align import ReferenceAlignment, align
 from procedures.reference_setup import ReferenceSetup
 from procedures.store import Store
-from procedures.store.rows import ReferenceRow, ReferenceStatusRow
+from procedures.store.rows import PlateauRow, ReferenceRow, ReferenceStatusRow
 from procedures.version import software_version
 
 DEFAULT_FREE = ("dip", "alpha0")
@@ -65,7 +65,52 @@ def readings_for(store: Store, session_id: int, role: str) -> Any:
 def readings_and_plateaus(store: Store, session_id: int, role: str) -> tuple[Any, Any]:
     """`readings_for` and, per reading, the index of the session's plateau it was taken
     at (-1: room temperature); (None, None) if none."""
-    return _readings_of(store.acquisition(session_id), role)
+    return _readings_of(session_acquisition(store, session_id), role)
+
+
+def session_acquisition(store: Store, session_id: int, proc: Any = None,
+                        plateaus: list[PlateauRow] | None = None) -> Any:
+    """`Store.acquisition` with a ramp's held-out band (`[ramp] holdout_c`) moved to the
+    verify share (procedures.ramp_holdout.split): what every fit, verification and
+    certificate of the session reads. `proc`: its parsed procedure when the caller has it;
+    `plateaus`: its `Store.plateaus` rows likewise."""
+    rows = store.acquisition(session_id)
+    if proc is None:
+        text = store.session(session_id).procedure_text
+        if not _may_ramp(text):
+            return rows
+        proc = parse_procedure(text, f"<session {session_id} procedure>")
+    if proc.ramp is None or proc.ramp.holdout_c is None:
+        return rows
+    q = store.plateaus(session_id) if plateaus is None else plateaus
+    return ramp_holdout.split(rows, ramp_holdout.ramp_plateau(q), proc.ramp.holdout_c)
+
+
+def held_out_at_sensors(acquisition: Any, ver_r: Any, lag: Any,
+                        plateaus: list[PlateauRow]) -> Any:
+    """The held-out readings `ver_r` (`_readings_of(acquisition, "verify")`) with those of
+    a ramp's held-out band at the sensors' temperature the fit's channel lag gives (as the
+    fit's own readings are), the slope taken over all the ramp's readings, fitted and held
+    out, on the probe's clock; unchanged without a lag or a band."""
+    from calibration.thermal_lag import sensor_temperature
+
+    ramp_idx = ramp_holdout.ramp_plateau(plateaus)
+    if ver_r is None or lag is None or ramp_idx is None:
+        return ver_r
+    mask = ramp_holdout.band_mask(acquisition, ramp_idx, "verify")
+    if not mask.any():
+        return ver_r
+    rows = [(e.role, r) for e, _, rs in acquisition if e.plateau == ramp_idx for r in rs]
+    clock = probe_clock_times(np.array([r.host_time for _, r in rows], dtype=float),
+                              np.array([r.t_ms for _, r in rows], dtype=float))
+    order = np.argsort(clock, kind="stable")
+    sensors = np.empty(len(rows))
+    sensors[order] = sensor_temperature(
+        clock[order], np.array([r.temp_c for _, r in rows], dtype=float)[order], lag.tau_s,
+        lag.smooth_s)
+    temp = np.array(ver_r.temp_c, dtype=float)
+    temp[mask] = sensors[np.array([role == "verify" for role, _ in rows], dtype=bool)]
+    return replace(ver_r, temp_c=temp)
 
 
 def _readings_of(acquisition: Any, role: str) -> tuple[Any, Any]:
@@ -89,7 +134,7 @@ def _readings_of(acquisition: Any, role: str) -> tuple[Any, Any]:
 
 def reading_times(store: Store, session_id: int, role: str) -> np.ndarray:
     """Host times (s) of the readings `readings_for` returns, in the same order."""
-    return _times_of(store.acquisition(session_id), role)
+    return _times_of(session_acquisition(store, session_id), role)
 
 
 def _times_of(acquisition: Any, role: str) -> np.ndarray:
@@ -117,7 +162,7 @@ def probe_clock_times(host_s: np.ndarray, t_ms: np.ndarray) -> np.ndarray:
 
 def clock_times(store: Store, session_id: int, role: str) -> np.ndarray:
     """`probe_clock_times` of the readings `readings_for` returns, in the same order."""
-    return _clock_of(store.acquisition(session_id), role)
+    return _clock_of(session_acquisition(store, session_id), role)
 
 
 def _clock_of(acquisition: Any, role: str) -> np.ndarray:
@@ -163,7 +208,7 @@ def session_alignment(
     if not frames:
         return None
     setup = bench.reference or ReferenceSetup(profile="(not stated)")
-    rows = store.acquisition(session_id) if acquisition is None else acquisition
+    rows = session_acquisition(store, session_id) if acquisition is None else acquisition
     t_fit, t_ver = _times_of(rows, "fit"), _times_of(rows, "verify")
     try:
         return SessionAlignment(align(np.concatenate([t_fit, t_ver]), frames, status, setup),
@@ -298,7 +343,8 @@ def prepare_fit(
     plateau_rows = store.plateaus(session_id)
     proc = (parse_procedure(info.procedure_text, f"<session {session_id} procedure>")
             if plateau_rows or _may_ramp(info.procedure_text) else None)
-    acquisition = store.acquisition(session_id)
+    acquisition = (session_acquisition(store, session_id, proc, plateau_rows)
+                   if proc is not None else store.acquisition(session_id))
     fit_r, fit_p = _readings_of(acquisition, "fit")
     ramps = fit_while_ramping(proc, fit_p, bool(plateau_rows))
     model = proc.model if proc is not None and (plateau_rows or ramps) else None
@@ -363,6 +409,9 @@ def prepare_fit(
     if ver_r is None:
         # in-sample: corrected at the sensors' temperature when the fit modelled the lag
         ver_r, ver_p = (fit_r_sensors if lag_fit else fit_r), fit_p
+    elif lag_fit and result.temperature is not None:
+        ver_r = held_out_at_sensors(acquisition, ver_r, result.temperature.channel_lag,
+                                    plateau_rows)
     ver_r = in_site_field(ver_r, "fit" if in_sample else "verify", aligned, result)
     verification = verify(ver_r, result, ref, plateau=ver_p if plateau_rows else None)
     dec = decide(verification, ver_r, bench, info.probe_model)
@@ -382,7 +431,10 @@ def prepare_fit(
         "tolerance_model": info.probe_model if info.probe_model in bench.tolerances
         else "default",
         "checks": checks,
-        "verified_on": "fit attitudes (no held-out set)" if in_sample else "held-out attitudes",
+        "verified_on": "fit attitudes (no held-out set)" if in_sample else (
+            "held-out attitudes and temperatures of the ramp"
+            if proc is not None and proc.ramp is not None and proc.ramp.holdout_c
+            else "held-out attitudes"),
         "n_fit_attitudes": 0 if fit_r is None else fit_r.n_attitudes,
         "n_verify_attitudes": ver_r.n_attitudes,
         "verification": verification.summary(),
@@ -390,7 +442,8 @@ def prepare_fit(
         "dip_deg": math.degrees(result.dip),
         "raw_sha256": store.raw_digest(session_id),
         "plateaus": [p.to_dict() for p in plateau_verdicts(
-            plateau_rows, verification, ver_r, fit_r, fit_p, bench, info.probe_model, tol)],
+            plateau_rows, verification, ver_r, fit_r, fit_p, bench, info.probe_model, tol,
+            None if proc is None or proc.ramp is None else proc.ramp.holdout_c)],
         **({"temperature_model": temperature_summary(result)} if model is not None else {}),
     })
     summary = replace(FitSummary.from_dict(stored), field_used=field_used)
@@ -485,9 +538,12 @@ def lag_summary(lag: Any) -> dict[str, Any]:
 
 
 def plateau_verdicts(plateaus: Any, verification: Any, ver_r: Any, fit_r: Any, fit_p: Any,
-                     bench: Bench, probe_model: str, tol: Tolerance) -> list[PlateauVerdict]:
+                     bench: Bench, probe_model: str, tol: Tolerance,
+                     band: tuple[float, float] | None = None) -> list[PlateauVerdict]:
     """Per plateau of the session (procedure order): the decision rule on its rows of
-    `verification` (its held-out readings); a plateau without any: not decided (None)."""
+    `verification` (its held-out readings); a plateau without any: not decided (None).
+    A ramp's held-out band (`band`) is its plateau's held-out readings: stated as a
+    held-out plateau at the band's middle."""
     from calibration import acceptance
 
     out: list[PlateauVerdict] = []
@@ -506,7 +562,10 @@ def plateau_verdicts(plateaus: Any, verification: Any, ver_r: Any, fit_r: Any, f
         checks = {k: Check.from_dict(_clean(c)) for k, c in checks_of(dec, v, tol).items()}
         mean_t = (float(np.mean(r.temp_c)) if r.temp_c is not None
                   and np.all(np.isfinite(r.temp_c)) else float(q.setpoint_c))
-        out.append(PlateauVerdict(q.setpoint_c, mean_t, q.role, int(rows.size), dec.passed,
+        in_band = band is not None and q.key == RAMP_KEY
+        out.append(PlateauVerdict((band[0] + band[1]) / 2.0 if in_band and band else
+                                  q.setpoint_c, mean_t, "verify" if in_band else q.role,
+                                  int(rows.size), dec.passed,
                                   None if worst is None else worst.sentence(), checks))
     return out
 

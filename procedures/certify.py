@@ -19,13 +19,16 @@ from typing import Any
 from calibration.readings import Readings
 from calibration.result import CalibrationResult
 from calibration.verify import Verification, verify
+from procedures import ramp_holdout
 from procedures.analysis import (
     SessionAlignment,
     at_sensor_temperature,
     clock_times,
+    held_out_at_sensors,
     in_site_field,
     readings_for,
     reference_of,
+    session_acquisition,
     session_alignment,
     software_version,
 )
@@ -180,16 +183,22 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
     temps = [float(t) for r in (fit_readings, verify_readings) if r is not None
              for t in (r.temp_c if r.temp_c is not None else [])]
     lag = None if result.temperature is None else result.temperature.channel_lag
+    acquisition = session_acquisition(store, sid)  # read once: the alignment, the end time
     if lag is not None:  # residuals at the sensors' temperature the fit used (issue 13);
         # the conditions above state the probe's own readings
         fit_readings = at_sensor_temperature(fit_readings, clock_times(store, sid, "fit"),
                                              lag)
+        verify_readings = held_out_at_sensors(acquisition, verify_readings, lag,
+                                              store.plateaus(sid))
     # Recomputed from the stored readings (deterministic, so it equals what the fit step
     # stored); held-out attitudes when the procedure has them, else the fit attitudes.
-    verified_on = "held-out verification attitudes" if verify_readings is not None else (
+    ramp_band = ramp_holdout.band_mask(
+        acquisition, ramp_holdout.ramp_plateau(store.plateaus(sid)), "verify").any()
+    verified_on = ("held-out verification attitudes" + (
+        " and temperatures of the ramp" if ramp_band else "")
+        if verify_readings is not None else
         "the fit attitudes (the procedure has no held-out attitudes)")
     bench = Bench.from_dict(info.bench)
-    acquisition = store.acquisition(sid)  # read once: the alignment and the end time
     # required only when the fit used it (a record too short to align: no section)
     alignment = session_alignment(store, sid, bench, required=result.field_model is not None
                                   and result.field_model.source == "reference",

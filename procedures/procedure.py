@@ -207,6 +207,9 @@ class RampSpec:
     down_to_c: float | None
     attitudes: tuple[str, ...]
     readings: int
+    #: (low, high) deg C of the probe's channel: readings of the ramp inside it are held out
+    #: of the fit and verify it at temperatures it never saw (None: none held out)
+    holdout_c: tuple[float, float] | None = None
 
     def temperatures(self) -> tuple[float, ...]:
         """The setpoints the chamber is sent: from_c, to_c and down_to_c if given."""
@@ -234,9 +237,11 @@ class RampSpec:
         """One line: `ramp 25 -> 150 deg C at 2 deg C/min, hold 15 min, down to 60 deg C,
         12 attitudes x 10 readings per visit`."""
         down = "" if self.down_to_c is None else f", down to {self.down_to_c:g} deg C"
+        held = ("" if self.holdout_c is None else
+                f", {self.holdout_c[0]:g}-{self.holdout_c[1]:g} deg C held out")
         return (f"ramp {self.from_c:g} -> {self.to_c:g} deg C at {self.rate_c_per_min:g} "
                 f"deg C/min, hold {self.hold_min:g} min{down}, {len(self.attitudes)} "
-                f"attitudes x {self.readings} readings per visit")
+                f"attitudes x {self.readings} readings per visit{held}")
 
 
 @dataclass(frozen=True)
@@ -542,7 +547,9 @@ def _plateaus(doc: TomlDoc, groups: dict[str, list[str]], order: list[str],
 
 
 _RAMP_KEYS = {"from_c", "to_c", "rate_c_per_min", "hold_min", "down_to_c", "attitudes",
-              "readings"}
+              "readings", "holdout_c"}
+#: Narrowest held-out band of a ramp, deg C: a few visits' worth of readings at 2 deg C/min
+MIN_HOLDOUT_C = 5.0
 
 
 def _ramp(doc: TomlDoc, groups: dict[str, list[str]], subsets: dict[str, list[str]],
@@ -580,8 +587,33 @@ def _ramp(doc: TomlDoc, groups: dict[str, list[str]], subsets: dict[str, list[st
               f"held-out attitude{'s' if len(held) > 1 else ''} {', '.join(held[:3])}"
               f"{' ...' if len(held) > 3 else ''} in the ramp's set: a ramp is fitted; hold "
               "attitudes out at a [[plateau]] with role = \"verify\"")
-    spec = RampSpec(from_c, to_c, rate, hold, down, tuple(keys), readings)
+    band = _holdout_band(doc, (*path, "holdout_c"), (from_c, to_c) + (
+        () if down is None else (down,)))
+    spec = RampSpec(from_c, to_c, rate, hold, down, tuple(keys), readings, band)
     return Plateau(RAMP_KEY, from_c, "fit", tuple(keys), soak, spec)
+
+
+def _holdout_band(doc: TomlDoc, path: KeyPath, temps: tuple[float, ...]
+                  ) -> tuple[float, float] | None:
+    """[ramp] holdout_c = [low, high]: at least MIN_HOLDOUT_C wide and inside the ramp's
+    span with room either side, so the fit has readings below and above it (None: absent)."""
+    if not doc.has(path):
+        return None
+    v = doc.node(path)
+    expected = "[low, high] in deg C"
+    if (not isinstance(v, list) or len(v) != 2
+            or any(isinstance(x, bool) or not isinstance(x, int | float) for x in v)
+            or not all(TEMPERATURE_C.contains(float(x)) for x in v)):
+        raise doc.error(path, f"expected {expected} ({TEMPERATURE_C.expected()}), got {v!r}")
+    lo, hi = float(v[0]), float(v[1])
+    doc.check(path, hi - lo >= MIN_HOLDOUT_C,
+              f"expected {expected} with high at least {MIN_HOLDOUT_C:g} deg C above low, "
+              f"got {v!r}")
+    doc.check(path, min(temps) + MIN_HOLDOUT_C <= lo and hi <= max(temps) - MIN_HOLDOUT_C,
+              f"{lo:g}-{hi:g} deg C is not inside the ramp's {min(temps):g}-{max(temps):g} "
+              f"deg C with {MIN_HOLDOUT_C:g} deg C either side: the fit needs readings below "
+              "and above the temperatures it is verified at")
+    return lo, hi
 
 
 def fit_temperatures(attitudes: tuple[Attitude, ...], plateaus: tuple[Plateau, ...]

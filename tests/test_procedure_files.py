@@ -25,7 +25,7 @@ def test_builtins_have_the_documented_sizes():
     sizes = {n: (len(load_procedure(n).fit_attitudes), len(load_procedure(n).verify_attitudes))
              for n in builtin_names()}
     assert sizes == {"quick-12": (12, 4), "standard-36": (36, 8), "full-72": (72, 12),
-                     "thermal-4": (12, 2), "thermal-ramp": (12, 2), "verification": (0, 12)}
+                     "thermal-4": (12, 2), "thermal-ramp": (12, 0), "verification": (0, 12)}
 
 
 def test_standard_has_full_reversal_pairs():

@@ -129,13 +129,36 @@ def test_a_ramp_alone_is_a_thermal_procedure_and_defaults_its_hold_and_readings(
     ('attitudes = ["A", "B"]', 'attitudes = "few"', "ramp.attitudes: 'few' is not \"all\" or "
      "a subset name"),
     ("readings = 8", "reading = 8", "ramp.reading: unknown key (expected one of: attitudes, "
-     "down_to_c, from_c, hold_min, rate_c_per_min, readings, to_c)"),
+     "down_to_c, from_c, hold_min, holdout_c, rate_c_per_min, readings, to_c)"),
+    ("readings = 8", "readings = 8\nholdout_c = 90", "ramp.holdout_c: expected [low, high] in "
+     "deg C (a temperature from"),
+    ("readings = 8", "readings = 8\nholdout_c = [90, 95, 100]", "ramp.holdout_c: expected "
+     "[low, high]"),
+    ("readings = 8", 'readings = 8\nholdout_c = ["80", 100]', "ramp.holdout_c: expected "
+     "[low, high]"),
+    ("readings = 8", "readings = 8\nholdout_c = [true, 100]", "ramp.holdout_c: expected "
+     "[low, high]"),
+    ("readings = 8", "readings = 8\nholdout_c = [100, 80]", "ramp.holdout_c: expected "
+     "[low, high] in deg C with high at least 5 deg C above low, got [100, 80]"),
+    ("readings = 8", "readings = 8\nholdout_c = [90, 92]", "with high at least 5 deg C"),
+    ("readings = 8", "readings = 8\nholdout_c = [140, 148]", "ramp.holdout_c: 140-148 deg C "
+     "is not inside the ramp's 25-150 deg C with 5 deg C either side"),
+    ("readings = 8", "readings = 8\nholdout_c = [20, 40]", "ramp.holdout_c: 20-40 deg C is "
+     "not inside"),
 ])
 def test_a_bad_ramp_value_is_one_line_naming_the_file_line_and_key(edit, key, expected):
     text = BASE + RAMP.replace(edit, key)
     msg = refused(text)
-    assert msg.startswith(f"p.toml:{line_of(text, key.split(' =')[0])}: "), msg
+    needle = key.splitlines()[-1].split(" =")[0]
+    assert msg.startswith(f"p.toml:{line_of(text, needle)}: "), msg
     assert expected in msg, msg
+
+
+def test_a_held_out_band_parses_and_is_said_in_the_ramps_line():
+    p = parse(BASE + RAMP + "holdout_c = [80, 100.5]\n")
+    assert p.ramp is not None and p.ramp.holdout_c == (80.0, 100.5)
+    assert p.ramp.describe().endswith(", 80-100.5 deg C held out")
+    assert parse(BASE + RAMP).ramp.holdout_c is None  # type: ignore[union-attr]
 
 
 def test_a_ramp_with_a_stop_rule_or_a_plateau_named_ramp_is_refused():
@@ -184,11 +207,12 @@ def test_magbench_procedures_shows_the_ramp_and_its_duration_beside_thermal_4():
         h, m, s = (int(x) for x in hms.split(":"))
         return h + m / 60 + s / 3600
 
-    assert rows["thermal-ramp"][5] == "ramp+1"
+    assert rows["thermal-ramp"][5] == "ramp+0"  # nothing soaked but the ramp's start
     # issue 13's target: at most half the plateau-and-soak procedure's bench hours
-    assert 1.5 < hours(rows["thermal-ramp"][3]) <= 0.5 * hours(rows["thermal-4"][3])
-    assert ("thermal-ramp: ramp 25 -> 150 deg C at 2 deg C/min, hold 10 min, down to 100 deg C, "
-            "12 attitudes x 10 readings per visit") in out.stdout
+    # (the schedule alone is 25 + 40 + 25 min)
+    assert 1.25 < hours(rows["thermal-ramp"][3]) <= 0.5 * hours(rows["thermal-4"][3])
+    assert ("thermal-ramp: ramp 25 -> 150 deg C at 5 deg C/min, hold 40 min, down to 25 deg C, "
+            "12 attitudes x 10 readings per visit, 90-110 deg C held out") in out.stdout
 
 
 def test_the_estimate_is_the_soak_the_schedule_and_the_held_out_plateau():
@@ -213,11 +237,13 @@ def test_the_builtin_thermal_ramp_is_what_the_issue_describes():
     p = load_procedure("thermal-ramp")
     assert p.ramp is not None
     assert (p.ramp.from_c, p.ramp.to_c, p.ramp.down_to_c, p.ramp.rate_c_per_min) == (
-        25.0, 150.0, 100.0, 2.0)
+        25.0, 150.0, 25.0, 5.0)
     assert len(p.ramp.attitudes) == 12 and p.acquisition.rate_hz == 10
     assert p.ramp.readings == 10
-    held = [q for q in p.plateaus if q.role == "verify"]
-    assert [q.setpoint_c for q in held] == [90.0]
+    # held out: a band of the ramp, passed on the way up and on the way down (its slope
+    # and so the channel's lag reversed), not a soaked plateau
+    assert p.ramp.holdout_c == (90.0, 110.0)
+    assert [q.key for q in p.plateaus] == [RAMP_KEY]
 
 
 # -- the schedule ------------------------------------------------------------------------
