@@ -57,16 +57,20 @@ from calibration.azimuth import wrap_pi  # noqa: E402
 from calibration.correct import correct  # noqa: E402
 from calibration.result import CalibrationResult  # noqa: E402
 from calibration.synthetic import ProbeTruth  # noqa: E402
-from procedures import field_choice  # noqa: E402
+from calibration.thermal_lag import SMOOTH_S, ChannelLag  # noqa: E402
+from procedures import field_choice, ramp_holdout  # noqa: E402
 from procedures.analysis import (  # noqa: E402
     DEFAULT_FREE,
     fit_lagged,
+    held_out_at_sensors,
     model_of,
     prepare_fit,
     readings_and_plateaus,
     reference_of,
+    session_acquisition,
 )
 from procedures.bench import Bench  # noqa: E402
+from procedures.procedure import RAMP_KEY  # noqa: E402
 from procedures.store import SessionStore  # noqa: E402
 
 PROCEDURES = ("thermal-4", "thermal-ramp")
@@ -157,11 +161,15 @@ class Held:
     floor: float
     tau_s: float | None
     stored_max: float | None = None  # the stored plateau verdict's azimuth max |e|
+    n_band: int = 0  # of the n, readings of the ramp's held-out band
 
 
-def held_figures(result: CalibrationResult, r: Any, truth: ProbeTruth, alpha0: float) -> Held:
+def held_figures(result: CalibrationResult, r: Any, floor_r: Any, truth: ProbeTruth,
+                 alpha0: float) -> Held:
+    """The fit's held-out azimuth errors on `r` and the floor's on `floor_r` (the same
+    readings, each at the temperature its correction uses)."""
     err = np.degrees(wrap_pi(correct(result, r).azimuth - (r.alpha + result.alpha0)))
-    fl = np.degrees(floor_errors(r, r.temp_c, truth, alpha0))
+    fl = np.degrees(floor_errors(floor_r, floor_r.temp_c, truth, alpha0))
     tm = result.temperature
     tau = None if tm is None or tm.channel_lag is None else tm.channel_lag.tau_s
     return Held(len(r), float(np.mean(r.temp_c)), rms(err), float(np.max(np.abs(err))),
@@ -182,9 +190,13 @@ def analyse(run: Run, work: Path) -> dict[str, Held]:
     try:
         info = store.session(1)
         alpha0 = float((info.sim or {})["alpha0_deg"])
-        idx = next(q.idx for q in store.plateaus(1) if q.key == HELD_KEY)
+        plateaus = store.plateaus(1)
+        held = {q.idx for q in plateaus if q.key in (HELD_KEY, RAMP_KEY)}
         ver, plat = readings_and_plateaus(store, 1, "verify")
-        r = ver.subset(np.flatnonzero(plat == idx))
+        rows = np.flatnonzero(np.isin(plat, list(held)))
+        acq = session_acquisition(store, 1)
+        band = ramp_holdout.band_mask(acq, ramp_holdout.ramp_plateau(plateaus), "verify")
+        true_lag = float((info.sim or {}).get("channel_lag_s") or 0.0)
         fits: dict[str, CalibrationResult] = {}
         stored = store.fits(1)
         if stored:
@@ -197,12 +209,23 @@ def analyse(run: Run, work: Path) -> dict[str, Held]:
             # the product's own path with the lag ignored (no clock involved at lag 0)
             pending = prepare_fit(_LagIgnored(store), 1, reason="bench: lag ignored")
             fits["lag ignored"] = CalibrationResult.from_json(pending.result_json)
-        out = {name: held_figures(res, r, truth, alpha0) for name, res in fits.items()}
+        # a ramp's held-out band is corrected at its sensors' temperature, as the product
+        # verifies it: each fit's own lag; the floor at the true lag's (the channel plus
+        # the true tau times its slope); a soaked plateau's readings are left as read
+        def at(lag: Any) -> Any:
+            return held_out_at_sensors(acq, ver, lag, plateaus).subset(rows)
+
+        floor_r = at(ChannelLag(true_lag, 0.0, SMOOTH_S) if true_lag else None)
+        out = {name: held_figures(res, at(None if res.temperature is None
+                                          else res.temperature.channel_lag),
+                                  floor_r, truth, alpha0) for name, res in fits.items()}
+        for h in out.values():
+            h.n_band = int(band[rows].sum())
         # cross-check: the run's own verdict of the plateau (per attitude's mean reading)
-        pv = next((q for q in (stored[0].summary.get("plateaus", []) if stored else [])
-                   if q.get("setpoint_c") == next(x.setpoint_c for x in store.plateaus(1)
-                                                  if x.key == HELD_KEY)), None)
-        az = None if pv is None else pv.get("checks", {}).get("azimuth", {}).get("max_abs")
+        verdicts = [q for q in (stored[0].summary.get("plateaus", []) if stored else [])
+                    if q.get("role") == "verify"]
+        maxes = [q.get("checks", {}).get("azimuth", {}).get("max_abs") for q in verdicts]
+        az = max((m for m in maxes if m is not None), default=None)
         if "stored fit" in out:
             out["stored fit"].stored_max = None if az is None else float(az)
         return out
@@ -222,8 +245,8 @@ def main() -> int:
         if not reuse:
             run_both(unit, lag, work)
         runs = {p: load_run(p, work) for p in PROCEDURES}
-        print(f"unit {unit}, channel lag {lag:g} s, both runs in parallel; held-out plateau "
-              f"{HELD_KEY} (soaked), azimuth errors in deg")
+        print(f"unit {unit}, channel lag {lag:g} s, both runs in parallel; held out: "
+              f"plateau {HELD_KEY} (soaked) and a ramp's held-out band, azimuth errors in deg")
         figures: dict[str, dict[str, Held]] = {}
         for p, run in runs.items():
             print(f"{p}: exit code {run.rc}, wall {run.wall_s:.0f} s ({run.wall_s / 60:.1f} min),"
@@ -237,13 +260,15 @@ def main() -> int:
             if (work / f"{p}.sqlite").exists():
                 figures[p] = analyse(run, work)
         print(f"{'session':>13} {'fit':>12} {'n':>4} {'T mean':>7} {'az RMS':>8} {'max|e|':>8} "
-              f"{'floor':>8} {'ratio':>6} {'tau s':>6} {'stored max|e| (att. means)':>27}")
+              f"{'floor':>8} {'ratio':>6} {'tau s':>6} {'band':>5} "
+              f"{'stored max|e| (att. means)':>27}")
         for p, per in figures.items():
             for name, h in per.items():
                 tau = "-" if h.tau_s is None else f"{h.tau_s:.0f}"
                 sm = "-" if h.stored_max is None else f"{h.stored_max:.4f}"
                 print(f"{p:>13} {name:>12} {h.n:4d} {h.temp_c:7.2f} {h.az_rms:8.4f} "
-                      f"{h.az_max:8.4f} {h.floor:8.4f} {h.az_rms / h.floor:6.3f} {tau:>6} {sm:>27}")
+                      f"{h.az_max:8.4f} {h.floor:8.4f} {h.az_rms / h.floor:6.3f} {tau:>6} "
+                      f"{h.n_band:5d} {sm:>27}")
         hp, hr = runs["thermal-4"].bench_h, runs["thermal-ramp"].bench_h
         print(f"bench hours ramp / plateau: {hr:.2f} / {hp:.2f} = {hr / hp:.3f} "
               f"(target <= {TARGET_HOURS}: {'met' if hr / hp <= TARGET_HOURS else 'MISSED'})")
