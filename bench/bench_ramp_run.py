@@ -3,17 +3,19 @@
 For one unit serial, `magbench run --sim --procedure thermal-4` and `... thermal-ramp`
 (same unit, same --channel-lag, each on its own fresh SQLite store, --quiet --events FILE)
 run IN PARALLEL as two subprocesses. Printed per session: the simulated bench hours (the
-run's "simulated: X bench hours" line), wall time, exit code, and on the same held-out
-plateau (T090, soaked, attitudes A, V1, V2 in both procedures):
+run's "simulated: X bench hours" line), wall time, exit code, and on each session's held-out
+readings (thermal-4: its soaked plateau T090, attitudes A, V1, V2; a ramp: the readings of
+its `[ramp] holdout_c` band, on the way up and on the way down, and T090 if it has one):
 
 - the held-out azimuth RMS and max |error| of the session's stored fit (revision 1's result
-  JSON; every held-out reading corrected at its reported temperature through
-  calibration.correct, referenced to commanded alpha + the fit's alpha0, as
-  calibration.verify does);
+  JSON; every held-out reading corrected through calibration.correct at the temperature the
+  product verifies it at: a band's readings at the sensors' temperature the fit's own lag
+  gives, procedures.analysis.held_out_at_sensors; referenced to commanded alpha + the fit's
+  alpha0, as calibration.verify does);
 - the noise floor: the same readings corrected with the unit's TRUE parameters (`magbench
-  export SID --truth T`, ProbeTruth) at the reported temperature (the plateau is soaked, so
-  the channel reads the sensors' temperature within noise), referenced to the true alpha0
-  (the session's stored sim options), as bench_ramp.floor_errors;
+  export SID --truth T`, ProbeTruth) at the temperature the TRUE lag gives (the channel plus
+  the session's simulated channel_lag_s times its slope; a soaked plateau's as read),
+  referenced to the true alpha0 (the session's stored sim options), as bench_ramp.floor_errors;
 - ratio = held-out azimuth RMS / floor; target (issue 13) <= 1.05, and hours ramp/plateau
   <= 0.5.
 
