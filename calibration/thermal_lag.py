@@ -31,6 +31,8 @@ FloatArray = NDArray[np.float64]
 
 MAX_LAG_S = 1800.0  # the longest channel lag searched (a probe's whole core lag)
 SMOOTH_S = 60.0  # width of the local line giving dT_ch/dt (s)
+HAC_S = 600.0  # readings this close in time share their slope estimate's error (see below)
+HAC_BINS = 64  # time bins per HAC_S that the uncertainty's correlation is summed over
 BIN_C = 25.0  # a ramp is cut into temperature groups this wide for the fit's degree checks
 
 
@@ -177,10 +179,13 @@ def temperature_groups(temp_c: ArrayLike, bin_c: float = BIN_C) -> Any:
 @dataclass(frozen=True)
 class LagSearch:
     """The search's trace: each tau tried (s) and its deviance (sum over triads of
-    ``n log SS``)."""
+    ``n log SS``); ``curvature_u1_s`` the 1 sigma the deviance's curvature alone states
+    (every reading independent; `ChannelLag.u1_s` is the larger of it and the one
+    that holds with correlated residuals; 0: tau given, inf: not told)."""
 
     tau_s: tuple[float, ...]
     deviance: tuple[float, ...]
+    curvature_u1_s: float = 0.0
 
 
 def _deviance(result: Any) -> float:
@@ -237,16 +242,23 @@ def fit_with_lag(
         r = replace(readings, temp_c=temp)
         return fitter(r, *args, plateaus=temperature_groups(temp, bin_c), **options)
 
+    # Each reading's squared residual per triad at every tau tried: the per-reading
+    # scores that the uncertainty's correlated part is estimated from.
+    squares: dict[float, list[FloatArray]] = {}
+
     def cost(tau: float) -> float:
-        d = _deviance(run(tau, search))
+        fitted = run(tau, search)
+        d = _deviance(fitted)
         tried.append((tau, d))
+        squares[tau] = reading_squares(fitted, replace(readings, temp_c=ch + tau * slope))
         return d
 
-    sigma = 0.0
+    sigma = independent = 0.0
     if tau_s is None and top == 0:
         # Constant parameters do not see the temperature, so no lag can be told: none used,
         # and its uncertainty unbounded (the result says so, rather than a made-up tau).
         tau, sigma = 0.0, math.inf
+        independent = sigma
     elif tau_s is None:
         # A coarse scan first: the deviance need not be unimodal over the whole range.
         grid = np.linspace(0.0, max_lag_s, 5)
@@ -256,7 +268,12 @@ def fit_with_lag(
         opt = minimize_scalar(cost, bounds=(lo, hi), method="bounded",
                               options={"xatol": 2.0})
         tau = float(opt.x)
-        sigma = _curvature_sigma(cost, tau, float(opt.fun), max_lag_s)
+        if tau not in squares:  # the search's best point is one it fitted; be sure
+            cost(tau)
+        curve = _curvature(cost, tau, float(opt.fun), max_lag_s)
+        sigma = math.inf if curve is None else _sandwich_sigma(
+            t, squares[tau], squares[curve.lo], squares[curve.hi], curve, smooth_s)
+        independent = math.inf if curve is None else curve.sigma
     else:
         tau = float(tau_s)
     result = run(tau, kwargs)
@@ -264,14 +281,31 @@ def fit_with_lag(
     if result.temperature is not None:
         result = replace(result, temperature=replace(result.temperature, channel_lag=lag))
     tried.sort()
-    return result, LagSearch(tuple(a for a, _ in tried), tuple(b for _, b in tried))
+    return result, LagSearch(tuple(a for a, _ in tried), tuple(b for _, b in tried),
+                             independent)
 
 
-def _curvature_sigma(cost: Callable[[float], float], tau: float, d0: float,
-                     max_lag_s: float) -> float:
-    """1 sigma of tau from the deviance's curvature (deviance + 1 at one sigma; ``d0`` the
-    deviance at ``tau``, which the search has already fitted); a symmetric step widened
-    until the deviance rises by a measurable amount."""
+@dataclass(frozen=True)
+class _Curve:
+    """The deviance's parabola about the best tau: through ``lo`` and ``hi`` (s), its
+    second derivative ``d2`` (per s^2)."""
+
+    lo: float
+    hi: float
+    d2: float
+
+    @property
+    def sigma(self) -> float:
+        """1 sigma from the curvature alone (deviance + 1 at one sigma): what holds when
+        every reading's residual is independent of the others."""
+        return math.sqrt(2.0 / self.d2)
+
+
+def _curvature(cost: Callable[[float], float], tau: float, d0: float,
+               max_lag_s: float) -> _Curve | None:
+    """The deviance's curvature at ``tau`` (``d0`` its deviance, which the search has
+    already fitted) from a symmetric step widened until the deviance rises by a
+    measurable amount; None when it never does (a lag the data cannot tell)."""
     h = max(2.0, 0.05 * tau)
     for _ in range(12):
         lo, hi = max(tau - h, 0.0), min(tau + h, max_lag_s)
@@ -281,6 +315,73 @@ def _curvature_sigma(cost: Callable[[float], float], tau: float, d0: float,
         if a1 > 0 and a2 > 0:
             curv = 2.0 * ((dh - d0) / a2 + (dl - d0) / a1) / (a1 + a2)
             if curv > 0 and (dh - d0) + (dl - d0) > 0.5:
-                return float(math.sqrt(2.0 / curv))
+                return _Curve(lo, hi, float(curv))
         h *= 2.0
-    return float("inf")
+    return None
+
+
+def reading_squares(result: Any, readings: Readings) -> list[FloatArray]:
+    """Each reading's squared residual ``|raw - (K(T) v3 + o(T))|^2`` per fitted triad
+    (magnetometer, then accelerometer), at the readings' temperatures."""
+    from calibration.kinematics import dcm, field_vector
+
+    out: list[FloatArray] = []
+    tri = result.triads()
+    tm = result.temperature
+    ref = result.reference
+    n = len(readings)
+    for name in ("magnetometer", "accelerometer"):
+        raw = readings.mag if name == "magnetometer" else readings.acc
+        if name not in tri or raw is None:
+            continue
+        if name == "magnetometer":
+            C = dcm(readings.alpha + result.alpha0, readings.theta, readings.phi)
+            v3 = C @ field_vector(ref.total_nt, result.dip)
+        else:
+            v3 = dcm(readings.alpha, readings.theta, readings.phi) @ ref.gravity_vector()
+        if tm is not None and name in tm.triads and not tm.triads[name].degrees.constant:
+            K, o = tm.triads[name].at(np.asarray(readings.temp_c, dtype=float))
+        else:
+            K = np.broadcast_to(tri[name].params.K, (n, 3, 3))
+            o = np.broadcast_to(tri[name].offset, (n, 3))
+        r = raw - np.einsum("nij,nj->ni", K, v3) - o
+        out.append(np.asarray(np.sum(r * r, axis=1), dtype=float))
+    return out
+
+
+def score_variance(t_s: ArrayLike, score: ArrayLike, width_s: float = HAC_S) -> float:
+    """The variance of ``sum(score)`` when each reading's score (taken at times ``t_s``, in
+    order) may be correlated with those less than ``width_s`` from it: a Bartlett window
+    (Newey-West) over time bins ``width_s / HAC_BINS`` wide, so the cost is that of the
+    bins however densely the readings were taken. Independent scores give ``sum(g^2)``."""
+    g = np.asarray(score, dtype=float).reshape(-1)
+    t = _times(t_s, g.size)
+    if g.size == 0:
+        return 0.0
+    g = g - g.mean()
+    b = np.floor((t - t[0]) / (width_s / HAC_BINS)).astype(np.int64)
+    G = np.bincount(b, weights=g)
+    v = float(np.dot(G, G))
+    for k in range(1, min(HAC_BINS, G.size)):
+        v += 2.0 * (1.0 - k / HAC_BINS) * float(np.dot(G[k:], G[:-k]))
+    return max(v, 0.0)
+
+
+def _sandwich_sigma(t: FloatArray, at: list[FloatArray], lo: list[FloatArray],
+                    hi: list[FloatArray], curve: _Curve, smooth_s: float) -> float:
+    """1 sigma of tau that holds when the readings' residuals are correlated in time.
+
+    The deviance's slope is a sum over readings, ``D' = sum_i g_i`` with ``g_i = sum over
+    triads of n/SS * d(r_i^2)/d tau`` (the fits at ``lo`` and ``hi`` refit every other
+    parameter, so ``g_i`` is the reading's share of the profile's score). Independent
+    readings make ``var(D') = 2 D''`` and the curvature's sigma; here ``var(D')`` is
+    `score_variance` of the ``g_i`` over ``HAC_S`` (at least twice ``smooth_s``: the slope
+    estimate shares readings that far apart, and where the ramp bends its error is common
+    to minutes of readings), and ``var(tau) = var(D') / D''^2`` (the sandwich). The larger
+    of this and the curvature's: a window's estimate is itself noisy."""
+    g = np.zeros(t.size)
+    for ss_at, q_lo, q_hi in zip(at, lo, hi, strict=True):
+        g += 3.0 * ss_at.size / max(float(np.sum(ss_at)), 1e-300) * (q_hi - q_lo) / (
+            curve.hi - curve.lo)
+    robust = math.sqrt(score_variance(t, g, max(HAC_S, 2.0 * smooth_s))) / curve.d2
+    return float(max(curve.sigma, robust))
