@@ -6,7 +6,9 @@ held 300 s, down to 110 deg C; the sensors follow the setpoint through the chamb
 10 nT, 0.002 m/s^2, 0.05 deg C noise) with a channel lag drawn per seed in 60-300 s,
 fitted by `calibration.thermal_lag.fit_with_lag` (dip and alpha0 free, as a session's
 analysis). Prints per seed: the true lag, the fitted one, the stated U (k=2), whether
-|fitted - true| <= U, and the CPU seconds of the fit; then the coverage per rate.
+|fitted - true| <= U, the same for the deviance's curvature alone (`LagSearch.
+curvature_u1_s`), the number of fits and the CPU seconds of the search; then the coverage
+per rate.
 
 Usage: python bench/bench_lag_u.py [seeds, default 8] [rates deg C/min, default 2,5]
 """
@@ -62,9 +64,9 @@ def main() -> int:
     seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 8
     rates = [float(x) for x in (sys.argv[2] if len(sys.argv) > 2 else "2,5").split(",")]
     print(f"{'rate':>5} {'seed':>4} {'true s':>7} {'fit s':>7} {'err s':>6} {'U k=2':>6} "
-          f"{'cov':>4} {'fits':>4} {'cpu s':>6}")
+          f"{'cov':>4} {'U curv':>6} {'cov':>4} {'fits':>4} {'cpu s':>6}")
     for rate in rates:
-        hits = 0
+        hits = curv_hits = 0
         for seed in range(seeds):
             r, t, lag = ramp(seed, rate)
             c0 = time.process_time()
@@ -75,10 +77,15 @@ def main() -> int:
             cl = res.temperature.channel_lag
             err, u = cl.tau_s - lag, 2.0 * cl.u1_s
             hits += abs(err) <= u
+            uc = 2.0 * search.curvature_u1_s  # the curvature's alone (before the sandwich)
+            curv_hits += abs(err) <= uc
             print(f"{rate:5g} {seed:4d} {lag:7.1f} {cl.tau_s:7.1f} {err:6.1f} {u:6.1f} "
-                  f"{'yes' if abs(err) <= u else 'NO':>4} {len(search.tau_s):4d} {cpu:6.1f}",
+                  f"{'yes' if abs(err) <= u else 'NO':>4} {uc:6.1f} "
+                  f"{'yes' if abs(err) <= uc else 'NO':>4} "
+                  f"{len(search.tau_s):4d} {cpu:6.1f}",
                   flush=True)
-        print(f"rate {rate:g} deg C/min: U (k=2) covers the true lag in {hits}/{seeds}")
+        print(f"rate {rate:g} deg C/min: U (k=2) covers the true lag in {hits}/{seeds} "
+              f"(the curvature's alone: {curv_hits}/{seeds})")
     return 0
 
 

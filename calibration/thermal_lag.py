@@ -9,7 +9,9 @@ temperature, ``T_s = T_ch + tau * dT_ch/dt``, with ``dT_ch/dt`` the slope of a l
 straight line through the probe's own readings (``smooth_s`` wide: the channel's noise
 would otherwise be multiplied by ``tau``). ``tau`` is found by a 1-D search minimising the
 fit's residuals (the profile likelihood of every triad's residuals); its 1-sigma from that
-likelihood's curvature. Pure numpy/scipy, times in s, temperatures in deg C.
+likelihood's curvature, or larger where the readings' scores are correlated in time (a
+sandwich with a Bartlett window, `score_variance`). Pure numpy/scipy, times in s,
+temperatures in deg C.
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ the fit on readings taken while the temperature ramps."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ from calibration.thermal_lag import (
     channel_slope,
     fit_with_lag,
     lagged,
+    score_variance,
     sensor_temperature,
 )
 
@@ -174,3 +176,56 @@ def test_hostile_lag_inputs_are_one_line_errors() -> None:
         SyntheticProbe(truth, channel_lag_s=-1.0)
     with pytest.raises(CalibrationInputError, match="time order"):
         lagged([0.0, 2.0, 1.0], [25.0, 26.0, 27.0], 10.0)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_independent_scores_have_the_variance_of_their_sum(seed: int) -> None:
+    """White scores: the window's variance of their sum is sum(g^2) (what the curvature
+    alone states), within the estimate's own scatter."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(5000) * 1.0
+    g = rng.normal(0.0, 1.0, t.size)
+    ratio = score_variance(t, g, 20.0) / float(np.sum((g - g.mean()) ** 2))
+    assert 0.7 < ratio < 1.3, ratio
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_scores_shared_by_neighbours_add_up(seed: int) -> None:
+    """Scores common to the 10 readings of each 10 s block (as a slope estimate's error
+    is): the sum's variance is 10 times sum(g^2), and the window sees it."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(5000) * 1.0
+    g = np.repeat(rng.normal(0.0, 1.0, 500), 10)
+    ratio = score_variance(t, g, 100.0) / float(np.sum((g - g.mean()) ** 2))
+    assert 6.0 < ratio < 14.0, ratio
+    # taken twice as densely (each score now twice, 20 to a block), the sum doubles and
+    # its variance is four times: what counts is the readings' time, not their number
+    t2 = np.arange(10000) * 0.5
+    dense = score_variance(t2, np.repeat(g, 2), 100.0)
+    assert dense == pytest.approx(4.0 * score_variance(t, g, 100.0), rel=0.1)
+
+
+def test_the_uncertainty_grows_where_residuals_are_correlated() -> None:
+    """A slow field disturbance the fit does not model (20 nT, a 15 min period: the
+    geomagnetic field's motion without a reference magnetometer) makes the residuals
+    correlated over minutes: the curvature alone then states too small a U; the stated U
+    holds the truth. On the same ramp without it the two agree (the readings' scores
+    carry the deviance's own information)."""
+    rng = np.random.default_rng(1)
+    tau = float(rng.uniform(60.0, 300.0))
+    r, t = ramp_readings(probe(1, tau), RATE_C_PER_MIN)
+    phase = rng.uniform(0.0, 2 * np.pi, 3)
+    moved = replace(r, mag=r.mag + 20.0 * np.sin(2 * np.pi * t[:, None] / 900.0 + phase))
+    for readings, correlated in ((moved, True), (r, False)):
+        res, search = fit_with_lag(readings, t, fit, FIELD, degrees="2,2,1",
+                                   max_lag_s=MAX_LAG_S, diagnose=False)
+        assert res.temperature is not None and res.temperature.channel_lag is not None
+        lag = res.temperature.channel_lag
+        assert abs(lag.tau_s - tau) <= 2.0 * lag.u1_s, (lag, tau)
+        assert lag.u1_s >= search.curvature_u1_s > 0
+        if correlated:
+            assert lag.u1_s > 2.0 * search.curvature_u1_s, (lag, search.curvature_u1_s)
+        else:
+            assert lag.u1_s < 1.6 * search.curvature_u1_s, (lag, search.curvature_u1_s)
