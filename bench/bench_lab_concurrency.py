@@ -209,6 +209,26 @@ class _Probe:
         self._thread.join()
 
 
+def _finish(store: Store, sid: int, atts: list[int], sent: list[StoredReading],
+            out: BenchResult) -> None:
+    """The end of a recorded session (the `engine` and `overlap` variants): each attempt that
+    stored readings finished at its attitude over its first..last reading, then the digest
+    recomputed from what the bench sent; a store fault here is the bench's fault unless it
+    already had one."""
+    try:
+        for idx, att in enumerate(atts):
+            ids = [r.id for r in sent if r.attempt_id == att]
+            if ids:
+                store.finish_attempt(att, (float(idx * 30 % 360), 90.0, 0.0), {}, ids[0],
+                                     ids[-1])
+        raw = store.raw_data(sid)
+        out.stored = len(sent)
+        out.digest = digest.raw_digest(RawData(raw.session, raw.plan, raw.attempts, sent,
+                                               raw.plateaus))
+    except Exception as exc:
+        out.fault = out.fault or f"{type(exc).__name__}: {exc}"
+
+
 def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float | None
                   ) -> BenchResult:
     """One bench's session recorded by the engine's recorder thread (the `engine` variant):
@@ -249,18 +269,7 @@ def record_engine(db: str, bench: int, seconds: float, rate: float, wait: float 
     sent.sort(key=lambda r: r.id)
     if rec.error is not None:
         out.fault = f"{type(rec.error).__name__}: {str(rec.error).splitlines()[0]}"
-    try:
-        for idx, att in enumerate(atts):
-            ids = [r.id for r in sent if r.attempt_id == att]
-            if ids:
-                store.finish_attempt(att, (float(idx * 30 % 360), 90.0, 0.0), {}, ids[0],
-                                     ids[-1])
-        raw = store.raw_data(sid)
-        out.stored = len(sent)
-        out.digest = digest.raw_digest(RawData(raw.session, raw.plan, raw.attempts, sent,
-                                               raw.plateaus))
-    except Exception as exc:
-        out.fault = out.fault or f"{type(exc).__name__}: {exc}"
+    _finish(store, sid, atts, sent, out)
     store.close()
     return out
 
@@ -408,18 +417,7 @@ def record_overlap(db: str, bench: int, seconds: float, rate: float) -> BenchRes
     sent.sort(key=lambda r: r.id)
     if errors:
         out.fault = f"{type(errors[0]).__name__}: {str(errors[0]).splitlines()[0]}"
-    try:
-        for idx, att in enumerate(atts):
-            ids = [r.id for r in sent if r.attempt_id == att]
-            if ids:
-                store.finish_attempt(att, (float(idx * 30 % 360), 90.0, 0.0), {}, ids[0],
-                                     ids[-1])
-        raw = store.raw_data(sid)
-        out.stored = len(sent)
-        out.digest = digest.raw_digest(RawData(raw.session, raw.plan, raw.attempts, sent,
-                                               raw.plateaus))
-    except Exception as exc:
-        out.fault = out.fault or f"{type(exc).__name__}: {exc}"
+    _finish(store, sid, atts, sent, out)
     store.close()
     return out
 
