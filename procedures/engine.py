@@ -96,7 +96,7 @@ from procedures.procedure import RAMP_KEY, Acquisition, RampSpec, SettleRule, St
 from procedures.ramp_schedule import RampSchedule
 from procedures.reference_recorder import ReferenceRecorder, RefmagLike
 from procedures.reference_setup import ReferenceSetup
-from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store
+from procedures.store import PlanEntry, PlateauRow, ReadingRow, Store, derived
 
 log = logging.getLogger(__name__)
 
@@ -834,17 +834,7 @@ class Engine:
     def _ramp_record(self, plateau: int) -> str | None:
         """Where the session's record leaves the ramp of `plateau`: None (not started:
         soak first), "done", or the stage a stopped run was in ("up", "hold", "down")."""
-        stage: str | None = None
-        for _, kind, _, data in self.store.events(self.session_id):
-            if data.get("plateau") != plateau:
-                continue
-            if kind == RampStarted.kind:
-                stage = str(data["stage"])
-            elif kind == RampStage.kind:
-                stage = str(data["stage"])
-            elif kind == RampDone.kind:
-                return "done"
-        return stage
+        return derived.ramp_state(self.store, self.session_id).get(plateau)
 
     def _ramp_start(self, q: PlateauRow, resumed_at: str | None) -> None:
         """Write the ramp limit, the setpoint of the schedule's stage and mode auto; a ramp

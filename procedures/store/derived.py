@@ -16,28 +16,33 @@ def skipped(store: Store, session_id: int) -> set[int]:
             if kind == TargetReached.kind for i in data.get("skipped", ())}
 
 
-def unfinished_ramps(store: Store, session_id: int) -> set[int]:
-    """Plateaus whose ramp (procedures.procedure.RampSpec) was started and is not done:
-    their plan entries are visited again and again, so one recorded visit does not finish
-    them; a `ramp_done` event does (procedures.engine)."""
-    from procedures.events import RampDone, RampStarted
+def ramp_state(store: Store, session_id: int) -> dict[int, str]:
+    """Where the record leaves each ramp (procedures.procedure.RampSpec) a `ramp_start`
+    event started: plateau index -> the stage its last `ramp_start`/`ramp_stage` event names
+    ("up", "hold", "down": where a stopped run resumes), or "done" from its `ramp_done` on
+    (procedures.engine). A plateau whose ramp never started is absent."""
+    from procedures.events import RampDone, RampStage, RampStarted
 
-    started: set[int] = set()
-    ended: set[int] = set()
+    state: dict[int, str] = {}
     for _, kind, _, data in store.events(session_id):
-        if kind == RampStarted.kind:
-            started.add(int(data["plateau"]))
-        elif kind == RampDone.kind:
-            ended.add(int(data["plateau"]))
-    return started - ended
+        if kind not in (RampStarted.kind, RampStage.kind, RampDone.kind):
+            continue
+        plateau = int(data["plateau"])
+        if state.get(plateau) == "done" or (kind != RampStarted.kind and plateau not in state):
+            continue
+        state[plateau] = "done" if kind == RampDone.kind else str(data["stage"])
+    return state
+
+
+def unfinished_ramps(store: Store, session_id: int) -> set[int]:
+    """Plateaus whose ramp was started and is not done: their plan entries are visited
+    again and again, so one recorded visit does not finish them; a `ramp_done` event does."""
+    return {q for q, stage in ramp_state(store, session_id).items() if stage != "done"}
 
 
 def ramp_plateaus(store: Store, session_id: int) -> set[int]:
     """Plateaus a ramp was run at (a `ramp_start` event; procedures.engine)."""
-    from procedures.events import RampStarted
-
-    return {int(data["plateau"]) for _, kind, _, data in store.events(session_id)
-            if kind == RampStarted.kind}
+    return set(ramp_state(store, session_id))
 
 
 def fit_attempts(store: Store, session_id: int) -> list[AttemptDone]:
