@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,7 +18,7 @@ from calibration.designs import heldout_36, standard_36
 from calibration.reference import FieldReference
 from calibration.synthetic import Noise, ProbeTruth, SyntheticProbe, random_thermal_truth
 from calibration.thermal_lag import lagged
-from procedures.bench import sim_bench
+from procedures.bench import Bench, sim_bench
 from procedures.procedure import parse_procedure
 from procedures.store import PlateauRow, ReadingRow, SessionStore
 
@@ -104,6 +105,21 @@ class RampSession:
     span_c: tuple[float, float]
 
 
+def start_session(store: SessionStore, name: str, serial: str, bench: Bench, lag: str,
+                  plan: list[tuple[str, str, float, float, float]], sim: dict[str, Any],
+                  plateaus: list[PlateauRow], plan_plateaus: list[int | None]) -> int:
+    """A simulated session of procedure `name` (its text with `[model] lag` `lag`) on
+    `bench`, created and started as the engine does; its id."""
+    sid = store.create_session(
+        operator="A. Operator", unit_serial=serial, probe_model="MB-SIM-1",
+        probe_serial=serial, probe_firmware="2.4.1", bench_id=bench.id,
+        bench=bench.to_dict(), procedure_name=name, procedure_text=procedure_text(lag),
+        plan=plan, simulated=True, sim=sim, software_version="0.1.0", plateaus=plateaus,
+        plan_plateaus=plan_plateaus)
+    store.add_event(sid, "start", {})
+    return sid
+
+
 def record_ramp_session(db: Path, *, lag: str, channel_lag_s: float = 150.0, seed: int = 5,
                         serial: str = "SN-RAMP-1") -> RampSession:
     """Record one ramp session in `db` (created if need be) with procedure lag `lag`; the
@@ -134,14 +150,9 @@ def record_ramp_session(db: Path, *, lag: str, channel_lag_s: float = 150.0, see
     mag, acc, temp = probe.sample_many(att[:, 0], att[:, 1], att[:, 2], t_fit, true_c)
     t0 = 1.8e9
     with SessionStore(db) as store:
-        sid = store.create_session(
-            operator="A. Operator", unit_serial=serial, probe_model="MB-SIM-1",
-            probe_serial=serial, probe_firmware="2.4.1", bench_id=bench.id,
-            bench=bench.to_dict(), procedure_name="ramp-test",
-            procedure_text=procedure_text(lag), plan=plan, simulated=True,
-            sim={"seed": seed, "channel_lag_s": channel_lag_s}, software_version="0.1.0",
-            plateaus=plateaus, plan_plateaus=plan_plateaus)
-        store.add_event(sid, "start", {})
+        sid = start_session(store, "ramp-test", serial, bench, lag, plan,
+                            {"seed": seed, "channel_lag_s": channel_lag_s}, plateaus,
+                            plan_plateaus)
         seq = 0
         for idx in range(len(plan)):
             att_id = store.start_attempt(sid, idx)
@@ -198,14 +209,8 @@ def record_plateau_session(db: Path, *, seed: int = 7, serial: str = "SN-PLAT-1"
     plateaus = [PlateauRow(q, f"p{t:g}", "fit", t, SOAK) for q, t in enumerate(PLATEAUS_C)]
     plateaus.append(PlateauRow(len(PLATEAUS_C), f"v{HELD_C[0]:g}", "verify", HELD_C[0], SOAK))
     with SessionStore(db) as store:
-        sid = store.create_session(
-            operator="A. Operator", unit_serial=serial, probe_model="MB-SIM-1",
-            probe_serial=serial, probe_firmware="2.4.1", bench_id=bench.id,
-            bench=bench.to_dict(), procedure_name="plateau-test",
-            procedure_text=procedure_text(lag), plan=plan, simulated=True,
-            sim={"seed": seed}, software_version="0.1.0", plateaus=plateaus,
-            plan_plateaus=plan_plateaus)
-        store.add_event(sid, "start", {})
+        sid = start_session(store, "plateau-test", serial, bench, lag, plan, {"seed": seed},
+                            plateaus, plan_plateaus)
         clock, seq = 1.8e9, 0
         for idx, ((_k, _r, a, th, p), temp_c) in enumerate(zip(plan, temps, strict=True)):
             att_id = store.start_attempt(sid, idx)
