@@ -212,16 +212,35 @@ def store_check(path: str | Path | Store) -> Check:
 
 def _database_check(name: str, url: str) -> Check:
     """A PostgreSQL store: reachable and of our schema (or empty), nothing written."""
-    from procedures.store.postgres import PostgresStore, shown_url
+    from procedures.store.postgres import PostgresStore
 
     try:
         store = PostgresStore(url, create=False)   # refuses a newer schema
     except StoreError as exc:
         if "is an empty database" in str(exc):  # a new lab database: run creates the schema
-            return Check(name, True, f"{shown_url(url)} (schema created on the first run)")
+            return _create_check(name, url)
         return Check(name, False, str(exc))
     with store:
         return _privileges_check(name, store)
+
+
+def _create_check(name: str, url: str) -> Check:
+    """An empty PostgreSQL database: the role may make the magbench tables there, as the
+    first run will (asked of the server: nothing is created)."""
+    from procedures.store.postgres import create_privilege, shown_url
+
+    try:
+        got = create_privilege(url)
+    except StoreError as exc:
+        return Check(name, False, str(exc))
+    if not got.may_create:
+        where = (f"schema {got.schema}" if got.schema is not None
+                 else "any schema (none of its search_path exists)")
+        return Check(name, False, f"{shown_url(url)}: role {got.role} may not CREATE in "
+                     f"{where} of this empty database, where the first run makes the magbench "
+                     "tables; the database's owner must make them (run `magbench db roles` or "
+                     "any magbench command as the owner)")
+    return Check(name, True, f"{shown_url(url)} (schema created on the first run)")
 
 
 def _privileges_check(name: str, store: PostgresStore) -> Check:

@@ -126,3 +126,23 @@ def run_privileges(db: psycopg.Connection[Any]) -> RunPrivileges:
         "AND NOT has_table_privilege(quote_ident(t), 'INSERT') ORDER BY n",
         (list(RUN_TABLES),)).fetchall()
     return RunPrivileges(str(me), tuple(str(r[0]) for r in rows))
+
+
+@dataclass(frozen=True)
+class CreatePrivilege:
+    """The connected role and the schema the magbench tables would be made in (the first
+    use of an empty database migrates it): whether the role may CREATE there."""
+
+    role: str
+    schema: str | None  # current_schema(): None when no schema of the search path exists
+    may_create: bool
+
+
+def create_privilege(db: psycopg.Connection[Any]) -> CreatePrivilege:
+    """Whether the connected role may make the magbench tables, asked of the server (nothing
+    created): CREATE on the current schema, through its group roles too."""
+    row = db.execute("SELECT current_user, current_schema(), "
+                     "COALESCE(has_schema_privilege(current_schema(), 'CREATE'), false)"
+                     ).fetchone()
+    assert row is not None
+    return CreatePrivilege(str(row[0]), None if row[1] is None else str(row[1]), bool(row[2]))

@@ -116,6 +116,19 @@ def shown_url(url: str) -> str:
     return f"postgresql://{user}{host}{port}/{p.get('dbname', '')}"
 
 
+def create_privilege(url: str, connect_timeout: float = _CONNECT_TIMEOUT_S
+                     ) -> pg_roles.CreatePrivilege:
+    """Whether the role `url` connects as may make the magbench tables in its database (the
+    pre-flight's question for an empty database, which the first run migrates), asked of
+    the server without opening it as a store: nothing is created or written."""
+    try:
+        with psycopg.connect(url, autocommit=True,
+                             connect_timeout=max(1, int(connect_timeout))) as db:
+            return pg_roles.create_privilege(db)
+    except psycopg.Error as exc:
+        raise StoreError(f"session store {shown_url(url)}: {_first_line(exc)}") from None
+
+
 class PostgresStore:
     """A session store in a PostgreSQL database; safe to share between threads."""
 
