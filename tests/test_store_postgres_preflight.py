@@ -6,6 +6,7 @@ a role that may create them, or the owner, passes."""
 from __future__ import annotations
 
 import psycopg
+import pytest
 
 from tests.test_store_postgres import with_password
 
@@ -70,3 +71,35 @@ def test_check_on_an_empty_database_it_may_not_create_in_fails_that_alone(pg_url
         assert "CREATE" in failed["session store writable"], out.stdout
         assert command_writes(b) == 0
     assert _tables(pg_url) == 0
+
+
+def test_a_bench_role_without_usage_on_the_sequences_records_and_passes(pg_url):
+    """The run's inserts draw their ids from identity columns, which need no USAGE on the
+    sequences behind them: the pre-flight must not refuse such a role."""
+    from procedures.preflight import store_check
+    from procedures.store import ReadingRow
+    from procedures.store.postgres import PostgresStore
+
+    role = f"seq_{pg_url.rsplit('/', 1)[1]}"
+    with PostgresStore(pg_url) as owner:
+        owner.grant_roles(bench=role)
+    with psycopg.connect(pg_url, autocommit=True) as conn:
+        conn.execute(f"ALTER ROLE \"{role}\" LOGIN PASSWORD 's1'")
+        conn.execute(f'REVOKE USAGE ON ALL SEQUENCES IN SCHEMA public FROM "{role}"')
+    url = with_password(pg_url, "s1", user=role)
+    with psycopg.connect(url, autocommit=True) as conn, \
+            pytest.raises(psycopg.errors.InsufficientPrivilege):  # no USAGE left
+        conn.execute("SELECT nextval(pg_get_serial_sequence('readings', 'id'))")
+    assert store_check(url).ok
+    with PostgresStore(url, create=False) as store:
+        sid = store.create_session(
+            operator="t", unit_serial="SN1", probe_model="MB", probe_serial="SN1",
+            probe_firmware="1", bench_id="B1", bench={}, procedure_name="p",
+            procedure_text="x", plan=[("A", "fit", 0.0, 45.0, 0.0)])
+        att = store.start_attempt(sid, 0)
+        ids = store.add_readings(att, [("acquire", ReadingRow(1.0, k, k, (1.0, 2.0, 3.0),
+                                                             (0.0, 0.0, 9.8), 23.0))
+                                       for k in range(3)])
+        store.finish_attempt(att, (0.0, 45.0, 0.0), {}, ids[0], ids[-1])
+        store.add_event(sid, "stop", {"status": "complete"})
+        assert len(store.raw_data(sid).readings) == 3
