@@ -196,13 +196,16 @@ def test_scores_shared_by_neighbours_add_up(seed: int) -> None:
     """Scores common to the 10 readings of each 10 s block (as a slope estimate's error
     is): the sum's variance is 10 times sum(g^2), and the window sees it."""
     rng = np.random.default_rng(seed)
-    t = np.arange(5000) * 1.0
-    g = np.repeat(rng.normal(0.0, 1.0, 500), 10)
+    # 5000 blocks: the window's estimate then scatters by about 5 % (2000 seeds: mean
+    # 9.65, sd 0.48, 8.0-11.2), so the bounds sit 7 sigma out; with 500 blocks (sd 1.5)
+    # one seed in 50 fell outside them
+    t = np.arange(50000) * 1.0
+    g = np.repeat(rng.normal(0.0, 1.0, 5000), 10)
     ratio = score_variance(t, g, 100.0) / float(np.sum((g - g.mean()) ** 2))
     assert 6.0 < ratio < 14.0, ratio
     # taken twice as densely (each score now twice, 20 to a block), the sum doubles and
     # its variance is four times: what counts is the readings' time, not their number
-    t2 = np.arange(10000) * 0.5
+    t2 = np.arange(100000) * 0.5
     dense = score_variance(t2, np.repeat(g, 2), 100.0)
     assert dense == pytest.approx(4.0 * score_variance(t, g, 100.0), rel=0.1)
 
