@@ -57,8 +57,11 @@ class FitReport:
     verification_json: str | None
 
 
-def readings_for(store: Store, session_id: int, role: str) -> Any:
-    """calibration Readings of a session's complete attitudes with a role (None if none)."""
+def readings_for(store: Store, session_id: int, role: str, acquisition: Any = None) -> Any:
+    """calibration Readings of a session's complete attitudes with a role (None if none);
+    `acquisition`: the session's `session_acquisition` rows when the caller has read them."""
+    if acquisition is not None:
+        return _readings_of(acquisition, role)[0]
     return readings_and_plateaus(store, session_id, role)[0]
 
 
@@ -160,9 +163,12 @@ def probe_clock_times(host_s: np.ndarray, t_ms: np.ndarray) -> np.ndarray:
     return out
 
 
-def clock_times(store: Store, session_id: int, role: str) -> np.ndarray:
-    """`probe_clock_times` of the readings `readings_for` returns, in the same order."""
-    return _clock_of(session_acquisition(store, session_id), role)
+def clock_times(store: Store, session_id: int, role: str, acquisition: Any = None
+                ) -> np.ndarray:
+    """`probe_clock_times` of the readings `readings_for` returns, in the same order
+    (`acquisition` as there)."""
+    return _clock_of(session_acquisition(store, session_id) if acquisition is None
+                     else acquisition, role)
 
 
 def _clock_of(acquisition: Any, role: str) -> np.ndarray:

@@ -173,27 +173,30 @@ def load_session(store: Store, ref: str | int, revision: int | None) -> SessionR
             )
         fit = match[0]
     result = CalibrationResult.from_json(fit.result_json, f"session {sid} fit {fit.revision}")
-    fit_readings = readings_for(store, sid, "fit")
+    # the stored rows read once: the readings of both roles, their clock, the alignment
+    # and the end time
+    acquisition = session_acquisition(store, sid)
+    plateau_rows = store.plateaus(sid)
+    fit_readings = readings_for(store, sid, "fit", acquisition)
     if fit_readings is None:
         raise ReportInputError(
             f"session {sid}: no completed fit attitudes to certify (a verification-only "
             "session is certified through the session that fitted the probe)"
         )
-    verify_readings = readings_for(store, sid, "verify")
+    verify_readings = readings_for(store, sid, "verify", acquisition)
     temps = [float(t) for r in (fit_readings, verify_readings) if r is not None
              for t in (r.temp_c if r.temp_c is not None else [])]
     lag = None if result.temperature is None else result.temperature.channel_lag
-    acquisition = session_acquisition(store, sid)  # read once: the alignment, the end time
     if lag is not None:  # residuals at the sensors' temperature the fit used (issue 13);
         # the conditions above state the probe's own readings
-        fit_readings = at_sensor_temperature(fit_readings, clock_times(store, sid, "fit"),
-                                             lag)
+        fit_readings = at_sensor_temperature(
+            fit_readings, clock_times(store, sid, "fit", acquisition), lag)
         verify_readings = held_out_at_sensors(acquisition, verify_readings, lag,
-                                              store.plateaus(sid))
+                                              plateau_rows)
     # Recomputed from the stored readings (deterministic, so it equals what the fit step
     # stored); held-out attitudes when the procedure has them, else the fit attitudes.
     ramp_band = ramp_holdout.band_mask(
-        acquisition, ramp_holdout.ramp_plateau(store.plateaus(sid)), "verify").any()
+        acquisition, ramp_holdout.ramp_plateau(plateau_rows), "verify").any()
     verified_on = ("held-out verification attitudes" + (
         " and temperatures of the ramp" if ramp_band else "")
         if verify_readings is not None else
