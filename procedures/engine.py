@@ -313,6 +313,11 @@ class _Recorder(threading.Thread):
     #: put (a condition), so this only bounds how soon a halt is seen, never a reading's
     #: arrival-to-commit (bench/bench_lab_concurrency.py --variants measures both).
     WAIT_S = 0.05
+    #: Most readings in one commit: a backlog is stored in steps, each a sign of progress.
+    MAX_BATCH = 5000
+    #: `close()` waits for the last samples as long as batches keep being committed, and
+    #: gives up (saying how many are left) only after this long without one: a hung store.
+    CLOSE_STALL_S = 30.0
 
     def __init__(self, store: Store, probe: ProbeLike, publish: Listener) -> None:
         super().__init__(name="magbench-recorder", daemon=True)
@@ -352,21 +357,23 @@ class _Recorder(threading.Thread):
         try:
             while not self._halt.is_set():
                 self._drain(block=True)
-            self._drain(block=False)
+            while self._drain(block=False):  # every sample queued before the halt
+                pass
         except BaseException as exc:  # surfaced by the engine as a fault
             self.error = exc
 
-    def _drain(self, block: bool) -> None:
+    def _drain(self, block: bool) -> int:
+        """Store what the probe has queued, at most MAX_BATCH samples; how many it took."""
         batch: list[Any] = []
         try:
             batch.append(self.probe.samples.get(timeout=self.WAIT_S) if block
                          else self.probe.samples.get_nowait())
-            while True:
+            while len(batch) < self.MAX_BATCH:
                 batch.append(self.probe.samples.get_nowait())
         except queue.Empty:
             pass
         if not batch:
-            return
+            return 0
         groups: dict[int, list[tuple[str, ReadingRow]]] = {}
         for s in batch:
             row = ReadingRow(float(s.host_time), int(s.seq), int(s.t_ms),
@@ -392,10 +399,20 @@ class _Recorder(threading.Thread):
                     host_time=row.host_time, mag=list(row.mag), acc=list(row.acc),
                     temp_c=row.temp_c))
         self.last_reading = time.time()
+        return len(batch)
 
     def close(self) -> None:
+        """Halt after every sample already queued is stored. A backlog takes as long as
+        the store needs; only a store that commits nothing for CLOSE_STALL_S is left."""
         self._halt.set()
-        self.join(timeout=5)
+        since = time.time()
+        while self.is_alive():
+            self.join(timeout=1.0)
+            progress = max(since, self.last_reading)
+            if self.is_alive() and time.time() - progress > self.CLOSE_STALL_S:
+                log.error("the store took no readings for %.0f s; %d probe samples are "
+                          "not stored", self.CLOSE_STALL_S, self.probe.samples.qsize())
+                return
 
 
 class Engine:
