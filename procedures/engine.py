@@ -130,6 +130,8 @@ class ChamberLike(Protocol):
 
     def set_ramp(self, c_per_min: float) -> None: ...
 
+    def settings(self) -> Any: ...
+
     def set_mode(self, mode: str) -> None: ...
 
     def check(self) -> Any: ...
@@ -484,6 +486,7 @@ class Engine:
         self._ramp_t0_ms: int | None = None
         self._ramp_temps: list[float] = []
         self._ramp_plateau = -1
+        self._ramp_limit_back: float | None = None  # the lab's limit, to write back
 
     # -- control (any thread) --------------------------------------------------------
     def add_listener(self, listener: Listener) -> None:
@@ -697,11 +700,13 @@ class Engine:
             status = "aborted"
             self._safe_stop_table()
             self._safe_chamber(None)
+            self._limit_back()
             self._record(RunAborted(done=n_done))
         except Exception as exc:  # a hardware fault or a store fault
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             self._safe_stop_table()
             self._safe_chamber(exc)
+            self._limit_back(exc)
             fault = Fault(error=str(exc), type=type(exc).__name__)
             with contextlib.suppress(Exception):  # the store may be what failed
                 self.store.add_event(self.session_id, fault.kind, fault.to_dict(),
@@ -863,14 +868,47 @@ class Engine:
         self._ramp_t0_ms, self._ramp_visits, self._ramp_temps = None, 0, []
         self._chamber_used = True
         self._set_rate(int(round(self.acquisition.rate_hz)))
+        before = self._limit_before(q, resumed_at)
         self.chamber.set_ramp(spec.rate_c_per_min)
+        self._ramp_limit_back = before
         self.chamber.set_setpoint(self._sched.target_c)
         self.chamber.set_mode("auto")
         self._record(RampStarted(plateau=q.idx, key=q.key, from_c=spec.from_c, to_c=spec.to_c,
                                  rate_c_per_min=spec.rate_c_per_min, hold_min=spec.hold_min,
                                  down_to_c=spec.down_to_c, readings=spec.readings,
                                  rate_hz=self.acquisition.rate_hz, stage=stage,
-                                 resumed=resumed_at is not None))
+                                 resumed=resumed_at is not None,
+                                 limit_before_c_per_min=before))
+
+    def _limit_before(self, q: PlateauRow, resumed_at: str | None) -> float | None:
+        """The lab's ramp limit, which the ramp's own replaces until it is over: read from
+        the controller on a first start, from the first start's record on a resume."""
+        assert self.chamber is not None
+        if resumed_at is not None:
+            return derived.ramp_limit_before(self.store, self.session_id, q.idx)
+        try:
+            return float(self.chamber.settings().ramp_c_min)
+        except Exception as exc:  # the ramp still runs; the limit is then left as it is
+            log.warning("could not read the chamber's ramp limit: %s", exc)
+            return None
+
+    def _limit_back(self, exc: BaseException | None = None) -> None:
+        """Write the lab's ramp limit back after a ramp (not to a controller gone silent),
+        so later soaks, and the next session's, ramp as the bench file's estimate says."""
+        from drivers.errors import ChamberHeartbeatFrozen, ChamberNoResponse
+
+        v, self._ramp_limit_back = self._ramp_limit_back, None
+        if v is None or self.chamber is None:
+            return
+        if isinstance(exc, ChamberNoResponse | ChamberHeartbeatFrozen):
+            log.warning("the chamber's ramp limit is left at the ramp's; it was %g deg C/min",
+                        v)
+            return
+        try:
+            self.chamber.set_ramp(v)
+        except Exception as err:
+            log.warning("could not write the chamber's ramp limit back to %g deg C/min: %s",
+                        v, err)
 
     def _ramp_bench_s(self) -> float:
         """Bench seconds (the probe's clock) since this segment's ramp started."""
@@ -929,6 +967,7 @@ class Engine:
                               min_c=min(temps) if temps else None,
                               max_c=max(temps) if temps else None))
         self._sched = None
+        self._limit_back()
 
     def _set_rate(self, hz: int) -> None:
         """Set the probe's stream rate (a probe that cannot keeps its rate)."""

@@ -463,6 +463,9 @@ class RampStarted(Event):
     rate_hz: float
     stage: str
     resumed: bool
+    #: the controller's ramp limit before the session's ramp wrote its own (deg C/min, 0:
+    #: none; None: not read): written back when the ramp is over or the run stops
+    limit_before_c_per_min: float | None = None
 
 
 @dataclass(frozen=True)

@@ -102,10 +102,12 @@ class ThermalRig:
 
 
 @contextlib.contextmanager
-def thermal_rig(tmp_path: Path, unit: str = "SN-TH1") -> Iterator[ThermalRig]:
-    """Start the simulators with a chamber, connect, and record a thermal session."""
+def thermal_rig(tmp_path: Path, unit: str = "SN-TH1",
+                procedure: Procedure | None = None) -> Iterator[ThermalRig]:
+    """Start the simulators with a chamber, connect, and record a thermal session (of the
+    test procedure, or of `procedure`)."""
     bench = sim_bench(thermal=True)
-    proc = thermal_procedure()
+    proc = procedure or thermal_procedure()
     opt = simbench.SimOptions(speed_scale=20.0, chamber=True, soak_time_scale=SOAK_SCALE)
     sim = simbench.start(unit, bench, opt, seed=1)
     tt = Turntable(sim.turntable_profile).connect()

@@ -34,6 +34,19 @@ def ramp_state(store: Store, session_id: int) -> dict[int, str]:
     return state
 
 
+def ramp_limit_before(store: Store, session_id: int, plateau: int) -> float | None:
+    """The chamber's ramp limit before the session's ramp at `plateau` first wrote its own
+    (the first `ramp_start` event's; a resumed ramp finds the controller holding the
+    ramp's limit, not the lab's). None: never started, or not read then."""
+    from procedures.events import RampStarted
+
+    for _, kind, _, data in store.events(session_id):
+        if kind == RampStarted.kind and int(data["plateau"]) == plateau:
+            v = data.get("limit_before_c_per_min")
+            return None if v is None else float(v)
+    return None
+
+
 def unfinished_ramps(store: Store, session_id: int) -> set[int]:
     """Plateaus whose ramp was started and is not done: their plan entries are visited
     again and again, so one recorded visit does not finish them; a `ramp_done` event does."""
