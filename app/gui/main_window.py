@@ -284,6 +284,7 @@ class MainWindow(QMainWindow):
         b.finished.connect(self._on_finished)
         b.chamber.connect(self.thermal.show_polled)
         b.soak.connect(self.thermal.plot.show_soak)
+        b.ramp.connect(self.thermal.plot.show_ramp)
         b.reference.connect(self._on_reference)
         b.disturbed.connect(self.plot.add_disturbed)
         b.uncertainty.connect(self._on_uncertainty)

@@ -30,6 +30,9 @@ from procedures.events import (
     Moved,
     Paused,
     Progress,
+    RampDone,
+    RampStage,
+    RampStarted,
     Reading,
     Recorded,
     ReferenceConnected,
@@ -74,6 +77,7 @@ class RunBridge(QObject):
     message = Signal(str)
     chamber = Signal(object)  # procedures.events.ChamberPolled (the engine's chamber poll)
     soak = Signal(object)  # procedures.events.SoakStarted, Soaking, Soaked or SoakTimeout
+    ramp = Signal(object)  # procedures.events.RampStarted, RampStage or RampDone
     reference = Signal(object)  # procedures.events.ReferenceConnected or ReferenceLost
     disturbed = Signal(object)  # procedures.events.FieldDisturbed
     finished = Signal(object)  # dict: state, session_id, error, ...
@@ -165,6 +169,8 @@ class RunBridge(QObject):
                 self.chamber.emit(event)
             case SoakStarted() | Soaking() | SoakOutcome():
                 self.soak.emit(event)
+            case RampStarted() | RampStage() | RampDone():
+                self.ramp.emit(event)
             case ReferenceReading():
                 with self._lock:
                     self._references.append(event)

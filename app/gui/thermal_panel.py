@@ -1,5 +1,6 @@
 """The run tab's thermal chamber: its status lights and a plot of the probe's and the
-chamber air's temperatures over time, with the plateau's setpoint, band and soak state.
+chamber air's temperatures over time, with the plateau's setpoint, band and soak state, or
+a ramp's stage and target.
 
 The chamber lights are fed from two sources that read the same controller: the GUI's
 status poller (`services.Devices.chamber_view`, also between runs) and the engine's own
@@ -20,7 +21,16 @@ from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import QFormLayout, QGroupBox, QHBoxLayout, QLabel, QVBoxLayout, QWidget
 
 from app.gui.status_lights import Light
-from procedures.events import ChamberPolled, Soaked, Soaking, SoakOutcome, SoakStarted
+from procedures.events import (
+    ChamberPolled,
+    RampDone,
+    RampStage,
+    RampStarted,
+    Soaked,
+    Soaking,
+    SoakOutcome,
+    SoakStarted,
+)
 
 PROBE_COLOUR = "#d62728"
 AIR_COLOUR = "#1f77b4"
@@ -149,7 +159,8 @@ class ThermalPlot(QWidget):
         layout.addWidget(self.plot, 1)
         #: optional: called each redraw for [(host_time, probe deg C), ...] (RunBridge)
         self.feed: Callable[[], list[tuple[float, float]]] | None = None
-        self.soak_state = ""  # "", "soaking", "soaked" or "timeout"
+        self.soak_state = ""  # "", "soaking", "soaked", "timeout", "ramp <stage>", "ramp done"
+        self._ramp: RampStarted | None = None  # the ramp touring now (its spec)
         self.plateau_key = ""  # the plateau soaking or last soaked
         self.setpoint_c: float | None = None
         self.band_c: float | None = None
@@ -174,6 +185,7 @@ class ThermalPlot(QWidget):
             series.clear()
         self.soak_state, self.setpoint_c, self.band_c = "", None, None
         self.plateau_key = ""
+        self._ramp = None
         self.soak_label.setText("no soak yet")
         self.band.hide()
         self.setpoint_line.hide()
@@ -240,6 +252,56 @@ class ThermalPlot(QWidget):
                     f"{event.soak_s / 60:.1f} min of bench time (setpoint "
                     f"{event.setpoint_c:.1f} °C)"
                 )
+
+    def show_ramp(self, event: Any) -> None:
+        """A ramp event: the stage in words, the setpoint line at the stage's target (no
+        soak band: the probe is meant to trail the air while the attitudes are toured)."""
+        match event:
+            case RampStarted():
+                self._ramp = event
+                self.band.hide()
+                if event.stage == "down" and event.down_to_c is not None:
+                    self._target(event.down_to_c)
+                else:
+                    self._target(event.to_c)
+                down = ("" if event.down_to_c is None
+                        else f", then down to {event.down_to_c:g} °C")
+                again = "resumed, " if event.resumed else ""
+                self.soak_state = f"ramp {event.stage}"
+                self.soak_label.setText(
+                    f"ramp ({again}{event.stage}): {event.from_c:g} → {event.to_c:g} °C at "
+                    f"{event.rate_c_per_min:g} °C/min, hold {event.hold_min:g} min{down}; "
+                    f"touring the ramp's attitudes, {event.readings} readings a visit"
+                )
+            case RampStage():
+                r = self._ramp
+                self.soak_state = f"ramp {event.stage}"
+                so_far = (f"{event.visits} visits, {event.bench_s / 60:.0f} min of bench "
+                          "time so far")
+                if event.stage == "hold" and r is not None:
+                    self._target(r.to_c)
+                    text = f"ramp (hold): at {r.to_c:g} °C for {r.hold_min:g} min"
+                elif event.stage == "down" and r is not None and r.down_to_c is not None:
+                    self._target(r.down_to_c)
+                    text = f"ramp (down): to {r.down_to_c:g} °C"
+                else:
+                    text = f"ramp ({event.stage})"
+                self.soak_label.setText(f"{text}; {so_far}")
+            case RampDone():
+                self._ramp = None
+                self.soak_state = "ramp done"
+                self.setpoint_line.hide()
+                span = ("" if event.min_c is None or event.max_c is None
+                        else f", probe {event.min_c:.1f} to {event.max_c:.1f} °C")
+                self.soak_label.setText(
+                    f"ramp done: {event.visits} visits over "
+                    f"{event.bench_s / 60:.1f} min of bench time{span}"
+                )
+
+    def _target(self, celsius: float) -> None:
+        self.setpoint_c, self.band_c = celsius, None
+        self.setpoint_line.setValue(celsius)
+        self.setpoint_line.show()
 
     def _start(self, t: float) -> None:
         if self._t0 is None:
