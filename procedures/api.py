@@ -73,11 +73,12 @@ class CalibrationOutcome:
         return 2
 
 
-def open_store(db: str | Path | None = None, create: bool = True) -> Store:
+def open_store(db: str | Path | None = None, create: bool = True,
+               read_only: bool = False) -> Store:
     """The session store `db` names: an SQLite file, or a PostgreSQL database by its
     ``postgresql://`` URL (default: MAGBENCH_DB, else one file in the user's data
-    directory)."""
-    return store_select.open_store(db, create=create)
+    directory); `read_only`: see `procedures.store.select.open_store`."""
+    return store_select.open_store(db, create=create, read_only=read_only)
 
 
 def _as_store(db: str | Path | Store | None, create: bool) -> Store:

@@ -33,11 +33,20 @@ def db_arg(text: str) -> str | Path:
     return text if is_url(text) else Path(text)
 
 
-def open_store(db: str | Path | None = None, create: bool = True) -> Store:
-    """The store `db` names (see `resolve_db`), opened on its backend."""
+def open_store(db: str | Path | None = None, create: bool = True,
+               read_only: bool = False) -> Store:
+    """The store `db` names (see `resolve_db`), opened on its backend. `read_only` (the
+    commands that only read) opens an SQLite file without write access and never migrates
+    it (`SessionStore`); a PostgreSQL store is opened as with `create=False` (as yet)."""
     where = resolve_db(db)
     if isinstance(where, str):
         from procedures.store.postgres import PostgresStore  # psycopg only when asked for
 
-        return PostgresStore(where, create=create)
-    return SessionStore(where, create=create)
+        return PostgresStore(where, create=create and not read_only)
+    return SessionStore(where, create=create, read_only=read_only)
+
+
+def read_notice(store: Store) -> str | None:
+    """The line a read command prints (stderr) when the store it reads is an older schema
+    read through an upgraded copy (`SessionStore.notice`); None otherwise."""
+    return store.notice if isinstance(store, SessionStore) else None

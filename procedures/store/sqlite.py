@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import sqlite3
+import tempfile
 import threading
 import time
 import uuid
@@ -76,16 +77,26 @@ def _now_iso() -> str:
 class SessionStore:
     """An SQLite session store in one file (WAL); safe to share between threads."""
 
-    def __init__(self, path: str | Path, timeout: float = 5.0, create: bool = True) -> None:
+    def __init__(self, path: str | Path, timeout: float = 5.0, create: bool = True,
+                 read_only: bool = False) -> None:
         """Open (or, with `create`, make) the store at `path`.
 
-        With `create=False` (every read command) a missing or empty file is refused and
-        never initialised: only an existing magbench store is opened.
+        With `create=False` a missing or empty file is refused and never initialised: only
+        an existing magbench store is opened (and an older schema migrated in place, for
+        the commands that write: resume, reanalyze). With `read_only` (the commands that
+        only read; it implies `create=False`) the file is opened without write access and
+        never migrated: an older schema is read through an upgraded private copy (see
+        `notice`), and every write method raises StoreError.
         """
         self.path = Path(path)
         self.timeout = timeout
+        self.read_only = read_only
+        #: one line for the user when the store is read through an upgraded copy
+        self.notice: str | None = None
+        self._copy_dir: tempfile.TemporaryDirectory[str] | None = None
+        self._file_schema = 0
         self._lock = threading.RLock()
-        if not create:
+        if not create or read_only:
             _check_existing(self.path)
         else:
             try:
@@ -93,6 +104,9 @@ class SessionStore:
             except OSError as exc:
                 raise StoreError(
                     f"session store {self.path}: cannot create its folder: {exc}") from exc
+        if read_only:
+            self._open_read_only()
+            return
         with self._errors():
             # mode=rw: a read command must not create the file if it vanished meanwhile.
             uri = f"{Path(os.path.abspath(self.path)).as_uri()}?mode={'rwc' if create else 'rw'}"
@@ -107,6 +121,46 @@ class SessionStore:
             # WAL + NORMAL: a committed transaction survives a killed process.
             self._db.execute("PRAGMA synchronous = NORMAL")
 
+    def _open_read_only(self) -> None:
+        """Open the file with mode=ro; an older schema is copied (backup API, one read
+        transaction, so a consistent snapshot while another process writes) into a private
+        temporary directory and migrated there. The journal mode is left as it is: reading
+        a WAL file needs its -wal and -shm files, which SQLite creates next to it if they
+        are missing (the store file itself is not written)."""
+        with self._errors():
+            uri = f"{Path(os.path.abspath(self.path)).as_uri()}?mode=ro"
+            self._db = sqlite3.connect(
+                uri, uri=True, timeout=self.timeout, check_same_thread=False,
+                isolation_level=None)
+            try:
+                self._file_schema = current = self._schema_of_file(create=False)
+                latest = MIGRATIONS[-1][0]
+                if current < latest:
+                    self._upgraded_copy()
+                    self.notice = (
+                        f"session store {self.path} is schema v{current} (this magbench: "
+                        f"v{latest}); read through an upgraded copy, the file is unchanged; "
+                        "a run or resume upgrades it")
+                self._db.execute("PRAGMA foreign_keys = ON")
+                self._db.execute("PRAGMA query_only = ON")  # behind _writable: nothing written
+            except BaseException:
+                self.close()
+                raise
+
+    def _upgraded_copy(self) -> None:
+        """Replace the read-only connection with one to a migrated private copy."""
+        self._copy_dir = tempfile.TemporaryDirectory(prefix="magbench-read-")
+        copy = sqlite3.connect(Path(self._copy_dir.name) / "upgraded.sqlite",
+                               check_same_thread=False, isolation_level=None)
+        try:
+            self._db.backup(copy)
+        finally:
+            self._db.close()
+            self._db = copy
+        self._db.execute("PRAGMA synchronous = OFF")  # a throwaway copy
+        self._db.execute("PRAGMA foreign_keys = ON")  # as the in-place migration runs
+        self._migrate(create=False)
+
     @property
     def identity(self) -> str:
         """The store's file, resolved (symlinks, relative paths): the same however typed."""
@@ -119,6 +173,7 @@ class SessionStore:
         The lock file is named after the resolved path of the store, so a second process
         reaching the same file through a symlink or a relative path finds the same lock.
         """
+        self._writable()
         lock = Path(f"{self.identity}.session-{session_id}.lock")
         try:
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
@@ -158,9 +213,17 @@ class SessionStore:
                 f"session store {self.path} is corrupted or not a magbench database ({exc})"
             ) from exc
 
+    def _writable(self) -> None:
+        """Refuse a write on a store opened read-only (a write to its private upgraded
+        copy would be lost at close, without a word)."""
+        if self.read_only:
+            raise StoreError(f"session store {self.path} is opened read-only: nothing can be "
+                             "recorded through it")
+
     @contextlib.contextmanager
     def _tx(self) -> Iterator[sqlite3.Connection]:
         """One write transaction, taken with the write lock up front (BEGIN IMMEDIATE)."""
+        self._writable()
         with self._lock, self._errors():
             self._db.execute("BEGIN IMMEDIATE")
             try:
@@ -182,7 +245,9 @@ class SessionStore:
             raise StoreError(f"session store {self.path} is corrupted or not a magbench "
                              f"database (a stored JSON field cannot be read: {exc})") from None
 
-    def _migrate(self, create: bool) -> None:
+    def _schema_of_file(self, create: bool) -> int:
+        """The open file's schema version (0: a new empty file, with `create`); refuses,
+        reading only, a file that is not a magbench store or is newer than this magbench."""
         db = self._db
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         if not tables and not create:
@@ -203,6 +268,12 @@ class SessionStore:
                 f"session store {self.path} has schema version {current}; this magbench "
                 f"knows up to {latest}: upgrade magbench"
             )
+        return current
+
+    def _migrate(self, create: bool) -> None:
+        db = self._db
+        current = self._schema_of_file(create)
+        latest = MIGRATIONS[-1][0]
         if current == latest:
             return
         db.execute("BEGIN IMMEDIATE")
@@ -227,13 +298,18 @@ class SessionStore:
         db.execute("COMMIT")
 
     def schema_version(self) -> int:
-        """The schema version of the open file."""
+        """The schema version of the open file (a read-only store read through an upgraded
+        copy: the file's own, older, version)."""
+        if self._copy_dir is not None:
+            return self._file_schema
         return int(self._query("SELECT MAX(version) FROM schema_migrations")[0][0])
 
     def close(self) -> None:
         """Close the connection (committed data is already on disk)."""
         with self._lock:
             self._db.close()
+            if self._copy_dir is not None:
+                self._copy_dir.cleanup()
 
     def __enter__(self) -> SessionStore:
         return self
