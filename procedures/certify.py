@@ -39,7 +39,7 @@ from procedures.outputs import check_output, same_file, store_files, write_atomi
 from procedures.reference_align import ORIGIN_TEXT
 from procedures.store import FitRevision, PlanEntry, SessionInfo, Store
 from procedures.store.rows import REFERENCE_PROFILE_KIND
-from procedures.store.select import is_url, open_store
+from procedures.store.select import is_url, open_store, read_notice
 from reports import (
     assemble,
     content,
@@ -547,8 +547,8 @@ def _check_store(db: str | Path) -> None:
 
 
 @contextlib.contextmanager
-def _opened(db: str | Path) -> Iterator[Store]:
-    store = open_store(db, create=False)
+def _opened(db: str | Path, read_only: bool = False) -> Iterator[Store]:
+    store = open_store(db, create=False, read_only=read_only)
     try:
         yield store
     finally:
@@ -846,7 +846,9 @@ def check(cert_path: Path, db: str | Path, register_path: Path | None = None,
             f"{cert_path}: content altered: its SHA-256 is {actual}, the certificate states "
             f"{stated}"
         )
-    with _opened(db) as store:
+    with _opened(db, read_only=True) as store:  # a check never migrates the store
+        if (notice := read_notice(store)) is not None:
+            rep.notes.append(notice)
         registered_pdf = _check_register(rep, cert, db, store, register_path)
         _check_pdf(rep, cert, pdf_path or Path(cert_path).with_suffix(".pdf"), registered_pdf,
                    named=pdf_path is not None)

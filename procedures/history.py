@@ -229,13 +229,14 @@ class UnitCharts:
 
 @contextmanager
 def _reading(db: str | Path | Store | None) -> Iterator[Store]:
-    """The store given, or the one `db` names opened for reading (never created) and closed."""
+    """The store given, or the one `db` names opened read-only (never created nor
+    migrated) and closed."""
     if db is not None and not isinstance(db, str | Path):
         yield db
         return
     from procedures.store.select import open_store
 
-    store = open_store(db, create=False)
+    store = open_store(db, create=False, read_only=True)
     try:
         yield store
     finally:

@@ -6,6 +6,7 @@ import argparse
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any, TextIO
 
 from procedures import events
@@ -24,11 +25,24 @@ from procedures.events import (
 )
 from procedures.fit_summary import FitSummary
 from procedures.store import default_db_path
-from procedures.store.select import DB_ENV, db_arg
+from procedures.store.interface import Store
+from procedures.store.select import DB_ENV, db_arg, read_notice
 
 #: what --db takes, for every command that opens a store (the GUI too)
 DB_HELP = ("session store: an SQLite file or a postgresql:// URL "
            f"(default: ${DB_ENV}, else {default_db_path()})")
+
+
+def open_to_read(db: str | Path | None) -> Store:
+    """The store a command that only reads opens: read-only, never migrated; when it is an
+    older schema read through an upgraded copy, the one-line notice goes to stderr."""
+    from procedures.api import open_store
+
+    store = open_store(db, create=False, read_only=True)
+    notice = read_notice(store)
+    if notice is not None:
+        print(notice, file=sys.stderr)
+    return store
 
 
 def add_db(p: argparse.ArgumentParser) -> None:

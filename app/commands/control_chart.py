@@ -4,12 +4,13 @@ on Shewhart individuals charts, with the Western Electric run rules."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 from pathlib import Path
 from typing import Any
 
-from app.commands._store_args import add_db
+from app.commands._store_args import add_db, open_to_read
 from app.commands.history import figure, png_bytes, protected_outputs
 from procedures.control_chart import MIN_POINTS, RULES
 from procedures.history import QuantityChart
@@ -47,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
         check_output(p, protected)
     if len(outs) == 2 and same_file(args.png, args.csv):
         raise UserError(f"--png and --csv name the same file {args.csv}; give two files")
-    view = read_charts(args.serial, args.db)
+    with contextlib.closing(open_to_read(args.db)) as store:
+        view = read_charts(args.serial, store)
     h, charts = view.history, view.charts
     if view.check_standard_of:
         print(f"{args.serial} is the check standard of bench {', '.join(view.check_standard_of)}")

@@ -5,6 +5,7 @@ viewer roles (procedures.store.pg_roles)."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +68,10 @@ def run_copy(args: argparse.Namespace) -> int:
     reg = args.register or default_path(Path(args.source))
     if args.register is not None and not reg.is_file():
         raise UserError(f"db copy: --register {reg}: no such file")
-    source = SessionStore(Path(args.source), create=False)  # never created nor initialised
+    # never created, initialised nor migrated: an older schema is read through a copy
+    source = SessionStore(Path(args.source), read_only=True)
+    if source.notice is not None:
+        print(source.notice, file=sys.stderr)
     try:
         dest = PostgresStore(args.to)
         try:

@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from app.commands._store_args import add_db
+from app.commands._store_args import add_db, open_to_read
 from procedures.errors import ProceduresInputError
 from procedures.outputs import check_output, store_files, write_atomic
 from reports.register import default_path as default_register
@@ -54,12 +54,11 @@ def export_csv(store: Any, session_id: int, role: str = "all") -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Handle `magbench export`."""
-    from procedures.api import open_store
     from procedures.store.select import resolve_db
 
     if args.csv is None and args.truth is None:
         raise ProceduresInputError("export: give --csv FILE (and/or --truth FILE)")
-    store = open_store(args.db, create=False)
+    store = open_to_read(args.db)
     where = resolve_db(args.db)  # a database on a server has no files to protect here
     protected = _protected(where) if isinstance(where, Path) else []
     truth_protected = protected + ([("the --csv output", args.csv)] if args.csv else [])

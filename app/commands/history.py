@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import io
 import json
 import math
@@ -10,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from app.commands._store_args import add_db
+from app.commands._store_args import add_db, open_to_read
 from procedures.fit_summary import verdict_word
 from procedures.history import UnitHistory
 
@@ -47,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     protected = protected_outputs(args.db)
     if args.png is not None:  # refused before anything is read
         check_output(args.png, protected)
-    h = read_history(args.serial, args.db)
+    with contextlib.closing(open_to_read(args.db)) as store:
+        h = read_history(args.serial, store)
     if args.json:
         json.dump(to_json(h), sys.stdout, indent=2)
         sys.stdout.write("\n")

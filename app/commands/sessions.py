@@ -8,7 +8,7 @@ import sys
 from datetime import UTC, datetime
 from typing import Any
 
-from app.commands._store_args import add_db, print_fit
+from app.commands._store_args import add_db, open_to_read, print_fit
 from procedures import events
 from procedures.fit_summary import FitSummary
 
@@ -34,14 +34,13 @@ def run(args: argparse.Namespace) -> int:
     """Handle `magbench sessions`."""
     from pathlib import Path
 
-    from procedures.api import open_store
     from procedures.store.select import resolve_db
 
     path = resolve_db(args.db)
     if isinstance(path, Path) and not path.exists() and not args.session:
         print(f"no sessions (no store at {path} yet)")
         return 0
-    store = open_store(path, create=False)
+    store = open_to_read(path)  # a listing never migrates the file it lists
     if args.session:
         return _show(store, store.resolve(args.session), args.json)
     rows = []
