@@ -219,3 +219,27 @@ def test_a_read_command_on_a_missing_store_is_refused_and_creates_nothing(tmp_pa
     with pytest.raises(StoreError, match="does not exist"):
         SessionStore(path, read_only=True)
     assert list(tmp_path.iterdir()) == []
+
+
+KILLED = textwrap.dedent("""
+    import os, sys
+    from procedures.store import SessionStore
+    from tests.test_store_digest import record
+    store = SessionStore(sys.argv[1])
+    store.add_event(record(store), "stop", {})
+    os._exit(0)  # killed: no close, no checkpoint; the commits are in the -wal file only
+""")
+
+
+def test_a_killed_writers_uncheckpointed_commits_are_read_and_nothing_written(tmp_path):
+    path = tmp_path / "s.sqlite"
+    subprocess.run([sys.executable, "-c", KILLED, str(path)], cwd=ROOT, check=True,
+                   timeout=60)
+    wal = Path(f"{path}-wal")
+    assert wal.stat().st_size > 0
+    Path(f"{path}-shm").unlink()  # its wal-index gone too: the reader rebuilds it
+    before = (sha256(path), sha256(wal))
+    with SessionStore(path, read_only=True) as store:
+        assert store.session_ids() == [1]
+        assert [kind for _, kind, _, _ in store.events(1)] == ["start", "stop"]
+    assert (sha256(path), sha256(wal)) == before
