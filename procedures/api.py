@@ -25,8 +25,8 @@ from typing import Any
 from drivers.identifiers import check_identifier
 from procedures import preflight
 from procedures.analysis import FitReport, analyse, software_version
-from procedures.bench import Bench, load_bench
-from procedures.engine import Engine, Listener, RunOutcome
+from procedures.bench import DEFAULT_PROBE_LAG_S, DEFAULT_RAMP_C_PER_MIN, Bench, load_bench
+from procedures.engine import Engine, Listener, RunOutcome, TimeScale
 from procedures.errors import (
     ProceduresInputError,
     RunFailed,
@@ -43,7 +43,13 @@ from procedures.events import (
 from procedures.fit_summary import FitSummary
 from procedures.ordering import optimise
 from procedures.procedure import PlanItem, Procedure, load_procedure, parse_procedure
-from procedures.simbench import SimOptions, default_bench, unit_truth
+from procedures.simbench import (
+    SimOptions,
+    SoakClock,
+    default_bench,
+    ramp_time_scale,
+    unit_truth,
+)
 from procedures.store import PlateauRow, SessionFile, Store, derived
 from procedures.store import select as store_select
 from procedures.store.rows import REFERENCE_PROFILE_KIND, profile_kind
@@ -541,7 +547,22 @@ def engine_for(
                   b.kinematics, listeners, move_timeout_s=move_timeout_s, chamber=chamber,
                   reference=reference if b.reference is not None else None,
                   reference_setup=b.reference, field_total_nt=b.field.total_nt,
-                  stop=proc.stop, ramp=proc.ramp)
+                  stop=proc.stop, ramp=proc.ramp,
+                  ramp_c_per_min=float(b.chamber.get("ramp_c_per_min",
+                                                     DEFAULT_RAMP_C_PER_MIN)),
+                  probe_lag_s=float(b.chamber.get("probe_lag_s", DEFAULT_PROBE_LAG_S)),
+                  time_scale=sim_time_scale(listeners, proc.acquisition.rate_hz))
+
+
+def sim_time_scale(listeners: Sequence[Listener], rate_hz: float) -> TimeScale | None:
+    """How much faster than the wall clock a simulated run's soaks and ramps go, from the
+    SoakClock among its `listeners` (None: none there, a real bench). A ramp streams at
+    the acquisition's `rate_hz`, which caps its speed (simbench.ramp_time_scale)."""
+    clock = next((x for x in listeners if isinstance(x, SoakClock)), None)
+    if clock is None:
+        return None
+    soak, ramp = clock.scale, ramp_time_scale(clock.scale, rate_hz)
+    return lambda kind: ramp if kind == "ramp" else soak
 
 
 def session_started(store: Store, session_id: int,

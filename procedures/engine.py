@@ -61,9 +61,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from procedures.adaptive import AdaptiveStop
-from procedures.bench import Kinematics
+from procedures.bench import DEFAULT_PROBE_LAG_S, DEFAULT_RAMP_C_PER_MIN, Kinematics
 from procedures.errors import ProceduresError, RunFailed
-from procedures.estimate import per_attitude_s
+from procedures.estimate import ROOM_C, PlateauLeft, RampLeft, per_attitude_s, remaining_s
 from procedures.events import (
     Acquiring,
     AttitudeStarted,
@@ -92,7 +92,14 @@ from procedures.events import (
     SoakTimeout,
 )
 from procedures.ordering import move_time
-from procedures.procedure import RAMP_KEY, Acquisition, RampSpec, SettleRule, StopRule
+from procedures.procedure import (
+    RAMP_KEY,
+    Acquisition,
+    RampSpec,
+    SettleRule,
+    SoakRule,
+    StopRule,
+)
 from procedures.ramp_schedule import RampSchedule
 from procedures.reference_recorder import ReferenceRecorder, RefmagLike
 from procedures.reference_setup import ReferenceSetup
@@ -146,6 +153,12 @@ SOAK_REPORT_S = 0.5
 #: The probe's rate while soaking, Hz: the temperature moves over minutes, so an hour of
 #: soak is 3600 readings, not 180,000 (and a simulated soak at 100x stays streamable).
 SOAK_RATE_HZ = 1
+#: The ETA's guess of one move's wall seconds before two attitudes are timed.
+MOVE_GUESS_S = 1.0
+
+#: Bench seconds per wall second during a "soak" or a "ramp" (a simulated world runs
+#: faster than real time: procedures.simbench.SoakClock); None on the engine: 1, a real bench.
+TimeScale = Callable[[str], float]
 
 
 # -- events (the types are in procedures.events) -------------------------------------
@@ -438,6 +451,9 @@ class Engine:
         field_total_nt: float | None = None,
         stop: StopRule | None = None,
         ramp: RampSpec | None = None,
+        ramp_c_per_min: float = DEFAULT_RAMP_C_PER_MIN,
+        probe_lag_s: float = DEFAULT_PROBE_LAG_S,
+        time_scale: TimeScale | None = None,
     ) -> None:
         self.store = store
         self.session_id = session_id
@@ -456,7 +472,24 @@ class Engine:
         self.outcome: RunOutcome | None = None
         self._recorder: _Recorder | None = None
         self._attempt: int | None = None
-        self._done_times: list[float] = []
+        # the ETA: wall seconds between attitudes recorded one after the other (no soak,
+        # ramp or pause between), the bench's chamber ramp and probe lag for the soaks
+        # still to come, and how much faster than the wall clock soaks and ramps run
+        self._intervals: list[float] = []
+        self._last_done: float | None = None
+        self._visit_intervals: list[float] = []  # the same of a ramp's visits
+        self._last_visit: float | None = None
+        self.ramp_c_per_min = ramp_c_per_min
+        self.probe_lag_s = probe_lag_s
+        self.time_scale = time_scale
+        # what the run has left, for the ETA: the plan of this segment, the entries
+        # counted done, the plateaus soaked in this segment, the ramp's plateau and stage
+        self._todo: list[PlanEntry] = []
+        self._counted: set[int] = set()
+        self._total = self._n_done = 0
+        self._plateau_rows: dict[int, PlateauRow] = {}
+        self._soaked_here: set[int] = set()
+        self._ramp_left_at: str | None = None  # the stage an unstarted ramp starts in
         self._acq_quality: dict[str, int] = {}
         self.chamber = chamber
         self._chamber_used = False
@@ -585,13 +618,75 @@ class Engine:
             if att == attempt and phase in phases:
                 return rid, row
 
-    def _eta(self, remaining: int) -> float:
-        if len(self._done_times) >= 2:
-            per = (self._done_times[-1] - self._done_times[0]) / (len(self._done_times) - 1)
-        else:
-            # before two attitudes are done: the procedure's estimate and ~1 s per move
-            per = per_attitude_s(self.settle_rule, self.acquisition) + 1.0
-        return remaining * per
+    def _per_attitude_s(self) -> float:
+        """Wall seconds per attitude: the mean of those timed, else the procedure's
+        estimate and a guess of the move."""
+        if self._intervals:
+            return sum(self._intervals) / len(self._intervals)
+        return per_attitude_s(self.settle_rule, self.acquisition) + MOVE_GUESS_S
+
+    def _eta(self) -> float:
+        """Wall seconds left: the attitudes to do, the soaks to come, the ramp's rest
+        (procedures.estimate.remaining_s, the estimate `magbench procedures` makes)."""
+        ramp_q = self._ramp_plateau if self._ramp_left_at is not None else None
+        left = [e for e in self._todo if e.idx not in self._counted or e.plateau == ramp_q]
+        attitudes = sum(1 for e in left if ramp_q is None or e.plateau != ramp_q)
+        order = list(dict.fromkeys(e.plateau for e in left if e.plateau is not None))
+        plateaus = []
+        for i in order:
+            q = self._plateau_rows[i]
+            ramp = self.ramp if i == ramp_q else None
+            plateaus.append(PlateauLeft(
+                SoakRule(**{k: float(q.soak[k]) for k in
+                            ("band_c", "max_slope_c_per_min", "window_s", "timeout_s")}),
+                q.setpoint_c, soak=i not in self._soaked_here,
+                end_c=None if ramp is None else ramp.end_c))
+        rec = self._recorder
+        here = ROOM_C if rec is None or rec.last_temp_c is None else float(rec.last_temp_c)
+        scale = self.time_scale or (lambda _kind: 1.0)
+        return remaining_s(attitudes, self._per_attitude_s(), here, plateaus,
+                           self._ramp_left(), ramp_c_per_min=self.ramp_c_per_min,
+                           probe_lag_s=self.probe_lag_s, soak_scale=scale("soak"),
+                           ramp_scale=scale("ramp"))
+
+    def _ramp_left(self) -> RampLeft | None:
+        """The unfinished ramp's schedule: where it starts before it has, where it is while
+        the table tours (the bench seconds in its stage from the probe's clock)."""
+        if self._ramp_left_at is None or self.ramp is None:
+            return None
+        unvisited = len(self._ramp_entries - self._ramp_visited)
+        if self._visit_intervals:
+            visit = sum(self._visit_intervals) / len(self._visit_intervals)
+        else:  # settled and acquired on the bench's clock, which may run faster
+            ramp_acq = Acquisition(self.acquisition.rate_hz, self.ramp.readings, None)
+            visit = (per_attitude_s(self.settle_rule, ramp_acq) + MOVE_GUESS_S
+                     ) / (self.time_scale or (lambda _kind: 1.0))("ramp")
+        sched = self._sched
+        if sched is None:
+            return RampLeft(self.ramp, self._ramp_left_at, 0.0, unvisited, visit)
+        rec = self._recorder
+        bench = 0.0
+        if rec is not None and rec.last_t_ms is not None and self._ramp_t0_ms is not None:
+            bench = (rec.last_t_ms - self._ramp_t0_ms) / 1000.0
+        since = 0.0 if sched.stage_from_s is None else max(0.0, bench - sched.stage_from_s)
+        return RampLeft(self.ramp, sched.stage, since, unvisited, visit)
+
+    def _timed(self, entry: PlanEntry) -> None:
+        """Time the attitude just recorded from the one before it (not a ramp's visit: the
+        schedule is the ramp's time)."""
+        now = time.time()
+        if self._sched is not None:
+            if self._last_visit is not None:
+                self._visit_intervals.append(now - self._last_visit)
+            self._last_done, self._last_visit = None, now
+            return
+        if self._last_done is not None:
+            self._intervals.append(now - self._last_done)
+        self._last_done = now
+
+    def _progress(self) -> None:
+        """Tell the listeners the attitudes done and the ETA."""
+        self._publish(Progress(done=self._n_done, total=self._total, eta_s=self._eta()))
 
     # -- the run ---------------------------------------------------------------------
     def run(self) -> RunOutcome:
@@ -610,13 +705,20 @@ class Engine:
             tour = RampTour(ramp_q.idx, Acquisition(self.acquisition.rate_hz,
                                                     self.ramp.readings, None),
                             soak=ramp_at is None, over=self._ramp_over)
+            # the ETA's: the stage it starts in (a hold starts again from going up), and
+            # no soak first when it resumes mid-way
+            self._ramp_plateau = ramp_q.idx
+            self._ramp_left_at = "up" if ramp_at in (None, "hold") else ramp_at
+            if ramp_at is not None:
+                self._soaked_here.add(ramp_q.idx)
         # a ramp still to run tours all its entries, visited before or not
         todo = [e for e in plan if e.idx not in done or e.idx in self._ramp_entries]
-        counted = set(done)
-        total = len(plan)
-        n_done = len(counted)
+        counted = self._counted = set(done)
+        self._todo, self._plateau_rows = todo, plateaus
+        total = self._total = len(plan)
+        self._n_done = len(counted)
         resumed = bool(self.store.attempts(self.session_id))
-        self._record(RunStarted(resumed=resumed, done=n_done, total=total,
+        self._record(RunStarted(resumed=resumed, done=self._n_done, total=total,
                                 next=todo[0].idx if todo else None))
         status, error = "completed", None
         here = None
@@ -624,7 +726,7 @@ class Engine:
             here = _angles(self.turntable.attitude())
         except Exception as exc:  # position unknown: ETA only, not fatal here
             log.debug("no start attitude: %s", exc)
-        self._publish(Progress(done=n_done, total=total, eta_s=self._eta(len(todo))))
+        self._progress()
         try:
             if todo and plateaus and self.chamber is None:
                 raise RunFailed(f"session {self.session_id} has {len(plateaus)} temperature "
@@ -649,6 +751,9 @@ class Engine:
                             self._start_streams()
                             started = True
                         self._soak_data = self._soak(step.plateau)
+                        self._soaked_here.add(step.plateau.idx)
+                        self._last_done = None  # the soak is not an attitude's time
+                        self._progress()
                     elif isinstance(step, Move):
                         self._open(step.entry, "move")
                         assert self._attempt is not None
@@ -686,13 +791,12 @@ class Engine:
                         self._open_entry, self._soak_data = None, None
                         if step.entry.idx not in counted:
                             counted.add(step.entry.idx)
-                            n_done += 1
-                        self._done_times.append(time.time())
+                            self._n_done += 1
+                        self._timed(step.entry)
                         self._publish(Recorded(
                             idx=step.entry.idx, key=step.entry.key, readings=n,
                             actual=list(actual), settle=settle_data))
-                        self._publish(Progress(done=n_done, total=total,
-                                               eta_s=self._eta(total - n_done)))
+                        self._progress()
                         if self.adaptive is not None:
                             self.adaptive.recorded(step.entry, self._attempt, first, last)
             self._safe_chamber(None)  # the run is over: the heater need not stay on
@@ -701,7 +805,7 @@ class Engine:
             self._safe_stop_table()
             self._safe_chamber(None)
             self._limit_back()
-            self._record(RunAborted(done=n_done))
+            self._record(RunAborted(done=self._n_done))
         except Exception as exc:  # a hardware fault or a store fault
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             self._safe_stop_table()
@@ -722,9 +826,9 @@ class Engine:
                 self.adaptive.close()
         self._attempt = None
         with contextlib.suppress(Exception):
-            self._record(RunStopped(status=status, done=n_done, total=total,
+            self._record(RunStopped(status=status, done=self._n_done, total=total,
                                     error=error or None))
-        self.outcome = RunOutcome(status, self.session_id, n_done, total, error)
+        self.outcome = RunOutcome(status, self.session_id, self._n_done, total, error)
         return self.outcome
 
     def _start_streams(self) -> None:
@@ -866,6 +970,7 @@ class Engine:
         stage = "up" if resumed_at in (None, "hold") else resumed_at
         self._sched, self._ramp_plateau = RampSchedule(spec, stage), q.idx
         self._ramp_t0_ms, self._ramp_visits, self._ramp_temps = None, 0, []
+        self._last_visit = None
         self._chamber_used = True
         self._set_rate(int(round(self.acquisition.rate_hz)))
         before = self._limit_before(q, resumed_at)
@@ -934,7 +1039,8 @@ class Engine:
         bench = self._ramp_bench_s()
         if self._recorder.last_temp_c is not None:
             self._ramp_temps.append(float(self._recorder.last_temp_c))
-        for stage in self._sched.advance(st.working_setpoint_c, bench):
+        entered = self._sched.advance(st.working_setpoint_c, bench)
+        for stage in entered:
             if stage == "down":
                 assert self.ramp.down_to_c is not None
                 self.chamber.set_setpoint(self.ramp.down_to_c)
@@ -942,6 +1048,8 @@ class Engine:
                 self._record(RampStage(plateau=self._ramp_plateau, stage=stage,
                                        working_setpoint_c=st.working_setpoint_c,
                                        bench_s=bench, visits=self._ramp_visits))
+        if entered:
+            self._progress()
         if self._sched.overdue(bench):
             raise RunFailed(
                 f"the chamber's working setpoint is at {st.working_setpoint_c:g} deg C "
@@ -966,8 +1074,9 @@ class Engine:
                               bench_s=self._ramp_bench_s(),
                               min_c=min(temps) if temps else None,
                               max_c=max(temps) if temps else None))
-        self._sched = None
+        self._sched, self._ramp_left_at = None, None
         self._limit_back()
+        self._progress()
 
     def _set_rate(self, hz: int) -> None:
         """Set the probe's stream rate (a probe that cannot keeps its rate)."""
@@ -991,6 +1100,7 @@ class Engine:
             if self._abort.is_set():
                 raise Aborted("aborted by the operator")
             self._record(Resumed(before=entry.idx))
+            self._last_done = None  # the pause is not an attitude's time
 
     def _settle(self, rule: SettleRule) -> dict[str, Any]:
         assert self._recorder is not None and self._attempt is not None

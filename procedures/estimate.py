@@ -80,12 +80,14 @@ def soaks_s(plateaus: Sequence[Plateau], ramp_c_per_min: float = DEFAULT_RAMP_C_
 class RampLeft:
     """An unfinished ramp: the stage its schedule is in (or will start in), the bench
     seconds spent in that stage so far, and how many of its entries are not yet visited
-    (the tour goes on until each one is, schedule over or not)."""
+    at `visit_s` wall seconds a visit (the tour goes on until each one is, schedule over
+    or not)."""
 
     spec: RampSpec
     stage: str = "up"
     in_stage_s: float = 0.0
     unvisited: int = 0
+    visit_s: float = 0.0
 
     def schedule_left_s(self) -> float:
         """Bench seconds of the schedule still to run: what is left of this stage (never
@@ -111,7 +113,7 @@ def remaining_s(attitudes: int, per_attitude: float, from_c: float = ROOM_C,
     total = attitudes * per_attitude
     total += soaks_left_s(from_c, plateaus, ramp_c_per_min, probe_lag_s) / soak_scale
     if ramp is not None:
-        total += max(ramp.schedule_left_s() / ramp_scale, ramp.unvisited * per_attitude)
+        total += max(ramp.schedule_left_s() / ramp_scale, ramp.unvisited * ramp.visit_s)
     return total
 
 

@@ -83,8 +83,8 @@ def test_a_ramp_in_its_hold_has_the_rest_of_the_hold_and_the_way_down():
 
 def test_a_ramp_whose_entries_are_not_all_visited_goes_on_until_they_are():
     spec = RampSpec(25.0, 30.0, 5.0, 0.0, None, ("A",), 4)
-    over = RampLeft(spec, "hold", 60.0, unvisited=4)  # the schedule is over
-    assert math.isclose(remaining_s(0, 3.0, ROOM_C, (), over), 12.0)
+    over = RampLeft(spec, "hold", 60.0, unvisited=4, visit_s=3.0)  # the schedule is over
+    assert math.isclose(remaining_s(0, 9.0, ROOM_C, (), over), 12.0)
 
 
 def test_the_procedures_soak_estimate_is_the_eta_from_the_room():
