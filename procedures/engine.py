@@ -629,8 +629,10 @@ class Engine:
         """Wall seconds left: the attitudes to do, the soaks to come, the ramp's rest
         (procedures.estimate.remaining_s, the estimate `magbench procedures` makes)."""
         ramp_q = self._ramp_plateau if self._ramp_left_at is not None else None
-        left = [e for e in self._todo if e.idx not in self._counted or e.plateau == ramp_q]
-        attitudes = sum(1 for e in left if ramp_q is None or e.plateau != ramp_q)
+        # while a ramp is unfinished its entries are all to tour again, in its schedule
+        touring = set() if ramp_q is None else self._ramp_entries
+        left = [e for e in self._todo if e.idx not in self._counted or e.idx in touring]
+        attitudes = sum(1 for e in left if e.idx not in touring)
         order = list(dict.fromkeys(e.plateau for e in left if e.plateau is not None))
         plateaus = []
         for i in order:
