@@ -4,8 +4,10 @@ than the wall clock and whose ramps at simbench.ramp_time_scale."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
+from procedures import api
 from procedures import events as ev
 from procedures.bench import sim_bench
 from procedures.engine import MOVE_GUESS_S
@@ -98,3 +100,36 @@ def test_the_eta_after_the_ramps_first_tour_still_has_the_ramps_rest(tmp_path):
               f"of it the ramp {after.eta_s - after_ramp:.1f} s; its rest {rest / scale:.1f} s")
         assert after.eta_s - after_ramp >= 0.9 * rest / scale
         assert after.eta_s - after_ramp <= 1.1 * spec.schedule_s() / scale
+
+
+def test_the_eta_soaks_at_the_bench_files_chamber_ramp_and_probe_lag(tmp_path):
+    bench = sim_bench(thermal=True)
+    slow = dataclasses.replace(bench, chamber={**bench.chamber, "ramp_c_per_min": 0.5,
+                                               "probe_lag_s": 1800.0})
+    with thermal_rig(tmp_path, "SN-ETA3") as rig:
+        t24, t27 = rig.procedure.plateaus
+
+        def first_eta(b):  # the ETA the run starts with, then stopped before its soak
+            heard: list[ev.Progress] = []
+            engine = api.engine_for(rig.store, rig.session_id, rig.turntable, rig.probe,
+                                    [rig.clock], bench=b, chamber=rig.chamber)
+
+            def hear(e):
+                if isinstance(e, ev.Progress):
+                    heard.append(e)
+                    engine.abort()
+
+            engine.add_listener(hear)
+            assert engine.run().status == "aborted"
+            return heard[0].eta_s
+
+        def soaks(c):
+            return (soak_s(ROOM_C, t24.soak, t24.setpoint_c, c["ramp_c_per_min"],
+                           c["probe_lag_s"])
+                    + soak_s(t24.setpoint_c, t27.soak, t27.setpoint_c, c["ramp_c_per_min"],
+                             c["probe_lag_s"])) / SOAK_SCALE
+
+        more = first_eta(slow) - first_eta(bench)
+        expected = soaks(slow.chamber) - soaks(bench.chamber)
+        assert expected > 5.0
+        assert abs(more - expected) < 0.01 * expected, (more, expected)
