@@ -645,11 +645,14 @@ class Engine:
                 end_c=None if ramp is None else ramp.end_c))
         rec = self._recorder
         here = ROOM_C if rec is None or rec.last_temp_c is None else float(rec.last_temp_c)
-        scale = self.time_scale or (lambda _kind: 1.0)
         return remaining_s(attitudes, self._per_attitude_s(), here, plateaus,
                            self._ramp_left(), ramp_c_per_min=self.ramp_c_per_min,
-                           probe_lag_s=self.probe_lag_s, soak_scale=scale("soak"),
-                           ramp_scale=scale("ramp"))
+                           probe_lag_s=self.probe_lag_s, soak_scale=self._scale("soak"),
+                           ramp_scale=self._scale("ramp"))
+
+    def _scale(self, kind: str) -> float:
+        """Bench seconds per wall second during a "soak" or a "ramp" (1: a real bench)."""
+        return 1.0 if self.time_scale is None else self.time_scale(kind)
 
     def _ramp_left(self) -> RampLeft | None:
         """The unfinished ramp's schedule: where it starts before it has, where it is while
@@ -662,7 +665,7 @@ class Engine:
         else:  # settled and acquired on the bench's clock, which may run faster
             ramp_acq = Acquisition(self.acquisition.rate_hz, self.ramp.readings, None)
             visit = (per_attitude_s(self.settle_rule, ramp_acq) + MOVE_GUESS_S
-                     ) / (self.time_scale or (lambda _kind: 1.0))("ramp")
+                     ) / self._scale("ramp")
         sched = self._sched
         if sched is None:
             return RampLeft(self.ramp, self._ramp_left_at, 0.0, unvisited, visit)
@@ -673,7 +676,7 @@ class Engine:
         since = 0.0 if sched.stage_from_s is None else max(0.0, bench - sched.stage_from_s)
         return RampLeft(self.ramp, sched.stage, since, unvisited, visit)
 
-    def _timed(self, entry: PlanEntry) -> None:
+    def _timed(self) -> None:
         """Time the attitude just recorded from the one before it (not a ramp's visit: the
         schedule is the ramp's time)."""
         now = time.time()
@@ -794,7 +797,7 @@ class Engine:
                         if step.entry.idx not in counted:
                             counted.add(step.entry.idx)
                             self._n_done += 1
-                        self._timed(step.entry)
+                        self._timed()
                         self._publish(Recorded(
                             idx=step.entry.idx, key=step.entry.key, readings=n,
                             actual=list(actual), settle=settle_data))
