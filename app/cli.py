@@ -52,16 +52,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from app.commands._store_args import NOTICES, flush_notices
+
     try:
-        return int(args.func(args))
+        rc = int(args.func(args))
     except USER_ERRORS as exc:
+        NOTICES.clear()  # a user's mistake is one line
         print(f"magbench: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        NOTICES.clear()
         print("magbench: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         return _reader_gone()
+    flush_notices()  # stderr: after the command's own output, only when it succeeded
+    return rc
 
 
 def _reader_gone() -> int:

@@ -69,6 +69,17 @@ def test_export_of_an_old_store_leaves_it_unchanged(old, tmp_path):
     assert file_schema(old) == 1
 
 
+def test_a_mistake_on_an_old_store_is_still_one_line(old, tmp_path):
+    # the notice is said once the command has done its work; a refusal is the one line
+    r = magbench("export", "1", "--csv", str(old), "--db", str(old))
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.splitlines() == [r.stderr.strip()], r.stderr
+    assert r.stderr.startswith("magbench: error: ") and str(old) in r.stderr
+    r = magbench("sessions", "99", "--db", str(old))
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.splitlines()) == 1 and "schema v1" not in r.stderr, r.stderr
+
+
 def test_db_copy_reads_an_old_source_unchanged_into_a_current_database(old, pg_url):
     from procedures.store.postgres import PostgresStore
 

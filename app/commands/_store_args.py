@@ -33,15 +33,31 @@ DB_HELP = ("session store: an SQLite file or a postgresql:// URL "
            f"(default: ${DB_ENV}, else {default_db_path()})")
 
 
+#: Notes for stderr once the command has done its work (`app.cli.main` prints them; a
+#: command refused for a user's mistake drops them, so the mistake stays one line).
+NOTICES: list[str] = []
+
+
+def note_after(notice: str | None) -> None:
+    """Say `notice` on stderr when the command succeeds."""
+    if notice is not None:
+        NOTICES.append(notice)
+
+
+def flush_notices() -> None:
+    """Print the notes kept by `note_after` (called by app.cli.main after the command)."""
+    while NOTICES:
+        print(NOTICES.pop(0), file=sys.stderr)
+
+
 def open_to_read(db: str | Path | None) -> Store:
     """The store a command that only reads opens: read-only, never migrated; when it is an
-    older schema read through an upgraded copy, the one-line notice goes to stderr."""
+    older schema read through an upgraded copy, the one-line notice goes to stderr once
+    the command has succeeded."""
     from procedures.api import open_store
 
     store = open_store(db, create=False, read_only=True)
-    notice = read_notice(store)
-    if notice is not None:
-        print(notice, file=sys.stderr)
+    note_after(read_notice(store))
     return store
 
 

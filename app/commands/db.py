@@ -5,9 +5,10 @@ viewer roles (procedures.store.pg_roles)."""
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
+
+from app.commands._store_args import note_after
 
 
 def register(subparsers: Any) -> None:
@@ -70,8 +71,7 @@ def run_copy(args: argparse.Namespace) -> int:
         raise UserError(f"db copy: --register {reg}: no such file")
     # never created, initialised nor migrated: an older schema is read through a copy
     source = SessionStore(Path(args.source), read_only=True)
-    if source.notice is not None:
-        print(source.notice, file=sys.stderr)
+    note_after(source.notice)
     try:
         dest = PostgresStore(args.to)
         try:
