@@ -1,8 +1,10 @@
-"""GUI tests run offscreen, every test must leave no thread of its own behind, and no
-test may open a modal dialog nobody answers (offscreen it would block forever)."""
+"""GUI tests run offscreen, every test must leave no thread of its own behind, no test may
+open a modal dialog nobody answers (offscreen it would block forever), and every test's Qt
+garbage is collected on the GUI thread before the next test runs."""
 
 from __future__ import annotations
 
+import gc
 import os
 import threading
 import time
@@ -47,3 +49,15 @@ def no_stray_threads() -> Iterator[None]:
             break
         time.sleep(0.02)
     assert not stray, f"threads left running: {[t.name for t in stray]}"
+
+
+@pytest.fixture(autouse=True)
+def qt_garbage_collected_here() -> Iterator[None]:
+    """Collect the test's garbage cycles on this (the GUI) thread once it is over. Left
+    behind, a cycle holding Qt widgets is collected by whichever thread next triggers the
+    collector: a later test's recorder thread then destroyed widgets while this thread
+    destroyed others, and each waited on the other (a Qt mutex against the GIL; the
+    deadlock app/gui/gc_guard.py prevents in the application). Seen in a fresh-clone run:
+    tests/test_recorder_backlog.py hung after the GUI tests on the same worker."""
+    yield
+    gc.collect()
